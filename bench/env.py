@@ -1,0 +1,194 @@
+"""Env speed: raw libsumo stepping of the same traffic vs DriveEnv.step (kinematic, bev), and reset.
+
+    python bench/env.py [--steps 3000] [--scenario s0]
+
+All in one process, one after the other (libsumo runs one simulation per process):
+
+1. raw libsumo: the scenario's seed-0 vehicles, simulationStep only (SUMO drives the ego);
+2. raw libsumo + ego: the env's own SUMO layer (SumoSim) on the same placements:
+   moveToXY(keepRoute=2) + setSpeed of the ego, simulationStep, one context read per
+   step, the ego moved at 6 m/s along its lane (the SUMO floor under DriveEnv.step);
+3. reset options on that simulation: simulation.load, loadState, remove + re-add;
+4. DriveEnv.step with obs="kinematic" and obs="bev" (ego_placement moveToXY, the
+   default, and moveTo), replaying the expert's seed-0
+   actions open loop (recorded untimed first; replay is deterministic, so the traffic is
+   the same), resets excluded; DriveEnv.reset timed separately.
+
+Prints a side-by-side table, then ONE final JSON line with raw_steps_per_s,
+kinematic_steps_per_s, bev_steps_per_s, reset_ms (and the rest).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+from hiril.env import DriveEnv, EnvConfig
+from hiril.env.road import load_additional, load_road
+from hiril.env.scenario import load_scenario
+from hiril.env.sumo_sim import SumoSim, sumo_command
+from hiril.env.traffic import sample_placements
+from hiril.operators.expert import ExpertDriver
+
+
+def _add_all(ls, spec, ego, others, vtypes) -> None:
+    for p in [ego, *others]:
+        ls.vehicle.add(p.id, spec.route, p.type, depart="now", departLane=str(p.lane),
+                       departPos=f"{p.s + 0.5 * vtypes[p.type].length:.3f}", departSpeed="0")
+    ls.simulationStep()
+    for p in [ego, *others]:
+        ls.vehicle.setPreviousSpeed(p.id, p.speed)
+
+
+def _remove_all(ls) -> None:
+    for vid in ls.vehicle.getIDList():
+        ls.vehicle.remove(vid)
+
+
+def bench_raw(spec, steps: int, episode: int) -> dict[str, float]:
+    import libsumo as ls
+
+    vtypes, routes = load_additional(spec.additional)
+    road = load_road(spec.network, routes[spec.route])
+    ego, others = sample_placements(spec, vtypes, road.num_lanes, np.random.default_rng(0))
+    ls.start(sumo_command(spec, 0.1))
+    try:
+        _add_all(ls, spec, ego, others, vtypes)
+        t0 = time.perf_counter()
+        for k in range(steps):
+            if k and k % episode == 0:
+                _remove_all(ls)
+                _add_all(ls, spec, ego, others, vtypes)
+            ls.simulationStep()
+        raw = steps / (time.perf_counter() - t0)
+
+        raw_ego = 0.0  # measured below through SumoSim, with exactly the env's SUMO calls
+        n = 50
+        t0 = time.perf_counter()
+        for _ in range(n):
+            _remove_all(ls)
+            _add_all(ls, spec, ego, others, vtypes)
+        readd_ms = (time.perf_counter() - t0) / n * 1e3
+        with tempfile.TemporaryDirectory() as tmp:
+            state = os.path.join(tmp, "state.xml")
+            ls.simulation.saveState(state)
+            t0 = time.perf_counter()
+            for _ in range(n):
+                ls.simulation.loadState(state)
+            load_state_ms = (time.perf_counter() - t0) / n * 1e3
+        t0 = time.perf_counter()
+        for _ in range(10):
+            ls.simulation.load(sumo_command(spec, 0.1)[1:])
+            _add_all(ls, spec, ego, others, vtypes)
+        load_ms = (time.perf_counter() - t0) / 10 * 1e3
+    finally:
+        ls.close()
+    raw_ego = bench_sim_floor(spec, road, ego, others, vtypes, steps, episode)
+    return {"raw_steps_per_s": raw, "raw_ego_steps_per_s": raw_ego, "reset_readd_ms": readd_ms,
+            "reset_loadstate_ms": load_state_ms, "reset_load_ms": load_ms}
+
+
+def bench_sim_floor(spec, road, ego, others, vtypes, steps: int, episode: int) -> float:
+    """SumoSim (the env's SUMO layer: moveToXY(keepRoute=2) + setSpeed + step + context read)."""
+    sim = SumoSim(spec, 0.1, EnvConfig().context_range_m)
+    lengths = {k: v.length for k, v in vtypes.items()}
+    try:
+        sim.reset(ego, vtypes["ego"].length, others, lengths)
+        d = road.lane_offset(ego.lane)
+        t0 = time.perf_counter()
+        for k in range(steps):
+            if k and k % episode == 0:
+                sim.reset(ego, vtypes["ego"].length, others, lengths)
+            x, y, h = road.point_at(ego.s + 0.6 * (k % episode), d)  # 6 m/s along the start lane
+            sim.move_ego(x, y, h, 6.0, vtypes["ego"].length, ego.lane)
+            sim.step()
+            sim.context()
+        return steps / (time.perf_counter() - t0)
+    finally:
+        sim.close()
+
+
+def expert_actions(scenario: str) -> list[np.ndarray]:
+    env = DriveEnv(scenario)
+    try:
+        env.reset(seed=0)
+        expert, actions = ExpertDriver(), []
+        while True:
+            a = expert.act(env.scene())
+            actions.append(a)
+            _, _, term, trunc, _ = env.step(a)
+            if term or trunc:
+                return actions
+    finally:
+        env.close()
+
+
+def bench_env(scenario: str, obs: str, actions: list[np.ndarray], steps: int,
+              placement: str = "moveToXY") -> tuple[float, float]:
+    env = DriveEnv(scenario, obs=obs, config=EnvConfig(ego_placement=placement))
+    try:
+        done, elapsed = 0, 0.0
+        while done < steps:
+            env.reset(seed=0)
+            t0 = time.perf_counter()
+            for a in actions[: steps - done]:
+                env.step(a)
+            elapsed += time.perf_counter() - t0
+            done += min(len(actions), steps - done)
+        n = 200
+        t0 = time.perf_counter()
+        for k in range(n):
+            env.reset(seed=k)
+        reset_ms = (time.perf_counter() - t0) / n * 1e3
+    finally:
+        env.close()
+    return steps / elapsed, reset_ms
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=3000)
+    ap.add_argument("--scenario", default="s0")
+    args = ap.parse_args()
+    spec = load_scenario(args.scenario)
+    actions = expert_actions(args.scenario)
+    raw = bench_raw(spec, args.steps, len(actions))
+    kin, reset_kin = bench_env(args.scenario, "kinematic", actions, args.steps)
+    bev, reset_bev = bench_env(args.scenario, "bev", actions, args.steps)
+    kin_mt, _ = bench_env(args.scenario, "kinematic", actions, args.steps, "moveTo")
+    bev_mt, _ = bench_env(args.scenario, "bev", actions, args.steps, "moveTo")
+    rows = [
+        ("raw libsumo simulationStep", raw["raw_steps_per_s"], "steps/s"),
+        ("raw libsumo + ego moveToXY + context", raw["raw_ego_steps_per_s"], "steps/s"),
+        ("DriveEnv.step kinematic (target >= 5000)", kin, "steps/s"),
+        ("DriveEnv.step bev (target >= 2000)", bev, "steps/s"),
+        ("DriveEnv.step kinematic, ego_placement=moveTo", kin_mt, "steps/s"),
+        ("DriveEnv.step bev, ego_placement=moveTo", bev_mt, "steps/s"),
+        ("reset: simulation.load", raw["reset_load_ms"], "ms"),
+        ("reset: simulation.loadState", raw["reset_loadstate_ms"], "ms"),
+        ("reset: remove + re-add vehicles", raw["reset_readd_ms"], "ms"),
+        ("DriveEnv.reset kinematic (target <= 20)", reset_kin, "ms"),
+        ("DriveEnv.reset bev", reset_bev, "ms"),
+    ]
+    print(f"scenario {args.scenario}, {args.steps} steps each, episode of {len(actions)} expert actions, "
+          f"{os.cpu_count()} CPUs")
+    for name, value, unit in rows:
+        print(f"  {name:<48s} {value:10.1f} {unit}")
+    print(f"  kinematic / raw+ego = {kin / raw['raw_ego_steps_per_s']:.2f}, bev / raw+ego = "
+          f"{bev / raw['raw_ego_steps_per_s']:.2f}")
+    result = {"scenario": args.scenario, "steps": args.steps, **{k: round(v, 3) for k, v in raw.items()},
+              "kinematic_steps_per_s": round(kin, 1), "bev_steps_per_s": round(bev, 1),
+              "kinematic_moveto_steps_per_s": round(kin_mt, 1), "bev_moveto_steps_per_s": round(bev_mt, 1),
+              "reset_ms": round(reset_kin, 3), "reset_bev_ms": round(reset_bev, 3)}
+    print(json.dumps(result))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

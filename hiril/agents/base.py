@@ -1,0 +1,345 @@
+"""What every agent shares: config, acting with Eq. (21) exploration, the delayed actor
+step (Eq. 32), target updates, RNG streams and checkpoints. The Agent protocol and
+UpdateStats live in hiril.agents.protocol (re-exported here).
+
+Subclasses (one per file) supply the critic: ``_build_critic``, ``_critic_step`` and
+``_q_for_actor``, and optionally ``risk`` and ``_priorities``.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import asdict, dataclass
+from enum import Enum
+from typing import Any, ClassVar
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+from hiril.agents.objectives import exploration_std, smoothed_target_action
+from hiril.agents.protocol import Agent, UpdateStats
+from hiril.nets.actor import Actor
+from hiril.nets.losses import hiril_actor_loss
+from hiril.replay.buffer import ReplayBatch, ReplayBuffer
+from hiril.replay.priorities import td_priority
+
+__all__ = ["AgentConfig", "UpdateStats", "Agent", "BaseAgent", "CriticStep", "soft_update"]
+
+
+@dataclass(frozen=True)
+class AgentConfig:
+    """Hyper-parameters shared by all agents; defaults are the paper's Table A1 where it gives one."""
+
+    gamma: float = 0.95
+    """Discount factor (Table A1)."""
+    batch_size: int = 128
+    """Transitions per update (Table A1)."""
+    actor_lr: float = 2e-4
+    """Policy network Adam learning rate (Table A1)."""
+    critic_lr: float = 5e-4
+    """Value network Adam learning rate (Table A1)."""
+    policy_delay: int = 2
+    """Actor and target updates once every this many critic updates (Table A1)."""
+    target_tau: float = 0.005
+    """Polyak factor of the target networks (not in the paper; TD3's value)."""
+    expl_start: float = 1.0
+    """Exploration noise std a_std of Eq. (21) at the start (Table A1: initial exploration 1)."""
+    expl_end: float = 0.05
+    """Exploration noise std after the decay (Table A1: final exploration 0.05)."""
+    expl_decay_steps: int = 30_000
+    """Env steps of the linear decay (not in the paper: about half of 400 S0 episodes; untuned)."""
+    target_noise: float = 0.2
+    """TD3 target policy smoothing std (0 disables), used by every agent's target action."""
+    target_noise_clip: float = 0.5
+    """Clip of the target smoothing noise."""
+    hidden: tuple[int, ...] = (256, 128, 64)
+    """FC widths of actor and critic (Table A1: 256, 128, 64, then the 2 actions)."""
+    conv_channels: tuple[int, ...] = (6, 16)
+    """BEV conv trunk channels (Table A1), used when observations are (C, H, W)."""
+    max_grad_norm: float | None = None
+    """Clip gradient norms to this value; None = no clipping (norms are reported either way)."""
+    seed: int = 0
+    """Seed of every generator the agent owns (nets init, noise, replay sampling, tau/theta)."""
+    device: str = "cpu"
+    """Torch device of the networks."""
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.gamma < 1.0:
+            raise ValueError(f"gamma must be in [0, 1), got {self.gamma}")
+        for name in ("batch_size", "policy_delay"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or v < 1:
+                raise ValueError(f"{name} must be a positive int, got {v!r}")
+        for name in ("actor_lr", "critic_lr"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        if not 0.0 < self.target_tau <= 1.0:
+            raise ValueError(f"target_tau must be in (0, 1], got {self.target_tau}")
+        if self.expl_start < 0 or self.expl_end < 0:
+            raise ValueError(f"exploration std must be >= 0, got start {self.expl_start}, end {self.expl_end}")
+        if not isinstance(self.expl_decay_steps, int) or self.expl_decay_steps < 0:
+            raise ValueError(f"expl_decay_steps must be an int >= 0, got {self.expl_decay_steps!r}")
+        if self.target_noise < 0 or self.target_noise_clip < 0:
+            raise ValueError("target_noise and target_noise_clip must be >= 0")
+        if self.max_grad_norm is not None and not self.max_grad_norm > 0:
+            raise ValueError(f"max_grad_norm must be > 0 or None, got {self.max_grad_norm}")
+        if not self.hidden or any((not isinstance(h, int)) or h < 1 for h in self.hidden):
+            raise ValueError(f"hidden must be positive ints, e.g. (256, 128, 64), got {self.hidden!r}")
+
+
+@dataclass
+class CriticStep:
+    """What a subclass' critic step hands back to ``BaseAgent.update``."""
+
+    loss: Tensor  # scalar, with grad
+    td_error: Tensor  # [B] detached, for Eq. (27)
+    q_mean: float
+    target_mean: float
+    kl: float | None = None
+
+
+@torch.no_grad()
+def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
+    """theta' <- tau theta + (1 - tau) theta' for every parameter and buffer."""
+    for t, s in zip(target.parameters(), source.parameters()):
+        t.lerp_(s, tau)
+    for t, s in zip(target.buffers(), source.buffers()):
+        t.copy_(s)
+
+
+def _plain(x: Any) -> Any:
+    """Config values as plain Python (enums -> their values), so checkpoints load with
+    torch.load(weights_only=True)."""
+    if isinstance(x, Enum):
+        return x.value
+    if isinstance(x, dict):
+        return {k: _plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return type(x)(_plain(v) for v in x)
+    return x
+
+
+def _grad_step(opt: torch.optim.Optimizer, loss: Tensor, params: list[Tensor], max_norm: float | None) -> float:
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    norm = torch.nn.utils.clip_grad_norm_(params, math.inf if max_norm is None else max_norm)
+    opt.step()
+    return float(norm)
+
+
+class BaseAgent:
+    """Shared machinery; see the module docstring for what subclasses add."""
+
+    name: ClassVar[str] = "base"
+    #: Whether the actor-side process needs the critic (it scores risk).
+    critic_in_policy: ClassVar[bool] = False
+
+    def __init__(self, obs_shape: tuple[int, ...], act_dim: int, config: AgentConfig) -> None:
+        if not isinstance(act_dim, int) or act_dim < 1:
+            raise ValueError(f"act_dim must be a positive int, got {act_dim!r}")
+        self.obs_shape = tuple(int(d) for d in obs_shape)
+        self.act_dim = act_dim
+        self.config = config
+        self.device = torch.device(config.device)
+        seeds = np.random.SeedSequence(config.seed).generate_state(5)
+        init_gen = torch.Generator().manual_seed(int(seeds[0]))
+        self.rng_act = np.random.default_rng(int(seeds[1]))  # exploration noise
+        self.rng_learn = np.random.default_rng(int(seeds[2]))  # replay sampling
+        self.gen_act = torch.Generator(device=self.device).manual_seed(int(seeds[3]))  # risk scoring
+        self.gen_learn = torch.Generator(device=self.device).manual_seed(int(seeds[4]))  # taus/thetas/target noise
+        self.actor = Actor(self.obs_shape, act_dim, config.hidden, config.conv_channels, init_gen).to(self.device)
+        self.critic = self._build_critic(init_gen).to(self.device)
+        self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
+        self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
+        # Fused Adam: same update rule, one kernel for all tensors (measured ~3x faster step on CPU).
+        fused = self.device.type in ("cpu", "cuda")
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=config.actor_lr, fused=fused)
+        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=config.critic_lr, fused=fused)
+        self.env_steps = 0  # exploratory actions taken (drives the Eq. (21) schedule)
+        self.n_updates = 0  # critic updates done
+
+    # ------------------------------------------------------------ subclass hooks
+    def _build_critic(self, generator: torch.Generator) -> nn.Module:
+        raise NotImplementedError
+
+    def _critic_step(self, b: dict[str, Tensor], next_act: Tensor) -> CriticStep:
+        """Critic loss on the torch batch ``b`` (keys = ReplayBatch fields) with target action a'."""
+        raise NotImplementedError
+
+    def _q_for_actor(self, obs: Tensor, act: Tensor) -> Tensor:
+        """The Q used by the actor loss, [B], differentiable w.r.t. act."""
+        raise NotImplementedError
+
+    def _bc_mask(self, delta: Tensor) -> Tensor:
+        """D2 membership used by the actor loss (Eq. 32); all False = no BC, -Q on every row."""
+        return torch.zeros_like(delta)
+
+    @property
+    def bc_weight(self) -> float:
+        """lambda of Eq. (32); 0 for agents without behaviour cloning."""
+        return 0.0
+
+    def _priorities(self, td_error: np.ndarray, batch: ReplayBatch, eps: float) -> np.ndarray:
+        """k_i for the sampled rows: Eq. (27) by default."""
+        return td_priority(td_error, eps)
+
+    def risk(self, obs: np.ndarray, act: np.ndarray) -> np.ndarray | None:
+        return None
+
+    # ------------------------------------------------------------ acting
+    def exploration_std(self) -> float:
+        """Current a_std of Eq. (21)."""
+        c = self.config
+        return exploration_std(self.env_steps, c.expl_start, c.expl_end, c.expl_decay_steps)
+
+    def _obs_tensor(self, obs: np.ndarray) -> Tensor:
+        o = np.asarray(obs, dtype=np.float32)
+        if o.shape[1:] != self.obs_shape or o.ndim != len(self.obs_shape) + 1:
+            raise ValueError(f"obs must be [B, {', '.join(map(str, self.obs_shape))}], got {o.shape}")
+        return torch.as_tensor(o, device=self.device)
+
+    def _act_tensor(self, act: np.ndarray, b: int) -> Tensor:
+        a = np.asarray(act, dtype=np.float32)
+        if a.shape != (b, self.act_dim):
+            raise ValueError(f"act must be [{b}, {self.act_dim}], got {a.shape}")
+        return torch.as_tensor(a, device=self.device)
+
+    @torch.no_grad()
+    def act(self, obs: np.ndarray, explore: bool) -> np.ndarray:
+        """Eq. (21): a_RL = clip(pi(s) + xi * a_std, -1, 1), xi ~ N(0, I); greedy pi(s) when not explore.
+
+        obs [B, *obs_shape] -> float32 [B, A]. Exploratory calls advance the noise schedule by B.
+        """
+        o = self._obs_tensor(obs)
+        a = self.actor(o).cpu().numpy()  # [B, A]
+        if explore:
+            std = self.exploration_std()
+            a = np.clip(a + std * self.rng_act.standard_normal(a.shape), -1.0, 1.0)
+            self.env_steps += a.shape[0]
+        return a.astype(np.float32)
+
+    # ------------------------------------------------------------ learning
+    def _batch_tensors(self, batch: ReplayBatch) -> dict[str, Tensor]:
+        out = {}
+        for k, v in batch._asdict().items():
+            if k == "indices":
+                continue
+            t = torch.as_tensor(np.asarray(v), device=self.device)
+            out[k] = t.float() if t.dtype not in (torch.bool,) else t
+        return out
+
+    def update(self, replay: ReplayBuffer, batch_size: int | None = None) -> UpdateStats:
+        """One critic step (+ delayed actor and target step), then new priorities for the batch."""
+        c = self.config
+        bs = c.batch_size if batch_size is None else batch_size
+        batch = replay.sample(bs, self.rng_learn)
+        b = self._batch_tensors(batch)
+        with torch.no_grad():
+            next_act = smoothed_target_action(
+                self.actor_target(b["next_obs"]), c.target_noise, c.target_noise_clip, self.gen_learn
+            )
+        step = self._critic_step(b, next_act)
+        critic_norm = _grad_step(self.critic_opt, step.loss, list(self.critic.parameters()), c.max_grad_norm)
+        td = step.td_error.cpu().numpy().astype(np.float64)
+        k = self._priorities(td, batch, replay.config.eps)
+        replay.update_priorities(batch.indices, k)
+        self.n_updates += 1
+        actor = {}
+        if self.n_updates % c.policy_delay == 0:
+            actor = self._actor_step(b)
+            soft_update(self.critic_target, self.critic, c.target_tau)
+            soft_update(self.actor_target, self.actor, c.target_tau)
+        return UpdateStats(
+            n_updates=self.n_updates,
+            critic_loss=float(step.loss.detach()),
+            td_abs_mean=float(np.abs(td).mean()),
+            q_mean=step.q_mean,
+            target_mean=step.target_mean,
+            critic_grad_norm=critic_norm,
+            is_weight_mean=float(batch.weights.mean()),
+            priority_mean=float(k.mean()),
+            human_fraction=float(batch.delta.mean()),
+            du_rl_mean=float(batch.du_rl.mean()),
+            kl=step.kl,
+            **actor,
+        )
+
+    def _actor_step(self, b: dict[str, Tensor]) -> dict[str, float | None]:
+        """Eq. (32) via hiril.nets.losses.hiril_actor_loss; the critic is not stepped here."""
+        pi = self.actor(b["obs"])  # [B, A]
+        self.critic.requires_grad_(False)
+        try:
+            q_pi = self._q_for_actor(b["obs"], pi)  # [B]
+        finally:
+            self.critic.requires_grad_(True)
+        human = self._bc_mask(b["delta"])  # [B] bool
+        loss = hiril_actor_loss(q_pi, pi, b["a_h"], human, self.bc_weight)
+        norm = _grad_step(self.actor_opt, loss, list(self.actor.parameters()), self.config.max_grad_norm)
+        bc = None
+        if self.bc_weight > 0 and bool(human.any()):
+            with torch.no_grad():
+                bc = float(((pi - b["a_h"]) ** 2).sum(-1)[human].mean())
+        return {"actor_loss": float(loss.detach()), "q_pi_mean": float(q_pi.detach().mean()), "bc_loss": bc,
+                "actor_grad_norm": norm}
+
+    # ------------------------------------------------------------ checkpoints
+    def state_dict(self) -> dict[str, Any]:
+        """Nets, optimizers, counters and RNG states: resuming continues identically (deep copy).
+
+        Only tensors and plain Python values: safe for torch.save / torch.load(weights_only=True).
+        """
+        return copy.deepcopy({
+            "name": self.name,
+            "config": _plain(asdict(self.config)),
+            "actor": self.actor.state_dict(),
+            "critic": self.critic.state_dict(),
+            "actor_target": self.actor_target.state_dict(),
+            "critic_target": self.critic_target.state_dict(),
+            "actor_opt": self.actor_opt.state_dict(),
+            "critic_opt": self.critic_opt.state_dict(),
+            "counters": {"env_steps": self.env_steps, "n_updates": self.n_updates},
+            "rng": {
+                "act": self.rng_act.bit_generator.state,
+                "learn": self.rng_learn.bit_generator.state,
+                "gen_act": self.gen_act.get_state(),
+                "gen_learn": self.gen_learn.get_state(),
+            },
+        })
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self._check_name(state)
+        self.actor.load_state_dict(state["actor"])
+        self.critic.load_state_dict(state["critic"])
+        self.actor_target.load_state_dict(state["actor_target"])
+        self.critic_target.load_state_dict(state["critic_target"])
+        self.actor_opt.load_state_dict(state["actor_opt"])
+        self.critic_opt.load_state_dict(state["critic_opt"])
+        self.env_steps = int(state["counters"]["env_steps"])
+        self.n_updates = int(state["counters"]["n_updates"])
+        self.rng_act.bit_generator.state = state["rng"]["act"]
+        self.rng_learn.bit_generator.state = state["rng"]["learn"]
+        self.gen_act.set_state(state["rng"]["gen_act"])
+        self.gen_learn.set_state(state["rng"]["gen_learn"])
+
+    def policy_state(self) -> dict[str, Any]:
+        """What an actor-side process needs to act and score risk: actor (+ critic) weights, env_steps."""
+        d: dict[str, Any] = {"name": self.name, "actor": self.actor.state_dict(), "env_steps": self.env_steps}
+        if self.critic_in_policy:
+            d["critic"] = self.critic.state_dict()
+        return copy.deepcopy(d)
+
+    def load_policy_state(self, state: dict[str, Any]) -> None:
+        """Apply a :meth:`policy_state` from the learner (acting side)."""
+        self._check_name(state)
+        self.actor.load_state_dict(state["actor"])
+        if self.critic_in_policy:
+            if "critic" not in state:
+                raise ValueError(f"{self.name} policy state lacks the critic weights it needs to score risk")
+            self.critic.load_state_dict(state["critic"])
+        self.env_steps = int(state["env_steps"])
+
+    def _check_name(self, state: dict[str, Any]) -> None:
+        if state.get("name") != self.name:
+            raise ValueError(f"state is for agent {state.get('name')!r}, this agent is {self.name!r}")

@@ -1,0 +1,73 @@
+"""Shared BIQN-critic machinery of the HiRIL and HULA agents (paper §4.1, Eq. 13-15, 29-31).
+
+Critic: Z_{theta,tau}(s, a) from hiril.nets.critic, target
+r + gamma (1 - terminated) Z'_{theta_m, tau'_j}(s', pi'(s') + smoothing), quantile Huber
+loss over k_theta x k_tau x k_tau samples (hiril.nets.losses), KL term weighted by
+BIQNConfig.kl_weight. The critic trains on the executed action: a_RL for D1 rows, a_H for
+D2 rows, which is Eq. (30)-(31). The Eq. (27) TD error is the one of the mean return
+(Q-bar based): mean(target) - mean(Z(s, a)) over all theta and tau samples.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import ClassVar
+
+import torch
+from torch import Tensor, nn
+
+from hiril.agents.base import AgentConfig, BaseAgent, CriticStep
+from hiril.agents.objectives import pool_batch
+from hiril.nets.critic import BIQNConfig, BIQNCritic
+from hiril.nets.losses import biqn_td_target, quantile_huber_loss
+
+__all__ = ["DistributionalConfig", "DistributionalAgent"]
+
+
+@dataclass(frozen=True)
+class DistributionalConfig(AgentConfig):
+    """AgentConfig plus the BIQN critic's own settings."""
+
+    biqn: BIQNConfig = field(default_factory=BIQNConfig)
+    """Critic widths, k_tau = k_theta = 8, kappa = 1 (Table A1), Bayesian layers, KL weight.
+    The critic's widths are ``biqn.hidden``; ``hidden`` above sizes the actor."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not isinstance(self.biqn, BIQNConfig):
+            raise TypeError(f"biqn must be a BIQNConfig, got {type(self.biqn).__name__}")
+
+
+class DistributionalAgent(BaseAgent):
+    """BaseAgent with a BIQN critic; Q-bar (Eq. 14) drives the actor."""
+
+    name: ClassVar[str] = "distributional"
+    critic_in_policy: ClassVar[bool] = True
+
+    def _build_critic(self, generator: torch.Generator) -> nn.Module:
+        return BIQNCritic(self.obs_shape, self.act_dim, self.config.biqn, generator)
+
+    def _pool_critic(self, per_sample: Tensor, delta: Tensor, weights: Tensor) -> Tensor:
+        return pool_batch(per_sample, delta, weights)
+
+    def _critic_step(self, b: dict[str, Tensor], next_act: Tensor) -> CriticStep:
+        cfg = self.config.biqn
+        m, n, g = cfg.k_theta, cfg.k_tau, self.gen_learn
+        # Eq. (13) target, treated as a constant.                 batch x M x N'
+        target = biqn_td_target(self.critic_target, b["reward"], b["next_obs"], next_act, b["terminated"],
+                                self.config.gamma, m, n, g)
+        taus = self.critic.sample_taus(b["obs"].shape[0], n, g)  # batch x N
+        z = self.critic(b["obs"], b["action"], taus, m, g)  # batch x M x N
+        _, per_sample = quantile_huber_loss(z, target, taus, cfg.kappa, None)  # [B], with grad
+        loss = self._pool_critic(per_sample, b["delta"], b["weights"])
+        kl = self.critic.kl()
+        if cfg.kl_weight > 0:
+            loss = loss + cfg.kl_weight * kl
+        q_bar = z.detach().mean(dim=(1, 2))  # [B]
+        target_mean = target.mean(dim=(1, 2))  # [B]
+        return CriticStep(loss=loss, td_error=target_mean - q_bar, q_mean=float(q_bar.mean()),
+                          target_mean=float(target_mean.mean()), kl=float(kl.detach()))
+
+    def _q_for_actor(self, obs: Tensor, act: Tensor) -> Tensor:
+        cfg = self.config.biqn
+        return self.critic.q_bar(obs, act, cfg.k_tau, cfg.k_theta, self.gen_learn)  # Eq. (14), [B]

@@ -1,0 +1,362 @@
+"""DriveEnv: the ego drives ~100 m through IDM traffic on SUMO (libsumo), paper §6.1.
+
+Action Box([-1, 1]^2) = (steer, accel), see hiril.env.kinematics.  Each step: clip the
+action (NaN/inf -> ValueError), integrate the bicycle model in Python, place the ego
+in SUMO with moveToXY(keepRoute=2) + setSpeed (speed mode 32, lane-change mode 0) so
+the IDM traffic reacts to it, step SUMO, read the traffic through one context
+subscription, then check termination:
+
+* collision: SUMO reports one with the ego, or the ego's box overlaps another's;
+* off_road: the ego's centre is farther than half the road width from the centre line;
+* goal_reached: the ego's centre crossed the goal line (success if neither of the above);
+* truncation (info["timeout"]) when the scenario's time limit is reached.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from hiril.env.collision import box_corners, boxes_overlap
+from hiril.env.kinematics import VehicleModel, bicycle_step
+from hiril.env.observation import BevRasteriser, EgoFrame, Traffic, kinematic_obs, kinematic_size
+from hiril.env.raster import build_raster
+from hiril.env.render import EGO_COLOUR, VCLASS_COLOURS, TopDownRenderer
+from hiril.env.reward import TERMS, RewardConfig, reward_terms
+from hiril.env.road import load_additional, load_road
+from hiril.env.scenario import ScenarioError, load_scenario
+from hiril.env.scene import EgoState, RoadInfo, Scene, VehicleState
+from hiril.env.sumo_sim import EGO_ID, SumoSim
+from hiril.env.traffic import sample_placements
+
+log = logging.getLogger(__name__)
+OBS_MODES = ("kinematic", "bev")
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Tunables of DriveEnv (the scenario spec holds the task itself)."""
+
+    step_length: float = 0.1
+    """Simulation step (s)."""
+    k_nearest: int = 6
+    """Vehicles in the kinematic observation, nearest first."""
+    context_range_m: float = 100.0
+    """Radius of SUMO's context subscription around the ego (m): the vehicles the env sees."""
+    bev_size: int = 64
+    """BEV height = width (pixels)."""
+    bev_resolution: float = 0.75
+    """BEV metres per pixel."""
+    bev_ego_row: int = 48
+    """BEV row of the ego centre (0 = top = ahead): 36 m ahead, 12 m behind at the defaults."""
+    time_limit_s: float | None = None
+    """Overrides the scenario's time_limit_s when set."""
+    ego_placement: str = "moveToXY"
+    """How the ego is put into SUMO each step: "moveToXY" (keepRoute=2 with x, y, angle; the
+    issue's method) or "moveTo" (lane + position; single-edge routes only; SUMO's part of
+    the step becomes ~2x cheaper, see bench/env.py; traffic sees the ego in the same lane
+    at the same distance, only without its lateral offset inside the lane)."""
+    vehicle: VehicleModel = field(default_factory=VehicleModel)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.step_length <= 1.0:
+            raise ValueError(f"EnvConfig.step_length must be in (0, 1] s, got {self.step_length}")
+        if self.k_nearest < 0:
+            raise ValueError(f"EnvConfig.k_nearest must be >= 0, got {self.k_nearest}")
+        if self.context_range_m <= 0:
+            raise ValueError(f"EnvConfig.context_range_m must be > 0, got {self.context_range_m}")
+        if self.bev_size < 8 or self.bev_resolution <= 0:
+            raise ValueError("EnvConfig.bev_size must be >= 8 and bev_resolution > 0")
+        if self.ego_placement not in ("moveToXY", "moveTo"):
+            raise ValueError(f"EnvConfig.ego_placement must be 'moveToXY' or 'moveTo', got {self.ego_placement!r}")
+        if self.time_limit_s is not None and self.time_limit_s <= 0:
+            raise ValueError(f"EnvConfig.time_limit_s must be > 0 or None, got {self.time_limit_s}")
+
+
+class DriveEnv(gym.Env):
+    """SUMO driving task; see the module docstring.  One live instance per process."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(self, scenario: str | int = "s0", obs: str = "kinematic", render_mode: str | None = None,
+                 config: EnvConfig | None = None, time_limit_s: float | None = None) -> None:
+        if obs not in OBS_MODES:
+            raise ValueError(f"obs must be one of {OBS_MODES}, got {obs!r}")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        cfg = config or EnvConfig()
+        if time_limit_s is not None:
+            cfg = EnvConfig(**{**cfg.__dict__, "time_limit_s": time_limit_s})
+        self.cfg, self.obs_mode, self.render_mode = cfg, obs, render_mode
+        self.spec_ = spec = load_scenario(scenario)
+        self.vtypes, routes = load_additional(spec.additional)
+        self._check_spec(routes)
+        self.road = load_road(spec.network, routes[spec.route])
+        self._route_edges = routes[spec.route]
+        if cfg.ego_placement == "moveTo" and len(self._route_edges) != 1:
+            raise ValueError(f"EnvConfig.ego_placement='moveTo' needs a single-edge route; {spec.path} route "
+                             f"{spec.route!r} has {len(self._route_edges)} edges: use 'moveToXY'")
+        self._check_lanes()
+        self.model = cfg.vehicle
+        self.max_steps = int(round((cfg.time_limit_s or spec.time_limit_s) / cfg.step_length))
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+        self._bev: BevRasteriser | None = None
+        if obs == "kinematic":
+            self.observation_space = gym.spaces.Box(-5.0, 5.0, (kinematic_size(cfg.k_nearest),), np.float32)
+        else:
+            self._bev = BevRasteriser(build_raster(self.road), cfg.bev_size, cfg.bev_resolution, cfg.bev_ego_row,
+                                      self.model.max_speed, self.model.length, self.model.width)
+            self.observation_space = gym.spaces.Box(0.0, 1.0, self._bev.shape, np.float32)
+        self._renderer: TopDownRenderer | None = None
+        self._lengths = {k: v.length for k, v in self.vtypes.items()}
+        self._sim: SumoSim | None = SumoSim(spec, cfg.step_length, cfg.context_range_m)
+        self._reset_done = False
+
+    def _check_spec(self, routes: dict[str, list[str]]) -> None:
+        spec = self.spec_
+        if spec.route not in routes:
+            raise ScenarioError(f"{spec.path}: field 'route' {spec.route!r} is not defined in {spec.additional}")
+        needed = {EGO_ID} | {v.type for v in spec.traffic}
+        if spec.random_traffic:
+            needed |= {t for t, _ in spec.random_traffic.types}
+        missing = sorted(needed - set(self.vtypes))
+        if missing:
+            raise ScenarioError(f"{spec.path}: field 'additional' ({spec.additional}) lacks vType(s) {missing}")
+        ego_t = self.vtypes[EGO_ID]
+        if abs(ego_t.length - self.cfg.vehicle.length) > 1e-6 or abs(ego_t.width - self.cfg.vehicle.width) > 1e-6:
+            raise ScenarioError(f"{spec.additional}: vType 'ego' must have length/width "
+                                f"{self.cfg.vehicle.length}/{self.cfg.vehicle.width} (EnvConfig.vehicle)")
+
+    def _check_lanes(self) -> None:
+        spec, n = self.spec_, self.road.num_lanes
+        fields = [("ego.lane", spec.ego.lane)] + [(f"traffic[{i}].lane", v.lane) for i, v in enumerate(spec.traffic)]
+        if spec.random_traffic:
+            fields += [("random_traffic.lanes", max(spec.random_traffic.lanes))]
+        for name, lane in fields:
+            if lane >= n:
+                raise ScenarioError(f"{spec.path}: field '{name}' is lane {lane} but the road has {n} lanes (0..{n - 1})")
+
+    # ------------------------------------------------------------------ episode
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        sim = self._require_sim()
+        ego_p, others = sample_placements(self.spec_, self.vtypes, self.road.num_lanes, self.np_random)
+        sim.reset(ego_p, self.model.length, others, self._lengths)
+        d0 = self.road.lane_offset(ego_p.lane)
+        self._x, self._y, self._psi = self.road.point_at(ego_p.s, d0)
+        self._v, self._steer, self._steer_cmd, self._accel_cmd = ego_p.speed, 0.0, 0.0, 0.0
+        self._s, self._d, self._idx = self.road.project(self._x, self._y)
+        self._start_s, self._goal_s = self._s, self._s + self.spec_.goal_distance_m
+        if self._goal_s > self.road.length:
+            raise ScenarioError(f"{self.spec_.path}: field 'goal_distance_m' puts the goal beyond the route end")
+        self._t_step, self._clipped = 0, 0
+        self._static_ids: list[str] | None = None
+        self._traffic = self._read_traffic()
+        self._road_info: RoadInfo | None = None
+        self._reset_done = True
+        info = self._info(dict.fromkeys(TERMS, 0.0), False, None, False, False, False)
+        info.update(scenario=self.spec_.name, seed=seed)
+        return self._observe(), info
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
+        if not self._reset_done:
+            raise RuntimeError("call reset() before step()")
+        sim = self._require_sim()
+        a = np.asarray(action)
+        if a.shape != (2,):
+            raise ValueError(f"action must have shape (2,) = (steer, accel), got shape {a.shape}")
+        steer_cmd, accel_cmd = float(a[0]), float(a[1])
+        if not (math.isfinite(steer_cmd) and math.isfinite(accel_cmd)):
+            raise ValueError(f"action contains NaN or inf: {a.tolist()}; actions must be finite in [-1, 1]")
+        if not (-1.0 <= steer_cmd <= 1.0 and -1.0 <= accel_cmd <= 1.0):
+            self._clipped += 1
+            steer_cmd, accel_cmd = min(max(steer_cmd, -1.0), 1.0), min(max(accel_cmd, -1.0), 1.0)
+        m = self.model
+        delta = m.steer_angle(steer_cmd)
+        self._x, self._y, self._psi, self._v = bicycle_step(
+            self._x, self._y, self._psi, self._v, delta, m.acceleration(accel_cmd), self.cfg.step_length, m)
+        s_prev = self._s
+        self._s, self._d, self._idx = self.road.project(self._x, self._y, self._idx)
+        steer_change = steer_cmd - self._steer_cmd
+        self._steer, self._steer_cmd, self._accel_cmd = delta, steer_cmd, accel_cmd
+        lane = self.road.lane_of(self._d)
+        if self.cfg.ego_placement == "moveTo":
+            sim.move_ego_on_lane(self._route_edges[0], lane, self._s, self._v, m.length, self.road.length)
+        else:
+            sim.move_ego(self._x, self._y, self._psi, self._v, m.length, lane)
+        sim.step()
+        self._t_step += 1
+        self._traffic = self._read_traffic()
+        partner = self._collision_partner(sim)
+        collision = partner is not None
+        off_road = abs(self._d) > self.road.half_width
+        goal = self._s >= self._goal_s
+        terminated = collision or off_road or goal
+        truncated = (not terminated) and self._t_step >= self.max_steps
+        terms = reward_terms(self.cfg.reward, self._s - s_prev, self._lane_offset(), self.road.lane_width,
+                             self._heading_error(), steer_change, self.cfg.step_length, goal, collision, off_road)
+        info = self._info(terms, collision, partner, off_road, goal, truncated)
+        return self._observe(), float(sum(terms.values())), terminated, truncated, info
+
+    def _info(self, terms: dict[str, float], collision: bool, partner: str | None, off_road: bool, goal: bool,
+              timeout: bool) -> dict[str, Any]:
+        return {
+            "distance_travelled": self._s - self._start_s,
+            "success": bool(goal and not (collision or off_road)),
+            "collision": bool(collision),
+            "collision_with": partner,
+            "off_road": bool(off_road),
+            "goal_reached": bool(goal),
+            "timeout": bool(timeout),
+            "reward_terms": terms,
+            "clipped_actions": self._clipped,
+            "t": self._t_step * self.cfg.step_length,
+        }
+
+    # ------------------------------------------------------------------ internals
+    def _require_sim(self) -> SumoSim:
+        if self._sim is None:
+            raise RuntimeError("this DriveEnv is closed; create a new one")
+        return self._sim
+
+    def _lane_offset(self) -> float:
+        return self._d - self.road.lane_offset(self.road.lane_of(self._d))
+
+    def _heading_error(self) -> float:
+        return (self._psi - float(self.road.heading[self._idx]) + math.pi) % (2 * math.pi) - math.pi
+
+    def _read_traffic(self) -> Traffic:
+        ctx = self._require_sim().context()
+        ctx.pop(EGO_ID, None)
+        ids = list(ctx)
+        if ids != self._static_ids:  # per-vehicle static data, rebuilt only when the set changes
+            types = [self.vtypes[v[0x4F]] for v in ctx.values()]
+            self._static_ids = ids
+            self._static = ([vt.length for vt in types], [vt.width for vt in types], [vt.vclass for vt in types])
+        length, width, vclass = self._static
+        x, y, heading, speed, lane = [], [], [], [], []
+        for v, ln in zip(ctx.values(), length):
+            h = math.radians(90.0 - v[0x43])
+            fx, fy = v[0x42]  # SUMO's position is the front bumper
+            x.append(fx - 0.5 * ln * math.cos(h))
+            y.append(fy - 0.5 * ln * math.sin(h))
+            heading.append(h)
+            speed.append(v[0x40])
+            lane.append(v[0x52])
+        return Traffic(ids, x, y, heading, speed, length, width, lane, vclass)
+
+    def _collision_partner(self, sim: SumoSim) -> str | None:
+        sumo = sim.ego_collision_partners()
+        if sumo:
+            return sumo[0]
+        tr = self._traffic
+        # Cheap exact test on the ego's two axes first (the other box's projected half-extents);
+        # only vehicles that pass it get the full separating-axis test.
+        c, s, ex, ey = math.cos(self._psi), math.sin(self._psi), self._x, self._y
+        ehl, ehw = 0.5 * self.model.length, 0.5 * self.model.width
+        near = []
+        for k in range(len(tr)):
+            dx, dy = tr.x[k] - ex, tr.y[k] - ey
+            dh = tr.heading[k] - self._psi
+            ac, asn = abs(math.cos(dh)), abs(math.sin(dh))
+            hl, hw = 0.5 * tr.length[k], 0.5 * tr.width[k]
+            if abs(c * dx + s * dy) <= ehl + ac * hl + asn * hw and abs(c * dy - s * dx) <= ehw + asn * hl + ac * hw:
+                near.append(k)
+        if not near:
+            return None
+        ego_box = box_corners(np.array([ex]), np.array([ey]), np.array([self._psi]),
+                              np.array([self.model.length]), np.array([self.model.width]))[0]
+        idx = np.array(near)
+        arr = tr.arrays()
+        boxes = box_corners(arr.x[idx], arr.y[idx], arr.heading[idx], arr.length[idx], arr.width[idx])
+        hit = idx[boxes_overlap(ego_box, boxes)]
+        return tr.ids[int(hit[0])] if len(hit) else None
+
+    def _observe(self) -> np.ndarray:
+        if self._bev is not None:
+            return self._bev(self._x, self._y, self._psi, self._v, self._goal_s, self._traffic)
+        ego = EgoFrame(self._x, self._y, self._psi, self._v, self._steer, self._accel_cmd, self._s, self._d,
+                       self._lane_offset(), self._heading_error(), self._goal_s)
+        return kinematic_obs(ego, self._traffic, self.road, self.cfg.k_nearest, self.model.max_speed,
+                             self.model.max_steer, self.spec_.goal_distance_m)
+
+    # ------------------------------------------------------------------ scene / render / close
+    def scene(self) -> Scene:
+        """Privileged snapshot for scripted drivers and consoles (hiril.env.scene.Scene)."""
+        if not self._reset_done:
+            raise RuntimeError("call reset() before scene()")
+        tr = self._traffic
+        arr = tr.arrays()
+        s_o, d_o = self.road.project_many(np.stack([arr.x, arr.y], axis=1))
+        dist2 = (arr.x - self._x) ** 2 + (arr.y - self._y) ** 2
+        others = [VehicleState(id=tr.ids[k], x=tr.x[k], y=tr.y[k], heading=tr.heading[k], speed=float(tr.speed[k]),
+                               length=tr.length[k], width=tr.width[k], lane_index=int(tr.lane[k]), vclass=tr.vclass[k],
+                               s=float(s_o[k]), d=float(d_o[k]))
+                  for k in np.argsort(dist2, kind="stable").tolist()]
+        lane = self.road.lane_of(self._d)
+        ego = EgoState(x=self._x, y=self._y, heading=self._psi, speed=self._v, length=self.model.length,
+                       width=self.model.width, lateral_offset=self._lane_offset(), lane_index=lane,
+                       distance_along_route=self._s, steer=self._steer, d=self._d, heading_error=self._heading_error())
+        return Scene(t=self._t_step * self.cfg.step_length, step=self._t_step, scenario=self.spec_.name, ego=ego,
+                     others=others, road=self._road_info_cached(), goal_distance=self._goal_s - self._s,
+                     distance_travelled=self._s - self._start_s, dt=self.cfg.step_length)
+
+    def _road_info_cached(self) -> RoadInfo:
+        if self._road_info is None:
+            r = self.road
+            lo, hi = max(self._start_s - 20.0, 0.0), min(self._goal_s + 40.0, r.length)
+
+            def poly(d: float) -> list[list[float]]:
+                return np.round(r.polyline(d, lo, hi)[::4], 3).tolist()  # 2 m spacing
+
+            gx0, gy0, _ = r.point_at(self._goal_s, -r.half_width)
+            gx1, gy1, _ = r.point_at(self._goal_s, r.half_width)
+            self._road_info = RoadInfo(
+                num_lanes=r.num_lanes, lane_width=r.lane_width, lane_widths=[r.lane_width] * r.num_lanes,
+                lane_centres=[poly(r.lane_offset(i)) for i in range(r.num_lanes)],
+                lane_offsets=[r.lane_offset(i) for i in range(r.num_lanes)],
+                left_edge=poly(r.half_width), right_edge=poly(-r.half_width),
+                centre=np.round(r.centre, 3).tolist(), centre_spacing=float(r.s[1]),
+                goal_line=[[gx0, gy0], [gx1, gy1]], goal_s=self._goal_s, start_s=self._start_s)
+        return self._road_info
+
+    def render(self) -> np.ndarray | None:
+        """Top-down (H, W, 3) uint8 image of the route section (render_mode "rgb_array"), else None."""
+        if self.render_mode != "rgb_array":
+            return None
+        tr = self._traffic
+        boxes = [(tr.x[k], tr.y[k], tr.heading[k], tr.length[k], tr.width[k],
+                  VCLASS_COLOURS.get(tr.vclass[k], (200, 200, 200))) for k in range(len(tr))]
+        boxes.append((self._x, self._y, self._psi, self.model.length, self.model.width, EGO_COLOUR))
+        return self.renderer.draw(boxes)
+
+    @property
+    def renderer(self) -> TopDownRenderer:
+        """The top-down renderer (built on first use; its section is fixed by the first episode's goal)."""
+        if not self._reset_done:
+            raise RuntimeError("call reset() before render()")
+        if self._renderer is None:
+            spec = self.spec_
+            raster = self._bev.raster if self._bev is not None else build_raster(self.road)
+            lo = max(spec.ego.s[0] - 15.0, 0.0)
+            hi = min(spec.ego.s[1] + spec.goal_distance_m + 15.0, self.road.length)
+            self._renderer = TopDownRenderer(self.road, raster, lo, hi, self._goal_s)
+        return self._renderer
+
+    def close(self) -> None:
+        if self._sim is not None:
+            self._sim.close()
+            self._sim = None
+        super().close()
+
+    def __del__(self) -> None:  # free the process-wide libsumo slot if the user forgot close()
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001 - interpreter shutdown
+            pass

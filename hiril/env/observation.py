@@ -1,0 +1,224 @@
+"""Observations: "kinematic" (flat, ego-relative, normalised) and "bev" (top-down raster).
+
+Kinematic vector (float32, length 12 + 9 K, values clipped to [-5, 5]):
+
+    [0]  v / max_speed                [1]  steer / max_steer
+    [2]  lane-centre offset / (w_l/2)  [3]  road-centre offset d / half road width
+    [4]  heading error / 0.5 rad      [5]  remaining goal distance / goal distance
+    [6:9] road heading at s + 5, 15, 30 m minus ego heading (rad / 0.5)
+    [9]  distance of the ego centre to the left road edge / half road width
+    [10] same for the right edge      [11] last accel command
+    then K blocks (nearest first, zeros when absent) of
+    [present, dx/30, dy/30, dvx/10, dvy/10, cos dpsi, sin dpsi, length/10, width/3]
+    in the ego frame (x forward, y left).
+
+BEV (float32, (4, H, W), ego-centred, heading up, the ego at row ``ego_row``):
+channel 0 drivable road, 1 lane lines and road edges, 2 drivable area beyond the
+goal line, 3 vehicles (ego included) filled with 0.25 + 0.75 * speed / max_speed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from hiril.env.raster import RoadRaster
+from hiril.env.road import Road
+
+EGO_FEATURES = 12
+VEHICLE_FEATURES = 9
+OBS_CLIP = 5.0
+BEV_CHANNELS = 4
+
+
+class Traffic:
+    """The other vehicles near the ego this step (centres, world frame, SI units).
+
+    Per-vehicle values are Python lists (the kinematic path loops over a handful of
+    vehicles, which is faster than numpy at that size); :meth:`arrays` gives cached
+    numpy copies for the vectorised users (BEV, scene projection).
+    """
+
+    __slots__ = ("ids", "x", "y", "heading", "speed", "length", "width", "lane", "vclass", "_arrays")
+
+    def __init__(self, ids: list[str], x: list[float], y: list[float], heading: list[float], speed: list[float],
+                 length: list[float], width: list[float], lane: list[int], vclass: list[str]) -> None:
+        self.ids, self.x, self.y, self.heading, self.speed = ids, list(x), list(y), list(heading), list(speed)
+        self.length, self.width, self.lane, self.vclass = list(length), list(width), list(lane), vclass
+        self._arrays: TrafficArrays | None = None
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+    def arrays(self) -> "TrafficArrays":
+        if self._arrays is None:
+            self._arrays = TrafficArrays(*(np.array(v, dtype=np.float64) for v in (
+                self.x, self.y, self.heading, self.speed, self.length, self.width)))
+        return self._arrays
+
+
+@dataclass(frozen=True)
+class TrafficArrays:
+    """numpy (K,) views of Traffic's per-vehicle values."""
+
+    x: np.ndarray
+    y: np.ndarray
+    heading: np.ndarray
+    speed: np.ndarray
+    length: np.ndarray
+    width: np.ndarray
+
+
+@dataclass
+class EgoFrame:
+    """Ego quantities the observation needs (scalars, SI units)."""
+
+    x: float
+    y: float
+    heading: float
+    speed: float
+    steer: float
+    accel_cmd: float
+    s: float
+    d: float
+    lane_offset: float
+    heading_error: float
+    goal_s: float
+
+
+def kinematic_size(k_nearest: int) -> int:
+    return EGO_FEATURES + VEHICLE_FEATURES * k_nearest
+
+
+def kinematic_obs(ego: EgoFrame, traffic: Traffic, road: Road, k_nearest: int, max_speed: float,
+                  max_steer: float, goal_distance: float) -> np.ndarray:
+    """The kinematic observation vector (see the module docstring), float32 (12 + 9 K,)."""
+    out = np.zeros(kinematic_size(k_nearest), np.float32)
+    hw = road.half_width
+    n, spacing = len(road.s), float(road.s[1])
+    look = []
+    for ahead in (5.0, 15.0, 30.0):
+        i = min(int(round((ego.s + ahead) / spacing)), n - 1) if ego.s + ahead > 0 else 0
+        look.append(((float(road.heading[i]) - ego.heading + math.pi) % (2 * math.pi) - math.pi) / 0.5)
+    out[:EGO_FEATURES] = (
+        ego.speed / max_speed, ego.steer / max_steer, ego.lane_offset / (0.5 * road.lane_width), ego.d / hw,
+        ego.heading_error / 0.5, (ego.goal_s - ego.s) / goal_distance, look[0], look[1], look[2],
+        (hw - ego.d) / hw, (hw + ego.d) / hw, ego.accel_cmd,
+    )
+    k = min(len(traffic), k_nearest)
+    if k:
+        c, s, ex, ey, eh, ev = math.cos(ego.heading), math.sin(ego.heading), ego.x, ego.y, ego.heading, ego.speed
+        xs, ys = traffic.x, traffic.y
+        d2 = [(xs[i] - ex) ** 2 + (ys[i] - ey) ** 2 for i in range(len(xs))]
+        vals: list[float] = []
+        for i in sorted(range(len(d2)), key=d2.__getitem__)[:k]:
+            dx, dy = xs[i] - ex, ys[i] - ey
+            dpsi = traffic.heading[i] - eh
+            cd, sd, v = math.cos(dpsi), math.sin(dpsi), traffic.speed[i]
+            vals += (1.0, (c * dx + s * dy) / 30.0, (c * dy - s * dx) / 30.0, (v * cd - ev) / 10.0, v * sd / 10.0,
+                     cd, sd, traffic.length[i] / 10.0, traffic.width[i] / 3.0)  # ego frame: x forward, y left
+        out[EGO_FEATURES:EGO_FEATURES + len(vals)] = vals
+    np.minimum(out, OBS_CLIP, out=out)  # np.clip's Python wrapper costs ~5 us at this size
+    np.maximum(out, -OBS_CLIP, out=out)
+    return out
+
+
+class BevRasteriser:
+    """Ego-centred top-down raster; the static layers are sampled from a precomputed RoadRaster.
+
+    Static layers: one gather per pixel from a packed uint8 copy of the raster (bit 0
+    drivable, bit 1 marking, bit 2 beyond the goal; the goal bit is rebuilt only when
+    the goal moves), unpacked with bit operations.  Vehicles are splatted: each body
+    is a template of sample points spaced half a pixel apart, transformed for all
+    vehicles at once, so the cost does not grow with Python loops over vehicles.
+    """
+
+    def __init__(self, raster: RoadRaster, size: int = 64, resolution: float = 0.75, ego_row: int = 48,
+                 max_speed: float = 10.0, ego_length: float = 4.5, ego_width: float = 1.8) -> None:
+        if not 0 <= ego_row < size:
+            raise ValueError(f"bev ego_row must be in [0, {size}), got {ego_row}")
+        self.raster = raster
+        self.size, self.resolution, self.ego_row, self.max_speed = size, resolution, ego_row, max_speed
+        rows, cols = np.meshgrid(np.arange(size), np.arange(size), indexing="ij")
+        fwd = (ego_row - rows) * resolution  # H x W, metres ahead of the ego
+        left = (0.5 * size - cols - 0.5) * resolution  # H x W, metres to the left
+        self._fwd_cells = (fwd * (1.0 / raster.resolution)).ravel()
+        self._left_cells = (left * (1.0 / raster.resolution)).ravel()
+        self.ego_mask = (np.abs(fwd) <= 0.5 * ego_length) & (np.abs(left) <= 0.5 * ego_width)
+        self.radius = math.hypot(max(ego_row, size - ego_row), 0.5 * size) * resolution + 15.0
+        self._packed_base = (raster.drivable > 0).astype(np.uint8) | ((raster.markings > 0).astype(np.uint8) << 1)
+        self._packed = self._packed_base
+        self._packed_goal: float | None = None
+        self._tpl_key: list[str] | None = None
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        return BEV_CHANNELS, self.size, self.size
+
+    def _packed_for(self, goal_s: float) -> np.ndarray:
+        if self._packed_goal != goal_s:
+            beyond = (self.raster.s >= goal_s) & (self.raster.drivable > 0)
+            self._packed = self._packed_base | (beyond.astype(np.uint8) << 2)
+            self._packed_goal = goal_s
+        return self._packed
+
+    def __call__(self, ego_x: float, ego_y: float, ego_heading: float, ego_speed: float, goal_s: float,
+                 traffic: Traffic) -> np.ndarray:
+        """The BEV observation (4, H, W) float32."""
+        n, rs = self.size, self.raster
+        packed = self._packed_for(goal_s)
+        rows, cols = packed.shape
+        c, s = math.cos(ego_heading), math.sin(ego_heading)
+        cx = (ego_x - rs.x0) / rs.resolution + c * self._fwd_cells - s * self._left_cells
+        cy = (ego_y - rs.y0) / rs.resolution + s * self._fwd_cells + c * self._left_cells
+        ci = cx.astype(np.int64)
+        ri = cy.astype(np.int64)
+        np.minimum(np.maximum(ci, 0, out=ci), cols - 1, out=ci)
+        np.minimum(np.maximum(ri, 0, out=ri), rows - 1, out=ri)
+        ri *= cols
+        ri += ci
+        out = np.empty((BEV_CHANNELS, n, n), np.float32)
+        codes = packed.ravel()[ri]  # (H*W,) uint8
+        flat = out.reshape(BEV_CHANNELS, -1)
+        np.bitwise_and(codes, 1, out=flat[0], casting="unsafe")
+        np.bitwise_and(codes >> 1, 1, out=flat[1], casting="unsafe")
+        np.right_shift(codes, 2, out=flat[2], casting="unsafe")
+        veh = out[3]
+        veh.fill(0.0)
+        veh[self.ego_mask] = 0.25 + 0.75 * min(ego_speed / self.max_speed, 1.0)
+        if len(traffic):
+            self._splat(veh, traffic, ego_x, ego_y, c, s)
+        return out
+
+    def _template(self, traffic: Traffic) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Body sample points (P,) along, (P,) lateral in each vehicle's frame, and their owner (P,)."""
+        if traffic.ids != self._tpl_key:
+            step = 0.5 * self.resolution
+            along, lat, owner = [], [], []
+            for k in range(len(traffic)):
+                hl, hw = 0.5 * traffic.length[k], 0.5 * traffic.width[k]
+                a = np.linspace(-hl, hl, max(2, int(math.ceil(2 * hl / step)) + 1))
+                b = np.linspace(-hw, hw, max(2, int(math.ceil(2 * hw / step)) + 1))
+                aa, bb = np.meshgrid(a, b, indexing="ij")
+                along.append(aa.ravel())
+                lat.append(bb.ravel())
+                owner.append(np.full(aa.size, k))
+            self._tpl = (np.concatenate(along), np.concatenate(lat), np.concatenate(owner))
+            self._tpl_key = list(traffic.ids)
+        return self._tpl
+
+    def _splat(self, veh: np.ndarray, tr: Traffic, ex: float, ey: float, c: float, s: float) -> None:
+        along, lat, owner = self._template(tr)
+        arr = tr.arrays()
+        dx, dy = arr.x - ex, arr.y - ey
+        fwd_k, left_k = c * dx + s * dy, c * dy - s * dx  # vehicle centres in the ego frame (K,)
+        dpsi = arr.heading - math.atan2(s, c)
+        ck, sk = np.cos(dpsi)[owner], np.sin(dpsi)[owner]
+        inv = 1.0 / self.resolution
+        r = np.rint(self.ego_row - (fwd_k[owner] + ck * along - sk * lat) * inv).astype(np.int64)
+        col = np.rint(0.5 * self.size - 0.5 - (left_k[owner] + sk * along + ck * lat) * inv).astype(np.int64)
+        ok = (r >= 0) & (r < self.size) & (col >= 0) & (col < self.size)
+        value = 0.25 + 0.75 * np.minimum(arr.speed / self.max_speed, 1.0)
+        veh[r[ok], col[ok]] = value[owner[ok]].astype(np.float32)

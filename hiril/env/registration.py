@@ -1,0 +1,21 @@
+"""gymnasium ids: hiril/Drive-S0-v0 .. hiril/Drive-S5-v0 and hiril/Drive-v0 (scenario=PATH_OR_NAME).
+
+String entry points, so registering imports neither libsumo nor the env module.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+
+ENTRY_POINT = "hiril.env.drive_env:DriveEnv"
+NUM_SCENARIOS = 6
+
+
+def register_envs() -> None:
+    """Register the ids (idempotent)."""
+    for i in range(NUM_SCENARIOS):
+        env_id = f"hiril/Drive-S{i}-v0"
+        if env_id not in gym.registry:
+            gym.register(id=env_id, entry_point=ENTRY_POINT, kwargs={"scenario": f"s{i}"})
+    if "hiril/Drive-v0" not in gym.registry:
+        gym.register(id="hiril/Drive-v0", entry_point=ENTRY_POINT)

@@ -1,0 +1,284 @@
+"""Scenario specs: a small declarative JSON file per scenario, validated on load.
+
+A spec names the SUMO files (relative to the spec file), the ego start, the goal and
+the traffic.  Example (``sumo_scenarios/s0.json``)::
+
+    {
+      "name": "s0",
+      "description": "training: 7 sedans around the ego",
+      "network": "net/road.net.xml",
+      "additional": "vtypes.add.xml",
+      "route": "main",
+      "ego": {"s": 25.0, "lane": 1, "speed": [3.0, 5.0]},
+      "goal_distance_m": 100.0,
+      "time_limit_s": 40.0,
+      "traffic": [{"type": "sedan", "lane": 0, "s": 40.0, "speed": [3.0, 5.0]}],
+      "random_traffic": {"count": [2, 4], "types": {"truck": 1.0}, "s": [0, 80],
+                         "lanes": [0, 1, 2], "speed": [3.0, 5.0], "min_gap_m": 6.0}
+    }
+
+``s`` is the vehicle centre's distance along the route (m), ``lane`` is SUMO's lane
+index (0 = rightmost).  ``s`` and ``speed`` take a number (fixed) or ``[lo, hi]``
+(drawn uniformly per episode from the env's seeded generator).  ``random_traffic``
+is optional.  Names "s0".."s5", "0".."5", "S0" resolve to ``sumo_scenarios/`` found
+by walking up from this package, or to ``$HIRIL_SCENARIO_DIR`` when set.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+SCENARIO_DIR_ENV = "HIRIL_SCENARIO_DIR"
+VEHICLE_TYPES = ("sedan", "truck", "bus", "motorcycle")
+"""Vehicle types that sumo_scenarios/vtypes.add.xml defines for traffic."""
+
+Range = tuple[float, float]
+
+
+class ScenarioError(ValueError):
+    """A scenario spec is missing or malformed; the message names the file and the field."""
+
+
+@dataclass(frozen=True)
+class EgoSpec:
+    s: Range
+    """Start: centre distance along the route (m), fixed (lo == hi) or a uniform range."""
+    lane: int
+    """Start lane index (0 = rightmost)."""
+    speed: Range
+    """Initial speed range (m/s)."""
+
+
+@dataclass(frozen=True)
+class VehicleSpec:
+    type: str
+    """vType id, one of VEHICLE_TYPES."""
+    lane: int
+    """Lane index (0 = rightmost)."""
+    s: Range
+    """Centre distance along the route (m)."""
+    speed: Range
+    """Initial speed (m/s)."""
+
+
+@dataclass(frozen=True)
+class RandomTrafficSpec:
+    count: tuple[int, int]
+    """Number of vehicles, drawn uniformly from [lo, hi] (inclusive)."""
+    types: tuple[tuple[str, float], ...]
+    """(vType, weight) pairs; weights are normalised."""
+    s: Range
+    """Range of centre positions along the route (m)."""
+    lanes: tuple[int, ...]
+    """Lanes to draw from."""
+    speed: Range
+    """Initial speed range (m/s)."""
+    min_gap_m: float
+    """Minimum bumper-to-bumper gap to any other vehicle in the same lane (m)."""
+
+
+@dataclass(frozen=True)
+class ScenarioSpec:
+    name: str
+    description: str
+    path: Path
+    """The spec file itself."""
+    network: Path
+    """SUMO .net.xml (absolute)."""
+    additional: Path
+    """SUMO additional file with the vTypes and the route (absolute)."""
+    route: str
+    """Route id all vehicles (ego included) follow."""
+    ego: EgoSpec
+    goal_distance_m: float
+    """Goal line distance ahead of the ego's start position, along the route (m)."""
+    time_limit_s: float
+    """Episode time limit (s); reaching it truncates the episode."""
+    traffic: tuple[VehicleSpec, ...]
+    random_traffic: RandomTrafficSpec | None
+
+
+def scenario_dir() -> Path:
+    """The directory holding the bundled scenario specs (``$HIRIL_SCENARIO_DIR`` overrides)."""
+    override = os.environ.get(SCENARIO_DIR_ENV)
+    if override:
+        path = Path(override).expanduser()
+        if not path.is_dir():
+            raise FileNotFoundError(f"{SCENARIO_DIR_ENV}={override!r} is not a directory; point it at sumo_scenarios/")
+        return path
+    for parent in Path(__file__).resolve().parents:
+        candidate = parent / "sumo_scenarios"
+        if candidate.is_dir():
+            return candidate
+    raise FileNotFoundError(
+        "sumo_scenarios/ not found above the hiril package; set "
+        f"{SCENARIO_DIR_ENV} to the directory that holds s0.json .. s5.json"
+    )
+
+
+def resolve_scenario(scenario: str | os.PathLike[str] | int) -> Path:
+    """Map "s0"/"S0"/"0"/0 to the bundled spec file, or return an existing path to a user's spec."""
+    text = str(scenario)
+    match = re.fullmatch(r"[sS]?(\d+)", text.strip())
+    if match:
+        path = scenario_dir() / f"s{int(match.group(1))}.json"
+        if not path.is_file():
+            raise FileNotFoundError(f"scenario {text!r}: no spec file {path}; bundled scenarios are s0..s5")
+        return path
+    path = Path(text).expanduser()
+    if not path.is_file():
+        raise FileNotFoundError(f"scenario spec {path} does not exist; pass s0..s5 or a path to a JSON spec")
+    return path
+
+
+def load_scenario(scenario: str | os.PathLike[str] | int) -> ScenarioSpec:
+    """Load and validate a scenario spec (see the module docstring for the format)."""
+    path = resolve_scenario(scenario)
+    try:
+        raw = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ScenarioError(f"{path}: not valid JSON ({exc})") from None
+    return parse_scenario(raw, path)
+
+
+def parse_scenario(raw: Any, path: Path) -> ScenarioSpec:
+    """Validate a decoded spec; errors name ``path`` and the offending field."""
+    p = _Parser(path)
+    if not isinstance(raw, dict):
+        raise ScenarioError(f"{path}: the spec must be a JSON object")
+    known = {"name", "description", "network", "additional", "route", "ego", "goal_distance_m",
+             "time_limit_s", "traffic", "random_traffic"}
+    unknown = sorted(set(raw) - known)
+    if unknown:
+        raise ScenarioError(f"{path}: unknown field(s) {unknown}; allowed: {sorted(known)}")
+    ego_raw = p.obj(raw, "ego")
+    ego = EgoSpec(s=p.range(ego_raw, "s", "ego.s", lo=0.0), lane=p.int(ego_raw, "lane", "ego.lane", lo=0),
+                  speed=p.range(ego_raw, "speed", "ego.speed", lo=0.0))
+    traffic_raw = raw.get("traffic", [])
+    if not isinstance(traffic_raw, list):
+        raise ScenarioError(f"{path}: field 'traffic' must be a list of vehicles")
+    traffic = tuple(p.vehicle(v, f"traffic[{i}]") for i, v in enumerate(traffic_raw))
+    rnd = raw.get("random_traffic")
+    spec = ScenarioSpec(
+        name=p.str(raw, "name", "name"),
+        description=str(raw.get("description", "")),
+        path=path.resolve(),
+        network=p.file(raw, "network"),
+        additional=p.file(raw, "additional"),
+        route=p.str(raw, "route", "route"),
+        ego=ego,
+        goal_distance_m=p.num(raw, "goal_distance_m", "goal_distance_m", lo=1.0),
+        time_limit_s=p.num(raw, "time_limit_s", "time_limit_s", lo=0.1),
+        traffic=traffic,
+        random_traffic=None if rnd is None else p.random_traffic(rnd),
+    )
+    return spec
+
+
+class _Parser:
+    """Field readers that raise ScenarioError naming the file and the field."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+
+    def fail(self, field: str, msg: str) -> ScenarioError:
+        return ScenarioError(f"{self.path}: field '{field}' {msg}")
+
+    def get(self, obj: dict[str, Any], key: str, field: str) -> Any:
+        if key not in obj:
+            raise self.fail(field, "is missing")
+        return obj[key]
+
+    def obj(self, obj: dict[str, Any], key: str) -> dict[str, Any]:
+        value = self.get(obj, key, key)
+        if not isinstance(value, dict):
+            raise self.fail(key, "must be an object")
+        return value
+
+    def str(self, obj: dict[str, Any], key: str, field: str) -> str:
+        value = self.get(obj, key, field)
+        if not isinstance(value, str) or not value:
+            raise self.fail(field, f"must be a non-empty string, got {value!r}")
+        return value
+
+    def num(self, obj: dict[str, Any], key: str, field: str, lo: float | None = None) -> float:
+        value = self.get(obj, key, field)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or value != value:
+            raise self.fail(field, f"must be a number, got {value!r}")
+        if lo is not None and value < lo:
+            raise self.fail(field, f"must be >= {lo}, got {value}")
+        return float(value)
+
+    def int(self, obj: dict[str, Any], key: str, field: str, lo: int | None = None) -> int:
+        value = self.get(obj, key, field)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.fail(field, f"must be an integer, got {value!r}")
+        if lo is not None and value < lo:
+            raise self.fail(field, f"must be >= {lo}, got {value}")
+        return value
+
+    def range(self, obj: dict[str, Any], key: str, field: str, lo: float = 0.0) -> Range:
+        value = self.get(obj, key, field)
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            pair = (float(value), float(value))
+        elif (isinstance(value, list) and len(value) == 2
+              and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)):
+            pair = (float(value[0]), float(value[1]))
+        else:
+            raise self.fail(field, f"must be a number or [lo, hi], got {value!r}")
+        if not (lo <= pair[0] <= pair[1]):
+            raise self.fail(field, f"needs {lo} <= lo <= hi, got {list(pair)}")
+        return pair
+
+    def file(self, obj: dict[str, Any], key: str) -> Path:
+        rel = self.str(obj, key, key)
+        path = (self.path.parent / rel).resolve()
+        if not path.is_file():
+            raise self.fail(key, f"points to {path}, which does not exist")
+        return path
+
+    def vtype(self, value: Any, field: str) -> str:
+        if value not in VEHICLE_TYPES:
+            raise self.fail(field, f"must be one of {list(VEHICLE_TYPES)}, got {value!r}")
+        return value
+
+    def vehicle(self, raw: Any, field: str) -> VehicleSpec:
+        if not isinstance(raw, dict):
+            raise self.fail(field, "must be an object with type, lane, s, speed")
+        return VehicleSpec(
+            type=self.vtype(self.get(raw, "type", f"{field}.type"), f"{field}.type"),
+            lane=self.int(raw, "lane", f"{field}.lane", lo=0),
+            s=self.range(raw, "s", f"{field}.s"),
+            speed=self.range(raw, "speed", f"{field}.speed"),
+        )
+
+    def random_traffic(self, raw: Any) -> RandomTrafficSpec:
+        f = "random_traffic"
+        if not isinstance(raw, dict):
+            raise self.fail(f, "must be an object")
+        count = self.get(raw, "count", f"{f}.count")
+        if (not isinstance(count, list) or len(count) != 2 or not all(isinstance(c, int) for c in count)
+                or not 0 <= count[0] <= count[1]):
+            raise self.fail(f"{f}.count", f"must be [lo, hi] integers with 0 <= lo <= hi, got {count!r}")
+        types = self.get(raw, "types", f"{f}.types")
+        if not isinstance(types, dict) or not types:
+            raise self.fail(f"{f}.types", "must be a non-empty object {vType: weight}")
+        pairs = []
+        for name, weight in types.items():
+            self.vtype(name, f"{f}.types")
+            if isinstance(weight, bool) or not isinstance(weight, (int, float)) or weight <= 0:
+                raise self.fail(f"{f}.types.{name}", f"weight must be a positive number, got {weight!r}")
+            pairs.append((name, float(weight)))
+        lanes = self.get(raw, "lanes", f"{f}.lanes")
+        if not isinstance(lanes, list) or not lanes or not all(isinstance(x, int) and x >= 0 for x in lanes):
+            raise self.fail(f"{f}.lanes", f"must be a non-empty list of lane indices, got {lanes!r}")
+        return RandomTrafficSpec(
+            count=(count[0], count[1]), types=tuple(pairs), s=self.range(raw, "s", f"{f}.s"),
+            lanes=tuple(lanes), speed=self.range(raw, "speed", f"{f}.speed"),
+            min_gap_m=self.num(raw, "min_gap_m", f"{f}.min_gap_m", lo=0.0),
+        )

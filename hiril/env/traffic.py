@@ -1,0 +1,75 @@
+"""Initial placement of the ego and the traffic of a scenario, drawn from a seeded generator."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hiril.env.road import VehicleType
+from hiril.env.scenario import Range, ScenarioError, ScenarioSpec
+
+MAX_DRAWS = 200
+"""Attempts per randomly placed vehicle before the spec is declared unsatisfiable."""
+
+
+@dataclass(frozen=True)
+class Placement:
+    """One vehicle's initial state: route coordinate of its centre, lane and speed."""
+
+    id: str
+    type: str
+    lane: int
+    s: float
+    """Centre distance along the route (m)."""
+    speed: float
+
+
+def _draw(rng: np.random.Generator, r: Range) -> float:
+    return float(r[0]) if r[0] == r[1] else float(rng.uniform(r[0], r[1]))
+
+
+def _clear(p_lane: int, p_s: float, p_len: float, placed: list[Placement], vtypes: dict[str, VehicleType],
+           gap: float) -> bool:
+    for q in placed:
+        if q.lane == p_lane and abs(q.s - p_s) < 0.5 * (p_len + vtypes[q.type].length) + gap:
+            return False
+    return True
+
+
+def sample_placements(spec: ScenarioSpec, vtypes: dict[str, VehicleType], num_lanes: int,
+                      rng: np.random.Generator) -> tuple[Placement, list[Placement]]:
+    """Ego and traffic placements for one episode.
+
+    Initial speeds are capped at the vType's maxSpeed.  Fixed vehicles keep their spec position (drawn if given as a range); random traffic
+    is rejection-sampled so that vehicles in one lane keep ``min_gap_m`` bumper to bumper.
+    """
+    ego = Placement("ego", "ego", spec.ego.lane, _draw(rng, spec.ego.s), _draw(rng, spec.ego.speed))
+    placed: list[Placement] = [ego]
+    for i, v in enumerate(spec.traffic):
+        speed = min(_draw(rng, v.speed), vtypes[v.type].max_speed)
+        placed.append(Placement(f"{v.type}_{i}", v.type, v.lane, _draw(rng, v.s), speed))
+    rnd = spec.random_traffic
+    if rnd is not None:
+        names = [t for t, _ in rnd.types]
+        weights = np.array([w for _, w in rnd.types])
+        weights = weights / weights.sum()
+        count = int(rng.integers(rnd.count[0], rnd.count[1] + 1))
+        for j in range(count):
+            vtype = names[int(rng.choice(len(names), p=weights))]
+            length = vtypes[vtype].length
+            for _ in range(MAX_DRAWS):
+                lane = rnd.lanes[int(rng.integers(len(rnd.lanes)))]
+                s = _draw(rng, rnd.s)
+                if s - 0.5 * length >= 0.0 and _clear(lane, s, length, placed, vtypes, rnd.min_gap_m):
+                    break
+            else:
+                raise ScenarioError(
+                    f"{spec.path}: field 'random_traffic' cannot place {count} vehicles with min_gap_m="
+                    f"{rnd.min_gap_m} in s={list(rnd.s)}; widen 's' or lower 'count'/'min_gap_m'")
+            speed = min(_draw(rng, rnd.speed), vtypes[vtype].max_speed)
+            placed.append(Placement(f"{vtype}_r{j}", vtype, lane, s, speed))
+    for p in placed:
+        if p.lane >= num_lanes:
+            raise ScenarioError(f"{spec.path}: vehicle {p.id} has lane {p.lane} but the road has {num_lanes} lanes")
+    return ego, placed[1:]

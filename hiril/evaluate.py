@@ -1,0 +1,148 @@
+"""Evaluate a trained policy alone (no human) on test scenarios (paper §6.3).
+
+    python -m hiril.evaluate --run runs/s0__hiril__0__... --scenarios 1-5 --episodes 30 [--control-noise 0.05]
+
+Greedy actor (no exploration noise), the same seed sequence in every scenario. Prints a
+table and writes ``eval[_noise{std}].json`` (+ .md) into the run directory (or --out).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from hiril.agents import agent_from_state
+from hiril.experiments.rundir import RunDir
+from hiril.metrics import EpisodeRecorder, summarize
+
+log = logging.getLogger(__name__)
+
+
+def parse_scenarios(text: str) -> list[str]:
+    """"1-5" -> ["1".."5"], "0,2,4" -> ["0", "2", "4"], a path stays a path."""
+    out: list[str] = []
+    for part in text.split(","):
+        part = part.strip()
+        if not part:
+            continue
+        if "-" in part and all(p.strip().isdigit() for p in part.split("-", 1)):
+            lo, hi = (int(p) for p in part.split("-", 1))
+            if lo > hi:
+                raise ValueError(f"scenario range {part!r} is empty: write low-high, e.g. 1-5")
+            out.extend(str(i) for i in range(lo, hi + 1))
+        else:
+            out.append(part)
+    if not out:
+        raise ValueError(f"no scenarios in {text!r}; use e.g. 1-5 or 0,2,4")
+    return out
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    """Greedy evaluation of a run's checkpoint."""
+
+    run: Path
+    """Run directory written by hiril.train."""
+    scenarios: str = "1-5"
+    """Scenarios to test: a range (1-5), a list (0,2,4) or scenario spec paths."""
+    episodes: int = 30
+    """Episodes per scenario (the paper: 30, same seed sequence in every scenario)."""
+    control_noise: float = 0.0
+    """Gaussian control noise std as a fraction of the control range (paper §6.3: 0.05)."""
+    checkpoint: str = "last.pt"
+    """Checkpoint file in run/checkpoints/."""
+    seed: int = 10_000
+    """First evaluation seed (kept apart from the training seeds)."""
+    out: Path | None = None
+    """Output JSON path (default: run/eval[_noise{std}].json)."""
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        if self.episodes < 1:
+            raise ValueError(f"episodes must be >= 1, got {self.episodes}")
+        if not 0.0 <= self.control_noise <= 1.0:
+            raise ValueError(f"control_noise is a fraction of the control range in [0, 1], got {self.control_noise}")
+
+
+def load_policy(run: Path, checkpoint: str, obs_shape: tuple[int, ...], act_dim: int):
+    """The agent of ``run`` with its checkpoint loaded."""
+    rd = RunDir(run)
+    ckpt = rd.checkpoints / checkpoint
+    if not ckpt.exists():
+        raise FileNotFoundError(f"checkpoint {ckpt} not found; train first or pick one of "
+                                f"{sorted(p.name for p in rd.checkpoints.glob('*.pt'))}")
+    return agent_from_state(torch.load(ckpt, weights_only=False)["agent"], obs_shape, act_dim)
+
+
+def evaluate(config: EvalConfig) -> dict:
+    from tqdm.auto import tqdm
+
+    from hiril.env import ControlNoise, DriveEnv
+
+    run_cfg = RunDir(config.run).config()
+    results: dict[str, dict] = {}
+    agent = None
+    scenarios = parse_scenarios(config.scenarios)
+    bar = tqdm(total=len(scenarios) * config.episodes, disable=not config.progress, unit="ep")
+    for scen in scenarios:
+        env = DriveEnv(scen, obs=run_cfg.get("obs", "kinematic"))
+        if config.control_noise > 0:
+            env = ControlNoise(env, config.control_noise)
+        try:
+            if agent is None:
+                agent = load_policy(config.run, config.checkpoint, env.observation_space.shape,
+                                       int(env.action_space.shape[0]))
+            eps = []
+            for k in range(config.episodes):
+                obs, _ = env.reset(seed=config.seed + k)
+                rec = EpisodeRecorder(k)
+                done = False
+                while not done:
+                    a = agent.act(obs[None], explore=False)[0]
+                    obs, r, term, trunc, info = env.step(a)
+                    rec.step(float(r), 0.0, False, info)
+                    done = term or trunc
+                eps.append(rec.finish())
+                bar.update(1)
+            s = summarize(eps)
+            results[scen] = {"episodes": s.episodes, "success_rate": s.success_rate,
+                             "collision_rate": s.collision_rate, "mean_distance_m": s.mean_distance_m,
+                             "mean_reward": s.mean_reward,
+                             "off_road_rate": float(np.mean([e.off_road for e in eps]))}
+        finally:
+            env.close()
+    bar.close()
+    out = {"run": str(config.run), "checkpoint": config.checkpoint, "control_noise": config.control_noise,
+           "episodes_per_scenario": config.episodes, "first_seed": config.seed, "scenarios": results}
+    path = config.out or Path(config.run) / (f"eval_noise{config.control_noise:g}.json" if config.control_noise else "eval.json")
+    path.write_text(json.dumps(out, indent=2))
+    path.with_suffix(".md").write_text(format_table(out))
+    return out
+
+
+def format_table(result: dict) -> str:
+    lines = [f"Evaluation of {result['run']} ({result['checkpoint']}, control noise {result['control_noise']:g}, "
+             f"{result['episodes_per_scenario']} episodes per scenario)", "",
+             "| scenario | success | collision | off road | distance (m) | reward |", "|---|---|---|---|---|---|"]
+    for scen, r in result["scenarios"].items():
+        lines.append(f"| {scen} | {r['success_rate']:.1%} | {r['collision_rate']:.1%} | {r['off_road_rate']:.1%} | "
+                     f"{r['mean_distance_m']:.1f} | {r['mean_reward']:.1f} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> None:
+    import tyro
+
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    cfg = tyro.cli(EvalConfig, args=argv, description=__doc__)
+    torch.set_num_threads(2)
+    print(format_table(evaluate(cfg)))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,78 @@
+"""A training run's directory: resolved config, per-episode metrics, stats, checkpoints, plots.
+
+Layout (``runs/{scenario}__{algo}__{seed}__{time}/``)::
+
+    config.json          resolved configuration (every field, defaults included)
+    episodes.jsonl       one EpisodeMetrics per line, appended as episodes finish
+    train_stats.jsonl    one update-stats record per logging interval
+    checkpoints/         ckpt_{episode:05d}.pt and last.pt
+    plots/*.png          training curves
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import json
+import time
+from pathlib import Path
+from typing import Any, Iterator
+
+
+def _jsonable(obj: Any) -> Any:
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: _jsonable(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, enum.Enum):
+        return obj.value
+    if isinstance(obj, Path):
+        return str(obj)
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, float) and obj != obj:  # NaN
+        return None
+    if hasattr(obj, "item") and callable(obj.item):  # numpy / torch scalars
+        return obj.item()
+    return obj
+
+
+def run_name(scenario: str, algo: str, seed: int, now: float | None = None) -> str:
+    """CleanRL-style run name ``{scenario}__{algo}__{seed}__{unix time}``."""
+    return f"{scenario}__{algo}__{seed}__{int(now if now is not None else time.time())}"
+
+
+class RunDir:
+    """Writes (and reads back) the files of one run."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self.checkpoints = self.path / "checkpoints"
+        self.plots = self.path / "plots"
+
+    def create(self, config: Any, exist_ok: bool = False) -> "RunDir":
+        if self.path.exists() and any(self.path.iterdir()) and not exist_ok:
+            raise FileExistsError(
+                f"run directory {self.path} already exists and is not empty; "
+                "pass a new --run-dir, or --resume to continue that run"
+            )
+        self.checkpoints.mkdir(parents=True, exist_ok=True)
+        self.plots.mkdir(parents=True, exist_ok=True)
+        (self.path / "config.json").write_text(json.dumps(_jsonable(config), indent=2, sort_keys=True))
+        return self
+
+    def append(self, name: str, record: Any) -> None:
+        with open(self.path / name, "a", encoding="utf-8") as fh:
+            fh.write(json.dumps(_jsonable(record), sort_keys=True) + "\n")
+
+    def read(self, name: str) -> Iterator[dict[str, Any]]:
+        p = self.path / name
+        if not p.exists():
+            return iter(())
+        return (json.loads(line) for line in p.read_text().splitlines() if line.strip())
+
+    def config(self) -> dict[str, Any]:
+        p = self.path / "config.json"
+        if not p.exists():
+            raise FileNotFoundError(f"{p} not found: is {self.path} a run directory made by hiril.train?")
+        return json.loads(p.read_text())

@@ -1,0 +1,171 @@
+"""Risk-gated takeover logic (paper §5.1), pure and free of I/O.
+
+Used identically by the embedded trainer and the distributed gate service:
+
+1. ``decide(agent.risk(s, a_RL), tau_risk, operator_flag)``  Eq. (23): who acts this step
+   (``takeover`` for risk-gated agents; IARL's risk is None and the operator's flag decides).
+2. ``blend(a_rl, a_h, delta)``            Eq. (22): the executed action.
+3. ``EpisodeInterventions.record(...)``   Eq. (25): onset shaping, once per takeover,
+   plus the per-episode counters; the reported reward never includes shaping.
+
+One step, as the trainer and the gate do it::
+
+    a_rl  = agent.act(obs, explore=True)                       # Eq. (21)
+    delta = decide(agent.risk(obs, a_rl), cfg.tau_risk, flag)  # Eq. (23)
+    a_h   = operator action for rows with delta (zeros elsewhere)
+    du_h  = agent.risk(obs, a_h) on those rows (0 elsewhere)   # for Eq. (28)
+    a     = blend(a_rl, a_h, delta)                            # Eq. (22)
+    ... env.step(a) -> r ...
+    rec   = book.record(delta_i, r_i)                          # Eq. (25), per worker
+    store Transition(obs, a, rec.reward_shaped, ..., delta, a_rl, a_h, du_rl, du_h)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+__all__ = ["InterventionConfig", "decide", "takeover", "blend", "onset", "shaped_reward", "StepRecord", "EpisodeInterventions"]
+
+
+@dataclass(frozen=True)
+class InterventionConfig:
+    """Gate settings. The paper gives no values for tau_risk or r_p; these defaults
+    are untuned placeholders (sweep tau_risk as in Fig. 7a)."""
+
+    tau_risk: float = 1.0
+    """Threshold of Eq. (23): the human takes over when risk(s, a_RL) > tau_risk.
+    Same units as the agent's risk score (DU: squared return units)."""
+    r_p: float = -1.0
+    """Onset shaping coefficient of Eq. (25), added to r_t at each takeover onset
+    (negative = penalty). Ignored when ``shaping`` is False."""
+    shaping: bool = True
+    """Apply Eq. (25); False is the paper's "no shaping" ablation."""
+
+    def __post_init__(self) -> None:
+        if not np.isfinite(self.tau_risk):
+            raise ValueError(f"tau_risk must be finite, got {self.tau_risk}")
+        if not np.isfinite(self.r_p):
+            raise ValueError(f"r_p must be finite, got {self.r_p}")
+        if self.r_p > 0:
+            raise ValueError(f"r_p is added at takeover onset and must be <= 0 (a penalty), got {self.r_p}")
+
+
+def takeover(risk: np.ndarray, tau_risk: float) -> np.ndarray:
+    """Eq. (23): Delta_t = I where risk(s_t, a_t^RL) > tau_risk (strict), else 0.
+
+    risk: float [B] (DU for HiRIL, return variance for HULA). Returns bool [B].
+    NaN risk is an error, not a silent "no takeover".
+    """
+    r = np.asarray(risk, dtype=np.float64)
+    if np.any(np.isnan(r)):
+        raise ValueError("risk contains NaN; the critic produced an invalid score")
+    return r > tau_risk
+
+
+def decide(risk: np.ndarray | None, tau_risk: float, operator_flag: np.ndarray | None = None) -> np.ndarray:
+    """Delta_t for a batch [B] (bool): Eq. (23) from the agent's risk score, or, for agents
+    without one (risk None: IARL), the operator's own takeover flag."""
+    if risk is not None:
+        return takeover(risk, tau_risk)
+    if operator_flag is None:
+        raise ValueError("this agent has no risk score (risk is None): pass the operator's takeover flag")
+    return np.asarray(operator_flag, dtype=bool)
+
+
+def blend(a_rl: np.ndarray, a_h: np.ndarray, delta: np.ndarray) -> np.ndarray:
+    """Eq. (22): a_t = (I - Delta_t) a_t^RL + Delta_t a_t^H.
+
+    a_rl, a_h: [B, A]; delta: bool [B] (Delta is I or 0 for all action dims).
+    Returns [B, A] float32.
+    """
+    rl, h = np.asarray(a_rl, dtype=np.float32), np.asarray(a_h, dtype=np.float32)
+    d = np.asarray(delta, dtype=bool)
+    if rl.shape != h.shape or rl.ndim != 2 or d.shape != rl.shape[:1]:
+        raise ValueError(f"blend needs a_rl and a_h [B, A] and delta [B], got {rl.shape}, {h.shape}, {d.shape}")
+    return np.where(d[:, None], h, rl)  # [B, A]
+
+
+def onset(delta: np.ndarray, delta_prev: np.ndarray) -> np.ndarray:
+    """The indicator of Eq. (25): (Delta_t = I) and (Delta_{t-1} = 0), bool [B]."""
+    return np.asarray(delta, dtype=bool) & ~np.asarray(delta_prev, dtype=bool)
+
+
+def shaped_reward(reward: np.ndarray, delta: np.ndarray, delta_prev: np.ndarray, r_p: float) -> np.ndarray:
+    """Eq. (25): r_t^shape = r_t + r_p * [(Delta_t = I) and (Delta_{t-1} = 0)], float64 [B]."""
+    return np.asarray(reward, dtype=np.float64) + r_p * onset(delta, delta_prev)
+
+
+class StepRecord(NamedTuple):
+    """What ``EpisodeInterventions.record`` returns for one step."""
+
+    reward_shaped: float  # r_t^shape, goes to the replay buffer
+    onset: bool  # True on the first step of a takeover
+    shaping: float  # r_t^shape - r_t: r_p at an onset (with shaping on), else 0.0;
+    #                 pass it to hiril.metrics.EpisodeRecorder.step(shaping=...)
+
+
+class EpisodeInterventions:
+    """Per-episode takeover bookkeeping for one worker (Delta_{t-1}, counts, rewards).
+
+    Owns the Eq. (25) decision (which needs Delta_{t-1}); episode metrics for reports
+    come from hiril.metrics.EpisodeRecorder, fed with ``StepRecord.shaping``.
+
+    Call ``record(delta, reward)`` once per env step, ``reset()`` at episode start.
+    Delta_{-1} = 0, so a takeover on the first step is an onset.
+    """
+
+    def __init__(self, config: InterventionConfig = InterventionConfig()) -> None:
+        self.config = config
+        self.reset()
+
+    def reset(self) -> None:
+        self.prev_delta = False  # Delta_{t-1}
+        self.steps = 0
+        self.human_steps = 0
+        self.takeovers = 0  # number of onsets
+        self.reward = 0.0  # reported return: env reward only, no shaping
+        self.reward_shaped = 0.0  # what the learner saw
+        self.shaping = 0.0  # sum of r_p terms
+
+    def record(self, delta: bool, reward: float) -> StepRecord:
+        """Account one step: ``delta`` = the human acted, ``reward`` = the env reward r_t."""
+        if not np.isfinite(reward):
+            raise ValueError(f"env reward must be finite, got {reward}")
+        d = bool(delta)
+        is_onset = d and not self.prev_delta  # Eq. (25) indicator
+        bonus = self.config.r_p if (self.config.shaping and is_onset) else 0.0
+        shaped = float(reward) + bonus
+        self.steps += 1
+        self.human_steps += int(d)
+        self.takeovers += int(is_onset)
+        self.reward += float(reward)
+        self.reward_shaped += shaped
+        self.shaping += bonus
+        self.prev_delta = d
+        return StepRecord(reward_shaped=shaped, onset=is_onset, shaping=bonus)
+
+    @property
+    def intervened(self) -> bool:
+        """Whether any step of this episode was human-driven (episode-based rate)."""
+        return self.human_steps > 0
+
+    @property
+    def step_rate(self) -> float:
+        """Fraction of this episode's steps driven by the human (step-based rate)."""
+        return self.human_steps / self.steps if self.steps else 0.0
+
+    def summary(self) -> dict[str, float]:
+        """Namespaced per-episode metrics (``human/``, ``rollout/``)."""
+        return {
+            "rollout/reward": self.reward,
+            "rollout/reward_shaped": self.reward_shaped,
+            "rollout/steps": float(self.steps),
+            "human/steps": float(self.human_steps),
+            "human/takeovers": float(self.takeovers),
+            "human/step_rate": self.step_rate,
+            "human/intervened": float(self.intervened),
+            "human/shaping": self.shaping,
+        }

@@ -1,0 +1,149 @@
+"""``python -m hiril.router --listen tcp/127.0.0.1:7447``: the run's Zenoh router.
+
+The only process of the stack that opens a port; every other process connects to
+it as a client (``--zenoh tcp/HOST:7447``). ``zenohd`` can replace it.
+
+Readiness: once listening it logs and prints one line to stdout,
+``hiril.router READY <endpoint>``, and flushes. :func:`start_router` starts it as a
+subprocess and waits for that line. SIGTERM / SIGINT close the session and exit 0.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass
+
+import tyro
+import zenoh
+
+from hiril.transport.session import check_endpoint, router_config
+
+log = logging.getLogger("hiril.router")
+
+READY_PREFIX = "hiril.router READY "
+
+
+@dataclass(frozen=True)
+class RouterArgs:
+    """Run a Zenoh router for a HiRIL run."""
+
+    listen: tuple[str, ...] = ("tcp/127.0.0.1:7447",)
+    """Endpoint(s) to listen on, PROTO/HOST:PORT. Use tcp/0.0.0.0:7447 to accept other machines."""
+    log_level: str = "INFO"
+    """Python logging level."""
+
+    def __post_init__(self) -> None:
+        if not self.listen:
+            raise ValueError("--listen needs at least one endpoint, e.g. tcp/127.0.0.1:7447")
+        for e in self.listen:
+            check_endpoint(e)
+
+
+def serve(args: RouterArgs, stop: threading.Event) -> int:
+    """Run the router until ``stop`` is set; 0 on clean shutdown, 2 when it cannot listen."""
+    try:
+        session = zenoh.open(router_config(list(args.listen)))
+    except zenoh.ZError as exc:
+        log.error("cannot listen on %s: %s (is the port already in use?)", ", ".join(args.listen), exc)
+        return 2
+    try:
+        log.info("Zenoh router %s listening on %s", session.zid(), ", ".join(args.listen))
+        print(READY_PREFIX + " ".join(args.listen), flush=True)
+        while not stop.wait(0.5):
+            pass
+        log.info("shutting down")
+    finally:
+        session.close()
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        args = tyro.cli(RouterArgs, args=argv)
+    except ValueError as exc:
+        print(f"hiril.router: {exc}", file=sys.stderr)
+        return 2
+    logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    stop = threading.Event()
+
+    def _on_signal(signum: int, _frame: object) -> None:
+        log.info("received %s", signal.Signals(signum).name)
+        stop.set()
+
+    signal.signal(signal.SIGTERM, _on_signal)
+    signal.signal(signal.SIGINT, _on_signal)
+    return serve(args, stop)
+
+
+class RouterProcess:
+    """A ``python -m hiril.router`` subprocess (for tests, benchmarks and hiril.up)."""
+
+    def __init__(self, listen: str, proc: subprocess.Popen[str]) -> None:
+        self.endpoint = listen
+        self.proc = proc
+        self._lines: queue.Queue[str | None] = queue.Queue()
+        threading.Thread(target=self._pump, daemon=True).start()
+
+    def _pump(self) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            self._lines.put(line.rstrip("\n"))
+        self._lines.put(None)
+
+    def wait_ready(self, timeout_s: float) -> None:
+        """Wait for the READY line; RuntimeError if the router exits or timeout_s passes first."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise RuntimeError(f"router on {self.endpoint} not ready within {timeout_s} s")
+            try:
+                line = self._lines.get(timeout=left)
+            except queue.Empty:
+                continue
+            if line is None:
+                raise RuntimeError(f"router on {self.endpoint} exited with {self.proc.wait()} before it was ready")
+            if line.startswith(READY_PREFIX):
+                return
+
+    def stop(self, timeout_s: float = 5.0) -> int:
+        """SIGTERM, wait up to timeout_s, then SIGKILL; returns the exit code."""
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                return self.proc.wait(timeout=timeout_s)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+        return self.proc.wait(timeout=timeout_s)
+
+    def __enter__(self) -> RouterProcess:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.stop()
+
+
+def start_router(listen: str, timeout_s: float = 20.0) -> RouterProcess:
+    """Start ``python -m hiril.router --listen listen`` and wait until it is ready."""
+    check_endpoint(listen)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "hiril.router", "--listen", listen, "--log-level", "WARNING"],
+        stdout=subprocess.PIPE, stderr=None, text=True,
+    )
+    router = RouterProcess(listen, proc)
+    try:
+        router.wait_ready(timeout_s)
+    except BaseException:
+        router.stop()
+        raise
+    return router
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,291 @@
+"""Embedded training: env + agent + risk gate + simulated operator + learner in one process.
+
+    python -m hiril.train --algo hiril --scenario 0 --seed 0 --episodes 400 --operator expert
+
+Algorithm 1 of the paper, one update per env step. Writes a run directory (see
+hiril.experiments.rundir) with the resolved config, per-episode metrics, training stats,
+checkpoints and PNG plots. ``--resume DIR`` continues a run from its last checkpoint.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import torch
+
+from hiril.agents import CONFIGS, BaseAgent, make_agent
+from hiril.experiments.plots import plot_training_curves
+from hiril.experiments.rundir import RunDir, run_name
+from hiril.gating import Gate
+from hiril.intervention import EpisodeInterventions, InterventionConfig, blend
+from hiril.metrics import EpisodeMetrics, EpisodeRecorder, RollingSummary
+from hiril.replay.buffer import ReplayBuffer, ReplayConfig, Transition
+from hiril.risk import DUMode
+
+log = logging.getLogger(__name__)
+
+Algo = Literal["hiril", "td3", "iarl", "hula"]
+OperatorName = Literal["expert", "erroneous", "novice", "none"]
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Embedded training run. Defaults are the paper's (Tables A1-A2) where it gives one."""
+
+    algo: Algo = "hiril"
+    """Learner: hiril (the paper's method) or a baseline: td3, iarl, hula."""
+    scenario: str = "0"
+    """Training scenario: 0-5, s0-s5, or a path to your own scenario spec."""
+    seed: int = 0
+    """Seeds the env resets, the agent, the operator and the replay sampling."""
+    episodes: int = 400
+    """Training episodes (Table A1: 400)."""
+    operator: OperatorName = "expert"
+    """Simulated human: expert, erroneous (25% random), novice, or none (no takeovers)."""
+    obs: Literal["kinematic", "bev"] = "kinematic"
+    """Observation: kinematic vector (default) or the paper's BEV raster."""
+    tau_risk: float = 1.0
+    """Takeover threshold of Eq. (23) on the agent's risk score (hiril: DU; hula: return variance)."""
+    r_p: float = -1.0
+    """Onset shaping of Eq. (25) (<= 0), added once per takeover, excluded from the reported reward."""
+    shaping: bool = True
+    """Apply Eq. (25); --no-shaping is the paper's ablation."""
+    du_mode: DUMode = DUMode.DUAL
+    """HiRIL risk: dual, epistemic or aleatoric (Fig. 6 ablation)."""
+    bc: bool = True
+    """Behaviour cloning on human samples (hiril, iarl); --no-bc is the ablation."""
+    bc_weight: float = 1.0
+    """lambda of Eq. (32)."""
+    risk_difference: bool = True
+    """The Eq. (28) risk-difference priority (hiril); --no-risk-difference is the ablation."""
+    learning_starts: int = 256
+    """Env steps collected before the first update."""
+    updates_per_step: int = 1
+    """Gradient updates per env step after learning_starts (Algorithm 1: 1)."""
+    expl_decay_steps: int = 30_000
+    """Env steps over which the exploration std decays from 1 to 0.05 (Table A1 ends)."""
+    checkpoint_every: int = 50
+    """Write a checkpoint every this many episodes (and always at the end)."""
+    max_steps: int | None = None
+    """Stop after this many env steps in total (smoke tests); None = run all episodes."""
+    time_limit_s: float | None = None
+    """Override the scenario's episode time limit (s)."""
+    runs_root: Path = Path("runs")
+    """Where run directories are created."""
+    run_dir: Path | None = None
+    """Exact run directory (default: runs_root / {scenario}__{algo}__{seed}__{time})."""
+    resume: Path | None = None
+    """Continue the run in this directory from its last checkpoint."""
+    threads: int = 2
+    """torch CPU threads."""
+    progress: bool = True
+    """Show a progress bar."""
+    replay: ReplayConfig = field(default_factory=ReplayConfig)
+    """Prioritized replay (Tables A1-A2: capacity 38,400, alpha 1, beta 1, eps 1e-3)."""
+
+    def __post_init__(self) -> None:
+        if self.algo not in CONFIGS:
+            raise ValueError(f"algo must be one of {sorted(CONFIGS)}, got {self.algo!r}")
+        if self.operator not in ("expert", "erroneous", "novice", "none"):
+            raise ValueError(f"operator must be expert, erroneous, novice or none, got {self.operator!r}")
+        if self.episodes < 1:
+            raise ValueError(f"episodes must be >= 1, got {self.episodes}")
+        for name in ("learning_starts", "updates_per_step", "checkpoint_every", "threads"):
+            if getattr(self, name) < (0 if name in ("learning_starts", "updates_per_step") else 1):
+                raise ValueError(f"{name} must be >= {0 if name in ('learning_starts', 'updates_per_step') else 1}, got {getattr(self, name)}")
+        if self.max_steps is not None and self.max_steps < 1:
+            raise ValueError(f"max_steps must be >= 1 or None, got {self.max_steps}")
+        object.__setattr__(self, "du_mode", DUMode(self.du_mode))
+        InterventionConfig(self.tau_risk, self.r_p, self.shaping)  # validates tau_risk / r_p
+
+    def agent_config(self):
+        """The agent's config with this run's seed, ablation switches and schedule."""
+        cls = CONFIGS[self.algo]
+        names = {f.name for f in dataclasses.fields(cls)}
+        wanted = {"seed": self.seed, "expl_decay_steps": self.expl_decay_steps, "du_mode": self.du_mode,
+                  "bc": self.bc, "bc_weight": self.bc_weight, "risk_difference": self.risk_difference}
+        return cls(**{k: v for k, v in wanted.items() if k in names})
+
+    def intervention(self) -> InterventionConfig:
+        return InterventionConfig(tau_risk=self.tau_risk, r_p=self.r_p, shaping=self.shaping)
+
+
+class Trainer:
+    """Runs :class:`TrainConfig`; ``run()`` returns the per-episode metrics."""
+
+    def __init__(self, config: TrainConfig) -> None:
+        from hiril.env import DriveEnv  # libsumo is imported here, not at module import
+        from hiril.operators.models import DangerMonitor, make_operator
+
+        self.config = c = config
+        torch.set_num_threads(c.threads)
+        self.env = DriveEnv(c.scenario, obs=c.obs, time_limit_s=c.time_limit_s)
+        obs_shape = self.env.observation_space.shape
+        act_dim = int(self.env.action_space.shape[0])
+        self.agent: BaseAgent = make_agent(c.algo, obs_shape, act_dim, c.agent_config())
+        self.replay = ReplayBuffer(obs_shape, act_dim, c.replay)
+        # The operator is seeded apart from the agent so that changing one does not move the other.
+        self.operator = None if c.operator == "none" or c.algo == "td3" else make_operator(c.operator, seed=c.seed + 7919)
+        self.monitor = DangerMonitor()
+        self.gate = Gate(self.agent, c.intervention(), has_operator=self.operator is not None)
+        self.interventions = EpisodeInterventions(c.intervention())
+        self.episode = 0
+        self.total_steps = 0
+        self.history: list[EpisodeMetrics] = []
+        self._stats_acc: dict[str, list[float]] = {}
+        if c.resume is not None:
+            self.rundir = RunDir(c.resume)
+            self._load(self.rundir.checkpoints / "last.pt")
+        else:
+            path = c.run_dir or c.runs_root / run_name(f"s{c.scenario}" if c.scenario.isdigit() else Path(c.scenario).stem, c.algo, c.seed)
+            self.rundir = RunDir(path).create(c)
+
+    # ------------------------------------------------------------------ loop
+    def run(self) -> list[EpisodeMetrics]:
+        from tqdm.auto import tqdm
+
+        c = self.config
+        bar = tqdm(total=c.episodes, initial=self.episode, disable=not c.progress, unit="ep", dynamic_ncols=True)
+        rolling = RollingSummary(window=50)
+        for m in self.history[-50:]:
+            rolling.add(m)
+        t0 = time.perf_counter()
+        try:
+            while self.episode < c.episodes:
+                if c.max_steps is not None and self.total_steps >= c.max_steps:
+                    break
+                m = self._run_episode()
+                self.history.append(m)
+                self.rundir.append("episodes.jsonl", m.to_dict())
+                self._flush_stats()
+                s = rolling.add(m)
+                bar.update(1)
+                bar.set_postfix(reward=f"{m.reward:.1f}", coll=f"{s.collision_rate:.2f}",
+                                interv=f"{s.episode_intervention_rate:.2f}", succ=f"{s.success_rate:.2f}")
+                if self.episode % c.checkpoint_every == 0:
+                    self.save()
+        finally:
+            bar.close()
+        self.save()
+        self.plot()
+        log.info("trained %d episodes, %d steps in %.1f s", self.episode, self.total_steps, time.perf_counter() - t0)
+        return self.history
+
+    def _run_episode(self) -> EpisodeMetrics:
+        c = self.config
+        seed = c.seed * 100_003 + self.episode
+        obs, _ = self.env.reset(seed=seed)
+        if self.operator is not None:
+            self.operator.reset(seed=seed)
+        self.monitor.reset()
+        self.interventions.reset()
+        rec = EpisodeRecorder(self.episode)
+        done = False
+        while not done:
+            scene_cache: list[Any] = []
+
+            def scene():
+                if not scene_cache:
+                    scene_cache.append(self.env.scene())
+                return scene_cache[0]
+
+            d = self.gate.propose(obs[None], explore=True, wants_control=lambda i: self.monitor.wants_control(scene()))
+            a_rl, delta = d.a_rl[0], bool(d.delta[0])
+            a_h = np.zeros_like(a_rl)
+            du_h = 0.0
+            if delta:
+                a_h = np.asarray(self.operator.act(scene()), dtype=np.float32)
+                du_h = float(self.gate.score_human(obs[None], a_h[None])[0])
+            action = blend(a_rl[None], a_h[None], np.array([delta]))[0]  # Eq. (22)
+            next_obs, reward, terminated, truncated, info = self.env.step(action)
+            step = self.interventions.record(delta, float(reward))  # Eq. (25)
+            self.replay.add(Transition(obs, action, step.reward_shaped, next_obs, terminated, truncated,
+                                       delta, a_rl, a_h, float(d.risk_rl[0]), du_h))
+            rec.step(float(reward), step.shaping, delta, info)
+            self.total_steps += 1
+            if self.total_steps >= c.learning_starts:
+                for _ in range(c.updates_per_step):
+                    self._accumulate(self.agent.update(self.replay).to_dict())
+            obs = next_obs
+            done = terminated or truncated
+            if c.max_steps is not None and self.total_steps >= c.max_steps:
+                break
+        self.episode += 1
+        return rec.finish(seed=seed, du_rl_last=float(d.risk_rl[0]))
+
+    def _accumulate(self, stats: dict[str, float]) -> None:
+        for k, v in stats.items():
+            self._stats_acc.setdefault(k, []).append(v)
+
+    def _flush_stats(self) -> None:
+        if not self._stats_acc:
+            return
+        rec: dict[str, float] = {k: float(np.mean(v)) for k, v in self._stats_acc.items()}
+        rec.update({"episode": self.episode, "time/env_steps": self.total_steps,
+                    "risk/expl_std": self.agent.exploration_std(), "replay/size": len(self.replay),
+                    "replay/human": self.replay.n_human})
+        self.rundir.append("train_stats.jsonl", rec)
+        self._stats_acc.clear()
+
+    # ------------------------------------------------------------------ persistence
+    def save(self) -> Path:
+        """Checkpoint: networks + optimizers + counters + RNG (agent), replay + priorities, trainer state."""
+        state = {
+            "agent": self.agent.state_dict(),
+            "replay": self.replay.state_dict(),
+            "episode": self.episode,
+            "total_steps": self.total_steps,
+            "operator_rng": getattr(getattr(self.operator, "rng", None), "bit_generator", None) and
+            self.operator.rng.bit_generator.state,
+            "config": dataclasses.asdict(self.config),
+        }
+        self.rundir.checkpoints.mkdir(parents=True, exist_ok=True)
+        path = self.rundir.checkpoints / f"ckpt_{self.episode:05d}.pt"
+        torch.save(state, path)
+        tmp = self.rundir.checkpoints / "last.pt.tmp"
+        torch.save(state, tmp)
+        tmp.replace(self.rundir.checkpoints / "last.pt")
+        return path
+
+    def _load(self, path: Path) -> None:
+        if not path.exists():
+            raise FileNotFoundError(f"no checkpoint at {path}; --resume needs a run directory with checkpoints/last.pt")
+        state = torch.load(path, weights_only=False)
+        self.agent.load_state_dict(state["agent"])
+        self.replay.load_state_dict(state["replay"])
+        self.episode, self.total_steps = int(state["episode"]), int(state["total_steps"])
+        if state.get("operator_rng") and hasattr(self.operator, "rng"):
+            self.operator.rng.bit_generator.state = state["operator_rng"]
+        self.history = [EpisodeMetrics(**{k: v for k, v in r.items() if k in EpisodeMetrics.__dataclass_fields__})
+                        for r in self.rundir.read("episodes.jsonl")][: self.episode]
+
+    def plot(self) -> Path:
+        label = f"{self.config.algo} seed {self.config.seed}"
+        return plot_training_curves({label: [[m.to_dict() for m in self.history]]},
+                                    self.rundir.plots / "training.png", title=str(self.rundir.path.name))
+
+    def close(self) -> None:
+        self.env.close()
+
+
+def main(argv: list[str] | None = None) -> None:
+    import tyro
+
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    config = tyro.cli(TrainConfig, args=argv, description=__doc__)
+    trainer = Trainer(config)
+    try:
+        trainer.run()
+    finally:
+        trainer.close()
+    print(f"run directory: {trainer.rundir.path}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,264 @@
+"""Encode messages to MessagePack; decode and validate them on receipt.
+
+A received payload becomes either the typed message or a :class:`Rejected` with a
+:class:`Reject` reason. Rejected messages are never applied; each one is logged
+(rate-limited) and counted in a :class:`RejectionCounter`, whose
+:meth:`RejectionCounter.as_metrics` feeds the ``transport/rejected/<reason>`` metrics.
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+import math
+import threading
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from typing import Any, Generic, TypeVar, Union, get_args
+
+import msgspec
+import numpy as np
+
+from hiril.transport.messages import (
+    ACTION_DIM,
+    SCHEMA_VERSION,
+    ActionCmd,
+    Message,
+    OperatorInput,
+    StepObs,
+    TakeoverRequest,
+    LeaseGrant,
+    Transition,
+)
+
+log = logging.getLogger(__name__)
+
+T = TypeVar("T", bound=Message)
+
+
+class Reject(str, enum.Enum):
+    """Why a message was rejected (the value is the metric name suffix)."""
+
+    SCHEMA_VERSION = "schema_version"
+    """``schema`` differs from SCHEMA_VERSION (an incompatible build)."""
+    UNDECODABLE = "undecodable"
+    """Not MessagePack, or fields missing / of the wrong type."""
+    WRONG_TYPE = "wrong_type"
+    """A valid message of a type this key does not carry."""
+    NON_FINITE = "non_finite"
+    """NaN or inf in an action, observation, reward or DU value."""
+    OUT_OF_RANGE = "out_of_range"
+    """Action component outside [-1, 1], wrong action length, or negative DU."""
+    BAD_SHAPE = "bad_shape"
+    """Observation bytes do not match obs_shape."""
+    UNKNOWN_SENDER = "unknown_sender"
+    """Sender id not in the receiver's roster (no liveliness token seen)."""
+    SENDER_MISMATCH = "sender_mismatch"
+    """``sender`` differs from the id in the key it was published on."""
+    NOT_HOLDER = "not_holder"
+    """A station acted on a worker it does not hold (arbitration)."""
+    STALE_EPOCH = "stale_epoch"
+    """Input for a lease of this station that has already ended (arbitration)."""
+    PREEMPT_REFUSED = "preempt_refused"
+    """PreemptRequest refused: requester busy/unready, rank not higher, or worker not held."""
+
+
+@dataclass(frozen=True)
+class Rejected:
+    """A message that was not accepted."""
+
+    reason: Reject
+    detail: str
+    """Human-readable explanation, for the log."""
+    key: str = ""
+    """Key expression it arrived on."""
+    sender: str = ""
+    """Claimed sender, when it could be read."""
+
+
+class RejectionCounter:
+    """Thread-safe counts of rejections per reason, with rate-limited logging."""
+
+    def __init__(self, log_first: int = 5, log_every: int = 100) -> None:
+        if log_first < 0 or log_every < 1:
+            raise ValueError("log_first must be >= 0 and log_every >= 1")
+        self._counts: dict[Reject, int] = {r: 0 for r in Reject}
+        self._lock = threading.Lock()
+        self._log_first = log_first
+        self._log_every = log_every
+
+    def add(self, rejected: Rejected) -> Rejected:
+        """Count ``rejected``, log it (first few per reason, then every log_every-th); return it."""
+        with self._lock:
+            self._counts[rejected.reason] += 1
+            n = self._counts[rejected.reason]
+        if n <= self._log_first or n % self._log_every == 0:
+            log.warning(
+                "rejected message (%s, #%d) on %r from %r: %s",
+                rejected.reason.value, n, rejected.key, rejected.sender, rejected.detail,
+            )
+        return rejected
+
+    def count(self, reason: Reject) -> int:
+        """Rejections so far for ``reason``."""
+        with self._lock:
+            return self._counts[reason]
+
+    @property
+    def total(self) -> int:
+        with self._lock:
+            return sum(self._counts.values())
+
+    def as_metrics(self, prefix: str = "transport/rejected/") -> dict[str, float]:
+        """``{prefix + reason: count}`` for every reason, plus ``prefix + "total"``."""
+        with self._lock:
+            out = {prefix + r.value: float(c) for r, c in self._counts.items()}
+        out[prefix + "total"] = float(sum(self._counts.values()))
+        return out
+
+
+_ENCODER = msgspec.msgpack.Encoder()
+
+
+def encode(msg: Message) -> bytes:
+    """MessagePack bytes of a message."""
+    if not isinstance(msg, Message):
+        raise TypeError(f"encode() takes a hiril.transport.messages.Message, got {type(msg).__name__}")
+    return _ENCODER.encode(msg)
+
+
+def check_action(action: Iterable[float] | None, what: str = "action") -> tuple[Reject, str] | None:
+    """None when ``action`` is ACTION_DIM finite floats in [-1, 1], else (reason, detail)."""
+    values = list(action) if action is not None else []
+    if len(values) != ACTION_DIM:
+        return Reject.OUT_OF_RANGE, f"{what} has {len(values)} components, expected {ACTION_DIM} (steer, accel)"
+    for v in values:
+        if not math.isfinite(v):
+            return Reject.NON_FINITE, f"{what} {values} has a NaN/inf component"
+    for v in values:
+        if not -1.0 <= v <= 1.0:
+            return Reject.OUT_OF_RANGE, f"{what} {values} has a component outside [-1, 1]"
+    return None
+
+
+def _check_obs(data: bytes, shape: list[int], what: str) -> tuple[Reject, str] | None:
+    if any(d <= 0 for d in shape):
+        return Reject.BAD_SHAPE, f"{what}_shape {shape} has a non-positive dimension"
+    n = int(np.prod(shape)) if shape else 1
+    if len(data) != 4 * n:
+        return Reject.BAD_SHAPE, f"{what} has {len(data)} bytes, shape {shape} needs {4 * n} (float32)"
+    if not np.isfinite(np.frombuffer(data, dtype="<f4")).all():
+        return Reject.NON_FINITE, f"{what} contains NaN/inf"
+    return None
+
+
+def _check_finite(**values: float | None) -> tuple[Reject, str] | None:
+    for name, v in values.items():
+        if v is not None and not math.isfinite(v):
+            return Reject.NON_FINITE, f"{name} is {v}"
+    return None
+
+
+def _check_du(**values: float | None) -> tuple[Reject, str] | None:
+    bad = _check_finite(**values)
+    if bad:
+        return bad
+    for name, v in values.items():
+        if v is not None and v < 0:
+            return Reject.OUT_OF_RANGE, f"{name} = {v} is negative (DU is a standard deviation)"
+    return None
+
+
+def validate(msg: Message) -> tuple[Reject, str] | None:
+    """Value checks beyond the schema: None when ``msg`` may be applied, else (reason, detail)."""
+    if isinstance(msg, OperatorInput):
+        return check_action(msg.action)
+    if isinstance(msg, ActionCmd):
+        return None if msg.reset else check_action(msg.action)
+    if isinstance(msg, StepObs):
+        return _check_finite(reward=msg.reward) or _check_obs(msg.obs, msg.obs_shape, "obs")
+    if isinstance(msg, Transition):
+        return (
+            check_action(msg.action, "action")
+            or check_action(msg.action_rl, "action_rl")
+            or (check_action(msg.action_h, "action_h") if msg.action_h is not None else None)
+            or _check_finite(reward=msg.reward, reward_shaped=msg.reward_shaped)
+            or _check_du(du_rl=msg.du_rl, du_h=msg.du_h)
+            or _check_obs(msg.obs, msg.obs_shape, "obs")
+            or _check_obs(msg.next_obs, msg.obs_shape, "next_obs")
+            or (None if msg.delta in (0, 1) else (Reject.OUT_OF_RANGE, f"delta = {msg.delta}, expected 0 or 1"))
+        )
+    if isinstance(msg, (TakeoverRequest, LeaseGrant)):
+        return _check_du(du=msg.du)
+    return None
+
+
+class Decoder(Generic[T]):
+    """Decodes and validates payloads of the message type(s) one key carries.
+
+    Args:
+        types: a message class, or a ``Union[...]`` of them (e.g. ``StationMessage``).
+        counter: where rejections are counted (a new one when None).
+        is_known_sender: predicate over sender ids (e.g. the liveliness roster);
+            None accepts every sender.
+    """
+
+    def __init__(
+        self,
+        types: type[T] | Any,
+        *,
+        counter: RejectionCounter | None = None,
+        is_known_sender: Callable[[str], bool] | None = None,
+    ) -> None:
+        members = get_args(types) or (types,)
+        for m in members:
+            if not (isinstance(m, type) and issubclass(m, Message)):
+                raise TypeError(f"Decoder types must be Message subclasses or a Union of them, got {m!r}")
+        self._types = Union[tuple(members)] if len(members) > 1 else members[0]  # noqa: UP007
+        self._names = sorted(m.__struct_config__.tag for m in members)
+        self._decoder = msgspec.msgpack.Decoder(self._types)
+        self.counter = counter if counter is not None else RejectionCounter()
+        self.is_known_sender = is_known_sender
+
+    def decode(self, payload: bytes, *, key: str = "", expected_sender: str | None = None) -> T | Rejected:
+        """The typed, validated message, or a counted :class:`Rejected`.
+
+        ``expected_sender``: the id the key names (e.g. station id in station/<id>/input);
+        a message claiming another sender is rejected (SENDER_MISMATCH)."""
+        try:
+            msg = self._decoder.decode(payload)
+        except msgspec.ValidationError as exc:
+            return self.counter.add(self._diagnose(payload, key, str(exc)))
+        except (msgspec.DecodeError, TypeError, ValueError) as exc:
+            return self.counter.add(Rejected(Reject.UNDECODABLE, f"not MessagePack: {exc}", key))
+        sender = msg.sender
+        if msg.schema != SCHEMA_VERSION:
+            return self.counter.add(Rejected(
+                Reject.SCHEMA_VERSION, f"schema {msg.schema}, this build speaks {SCHEMA_VERSION}", key, sender))
+        if expected_sender is not None and sender != expected_sender:
+            return self.counter.add(Rejected(
+                Reject.SENDER_MISMATCH, f"sender {sender!r} published on the key of {expected_sender!r}", key, sender))
+        if self.is_known_sender is not None and not self.is_known_sender(sender):
+            return self.counter.add(Rejected(
+                Reject.UNKNOWN_SENDER, f"sender {sender!r} has no liveliness token in this run", key, sender))
+        bad = validate(msg)
+        if bad is not None:
+            return self.counter.add(Rejected(bad[0], bad[1], key, sender))
+        return msg
+
+    def _diagnose(self, payload: bytes, key: str, error: str) -> Rejected:
+        try:
+            loose = msgspec.msgpack.decode(payload)
+        except Exception:  # noqa: BLE001 - any failure here means undecodable
+            loose = None
+        if not isinstance(loose, dict):
+            return Rejected(Reject.UNDECODABLE, f"not a message map: {error}", key)
+        sender = loose.get("sender", "")
+        sender = sender if isinstance(sender, str) else ""
+        schema = loose.get("schema", SCHEMA_VERSION)
+        if schema != SCHEMA_VERSION:
+            return Rejected(Reject.SCHEMA_VERSION, f"schema {schema!r}, this build speaks {SCHEMA_VERSION}", key, sender)
+        tag = loose.get("t")
+        if isinstance(tag, str) and tag not in self._names:
+            return Rejected(Reject.WRONG_TYPE, f"type {tag!r} on a key that carries {self._names}", key, sender)
+        return Rejected(Reject.UNDECODABLE, f"invalid fields: {error}", key, sender)

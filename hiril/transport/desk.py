@@ -1,0 +1,141 @@
+"""Gate side of the takeover protocol: the :class:`~hiril.arbitration.Arbiter` on the wire.
+
+:class:`StationDesk` subscribes every station's input and status keys and the
+stations' liveliness, decodes and validates what arrives (counting rejections),
+feeds it to the arbiter, applies the timing rules (``Arbiter.tick``) and publishes
+the resulting lease notices (LeaseGrant / LeaseRevoke / Preemption) and
+TakeoverRequests. Call :meth:`StationDesk.poll` from the gate's loop thread every few
+milliseconds; nothing runs in zenoh callbacks but queueing.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+
+from hiril.arbitration import Arbiter, Control, Event, FallbackEngaged, Granted, Preempted, Queued, Revoked
+from hiril.transport.codec import Decoder, Reject, Rejected, RejectionCounter
+from hiril.transport.messages import (
+    Handback, LeaseGrant, LeaseRevoke, OperatorInput, Preemption, PreemptRequest, Roster, StationEntry,
+    StationMessage, StationStatus, TakeoverRequest,
+)
+from hiril.transport.session import Node
+
+log = logging.getLogger(__name__)
+
+
+class StationDesk:
+    """Arbitrates operator stations for a gate on ``node`` (role "gate")."""
+
+    def __init__(self, node: Node, arbiter: Arbiter, counter: RejectionCounter | None = None, tau: float = 0.0) -> None:
+        self.node, self.arbiter, self.tau = node, arbiter, tau
+        self.counter = counter if counter is not None else RejectionCounter()
+        self._alive: set[str] = set()
+        self._kinds: dict[str, str] = {}
+        keys = node.keys
+        self._inputs = node.subscribe(keys.station_input_all, capacity=4096)
+        self._status = node.subscribe(keys.station_status_all, capacity=1024)
+        self._presence = node.watch_alive("station")
+        self._input_dec = Decoder(StationMessage, counter=self.counter, is_known_sender=self._alive.__contains__)
+        self._status_dec = Decoder(StationStatus, counter=self.counter, is_known_sender=self._alive.__contains__)
+
+    # -- the gate's decisions ----------------------------------------------------------
+    def request(self, worker: str, du: float) -> list[Event]:
+        """Ask for a human on ``worker`` (DU(s, a_RL) > tau); broadcasts a TakeoverRequest when new."""
+        events = self.arbiter.request(worker, du)
+        for e in events:
+            if isinstance(e, (Queued, Granted)) and e.worker == worker:
+                self.node.publish(self.node.keys.takeover_request, TakeoverRequest(
+                    sender=self.node.ident, worker=worker, request_id=e.request_id, du=float(du),
+                    tau=float(self.tau), t_ns=time.time_ns()))
+                break
+        self._publish(events)
+        return events
+
+    def release(self, worker: str, reason: str = "released") -> list[Event]:
+        events = self.arbiter.release(worker, reason)
+        self._publish(events)
+        return events
+
+    def control(self, worker: str) -> Control:
+        return self.arbiter.control(worker)
+
+    def decide(self, worker: str) -> Control:
+        return self.arbiter.decide(worker)
+
+    # -- the loop --------------------------------------------------------------------
+    def poll(self) -> list[Event]:
+        """Take in everything queued, apply the timing rules, publish notices; returns the events."""
+        events: list[Event] = []
+        for item in self._presence.drain():
+            try:
+                role, sid = self.node.keys.parse_alive(item.key)
+            except ValueError:
+                continue
+            if item.kind == "put":
+                self._alive.add(sid)
+            else:
+                self._alive.discard(sid)
+                events += self.arbiter.station_gone(sid)
+        for item in self._status.drain():
+            msg = self._status_dec.decode(item.payload, key=item.key, expected_sender=self.node.keys.chunk(item.key, 1))
+            if not isinstance(msg, Rejected):
+                self._kinds[msg.sender] = msg.kind
+                events += self.arbiter.station_seen(msg.sender, operator=msg.operator, ready=msg.ready, rank=msg.rank)
+        for item in self._inputs.drain():
+            msg = self._input_dec.decode(item.payload, key=item.key, expected_sender=self.node.keys.chunk(item.key, 1))
+            if isinstance(msg, Rejected):
+                continue
+            reason: Reject | None
+            if isinstance(msg, OperatorInput):
+                reason = self.arbiter.on_input(msg.sender, msg.worker, msg.epoch, msg.action, msg.active)
+            elif isinstance(msg, Handback):
+                reason, more = self.arbiter.on_handback(msg.sender, msg.worker, msg.epoch)
+                events += more
+            else:
+                assert isinstance(msg, PreemptRequest)
+                reason, more = self.arbiter.on_preempt(msg.sender, msg.worker)
+                events += more
+            if reason is not None:
+                self.counter.add(Rejected(reason, f"{type(msg).__name__} for worker {msg.worker!r}", item.key, msg.sender))
+        events += self.arbiter.tick()
+        self._publish(events)
+        return events
+
+    def roster(self, workers: list[str]) -> Roster:
+        """The Roster message for the current state (publish it with :meth:`publish_roster`)."""
+        stations = [
+            StationEntry(station=sid, operator=op, kind=self._kinds.get(sid, "human"), ready=ready, worker=w, epoch=ep)
+            for sid, (op, ready, w, ep) in sorted(self.arbiter.stations().items())
+        ]
+        return Roster(sender=self.node.ident, stations=stations, workers=sorted(workers),
+                      pending=self.arbiter.pending(), fallback=self.arbiter.fallback_workers(), t_ns=time.time_ns())
+
+    def publish_roster(self, workers: list[str]) -> None:
+        self.node.publish(self.node.keys.roster, self.roster(workers), block=False)
+
+    def metrics(self) -> dict[str, float]:
+        """``transport/rejected/*`` and ``human/*`` counters."""
+        return {**self.counter.as_metrics(), **self.arbiter.stats.as_metrics()}
+
+    def _publish(self, events: list[Event]) -> None:
+        keys, me, cfg, now = self.node.keys, self.node.ident, self.arbiter.config, time.time_ns()
+        for e in events:
+            if isinstance(e, Granted):
+                self.node.publish(keys.lease(e.station), LeaseGrant(
+                    sender=me, station=e.station, worker=e.worker, epoch=e.epoch, request_id=e.request_id,
+                    du=e.du, lease_timeout_ms=cfg.lease_timeout_s * 1e3, min_input_hz=cfg.min_input_hz,
+                    preempted_from=e.preempted_from, t_ns=now))
+            elif isinstance(e, Revoked):
+                if e.reason != "preempted" and e.station in self._alive:
+                    self.node.publish(keys.lease(e.station), LeaseRevoke(
+                        sender=me, station=e.station, worker=e.worker, epoch=e.epoch, reason=e.reason,  # type: ignore[arg-type]
+                        t_ns=now))
+                log.info("lease %s/%s epoch %d revoked: %s", e.station, e.worker, e.epoch, e.reason)
+            elif isinstance(e, Preempted):
+                note = Preemption(sender=me, worker=e.worker, from_station=e.from_station, to_station=e.to_station,
+                                  old_epoch=e.old_epoch, new_epoch=e.new_epoch, t_ns=now)
+                for sid in (e.from_station, e.to_station):
+                    self.node.publish(keys.lease(sid), note)
+            elif isinstance(e, FallbackEngaged):
+                log.warning("no station free for %s after %.2f s: safe fallback drives", e.worker, e.waited_s)

@@ -1,0 +1,322 @@
+"""Typed, versioned wire messages (msgspec Structs, MessagePack on the wire).
+
+Every message is a tagged Struct: the MessagePack map carries ``"t"`` (the message
+type tag), ``"schema"`` (the minor schema version, :data:`SCHEMA_VERSION`) and
+``"sender"`` (the id of the publishing process) besides its own fields. Receivers
+decode with :mod:`hiril.transport.codec`, which also validates values.
+
+Units: times are ``*_ns`` integers (sender's ``time.time_ns()``, for latency
+diagnostics only; no decision depends on a remote clock), durations ``*_ms``.
+Actions are ``[steer, accel]`` floats in ``[-1, 1]``. Observations travel as
+little-endian float32 bytes plus their shape.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal, Union
+
+import msgspec
+import numpy as np
+
+SCHEMA_VERSION = 1
+"""Minor schema version carried in every message; receivers reject any other value."""
+
+ACTION_DIM = 2
+"""Action = (steer, accel), each in [-1, 1]."""
+
+ControlSource = Literal["rl", "human", "fallback"]
+"""Who produced the action a worker applies: the actor, an operator station, or the safe fallback."""
+
+RevokeReason = Literal["silence", "liveliness", "preempted", "handback", "deadman", "released"]
+"""Why a lease ended; see docs/protocol.md, "Takeover state machine"."""
+
+
+class Message(msgspec.Struct, tag_field="t", kw_only=True, frozen=True):
+    """Header shared by every message."""
+
+    sender: str
+    """Id of the publishing process (worker id, station id, gate id, learner id)."""
+    schema: int = SCHEMA_VERSION
+    """Minor schema version; must equal SCHEMA_VERSION on receipt."""
+
+
+# --- simulator worker <-> gate ------------------------------------------------------
+
+
+class StepObs(Message, tag="step_obs"):
+    """A sim worker's state after a reset (step == 0) or a step; key sim/<worker>/obs."""
+
+    episode: int
+    """Episode index of this worker, from 0."""
+    step: int
+    """Steps taken in this episode (0 right after reset)."""
+    obs: bytes
+    """Flat observation s_t, float32 little-endian, ``prod(obs_shape)`` values."""
+    obs_shape: list[int]
+    """Shape of the observation, e.g. [64] (kinematic) or [6, 16, 16] (bev)."""
+    reward: float = 0.0
+    """r_t of the step that led here (0.0 after reset)."""
+    terminated: bool = False
+    """Episode ended by the task (goal, collision, lane departure)."""
+    truncated: bool = False
+    """Episode cut (time limit, worker restart)."""
+    scene: dict[str, Any] = {}
+    """``hiril.env.Scene.to_dict()``: ego, other vehicles, lanes, for drawing."""
+    info: dict[str, Any] = {}
+    """Env info of the step (distance, success, collision, off_road, ...)."""
+    action_seq: int = -1
+    """``seq`` of the ActionCmd that produced this step (-1 after reset)."""
+    t_ns: int = 0
+    """Sender's time.time_ns() when published."""
+
+
+class ActionCmd(Message, tag="action_cmd"):
+    """The action a worker must apply next; key sim/<worker>/cmd."""
+
+    episode: int
+    """Episode the command is for; a worker ignores commands for another episode."""
+    step: int
+    """Step of the StepObs this command answers."""
+    seq: int
+    """Gate's command counter for this worker (echoed back in StepObs.action_seq)."""
+    action: list[float]
+    """[steer, accel] in [-1, 1]."""
+    source: ControlSource = "rl"
+    """Who produced the action."""
+    station: str = ""
+    """Station id when source == "human", else ""."""
+    epoch: int = 0
+    """Lease epoch of that station (0 when not human)."""
+    weight_version: int = 0
+    """Actor/critic weights version the gate used for a_RL."""
+    paced: bool = False
+    """True while a person holds control: the worker steps at wall-clock pace."""
+    reset: bool = False
+    """True: ignore ``action``, reset the env (episode + 1) and publish StepObs step 0."""
+    t_ns: int = 0
+    """Sender's time.time_ns() when published."""
+
+
+# --- takeover arbitration: gate <-> stations ----------------------------------------
+
+
+class TakeoverRequest(Message, tag="takeover_request"):
+    """Gate wants a human on ``worker``; key takeover/request (broadcast, informational).
+
+    Stations do not claim a request: the gate assigns it (LeaseGrant)."""
+
+    worker: str
+    """Worker that needs an operator."""
+    request_id: int
+    """Gate's request counter."""
+    du: float
+    """DU(s, a_RL) that triggered it (dimensionless, >= 0)."""
+    tau: float
+    """The risk threshold tau_risk in force (Eq. (23))."""
+    t_ns: int = 0
+
+
+class LeaseGrant(Message, tag="lease_grant"):
+    """``station`` now holds ``worker`` under ``epoch``; key station/<station>/lease."""
+
+    station: str
+    worker: str
+    epoch: int
+    """Lease epoch; every OperatorInput for this lease must carry it."""
+    request_id: int
+    du: float
+    """DU(s, a_RL) of the request (priority it was served with)."""
+    lease_timeout_ms: float
+    """The gate revokes after this much input silence (default 200 ms)."""
+    min_input_hz: float
+    """Send OperatorInput at least this often (default 20 Hz)."""
+    preempted_from: str = ""
+    """Previous holder when this grant is the result of a preemption."""
+    t_ns: int = 0
+
+
+class LeaseRevoke(Message, tag="lease_revoke"):
+    """The lease (station, worker, epoch) ended; key station/<station>/lease."""
+
+    station: str
+    worker: str
+    epoch: int
+    reason: RevokeReason
+    t_ns: int = 0
+
+
+class Preemption(Message, tag="preemption"):
+    """``worker`` moved from ``from_station`` to ``to_station``; sent to BOTH stations' lease keys."""
+
+    worker: str
+    from_station: str
+    to_station: str
+    old_epoch: int
+    new_epoch: int
+    t_ns: int = 0
+
+
+LeaseNotice = Union[LeaseGrant, LeaseRevoke, Preemption]
+"""What arrives on station/<station>/lease."""
+
+
+class OperatorInput(Message, tag="operator_input"):
+    """A station's control input, also its lease heartbeat; key station/<station>/input.
+
+    Send at >= min_input_hz while holding a lease, even when nothing changes."""
+
+    worker: str
+    epoch: int
+    """Epoch from the LeaseGrant; stale epochs are dropped."""
+    seq: int
+    """Station's input counter (monotonic per station)."""
+    action: list[float]
+    """[steer, accel] in [-1, 1]."""
+    active: bool = True
+    """Dead-man: True only while the operator holds a key/button; False keeps the
+    lease alive but the fallback drives (revoked after the dead-man grace)."""
+    t_ns: int = 0
+
+
+class Handback(Message, tag="handback"):
+    """Station gives ``worker`` back to the RL agent; key station/<station>/input."""
+
+    worker: str
+    epoch: int
+    t_ns: int = 0
+
+
+class PreemptRequest(Message, tag="preempt_request"):
+    """Station asks to take ``worker`` from its holder; key station/<station>/input.
+
+    Granted only when the requester is free and its rank is higher than the holder's."""
+
+    worker: str
+    t_ns: int = 0
+
+
+StationMessage = Union[OperatorInput, Handback, PreemptRequest]
+"""What arrives on station/<station>/input."""
+
+
+class StationStatus(Message, tag="station_status"):
+    """Station heartbeat (>= 2 Hz suggested); key station/<station>/status."""
+
+    operator: str
+    """Operator's name as shown in the roster."""
+    kind: Literal["human", "expert", "erroneous", "novice"] = "human"
+    """Person at a console, or a simulated operator type."""
+    ready: bool = True
+    """True when it may be assigned takeovers."""
+    rank: int = 0
+    """Preemption rank: a higher rank may preempt a lower one."""
+    t_ns: int = 0
+
+
+# --- gate -> learner, learner -> gate ----------------------------------------------
+
+
+class Transition(Message, tag="transition"):
+    """One labelled step: Eq. (24) zeta = (s, a, r, s', DU, Delta) plus the labels
+    a_RL, a_H, DU(s,a_H), worker, station, weight version; key transitions/<worker>."""
+
+    worker: str
+    episode: int
+    step: int
+    """Step index t of s_t within the episode."""
+    obs: bytes
+    """s_t, float32 bytes of shape obs_shape."""
+    next_obs: bytes
+    """s_{t+1}, float32 bytes of shape obs_shape."""
+    obs_shape: list[int]
+    action: list[float]
+    """a_t actually applied, Eq. (22)."""
+    action_rl: list[float]
+    """a_RL, the actor's proposal (with exploration noise)."""
+    action_h: list[float] | None
+    """a_H when a station or the fallback drove, else None."""
+    reward: float
+    """r_t from the env."""
+    reward_shaped: float
+    """r_t^shape, Eq. (25): r_t + r_p at takeover onset."""
+    terminated: bool
+    truncated: bool
+    du_rl: float
+    """DU(s_t, a_RL), Eq. (16)."""
+    du_h: float | None
+    """DU(s_t, a_H) when a_H exists, else None (used by Eq. (28))."""
+    delta: int
+    """Delta_t of Eq. (23): 1 when the human action was applied, else 0."""
+    source: ControlSource
+    station: str = ""
+    """Station id that drove (source == "human"), else ""."""
+    weight_version: int = 0
+    t_ns: int = 0
+
+
+class WeightsMeta(Message, tag="weights_meta"):
+    """A new weights version is available at weights/blob; key weights/meta."""
+
+    version: int
+    sha256: str
+    """Hex sha256 of the blob bytes."""
+    nbytes: int
+    learner_step: int = 0
+    """Gradient updates done when this version was made."""
+    t_ns: int = 0
+
+
+class Metrics(Message, tag="metrics"):
+    """Namespaced scalar metrics (``train/``, ``rollout/``, ``human/``, ``transport/``...)."""
+
+    role: str
+    values: dict[str, float]
+    step: int = 0
+    t_ns: int = 0
+
+
+class StationEntry(msgspec.Struct, frozen=True, kw_only=True):
+    """One station in the Roster."""
+
+    station: str
+    operator: str = ""
+    kind: str = "human"
+    ready: bool = True
+    worker: str = ""
+    """Worker it holds, or "" when free."""
+    epoch: int = 0
+
+
+class Roster(Message, tag="roster"):
+    """Stations, leases and pending takeovers, published by the gate; key roster."""
+
+    stations: list[StationEntry]
+    workers: list[str]
+    """Live sim workers."""
+    pending: list[str] = []
+    """Workers waiting for a station, highest DU first."""
+    fallback: list[str] = []
+    """Workers currently driven by the safe fallback."""
+    t_ns: int = 0
+
+
+ANY_MESSAGE = Union[
+    StepObs, ActionCmd, TakeoverRequest, LeaseGrant, LeaseRevoke, Preemption,
+    OperatorInput, Handback, PreemptRequest, StationStatus, Transition,
+    WeightsMeta, Metrics, Roster,
+]
+"""Union of every message type (decoding an unknown key)."""
+
+
+def obs_to_bytes(obs: np.ndarray) -> tuple[bytes, list[int]]:
+    """(float32 little-endian bytes, shape) of an observation array."""
+    arr = np.ascontiguousarray(obs, dtype="<f4")
+    return arr.tobytes(), [int(d) for d in arr.shape]
+
+
+def obs_from_bytes(data: bytes, shape: list[int]) -> np.ndarray:
+    """float32 array of ``shape`` from ``obs_to_bytes`` output (read-only view)."""
+    n = int(np.prod(shape)) if shape else 1
+    if len(data) != 4 * n:
+        raise ValueError(f"observation has {len(data)} bytes but shape {shape} needs {4 * n}")
+    return np.frombuffer(data, dtype="<f4").reshape(shape)

@@ -1,0 +1,260 @@
+"""Zenoh sessions, liveliness and non-blocking subscriptions.
+
+- :func:`client_config` / :func:`router_config`: configs from a ``tcp/HOST:PORT``
+  endpoint (client = connect to the router; router = listen). Multicast scouting is
+  off: processes find each other only through the router they are given.
+- :func:`open_client`: open a client session, retrying until the router answers
+  (bounded by a timeout).
+- :class:`Node`: one process's session plus everything it declared; :meth:`Node.close`
+  undeclares all of it (reverse order) before closing the session.
+- :class:`QueueSubscriber`: the subscriber callback only copies the payload into a
+  bounded deque and notifies; it never blocks and never calls zenoh. Consumers
+  ``get(timeout)`` / ``drain()`` on their own thread.
+
+Processes that hold a session must be started with the ``spawn`` start method.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import re
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass
+from typing import Any
+
+import zenoh
+
+from hiril.transport.codec import encode
+from hiril.transport.keys import Keys
+from hiril.transport.messages import Message
+
+log = logging.getLogger(__name__)
+
+_ENDPOINT_RE = re.compile(r"^(tcp|tls|udp|quic|ws)/(\[[0-9A-Fa-f:]+\]|[A-Za-z0-9_.\-]+):([0-9]{1,5})$")
+
+
+def check_endpoint(endpoint: str) -> str:
+    """Return ``endpoint`` if it looks like ``tcp/HOST:PORT`` (or tls/udp/quic/ws), else ValueError."""
+    if not isinstance(endpoint, str):
+        raise TypeError(f"endpoint must be a str like 'tcp/127.0.0.1:7447', got {type(endpoint).__name__}")
+    m = _ENDPOINT_RE.match(endpoint)
+    if not m or not 0 < int(m.group(3)) < 65536:
+        raise ValueError(
+            f"endpoint {endpoint!r} is not PROTO/HOST:PORT; use e.g. 'tcp/127.0.0.1:7447' "
+            "(PROTO one of tcp, tls, udp, quic, ws; PORT 1-65535)"
+        )
+    return endpoint
+
+
+def _base_config(mode: str) -> zenoh.Config:
+    cfg = zenoh.Config()
+    cfg.insert_json5("mode", json.dumps(mode))
+    cfg.insert_json5("scouting/multicast/enabled", "false")
+    return cfg
+
+
+def client_config(endpoint: str) -> zenoh.Config:
+    """Client-mode config that connects to the router at ``endpoint``."""
+    cfg = _base_config("client")
+    cfg.insert_json5("connect/endpoints", json.dumps([check_endpoint(endpoint)]))
+    return cfg
+
+
+def router_config(listen: list[str] | str) -> zenoh.Config:
+    """Router-mode config listening on ``listen`` (one endpoint or several)."""
+    endpoints = [listen] if isinstance(listen, str) else list(listen)
+    if not endpoints:
+        raise ValueError("router_config needs at least one listen endpoint, e.g. 'tcp/127.0.0.1:7447'")
+    cfg = _base_config("router")
+    cfg.insert_json5("listen/endpoints", json.dumps([check_endpoint(e) for e in endpoints]))
+    return cfg
+
+
+def open_client(endpoint: str, timeout_s: float = 10.0, retry_s: float = 0.1) -> zenoh.Session:
+    """Open a client session to the router at ``endpoint``, retrying for up to ``timeout_s``.
+
+    Raises ConnectionError naming the endpoint when no router answered in time."""
+    cfg_endpoint = check_endpoint(endpoint)
+    if timeout_s <= 0 or retry_s <= 0:
+        raise ValueError("timeout_s and retry_s must be > 0")
+    deadline = time.monotonic() + timeout_s
+    last: Exception | None = None
+    while True:
+        try:
+            return zenoh.open(client_config(cfg_endpoint))
+        except zenoh.ZError as exc:
+            last = exc
+        if time.monotonic() + retry_s > deadline:
+            raise ConnectionError(
+                f"no Zenoh router answered at {endpoint} within {timeout_s:.1f} s; start one with "
+                f"`python -m hiril.router --listen {endpoint}` or fix --zenoh ({last})"
+            )
+        time.sleep(retry_s)
+
+
+@dataclass(frozen=True)
+class Received:
+    """One sample taken off a subscription."""
+
+    key: str
+    payload: bytes
+    kind: str
+    """"put" or "delete" (liveliness: token appeared / disappeared)."""
+    t_recv: float
+    """time.monotonic() when the callback ran."""
+
+
+class QueueSubscriber:
+    """Bounded queue fed by a zenoh subscriber callback (drops the oldest when full).
+
+    The callback does only a bytes copy, a deque append and a notify. ``dropped``
+    counts samples lost to the bound."""
+
+    def __init__(self, capacity: int) -> None:
+        if capacity < 1:
+            raise ValueError(f"capacity must be >= 1, got {capacity}")
+        self._q: deque[Received] = deque(maxlen=capacity)
+        self._cond = threading.Condition()
+        self.dropped = 0
+        self.received = 0
+
+    def _callback(self, sample: zenoh.Sample) -> None:
+        item = Received(
+            str(sample.key_expr),
+            sample.payload.to_bytes(),
+            "delete" if sample.kind == zenoh.SampleKind.DELETE else "put",
+            time.monotonic(),
+        )
+        with self._cond:
+            if len(self._q) == self._q.maxlen:
+                self.dropped += 1
+            self._q.append(item)
+            self.received += 1
+            self._cond.notify_all()
+
+    def get(self, timeout: float | None = None) -> Received | None:
+        """Oldest queued sample; waits up to ``timeout`` s (None: forever); None on timeout."""
+        with self._cond:
+            if not self._q and not self._cond.wait_for(lambda: bool(self._q), timeout=timeout):
+                return None
+            return self._q.popleft()
+
+    def drain(self) -> list[Received]:
+        """Every queued sample, oldest first, without waiting."""
+        with self._cond:
+            items = list(self._q)
+            self._q.clear()
+            return items
+
+    def __len__(self) -> int:
+        with self._cond:
+            return len(self._q)
+
+
+class Node:
+    """A process's Zenoh session and the entities it declared (context manager).
+
+    Args:
+        session: an open session (e.g. from :func:`open_client`); the node owns it.
+        keys: the run's key expressions.
+        role, ident: this process's role and id (``sender`` of its messages).
+    """
+
+    def __init__(self, session: zenoh.Session, keys: Keys, role: str, ident: str) -> None:
+        self.session = session
+        self.keys = keys
+        self.role = role
+        self.ident = ident
+        keys.alive(role, ident)  # validates role and id
+        self._declared: list[Any] = []
+        self._publishers: dict[str, zenoh.Publisher] = {}
+        self._closed = False
+
+    @classmethod
+    def connect(cls, endpoint: str, keys: Keys, role: str, ident: str, timeout_s: float = 10.0) -> Node:
+        """Open a client session to ``endpoint`` and wrap it."""
+        keys.alive(role, ident)
+        return cls(open_client(endpoint, timeout_s), keys, role, ident)
+
+    def _track(self, entity: Any) -> Any:
+        self._declared.append(entity)
+        return entity
+
+    def announce(self) -> zenoh.LivelinessToken:
+        """Declare this process's liveliness token ``alive/<role>/<id>``."""
+        return self._track(self.session.liveliness().declare_token(self.keys.alive(self.role, self.ident)))
+
+    def subscribe(self, key_expr: str, capacity: int = 1024) -> QueueSubscriber:
+        """Subscribe ``key_expr`` into a bounded queue."""
+        q = QueueSubscriber(capacity)
+        self._track(self.session.declare_subscriber(key_expr, q._callback))
+        return q
+
+    def watch_alive(self, role: str | None = None, capacity: int = 1024) -> QueueSubscriber:
+        """Liveliness changes of ``role`` (all roles when None), present tokens first (history)."""
+        q = QueueSubscriber(capacity)
+        sub = self.session.liveliness().declare_subscriber(self.keys.alive_all(role), q._callback, history=True)
+        self._track(sub)
+        return q
+
+    def publish(self, key_expr: str, msg: Message | bytes, *, express: bool = True, block: bool = True) -> None:
+        """Encode (when a Message) and put on ``key_expr`` via a publisher cached per key.
+
+        ``express``: send at once, no batching. ``block``: when a transmit queue is full,
+        wait instead of dropping. Keep it True for traffic that must arrive (StepObs,
+        ActionCmd, Transition, lease notices: a lost one stalls a lockstep worker or
+        loses data); pass False for periodic newest-wins traffic (OperatorInput,
+        StationStatus, Roster, Metrics). Both are fixed by the first publish on a key."""
+        pub = self._publishers.get(key_expr)
+        if pub is None:
+            cc = zenoh.CongestionControl.BLOCK if block else zenoh.CongestionControl.DROP
+            pub = self._track(self.session.declare_publisher(key_expr, express=express, congestion_control=cc))
+            self._publishers[key_expr] = pub
+        pub.put(encode(msg) if isinstance(msg, Message) else msg)
+
+    def serve(self, key_expr: str, capacity: int = 16) -> zenoh.Queryable:
+        """Declare a queryable whose queries queue in a bounded ring (nothing runs in a callback).
+
+        Poll it from your own thread: ``q = queryable.try_recv()``; when not None,
+        ``with q: q.reply(q.key_expr, payload)``."""
+        if capacity < 1:
+            raise ValueError(f"capacity must be >= 1, got {capacity}")
+        return self._track(self.session.declare_queryable(key_expr, zenoh.handlers.RingChannel(capacity)))
+
+    def get(self, selector: str, timeout_s: float = 5.0) -> list[bytes]:
+        """Payloads of every successful reply to a query on ``selector``, waiting at most ``timeout_s``."""
+        if timeout_s <= 0:
+            raise ValueError(f"timeout_s must be > 0, got {timeout_s}")
+        out = []
+        for reply in self.session.get(selector, timeout=timeout_s):
+            if reply.ok is not None:
+                out.append(reply.ok.payload.to_bytes())
+        return out
+
+    def close(self) -> None:
+        """Undeclare everything (newest first), then close the session. Idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        for entity in reversed(self._declared):
+            try:
+                entity.undeclare()
+            except zenoh.ZError as exc:  # the session may already be half down
+                log.debug("undeclare failed during close: %s", exc)
+        self._declared.clear()
+        self._publishers.clear()
+        self.session.close()
+
+    def __enter__(self) -> Node:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.close()
+
+
+def wait_for_router(endpoint: str, timeout_s: float = 10.0) -> None:
+    """Block until a router accepts a client session at ``endpoint`` (ConnectionError after timeout_s)."""
+    open_client(endpoint, timeout_s).close()

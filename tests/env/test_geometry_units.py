@@ -1,0 +1,109 @@
+"""Pure-function units: road projection, box overlap, bicycle model, reward terms, obs layout."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from hiril.env.collision import box_corners, boxes_overlap
+from hiril.env.kinematics import VehicleModel, bicycle_step
+from hiril.env.observation import EGO_FEATURES, VEHICLE_FEATURES, EgoFrame, Traffic, kinematic_obs
+from hiril.env.reward import TERMS, RewardConfig, reward_terms
+from hiril.env.road import load_additional, load_road
+from hiril.env.scenario import load_scenario
+
+
+@pytest.fixture(scope="module")
+def road():
+    spec = load_scenario("s0")
+    _, routes = load_additional(spec.additional)
+    return load_road(spec.network, routes[spec.route])
+
+
+def test_road_layout(road):
+    assert road.num_lanes == 3 and road.lane_width == pytest.approx(3.2)
+    assert road.length == pytest.approx(300.0, abs=0.5)
+    assert [road.lane_of(road.lane_offset(i)) for i in range(3)] == [0, 1, 2]
+    assert road.lane_offset(0) == pytest.approx(-3.2)  # lane 0 is the rightmost
+
+
+@pytest.mark.parametrize("s, d", [(10.0, 0.0), (60.0, 2.5), (95.0, -4.0), (150.0, 1.0)])
+def test_projection_inverts_point_at(road, s, d):
+    x, y, _ = road.point_at(s, d)
+    s2, d2, _ = road.project(x, y)
+    assert s2 == pytest.approx(s, abs=0.02) and d2 == pytest.approx(d, abs=0.02)
+    sv, dv = road.project_many(np.array([[x, y]]))
+    assert sv[0] == pytest.approx(s, abs=0.02) and dv[0] == pytest.approx(d, abs=0.02)
+
+
+def test_road_curves_left_then_right(road):
+    i35, i118, i200 = (int(s / road.s[1]) for s in (35.0, 118.0, 200.0))
+    assert road.heading[i35] == pytest.approx(0.0, abs=1e-3)
+    assert road.heading[i118] == pytest.approx(math.pi / 4, abs=0.01)  # after the 45 deg left arc
+    assert road.heading[i200] == pytest.approx(0.0, abs=0.01)
+
+
+def _box(x, y, h, length=4.0, width=2.0):
+    return box_corners(np.array([x]), np.array([y]), np.array([h]), np.array([length]), np.array([width]))
+
+
+def test_box_corners_are_where_drawn():
+    c = _box(1.0, 2.0, 0.0)[0]
+    np.testing.assert_allclose(c, [[3, 1], [3, 3], [-1, 3], [-1, 1]])
+
+
+@pytest.mark.parametrize(
+    "other, overlap",
+    [
+        ((3.9, 0.0, 0.0), True),    # rear-end: 0.1 m longitudinal overlap
+        ((4.1, 0.0, 0.0), False),   # 0.1 m gap
+        ((0.0, 1.9, 0.0), True),    # side-swipe: 0.1 m lateral overlap
+        ((0.0, 2.1, 0.0), False),
+        ((3.3, 1.3, math.pi / 4), True),      # rotated corner poking in
+        ((3.6, 2.6, math.pi / 4), False),     # inside both bounding circles but separated
+    ],
+)
+def test_boxes_overlap_cases(other, overlap):
+    ego = _box(0.0, 0.0, 0.0)[0]
+    assert boxes_overlap(ego, _box(*other)).tolist() == [overlap]
+
+
+def test_bicycle_straight_and_left_turn():
+    m = VehicleModel()
+    x, y, psi, v = bicycle_step(0.0, 0.0, 0.0, 5.0, 0.0, 1.0, 0.1, m)
+    assert (x, y, psi, v) == pytest.approx((0.51, 0.0, 0.0, 5.1))
+    _, y, psi, _ = bicycle_step(0.0, 0.0, 0.0, 5.0, 0.3, 0.0, 0.1, m)
+    assert y > 0 and psi > 0  # positive steer turns left
+    assert bicycle_step(0.0, 0.0, 0.0, 0.1, 0.0, -5.0, 0.1, m)[3] == 0.0  # no reversing
+    assert m.accel_command(m.acceleration(-0.4)) == pytest.approx(-0.4)
+
+
+def test_reward_terms_sum_and_values():
+    cfg = RewardConfig()
+    t = reward_terms(cfg, progress_m=0.5, lane_offset_m=0.8, lane_width_m=3.2, heading_error=0.1,
+                     steer_change=0.2, dt=0.1, goal=True, collision=False, off_road=False)
+    assert set(t) == set(TERMS)
+    assert t["progress"] == pytest.approx(0.2)
+    assert t["lane_keeping"] == pytest.approx(-0.1 * (1.0 * 0.25 + 2.0 * 0.01))
+    assert t["lateral_stability"] == pytest.approx(-0.5 * 0.04)
+    assert t["goal"] == 20.0 and t["collision"] == 0.0
+    crash = reward_terms(cfg, 0.5, 0.0, 3.2, 0.0, 0.0, 0.1, goal=True, collision=True, off_road=False)
+    assert crash["goal"] == 0.0 and crash["collision"] == -30.0
+    with pytest.raises(ValueError, match="positive"):
+        RewardConfig(collision_penalty=-1.0)
+
+
+def test_kinematic_obs_ego_frame(road):
+    ego = EgoFrame(x=20.0, y=0.0, heading=0.0, speed=5.0, steer=0.0, accel_cmd=0.0, s=20.0, d=0.0,
+                   lane_offset=0.0, heading_error=0.0, goal_s=120.0)
+    tr = Traffic(["a", "b"], [50.0, 26.0], [0.0, 3.2], [0.0, 0.0], [4.0, 5.0], [4.5, 7.1], [1.8, 2.4], [1, 2],
+                 ["passenger", "truck"])
+    obs = kinematic_obs(ego, tr, road, k_nearest=3, max_speed=10.0, max_steer=0.5, goal_distance=100.0)
+    assert obs.shape == (EGO_FEATURES + 3 * VEHICLE_FEATURES,) and obs.dtype == np.float32
+    assert obs[0] == pytest.approx(0.5) and obs[5] == pytest.approx(1.0)
+    first = obs[EGO_FEATURES:EGO_FEATURES + VEHICLE_FEATURES]  # nearest = b, 6 m ahead, 3.2 m left
+    np.testing.assert_allclose(first[:5], [1.0, 0.2, 3.2 / 30, 0.0, 0.0], atol=1e-6)
+    assert obs[EGO_FEATURES + VEHICLE_FEATURES + 1] == pytest.approx(1.0)  # a: 30 m ahead
+    assert not obs[EGO_FEATURES + 2 * VEHICLE_FEATURES:].any()  # third slot empty

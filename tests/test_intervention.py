@@ -1,0 +1,74 @@
+"""Eq. (22)-(23) gate, Eq. (25) onset shaping and per-episode bookkeeping."""
+
+import numpy as np
+import pytest
+
+from hiril.intervention import EpisodeInterventions, InterventionConfig, blend, decide, onset, shaped_reward, takeover
+
+
+def test_takeover_is_strictly_above_threshold_eq23():
+    np.testing.assert_array_equal(takeover(np.array([0.5, 1.0, 1.0001, 7.0]), 1.0), [False, False, True, True])
+    with pytest.raises(ValueError, match="NaN"):
+        takeover(np.array([np.nan]), 1.0)
+
+
+def test_blend_picks_the_human_action_for_the_whole_vector_eq22():
+    a_rl = np.array([[0.1, 0.2], [0.3, 0.4]])
+    a_h = np.array([[-1.0, -0.5], [0.9, 0.8]])
+    np.testing.assert_allclose(blend(a_rl, a_h, np.array([False, True])), [[0.1, 0.2], [0.9, 0.8]])
+    with pytest.raises(ValueError, match="blend needs"):
+        blend(a_rl, a_h[:1], np.array([False, True]))
+
+
+def test_onset_and_shaped_reward_eq25():
+    d = np.array([True, True, False, True])
+    d_prev = np.array([False, True, True, True])
+    np.testing.assert_array_equal(onset(d, d_prev), [True, False, False, False])
+    np.testing.assert_allclose(shaped_reward(np.array([1.0, 1.0, 1.0, 1.0]), d, d_prev, -5.0), [-4.0, 1, 1, 1])
+
+
+def test_shaping_applied_once_per_takeover_and_excluded_from_reported_reward():
+    ep = EpisodeInterventions(InterventionConfig(r_p=-2.0))
+    deltas = [True, True, False, False, True, True, True, False]  # two takeovers, first one at t = 0
+    out = [ep.record(d, 1.0) for d in deltas]
+    assert [o.onset for o in out] == [True, False, False, False, True, False, False, False]
+    assert [o.reward_shaped for o in out] == [-1.0, 1, 1, 1, -1.0, 1, 1, 1]
+    assert [o.shaping for o in out] == [-2.0, 0, 0, 0, -2.0, 0, 0, 0]
+    assert ep.takeovers == 2 and ep.human_steps == 5 and ep.steps == 8
+    assert ep.reward == 8.0  # reported reward: env reward only
+    assert ep.reward_shaped == 4.0 and ep.shaping == -4.0
+    assert ep.step_rate == 5 / 8 and ep.intervened
+    s = ep.summary()
+    assert s["rollout/reward"] == 8.0 and s["human/takeovers"] == 2.0
+
+
+def test_reset_clears_previous_delta_so_a_new_episode_can_start_with_an_onset():
+    ep = EpisodeInterventions(InterventionConfig(r_p=-1.0))
+    ep.record(True, 0.0)
+    ep.reset()
+    assert ep.steps == 0 and not ep.intervened and ep.step_rate == 0.0
+    assert ep.record(True, 0.0).onset
+
+
+def test_no_shaping_ablation_counts_onsets_but_adds_nothing():
+    ep = EpisodeInterventions(InterventionConfig(r_p=-3.0, shaping=False))
+    recs = [ep.record(d, 0.5) for d in (False, True, True)]
+    assert [r.reward_shaped for r in recs] == [0.5, 0.5, 0.5]
+    assert ep.takeovers == 1 and ep.shaping == 0.0
+
+
+def test_config_and_reward_validation():
+    with pytest.raises(ValueError, match="must be <= 0"):
+        InterventionConfig(r_p=1.0)
+    with pytest.raises(ValueError, match="tau_risk must be finite"):
+        InterventionConfig(tau_risk=float("nan"))
+    with pytest.raises(ValueError, match="reward must be finite"):
+        EpisodeInterventions().record(False, float("inf"))
+
+
+def test_decide_uses_risk_when_the_agent_has_one_else_the_operator_flag():
+    flag = np.array([True, False])
+    np.testing.assert_array_equal(decide(np.array([0.1, 5.0]), 1.0, flag), [False, True])  # risk wins over flag
+    np.testing.assert_array_equal(decide(None, 1.0, flag), [True, False])  # IARL: operator's judgement
+    with pytest.raises(ValueError, match="operator's takeover flag"):
+        decide(None, 1.0)
