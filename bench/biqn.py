@@ -49,6 +49,8 @@ class BenchConfig:
     """BIQN layout benchmarked for the headline numbers: Bayesian FC layers from the output."""
     head_layers: int = 2
     """BIQN layout: FC layers after the tau merge."""
+    shared_taus: bool = True
+    """BIQN layout: one set of taus per batch (embedded once) instead of one per state."""
     sweep: bool = False
     """Also time the update for other layouts: bayesian_layers 1..4 (4 = all FC) and head_layers 1, 2."""
     seed: int = 0
@@ -182,6 +184,11 @@ def time_du(critic: BIQNCritic, cfg: BenchConfig, batch: int, g: torch.Generator
     return sorted(out)
 
 
+def layout_key(bayesian_layers: int, head_layers: int, shared_taus: bool) -> str:
+    """e.g. hiril_B1H2s = 1 Bayesian layer, 2 FC layers after the merge, shared taus ('p': per-state)."""
+    return f"hiril_B{bayesian_layers}H{head_layers}{'s' if shared_taus else 'p'}"
+
+
 def pct(xs: list[float], q: float) -> float:
     return xs[min(len(xs) - 1, int(q * len(xs)))]
 
@@ -189,8 +196,9 @@ def pct(xs: list[float], q: float) -> float:
 def main(cfg: BenchConfig) -> dict[str, float]:
     torch.set_num_threads(cfg.threads)
     g = torch.Generator().manual_seed(cfg.seed)
-    bcfg = BIQNConfig(bayesian_layers=cfg.bayesian_layers, head_layers=cfg.head_layers)
-    main_key = f"hiril_B{cfg.bayesian_layers}H{cfg.head_layers}"
+    bcfg = BIQNConfig(bayesian_layers=cfg.bayesian_layers, head_layers=cfg.head_layers,
+                      shared_taus=cfg.shared_taus)
+    main_key = layout_key(cfg.bayesian_layers, cfg.head_layers, cfg.shared_taus)
     b = make_batch(cfg, g)
     hiril = HirilNets(cfg, bcfg, g)
     td3 = TD3Nets(cfg, bcfg.hidden, g)
@@ -203,11 +211,13 @@ def main(cfg: BenchConfig) -> dict[str, float]:
         main_key: lambda bb, s: hiril_update_step(hiril, bb, s, g),
     }
     if cfg.sweep:
-        layouts = [(k, 2) for k in range(1, len(bcfg.hidden) + 2)] + [(1, 1)]
-        for k, hl in layouts:
-            key = f"hiril_B{k}H{hl}"
+        all_fc = len(bcfg.hidden) + 1
+        layouts = [(all_fc, 2, False), (all_fc, 2, True), (2, 2, True), (1, 2, False), (1, 2, True),
+                   (1, 1, False), (1, 1, True)]
+        for k, hl, sh in layouts:
+            key = layout_key(k, hl, sh)
             if key != main_key:
-                nets = HirilNets(cfg, replace(bcfg, bayesian_layers=k, head_layers=hl), g)
+                nets = HirilNets(cfg, replace(bcfg, bayesian_layers=k, head_layers=hl, shared_taus=sh), g)
                 fns[key] = lambda bb, s, nets=nets: hiril_update_step(nets, bb, s, g)
     ms = time_updates(fns, cfg, b)
     td3_ms = ms["td3"]
@@ -219,7 +229,8 @@ def main(cfg: BenchConfig) -> dict[str, float]:
         "du_p50_ms": round(pct(du1, .5), 4), "du_p99_ms": round(pct(du1, .99), 4),
         "du_batch16_p50_ms": round(pct(du16, .5), 4), "biqn_update_ms": round(main_ms, 4),
         "td3_update_ms": round(td3_ms, 4), "update_cost_ratio": round(main_ms / td3_ms, 4),
-        "bayesian_layers": cfg.bayesian_layers, "head_layers": cfg.head_layers, "threads": cfg.threads, "batch": cfg.batch,
+        "bayesian_layers": cfg.bayesian_layers, "head_layers": cfg.head_layers,
+        "shared_taus": cfg.shared_taus, "threads": cfg.threads, "batch": cfg.batch,
     }
     if cfg.sweep:
         result["sweep_ratio"] = {k: round(v / td3_ms, 3) for k, v in ms.items() if k != "td3"}  # type: ignore[assignment]

@@ -5,12 +5,12 @@
 All in one process, one after the other (libsumo runs one simulation per process):
 
 1. raw libsumo: the scenario's seed-0 vehicles, simulationStep only (SUMO drives the ego);
-2. raw libsumo + ego: the env's own SUMO layer (SumoSim) on the same placements:
-   moveToXY(keepRoute=2) + setSpeed of the ego, simulationStep, one context read per
-   step, the ego moved at 6 m/s along its lane (the SUMO floor under DriveEnv.step);
+2. raw libsumo + ego: the env's own SUMO layer (SumoSim) on the same placements: ego
+   placement (moveTo, and moveToXY(keepRoute=2)) + setSpeed, simulationStep, one context
+   read per step, the ego replaying the expert's seed-0 poses (the SUMO floor under DriveEnv.step);
 3. reset options on that simulation: simulation.load, loadState, remove + re-add;
-4. DriveEnv.step with obs="kinematic" and obs="bev" (ego_placement moveToXY, the
-   default, and moveTo), replaying the expert's seed-0
+4. DriveEnv.step with obs="kinematic" and obs="bev" (ego_placement "moveTo", the
+   default, then "moveToXY"), replaying the expert's seed-0
    actions open loop (recorded untimed first; replay is deterministic, so the traffic is
    the same), resets excluded; DriveEnv.reset timed separately.
 
@@ -51,7 +51,8 @@ def _remove_all(ls) -> None:
         ls.vehicle.remove(vid)
 
 
-def bench_raw(spec, steps: int, episode: int) -> dict[str, float]:
+def bench_raw(spec, steps: int, poses: list[tuple]) -> dict[str, float]:
+    episode = len(poses)
     import libsumo as ls
 
     vtypes, routes = load_additional(spec.additional)
@@ -89,24 +90,34 @@ def bench_raw(spec, steps: int, episode: int) -> dict[str, float]:
         load_ms = (time.perf_counter() - t0) / 10 * 1e3
     finally:
         ls.close()
-    raw_ego = bench_sim_floor(spec, road, ego, others, vtypes, steps, episode)
-    return {"raw_steps_per_s": raw, "raw_ego_steps_per_s": raw_ego, "reset_readd_ms": readd_ms,
+    raw_ego = bench_sim_floor(spec, road, ego, others, vtypes, steps, poses, "moveToXY")
+    raw_moveto = bench_sim_floor(spec, road, ego, others, vtypes, steps, poses, "moveTo")
+    return {"raw_steps_per_s": raw, "raw_ego_steps_per_s": raw_ego, "raw_ego_moveto_steps_per_s": raw_moveto, "reset_readd_ms": readd_ms,
             "reset_loadstate_ms": load_state_ms, "reset_load_ms": load_ms}
 
 
-def bench_sim_floor(spec, road, ego, others, vtypes, steps: int, episode: int) -> float:
-    """SumoSim (the env's SUMO layer: moveToXY(keepRoute=2) + setSpeed + step + context read)."""
+def spec_edge(spec) -> str:
+    return load_additional(spec.additional)[1][spec.route][0]
+
+
+def bench_sim_floor(spec, road, ego, others, vtypes, steps: int, poses: list[tuple], placement: str) -> float:
+    """SumoSim (the env's SUMO layer: ego placement + setSpeed + step + context read), the ego
+    replaying the expert's collision-free poses."""
+    episode = len(poses)
     sim = SumoSim(spec, 0.1, EnvConfig().context_range_m)
     lengths = {k: v.length for k, v in vtypes.items()}
     try:
         sim.reset(ego, vtypes["ego"].length, others, lengths)
-        d = road.lane_offset(ego.lane)
+        edge = spec_edge(spec)
         t0 = time.perf_counter()
         for k in range(steps):
             if k and k % episode == 0:
                 sim.reset(ego, vtypes["ego"].length, others, lengths)
-            x, y, h = road.point_at(ego.s + 0.6 * (k % episode), d)  # 6 m/s along the start lane
-            sim.move_ego(x, y, h, 6.0, vtypes["ego"].length, ego.lane)
+            x, y, h, v, s, lane = poses[k % episode]
+            if placement == "moveTo":
+                sim.move_ego_on_lane(edge, lane, s, v, vtypes["ego"].length, road.length, 0.1)
+            else:
+                sim.move_ego(x, y, h, v, vtypes["ego"].length, lane)
             sim.step()
             sim.context()
         return steps / (time.perf_counter() - t0)
@@ -114,23 +125,26 @@ def bench_sim_floor(spec, road, ego, others, vtypes, steps: int, episode: int) -
         sim.close()
 
 
-def expert_actions(scenario: str) -> list[np.ndarray]:
+def expert_actions(scenario: str) -> tuple[list[np.ndarray], list[tuple]]:
+    """The expert's seed-0 actions and the ego poses (x, y, heading, speed, s, lane) they produce."""
     env = DriveEnv(scenario)
     try:
         env.reset(seed=0)
-        expert, actions = ExpertDriver(), []
+        expert, actions, poses = ExpertDriver(), [], []
         while True:
             a = expert.act(env.scene())
             actions.append(a)
             _, _, term, trunc, _ = env.step(a)
+            e = env.scene().ego
+            poses.append((e.x, e.y, e.heading, e.speed, e.distance_along_route, e.lane_index))
             if term or trunc:
-                return actions
+                return actions, poses
     finally:
         env.close()
 
 
 def bench_env(scenario: str, obs: str, actions: list[np.ndarray], steps: int,
-              placement: str = "moveToXY") -> tuple[float, float]:
+              placement: str = "moveTo") -> tuple[float, float]:
     env = DriveEnv(scenario, obs=obs, config=EnvConfig(ego_placement=placement))
     try:
         done, elapsed = 0, 0.0
@@ -157,19 +171,20 @@ def main() -> int:
     ap.add_argument("--scenario", default="s0")
     args = ap.parse_args()
     spec = load_scenario(args.scenario)
-    actions = expert_actions(args.scenario)
-    raw = bench_raw(spec, args.steps, len(actions))
+    actions, poses = expert_actions(args.scenario)
+    raw = bench_raw(spec, args.steps, poses)
     kin, reset_kin = bench_env(args.scenario, "kinematic", actions, args.steps)
     bev, reset_bev = bench_env(args.scenario, "bev", actions, args.steps)
-    kin_mt, _ = bench_env(args.scenario, "kinematic", actions, args.steps, "moveTo")
-    bev_mt, _ = bench_env(args.scenario, "bev", actions, args.steps, "moveTo")
+    kin_xy, _ = bench_env(args.scenario, "kinematic", actions, args.steps, "moveToXY")
+    bev_xy, _ = bench_env(args.scenario, "bev", actions, args.steps, "moveToXY")
     rows = [
         ("raw libsumo simulationStep", raw["raw_steps_per_s"], "steps/s"),
-        ("raw libsumo + ego moveToXY + context", raw["raw_ego_steps_per_s"], "steps/s"),
+        ("raw libsumo + ego moveTo + setSpeed + context", raw["raw_ego_moveto_steps_per_s"], "steps/s"),
+        ("raw libsumo + ego moveToXY + setSpeed + context", raw["raw_ego_steps_per_s"], "steps/s"),
         ("DriveEnv.step kinematic (target >= 5000)", kin, "steps/s"),
         ("DriveEnv.step bev (target >= 2000)", bev, "steps/s"),
-        ("DriveEnv.step kinematic, ego_placement=moveTo", kin_mt, "steps/s"),
-        ("DriveEnv.step bev, ego_placement=moveTo", bev_mt, "steps/s"),
+        ("DriveEnv.step kinematic, ego_placement=moveToXY", kin_xy, "steps/s"),
+        ("DriveEnv.step bev, ego_placement=moveToXY", bev_xy, "steps/s"),
         ("reset: simulation.load", raw["reset_load_ms"], "ms"),
         ("reset: simulation.loadState", raw["reset_loadstate_ms"], "ms"),
         ("reset: remove + re-add vehicles", raw["reset_readd_ms"], "ms"),
@@ -180,11 +195,13 @@ def main() -> int:
           f"{os.cpu_count()} CPUs")
     for name, value, unit in rows:
         print(f"  {name:<48s} {value:10.1f} {unit}")
-    print(f"  kinematic / raw+ego = {kin / raw['raw_ego_steps_per_s']:.2f}, bev / raw+ego = "
-          f"{bev / raw['raw_ego_steps_per_s']:.2f}")
+    print(f"  default (moveTo) / raw+moveTo floor: kinematic {kin / raw['raw_ego_moveto_steps_per_s']:.2f}, "
+          f"bev {bev / raw['raw_ego_moveto_steps_per_s']:.2f}")
+    print(f"  moveToXY variants / raw+moveToXY floor: kinematic {kin_xy / raw['raw_ego_steps_per_s']:.2f}, "
+          f"bev {bev_xy / raw['raw_ego_steps_per_s']:.2f}")
     result = {"scenario": args.scenario, "steps": args.steps, **{k: round(v, 3) for k, v in raw.items()},
               "kinematic_steps_per_s": round(kin, 1), "bev_steps_per_s": round(bev, 1),
-              "kinematic_moveto_steps_per_s": round(kin_mt, 1), "bev_moveto_steps_per_s": round(bev_mt, 1),
+              "kinematic_movetoxy_steps_per_s": round(kin_xy, 1), "bev_movetoxy_steps_per_s": round(bev_xy, 1),
               "reset_ms": round(reset_kin, 3), "reset_bev_ms": round(reset_bev, 3)}
     print(json.dumps(result))
     return 0

@@ -5,9 +5,12 @@ subprocess) -> client B (a spawned process) -> B replies -> router -> A. Three
 variants, interleaved in blocks so background load hits all alike:
 
   raw     A sends the encoded StepObs bytes, B echoes the bytes unchanged;
-  typed   A encodes a StepObs (ego + traffic scene, no road), B decodes and validates it
-          and replies with an encoded ActionCmd, A decodes that (what sim <-> gate does);
-  full    as typed, with the scene's road geometry included (what Scene.to_dict() holds).
+  typed   A encodes a StepObs (obs + scene without its road geometry), B decodes and
+          validates it and replies with an encoded ActionCmd, A decodes that (sim <-> gate);
+  full    as typed, with the whole Scene.to_dict() (road polylines included).
+
+By default the observation and scene come from a real DriveEnv("s0") after 12 steps
+(``--scene synthetic`` builds a similar one without libsumo).
 
 Also reports the in-process encode+decode cost of each message, and the takeover
 handoff: the gate's StationDesk.request() -> LeaseGrant -> a StationClient process ->
@@ -61,12 +64,16 @@ class BenchConfig:
     """Interleaved blocks the rounds are split into."""
     handoffs: int = 300
     """Timed takeover handoffs."""
+    scene: str = "env"
+    """'env': obs and Scene.to_dict() from a real DriveEnv("s0") (libsumo); 'synthetic': built here."""
     out: Path = Path("bench/results/transport_rtt.json")
     """Where the final JSON line is also written."""
 
     def __post_init__(self) -> None:
         if self.rounds < self.blocks or self.blocks < 1:
             raise ValueError("need rounds >= blocks >= 1")
+        if self.scene not in ("env", "synthetic"):
+            raise ValueError(f"--scene must be 'env' or 'synthetic', got {self.scene!r}")
 
 
 def make_scene(cfg: BenchConfig, rng: np.random.Generator, road: bool) -> dict[str, Any]:
@@ -93,6 +100,27 @@ def make_scene(cfg: BenchConfig, rng: np.random.Generator, road: bool) -> dict[s
             "centre_spacing": 2.0, "goal_line": [[100.0, -1.75], [100.0, 8.75]], "goal_s": 100.0, "start_s": 4.0,
         }
     return scene
+
+
+def env_messages(steps: int = 12) -> tuple[StepObs, StepObs]:
+    """(without road, with road) StepObs from a real DriveEnv("s0") after ``steps`` steps."""
+    from hiril.env import DriveEnv  # libsumo starts here
+
+    env = DriveEnv("s0")
+    try:
+        obs, info = env.reset(seed=0)
+        r = 0.0
+        for _ in range(steps):
+            obs, r, _, _, info = env.step(np.array([0.0, 0.5], dtype=np.float32))
+        scene = env.scene().to_dict()
+    finally:
+        env.close()
+    data, shape = obs_to_bytes(obs)
+    info = {k: v for k, v in info.items() if isinstance(v, (bool, int, float, str))}
+    no_road = {k: v for k, v in scene.items() if k != "road"}
+    make = lambda sc: StepObs(sender="w0", episode=0, step=steps, obs=data, obs_shape=shape,  # noqa: E731
+                              reward=float(r), scene=sc, info=info, action_seq=steps - 1)
+    return make(no_road), make(scene)
 
 
 def make_obs(cfg: BenchConfig, rng: np.random.Generator, road: bool) -> StepObs:
@@ -189,8 +217,11 @@ def codec_us(msg: StepObs, n: int = 2000) -> float:
 
 def main(cfg: BenchConfig) -> dict[str, Any]:
     rng = np.random.default_rng(0)
-    msgs = {"raw": make_obs(cfg, rng, road=False), "typed": make_obs(cfg, rng, road=False),
-            "full": make_obs(cfg, rng, road=True)}
+    if cfg.scene == "env":
+        step_msg, full_msg = env_messages()
+    else:
+        step_msg, full_msg = make_obs(cfg, rng, road=False), make_obs(cfg, rng, road=True)
+    msgs = {"raw": step_msg, "typed": step_msg, "full": full_msg}
     payloads = {k: encode(m) for k, m in msgs.items()}
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

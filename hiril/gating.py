@@ -48,11 +48,14 @@ class Gate:
         self.algo = agent.name
 
     def propose(
-        self, obs: np.ndarray, explore: bool, wants_control: Callable[[int], bool] | None = None
+        self, obs: np.ndarray, explore: bool, wants_control: Callable[[int], bool] | None = None,
+        holding: np.ndarray | None = None,
     ) -> GateDecision:
         """a_RL, its risk and Delta for a batch of observations [B, *obs_shape].
 
         wants_control(i): the operator's own judgement for row i (used for IARL only).
+        holding: bool [B], rows whose takeover is younger than the minimum hold
+            (EpisodeInterventions.holding): Delta stays I there.
         """
         a_rl = self.agent.act(obs, explore=explore)  # [B, A]
         b = a_rl.shape[0]
@@ -66,6 +69,8 @@ class Gate:
             if wants_control is None:
                 raise ValueError("IARL needs the operator's own judgement: pass wants_control")
             delta = decide(None, self.config.tau_risk, np.array([bool(wants_control(i)) for i in range(b)]))
+        if holding is not None and self.has_operator:
+            delta = delta | np.asarray(holding, dtype=bool)
         return GateDecision(a_rl=a_rl, risk_rl=risk_rl, delta=delta)
 
     def score_human(self, obs: np.ndarray, a_h: np.ndarray) -> np.ndarray:

@@ -43,6 +43,11 @@ class InterventionConfig:
     (negative = penalty). Ignored when ``shaping`` is False."""
     shaping: bool = True
     """Apply Eq. (25); False is the paper's "no shaping" ablation."""
+    min_hold_steps: int = 10
+    """Once a takeover starts, the operator keeps control for at least this many steps
+    (10 = 1 s at 0.1 s/step) before Eq. (23) can hand back. Not in the paper: with a pure
+    per-step rule, DU hovering at tau_risk flips control every 100 ms, which no person can
+    follow and which multiplies the Eq. (25) onsets. 1 gives the paper's per-step rule."""
 
     def __post_init__(self) -> None:
         if not np.isfinite(self.tau_risk):
@@ -51,6 +56,8 @@ class InterventionConfig:
             raise ValueError(f"r_p must be finite, got {self.r_p}")
         if self.r_p > 0:
             raise ValueError(f"r_p is added at takeover onset and must be <= 0 (a penalty), got {self.r_p}")
+        if not isinstance(self.min_hold_steps, int) or self.min_hold_steps < 1:
+            raise ValueError(f"min_hold_steps must be an int >= 1 (1 = the paper's per-step rule), got {self.min_hold_steps!r}")
 
 
 def takeover(risk: np.ndarray, tau_risk: float) -> np.ndarray:
@@ -123,6 +130,7 @@ class EpisodeInterventions:
 
     def reset(self) -> None:
         self.prev_delta = False  # Delta_{t-1}
+        self.run_length = 0  # consecutive human steps ending at t-1
         self.steps = 0
         self.human_steps = 0
         self.takeovers = 0  # number of onsets
@@ -145,7 +153,13 @@ class EpisodeInterventions:
         self.reward_shaped += shaped
         self.shaping += bonus
         self.prev_delta = d
+        self.run_length = self.run_length + 1 if d else 0
         return StepRecord(reward_shaped=shaped, onset=is_onset, shaping=bonus)
+
+    @property
+    def holding(self) -> bool:
+        """Whether the current takeover is younger than ``min_hold_steps``: Delta_t stays I."""
+        return 0 < self.run_length < self.config.min_hold_steps
 
     @property
     def intervened(self) -> bool:

@@ -56,6 +56,8 @@ class TrainConfig:
     """Onset shaping of Eq. (25) (<= 0), added once per takeover, excluded from the reported reward."""
     shaping: bool = True
     """Apply Eq. (25); --no-shaping is the paper's ablation."""
+    min_hold_steps: int = 10
+    """A takeover lasts at least this many steps (1 = the paper's per-step Eq. (23))."""
     du_mode: DUMode = DUMode.DUAL
     """HiRIL risk: dual, epistemic or aleatoric (Fig. 6 ablation)."""
     bc: bool = True
@@ -102,7 +104,7 @@ class TrainConfig:
         if self.max_steps is not None and self.max_steps < 1:
             raise ValueError(f"max_steps must be >= 1 or None, got {self.max_steps}")
         object.__setattr__(self, "du_mode", DUMode(self.du_mode))
-        InterventionConfig(self.tau_risk, self.r_p, self.shaping)  # validates tau_risk / r_p
+        self.intervention()  # validates tau_risk / r_p / min_hold_steps
 
     def agent_config(self):
         """The agent's config with this run's seed, ablation switches and schedule."""
@@ -113,7 +115,8 @@ class TrainConfig:
         return cls(**{k: v for k, v in wanted.items() if k in names})
 
     def intervention(self) -> InterventionConfig:
-        return InterventionConfig(tau_risk=self.tau_risk, r_p=self.r_p, shaping=self.shaping)
+        return InterventionConfig(tau_risk=self.tau_risk, r_p=self.r_p, shaping=self.shaping,
+                                  min_hold_steps=self.min_hold_steps)
 
 
 class Trainer:
@@ -195,7 +198,8 @@ class Trainer:
                     scene_cache.append(self.env.scene())
                 return scene_cache[0]
 
-            d = self.gate.propose(obs[None], explore=True, wants_control=lambda i: self.monitor.wants_control(scene()))
+            d = self.gate.propose(obs[None], explore=True, wants_control=lambda i: self.monitor.wants_control(scene()),
+                                  holding=np.array([self.interventions.holding]))
             a_rl, delta = d.a_rl[0], bool(d.delta[0])
             a_h = np.zeros_like(a_rl)
             du_h = 0.0

@@ -72,3 +72,27 @@ def test_decide_uses_risk_when_the_agent_has_one_else_the_operator_flag():
     np.testing.assert_array_equal(decide(None, 1.0, flag), [True, False])  # IARL: operator's judgement
     with pytest.raises(ValueError, match="operator's takeover flag"):
         decide(None, 1.0)
+
+
+def test_min_hold_keeps_a_takeover_for_its_first_steps_then_hands_back() -> None:
+    ep = EpisodeInterventions(InterventionConfig(min_hold_steps=3))
+    assert not ep.holding
+    ep.record(True, 0.0)  # onset
+    assert ep.holding
+    ep.record(True, 0.0)
+    assert ep.holding
+    ep.record(True, 0.0)  # third human step: the hold is served
+    assert not ep.holding
+    ep.record(False, 0.0)
+    assert not ep.holding and ep.takeovers == 1
+
+
+def test_min_hold_one_is_the_papers_per_step_rule() -> None:
+    ep = EpisodeInterventions(InterventionConfig(min_hold_steps=1))
+    ep.record(True, 0.0)
+    assert not ep.holding
+
+
+def test_min_hold_must_be_a_positive_int() -> None:
+    with pytest.raises(ValueError, match="min_hold_steps"):
+        InterventionConfig(min_hold_steps=0)

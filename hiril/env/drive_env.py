@@ -2,12 +2,13 @@
 
 Action Box([-1, 1]^2) = (steer, accel), see hiril.env.kinematics.  Each step: clip the
 action (NaN/inf -> ValueError), integrate the bicycle model in Python, place the ego
-in SUMO with moveToXY(keepRoute=2) + setSpeed (speed mode 32, lane-change mode 0) so
-the IDM traffic reacts to it, step SUMO, read the traffic through one context
+in SUMO (EnvConfig.ego_placement: moveTo by lane and distance, or moveToXY(keepRoute=2))
++ setSpeed (speed mode 32, lane-change mode 0) so the IDM traffic reacts to it, step SUMO, read the traffic through one context
 subscription, then check termination:
 
 * collision: SUMO reports one with the ego, or the ego's box overlaps another's;
-* off_road: the ego's centre is farther than half the road width from the centre line;
+* off_road: the ego's centre is farther than half the road width from the centre line,
+  or before the route start / past its end;
 * goal_reached: the ego's centre crossed the goal line (success if neither of the above);
 * truncation (info["timeout"]) when the scenario's time limit is reached.
 """
@@ -56,11 +57,13 @@ class EnvConfig:
     """BEV row of the ego centre (0 = top = ahead): 36 m ahead, 12 m behind at the defaults."""
     time_limit_s: float | None = None
     """Overrides the scenario's time_limit_s when set."""
-    ego_placement: str = "moveToXY"
-    """How the ego is put into SUMO each step: "moveToXY" (keepRoute=2 with x, y, angle; the
-    issue's method) or "moveTo" (lane + position; single-edge routes only; SUMO's part of
-    the step becomes ~2x cheaper, see bench/env.py; traffic sees the ego in the same lane
-    at the same distance, only without its lateral offset inside the lane)."""
+    ego_placement: str = "moveTo"
+    """How the ego is put into SUMO each step. "moveTo" (default): lane + position along it,
+    so SUMO sees the ego in the lane containing its centre at exactly its distance (front
+    bumper identical to "moveToXY" to 1e-4 m), only without the lateral offset inside the
+    lane, which SUMO's lane-based IDM and collision check do not use; single-edge routes
+    only.  "moveToXY": moveToXY(keepRoute=2) with x, y and angle, ~30-100 us more per step
+    (measured by bench/env.py).  The env's own oriented-box test uses the true pose in both."""
     vehicle: VehicleModel = field(default_factory=VehicleModel)
     reward: RewardConfig = field(default_factory=RewardConfig)
 
@@ -187,7 +190,8 @@ class DriveEnv(gym.Env):
         self._steer, self._steer_cmd, self._accel_cmd = delta, steer_cmd, accel_cmd
         lane = self.road.lane_of(self._d)
         if self.cfg.ego_placement == "moveTo":
-            sim.move_ego_on_lane(self._route_edges[0], lane, self._s, self._v, m.length, self.road.length)
+            sim.move_ego_on_lane(self._route_edges[0], lane, self._s, self._v, m.length, self.road.length,
+                                 self.cfg.step_length)
         else:
             sim.move_ego(self._x, self._y, self._psi, self._v, m.length, lane)
         sim.step()
@@ -195,7 +199,8 @@ class DriveEnv(gym.Env):
         self._traffic = self._read_traffic()
         partner = self._collision_partner(sim)
         collision = partner is not None
-        off_road = abs(self._d) > self.road.half_width
+        # off the road sideways, or off either end of the route (e.g. after a U-turn)
+        off_road = abs(self._d) > self.road.half_width or not 0.0 <= self._s <= self.road.length
         goal = self._s >= self._goal_s
         terminated = collision or off_road or goal
         truncated = (not terminated) and self._t_step >= self.max_steps

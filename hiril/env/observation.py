@@ -31,6 +31,7 @@ EGO_FEATURES = 12
 VEHICLE_FEATURES = 9
 OBS_CLIP = 5.0
 BEV_CHANNELS = 4
+_clip = np._core.umath.clip  # the ufunc: np.clip's Python wrapper costs ~5 us per call here
 
 
 class Traffic:
@@ -144,8 +145,10 @@ class BevRasteriser:
         rows, cols = np.meshgrid(np.arange(size), np.arange(size), indexing="ij")
         fwd = (ego_row - rows) * resolution  # H x W, metres ahead of the ego
         left = (0.5 * size - cols - 0.5) * resolution  # H x W, metres to the left
-        self._fwd_cells = (fwd * (1.0 / raster.resolution)).ravel()
-        self._left_cells = (left * (1.0 / raster.resolution)).ravel()
+        # float32 is exact enough here (cell indices < 2^12, error ~1e-4 cell) and halves the work.
+        self._fwd_rows = (fwd[:, 0] / raster.resolution).astype(np.float32)[:, None]  # H x 1 cells ahead
+        self._left_cols = (left[0, :] / raster.resolution).astype(np.float32)[None, :]  # 1 x W cells left
+        self._pad = np.zeros((size + 2) * (size + 2), np.float32)  # vehicle layer with a 1-pixel border
         self.ego_mask = (np.abs(fwd) <= 0.5 * ego_length) & (np.abs(left) <= 0.5 * ego_width)
         self.radius = math.hypot(max(ego_row, size - ego_row), 0.5 * size) * resolution + 15.0
         self._packed_base = (raster.drivable > 0).astype(np.uint8) | ((raster.markings > 0).astype(np.uint8) << 1)
@@ -171,12 +174,11 @@ class BevRasteriser:
         packed = self._packed_for(goal_s)
         rows, cols = packed.shape
         c, s = math.cos(ego_heading), math.sin(ego_heading)
-        cx = (ego_x - rs.x0) / rs.resolution + c * self._fwd_cells - s * self._left_cells
-        cy = (ego_y - rs.y0) / rs.resolution + s * self._fwd_cells + c * self._left_cells
-        ci = cx.astype(np.int64)
-        ri = cy.astype(np.int64)
-        np.minimum(np.maximum(ci, 0, out=ci), cols - 1, out=ci)
-        np.minimum(np.maximum(ri, 0, out=ri), rows - 1, out=ri)
+        # World cell of each pixel, separable: (H, 1) row term + (1, W) column term.
+        ci = (((ego_x - rs.x0) / rs.resolution + c * self._fwd_rows) - s * self._left_cols).astype(np.int32).ravel()
+        ri = (((ego_y - rs.y0) / rs.resolution + s * self._fwd_rows) + c * self._left_cols).astype(np.int32).ravel()
+        _clip(ci, 0, cols - 1, out=ci)
+        _clip(ri, 0, rows - 1, out=ri)
         ri *= cols
         ri += ci
         out = np.empty((BEV_CHANNELS, n, n), np.float32)
@@ -212,13 +214,20 @@ class BevRasteriser:
     def _splat(self, veh: np.ndarray, tr: Traffic, ex: float, ey: float, c: float, s: float) -> None:
         along, lat, owner = self._template(tr)
         arr = tr.arrays()
+        n, inv = self.size, 1.0 / self.resolution
         dx, dy = arr.x - ex, arr.y - ey
-        fwd_k, left_k = c * dx + s * dy, c * dy - s * dx  # vehicle centres in the ego frame (K,)
+        # vehicle centres in BEV pixel units (+1.5: nearest pixel, shifted into the padded buffer)
+        row_k = (self.ego_row + 1.5) - (c * dx + s * dy) * inv
+        col_k = (0.5 * n + 1.0) - (c * dy - s * dx) * inv
         dpsi = arr.heading - math.atan2(s, c)
-        ck, sk = np.cos(dpsi)[owner], np.sin(dpsi)[owner]
-        inv = 1.0 / self.resolution
-        r = np.rint(self.ego_row - (fwd_k[owner] + ck * along - sk * lat) * inv).astype(np.int64)
-        col = np.rint(0.5 * self.size - 0.5 - (left_k[owner] + sk * along + ck * lat) * inv).astype(np.int64)
-        ok = (r >= 0) & (r < self.size) & (col >= 0) & (col < self.size)
-        value = 0.25 + 0.75 * np.minimum(arr.speed / self.max_speed, 1.0)
-        veh[r[ok], col[ok]] = value[owner[ok]].astype(np.float32)
+        ck, sk = (np.cos(dpsi) * inv)[owner], (np.sin(dpsi) * inv)[owner]
+        r = row_k[owner] - (ck * along - sk * lat)
+        col = col_k[owner] - (sk * along + ck * lat)
+        _clip(r, 0.0, n + 1.0, out=r)  # outside the view -> the border, discarded below
+        _clip(col, 0.0, n + 1.0, out=col)
+        flat = r.astype(np.int64) * (n + 2) + col.astype(np.int64)
+        pad = self._pad
+        pad.fill(0.0)
+        pad[flat] = (0.25 + 0.75 * np.minimum(arr.speed / self.max_speed, 1.0))[owner]
+        body = pad.reshape(n + 2, n + 2)[1:-1, 1:-1]
+        np.maximum(veh, body, out=veh)  # keep the ego drawn underneath

@@ -108,12 +108,21 @@ class Road:
         dx, dy = x - px, y - py
         return float(self.s[i]) + dx * tx + dy * ty, tx * dy - ty * dx, i
 
-    def project_many(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Vectorised route coordinates of points ``xy`` (K, 2) -> (s (K,), d (K,))."""
+    def project_many(self, xy: np.ndarray, stride: int = 16) -> tuple[np.ndarray, np.ndarray]:
+        """Vectorised route coordinates of points ``xy`` (K, 2) -> (s (K,), d (K,)).
+
+        Coarse nearest sample over every ``stride``-th point, then exact within +-stride of it
+        (the road's curvature radius is far larger than stride * spacing).
+        """
         if len(xy) == 0:
             return np.zeros(0), np.zeros(0)
-        diff = xy[:, None, :] - self.centre[None, :, :]  # K x N x 2
-        idx = np.argmin(np.einsum("knc,knc->kn", diff, diff), axis=1)  # K
+        n = len(self.s)
+        coarse = self.centre[::stride]  # M x 2
+        diff = xy[:, None, :] - coarse[None, :, :]  # K x M x 2
+        j = np.argmin(np.einsum("kmc,kmc->km", diff, diff), axis=1) * stride  # K
+        window = np.clip(j[:, None] + np.arange(-stride, stride + 1)[None, :], 0, n - 1)  # K x (2 stride + 1)
+        diff = xy[:, None, :] - self.centre[window]  # K x W x 2
+        idx = window[np.arange(len(xy)), np.argmin(np.einsum("kwc,kwc->kw", diff, diff), axis=1)]  # K
         rel = xy - self.centre[idx]  # K x 2
         tan = self.tangent[idx]  # K x 2
         s = self.s[idx] + np.einsum("kc,kc->k", rel, tan)

@@ -157,20 +157,20 @@ def parse_scenario(raw: Any, path: Path) -> ScenarioSpec:
     if unknown:
         raise ScenarioError(f"{path}: unknown field(s) {unknown}; allowed: {sorted(known)}")
     ego_raw = p.obj(raw, "ego")
-    ego = EgoSpec(s=p.range(ego_raw, "s", "ego.s", lo=0.0), lane=p.int(ego_raw, "lane", "ego.lane", lo=0),
-                  speed=p.range(ego_raw, "speed", "ego.speed", lo=0.0))
+    ego = EgoSpec(s=p.span(ego_raw, "s", "ego.s", lo=0.0), lane=p.integer(ego_raw, "lane", "ego.lane", lo=0),
+                  speed=p.span(ego_raw, "speed", "ego.speed", lo=0.0))
     traffic_raw = raw.get("traffic", [])
     if not isinstance(traffic_raw, list):
         raise ScenarioError(f"{path}: field 'traffic' must be a list of vehicles")
     traffic = tuple(p.vehicle(v, f"traffic[{i}]") for i, v in enumerate(traffic_raw))
     rnd = raw.get("random_traffic")
     spec = ScenarioSpec(
-        name=p.str(raw, "name", "name"),
+        name=p.string(raw, "name", "name"),
         description=str(raw.get("description", "")),
         path=path.resolve(),
         network=p.file(raw, "network"),
         additional=p.file(raw, "additional"),
-        route=p.str(raw, "route", "route"),
+        route=p.string(raw, "route", "route"),
         ego=ego,
         goal_distance_m=p.num(raw, "goal_distance_m", "goal_distance_m", lo=1.0),
         time_limit_s=p.num(raw, "time_limit_s", "time_limit_s", lo=0.1),
@@ -200,7 +200,7 @@ class _Parser:
             raise self.fail(key, "must be an object")
         return value
 
-    def str(self, obj: dict[str, Any], key: str, field: str) -> str:
+    def string(self, obj: dict[str, Any], key: str, field: str) -> str:
         value = self.get(obj, key, field)
         if not isinstance(value, str) or not value:
             raise self.fail(field, f"must be a non-empty string, got {value!r}")
@@ -214,7 +214,7 @@ class _Parser:
             raise self.fail(field, f"must be >= {lo}, got {value}")
         return float(value)
 
-    def int(self, obj: dict[str, Any], key: str, field: str, lo: int | None = None) -> int:
+    def integer(self, obj: dict[str, Any], key: str, field: str, lo: int | None = None) -> int:
         value = self.get(obj, key, field)
         if isinstance(value, bool) or not isinstance(value, int):
             raise self.fail(field, f"must be an integer, got {value!r}")
@@ -222,7 +222,7 @@ class _Parser:
             raise self.fail(field, f"must be >= {lo}, got {value}")
         return value
 
-    def range(self, obj: dict[str, Any], key: str, field: str, lo: float = 0.0) -> Range:
+    def span(self, obj: dict[str, Any], key: str, field: str, lo: float = 0.0) -> Range:
         value = self.get(obj, key, field)
         if isinstance(value, (int, float)) and not isinstance(value, bool):
             pair = (float(value), float(value))
@@ -236,7 +236,7 @@ class _Parser:
         return pair
 
     def file(self, obj: dict[str, Any], key: str) -> Path:
-        rel = self.str(obj, key, key)
+        rel = self.string(obj, key, key)
         path = (self.path.parent / rel).resolve()
         if not path.is_file():
             raise self.fail(key, f"points to {path}, which does not exist")
@@ -252,9 +252,9 @@ class _Parser:
             raise self.fail(field, "must be an object with type, lane, s, speed")
         return VehicleSpec(
             type=self.vtype(self.get(raw, "type", f"{field}.type"), f"{field}.type"),
-            lane=self.int(raw, "lane", f"{field}.lane", lo=0),
-            s=self.range(raw, "s", f"{field}.s"),
-            speed=self.range(raw, "speed", f"{field}.speed"),
+            lane=self.integer(raw, "lane", f"{field}.lane", lo=0),
+            s=self.span(raw, "s", f"{field}.s"),
+            speed=self.span(raw, "speed", f"{field}.speed"),
         )
 
     def random_traffic(self, raw: Any) -> RandomTrafficSpec:
@@ -278,7 +278,7 @@ class _Parser:
         if not isinstance(lanes, list) or not lanes or not all(isinstance(x, int) and x >= 0 for x in lanes):
             raise self.fail(f"{f}.lanes", f"must be a non-empty list of lane indices, got {lanes!r}")
         return RandomTrafficSpec(
-            count=(count[0], count[1]), types=tuple(pairs), s=self.range(raw, "s", f"{f}.s"),
-            lanes=tuple(lanes), speed=self.range(raw, "speed", f"{f}.speed"),
+            count=(count[0], count[1]), types=tuple(pairs), s=self.span(raw, "s", f"{f}.s"),
+            lanes=tuple(lanes), speed=self.span(raw, "speed", f"{f}.speed"),
             min_gap_m=self.num(raw, "min_gap_m", f"{f}.min_gap_m", lo=0.0),
         )

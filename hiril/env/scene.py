@@ -10,7 +10,8 @@ the road centre line (positive left); lane index 0 is the rightmost lane.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
+from functools import cached_property
 from typing import Any
 
 
@@ -85,6 +86,15 @@ class RoadInfo:
     start_s: float
     """Distance along the route where the ego started this episode (m)."""
 
+    @cached_property
+    def _as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain dict, built once per RoadInfo and shared by every Scene.to_dict() of the
+        episode (the road is static): treat it as read-only."""
+        return self._as_dict
+
 
 @dataclass(frozen=True)
 class Scene:
@@ -107,8 +117,14 @@ class Scene:
     extra: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain dict (nested dicts/lists of floats, ints, strs)."""
-        return asdict(self)
+        """Plain dict (nested dicts/lists of floats, ints, strs, bools); the "road" entry is
+        shared between the scenes of one episode (see RoadInfo.to_dict), treat it as read-only."""
+        return {
+            "t": self.t, "step": self.step, "scenario": self.scenario, "ego": dict(vars(self.ego)),
+            "others": [dict(vars(o)) for o in self.others], "road": self.road.to_dict(),
+            "goal_distance": self.goal_distance, "distance_travelled": self.distance_travelled, "dt": self.dt,
+            "extra": dict(self.extra),
+        }
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "Scene":
@@ -117,7 +133,7 @@ class Scene:
             return cls(
                 t=float(d["t"]), step=int(d["step"]), scenario=str(d["scenario"]),
                 ego=EgoState(**d["ego"]), others=[VehicleState(**o) for o in d["others"]],
-                road=RoadInfo(**d["road"]), goal_distance=float(d["goal_distance"]),
+                road=RoadInfo(**{f.name: d["road"][f.name] for f in fields(RoadInfo)}), goal_distance=float(d["goal_distance"]),
                 distance_travelled=float(d["distance_travelled"]), dt=float(d.get("dt", 0.1)),
                 extra=dict(d.get("extra", {})),
             )

@@ -3,8 +3,8 @@
 libsumo holds one simulation per process, so at most one :class:`SumoSim` may be live;
 a second raises RuntimeError.  Reset does not reload SUMO: it removes every vehicle
 and re-adds the episode's ones (inserted at rest, then given their speed with
-setPreviousSpeed, so insertion never fails on speed) (measured ~0.2 ms, against ~2 ms for
-simulation.loadState and ~5 ms for simulation.load; see bench/env.py).  SUMO itself is
+setPreviousSpeed, so insertion never fails on speed): measured 0.3-0.5 ms, against
+3-4 ms for simulation.loadState and 9-12 ms for simulation.load (bench/env.py).  SUMO itself is
 deterministic here (vTypes have speedDev 0, IDM has no noise), so an episode depends
 only on the placements, which the env draws from its seeded generator.
 """
@@ -95,13 +95,16 @@ class SumoSim:
         self._ls.vehicle.moveToXY(EGO_ID, "", lane, xf, yf, angle, 2)
         self._ls.vehicle.setSpeed(EGO_ID, speed)
 
-    def move_ego_on_lane(self, edge: str, lane: int, s: float, speed: float, length: float, edge_length: float) -> None:
+    def move_ego_on_lane(self, edge: str, lane: int, s: float, speed: float, length: float, edge_length: float,
+                         dt: float) -> None:
         """Place the ego by lane coordinates (moveTo): ~0.4 us against ~30-100 us for moveToXY.
 
-        SUMO then sees the ego at its lane's centre at the right distance (no lateral
-        offset); the env's own box test still checks the true footprint.
+        moveTo acts at once and SUMO then drives the ego speed * dt further within the
+        step, so it is placed that much behind; after the step SUMO's ego front is at
+        ``s + length / 2`` on its lane centre (no lateral offset); the env's own box test
+        still checks the true footprint.
         """
-        pos = min(max(s + 0.5 * length, 0.0), edge_length)
+        pos = min(max(s + 0.5 * length - speed * dt, 0.0), edge_length)
         self._ls.vehicle.moveTo(EGO_ID, f"{edge}_{lane}", pos)
         self._ls.vehicle.setSpeed(EGO_ID, speed)
 

@@ -44,6 +44,10 @@ class BIQNConfig:
     head_layers: int = 2
     """FC layers after the IQN merge psi(s,a) * phi(tau): 2 = standard IQN (FC hidden[-1], out),
     1 = merge right before the output layer (cheaper; docs/biqn.md compares them)."""
+    shared_taus: bool = True
+    """sample_taus draws ONE set of N taus for the whole batch, returned as a stride-0 expanded
+    [B, N] view; forward sees the stride and embeds the N taus once instead of B*N times.
+    Per-state estimates stay unbiased (docs/biqn.md measures the speed-up)."""
     bayesian_layers: int = 1
     """How many FC layers, counted from the output, are Bayesian (1 = Bayesian output layer on a
     deterministic trunk, len(hidden)+1 = all FC layers). 0 = plain IQN (no epistemic term)."""
@@ -128,8 +132,10 @@ class BIQNCritic(nn.Module):
                 layer.reset_parameters(generator)
 
     def sample_taus(self, batch: int, n: int, generator: torch.Generator | None = None) -> Tensor:
-        """taus [batch, n] ~ U(0, 1), on the critic's device."""
+        """taus [batch, n] ~ U(0, 1), on the critic's device (one shared row if config.shared_taus)."""
         p = self.embedding.linear.weight
+        if self.config.shared_taus:
+            return torch.rand(1, n, generator=generator, device=p.device, dtype=p.dtype).expand(batch, n)
         return torch.rand(batch, n, generator=generator, device=p.device, dtype=p.dtype)
 
     def forward(
@@ -143,6 +149,7 @@ class BIQNCritic(nn.Module):
         """obs [B, *obs_shape], act [B, A], taus [B, N] in [0, 1) -> Z [B, n_theta, N].
 
         One independent weight sample theta_m per m, shared across the batch and taus.
+        taus may be a stride-0 expanded view (same taus for every state); it is then embedded once.
         """
         b = obs.shape[0]
         if tuple(obs.shape[1:]) != self.obs_shape or act.shape != (b, self.act_dim) or taus.dim() != 2 \
@@ -153,12 +160,15 @@ class BIQNCritic(nn.Module):
             )
         if n_theta < 1:
             raise ValueError(f"n_theta must be >= 1, got {n_theta}")
+        # Taus shared by the batch (a stride-0 view from sample_taus): embed one row, broadcast.
+        shared = b > 1 and taus.stride(0) == 0
+        phi = self.embedding(taus[:1] if shared else taus)  # [1 or B, N, d]
         h = torch.cat([self.encoder(obs), act], dim=-1)  # [B, D + A]
         has_m = False  # becomes True once a Bayesian layer adds the leading sample axis
         last = len(self.fc) - 1
         for i, layer in enumerate(self.fc):
             if i == self.merge_index:
-                h = h.unsqueeze(-2) * self.embedding(taus)  # ([M,] B, 1, d) * (B, N, d) -> ([M,] B, N, d)
+                h = h.unsqueeze(-2) * phi  # ([M,] B, 1, d) * (1 or B, N, d) -> ([M,] B, N, d)
             if isinstance(layer, BayesLinear):
                 h = layer(h, n_theta, generator, x_has_samples=has_m)  # [M, B, (N,) d_out]
                 has_m = True

@@ -24,6 +24,7 @@ its lane, independent of the learner's risk score.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -86,22 +87,28 @@ class NoviceConfig:
 
     reaction_s: float = 0.6
     """Reaction delay at the start of each takeover (s): the car coasts, wheel straight."""
-    steer_gain: float = 1.8
+    steer_gain: float = 3.0
     """Over-steering: the expert's steer command times this (clipped to [-1, 1])."""
     lookahead_scale: float = 0.5
     """Shorter look-ahead than the expert's (fraction), another source of over-steering."""
-    time_headway_s: float = 0.6
+    time_headway_s: float = 0.8
     """Follows closer than the expert's 1.2 s (late braking)."""
-    comfort_decel: float = 5.0
+    comfort_decel: float = 4.0
     """Brakes later and harder than the expert's 3 m/s^2."""
-    steer_noise: float = 0.08
-    """Std of the hand noise added to the steer command (normalised units)."""
+    steer_noise: float = 0.15
+    """Std of the hand noise on the steer command (normalised units), AR(1)-correlated."""
+    noise_corr: float = 0.9
+    """AR(1) coefficient of the hand noise per step (a slow wobble, not white jitter)."""
+    perception_delay_s: float = 0.2
+    """Acts on what it saw this long ago (s): with over-steering this makes it weave."""
 
     def __post_init__(self) -> None:
         if self.reaction_s < 0 or self.steer_gain <= 0 or not 0 < self.lookahead_scale <= 1:
             raise ValueError("NoviceConfig: reaction_s >= 0, steer_gain > 0, 0 < lookahead_scale <= 1 required")
         if self.time_headway_s <= 0 or self.comfort_decel <= 0 or self.steer_noise < 0:
             raise ValueError("NoviceConfig: time_headway_s > 0, comfort_decel > 0, steer_noise >= 0 required")
+        if not 0 <= self.noise_corr < 1 or self.perception_delay_s < 0:
+            raise ValueError("NoviceConfig: 0 <= noise_corr < 1 and perception_delay_s >= 0 required")
 
 
 class NoviceOperator:
@@ -118,24 +125,34 @@ class NoviceOperator:
                                           comfort_decel=config.comfort_decel)
         self.expert = ExpertDriver(replace(base, lateral=lat, longitudinal=lon))
         self.rng = np.random.default_rng(seed)
-        self._last_t = -math.inf
-        self._onset_t = -math.inf
+        self._last_t = self._onset_t = -math.inf
+        self._seen: deque[Scene] = deque()
+        self._noise = 0.0
 
     def reset(self, seed: int | None = None) -> None:
         self.expert.reset(seed)
         if seed is not None:
             self.rng = np.random.default_rng(seed)
         self._last_t = self._onset_t = -math.inf
+        self._seen.clear()
+        self._noise = 0.0
 
     def act(self, scene: Scene) -> np.ndarray:
-        # A gap in the calls (or a new episode) means a new takeover: the reaction clock restarts.
+        c = self.config
+        # A gap in the calls (or a new episode) means a new takeover: the reaction clock restarts
+        # and the novice has not been watching the road before it.
         if not (0.0 < scene.t - self._last_t <= 1.5 * scene.dt):
             self._onset_t = scene.t
+            self._seen.clear()
         self._last_t = scene.t
-        a = self.expert.act(scene)
-        if scene.t - self._onset_t < self.config.reaction_s:
+        self._seen.append(scene)
+        while len(self._seen) > 1 and scene.t - self._seen[1].t >= c.perception_delay_s - 1e-9:
+            self._seen.popleft()
+        a = self.expert.act(self._seen[0])  # perception delay
+        if scene.t - self._onset_t < c.reaction_s:
             return np.zeros(2, dtype=np.float32)  # still reacting: hands off, feet off
-        steer = a[0] * self.config.steer_gain + self.config.steer_noise * self.rng.standard_normal()
+        self._noise = c.noise_corr * self._noise + math.sqrt(1 - c.noise_corr**2) * c.steer_noise * self.rng.standard_normal()
+        steer = a[0] * c.steer_gain + self._noise
         return np.array([np.clip(steer, -1.0, 1.0), a[1]], dtype=np.float32)
 
 

@@ -10,11 +10,12 @@ Who publishes what (one writer per key, so an ACL can pin it down)::
 
     hiril/<run>/v1/sim/<worker>/obs          sim worker -> gate       StepObs
     hiril/<run>/v1/sim/<worker>/cmd          gate -> sim worker       ActionCmd
+    hiril/<run>/v1/sim/<worker>/scene        sim worker (queryable)   full Scene dict (msgpack) with road
     hiril/<run>/v1/takeover/request          gate -> all stations     TakeoverRequest
     hiril/<run>/v1/station/<station>/lease   gate -> one station      LeaseGrant | LeaseRevoke | Preemption
     hiril/<run>/v1/station/<station>/input   station -> gate          OperatorInput | Handback | PreemptRequest
     hiril/<run>/v1/station/<station>/status  station -> gate          StationStatus
-    hiril/<run>/v1/transitions/<worker>      gate -> learner          Transition
+    hiril/<run>/v1/transitions/<worker>      gate -> learner          Transition | EpisodeAbort
     hiril/<run>/v1/weights/meta              learner -> gates         WeightsMeta
     hiril/<run>/v1/weights/blob              learner (queryable)      raw weights bytes (get)
     hiril/<run>/v1/metrics/<role>/<id>       any process              Metrics
@@ -88,6 +89,10 @@ class Keys:
     def cmd(self, worker: str) -> str:
         """ActionCmd from the gate to sim worker ``worker``."""
         return f"{self.root}/sim/{check_id(worker, 'worker id')}/cmd"
+
+    def scene(self, worker: str) -> str:
+        """Queryable of sim worker ``worker``: a get returns its latest full scene (with road)."""
+        return f"{self.root}/sim/{check_id(worker, 'worker id')}/scene"
 
     # -- takeovers and stations ------------------------------------------------
     @property

@@ -175,6 +175,10 @@ class OperatorInput(Message, tag="operator_input"):
     active: bool = True
     """Dead-man: True only while the operator holds a key/button; False keeps the
     lease alive but the fallback drives (revoked after the dead-man grace)."""
+    step: int = -1
+    """StepObs ``step`` this action was computed for (-1: not tied to a step, e.g. a
+    person's console). A simulated station sets it; the gate then waits for an input
+    computed for the worker's current step instead of applying a stale one."""
     t_ns: int = 0
 
 
@@ -251,7 +255,28 @@ class Transition(Message, tag="transition"):
     station: str = ""
     """Station id that drove (source == "human"), else ""."""
     weight_version: int = 0
+    info: dict[str, Any] = {}
+    """The env's step info for s_{t+1} (distance_travelled, success, collision,
+    off_road, timeout): what hiril.metrics.EpisodeRecorder needs."""
     t_ns: int = 0
+
+
+class EpisodeAbort(Message, tag="episode_abort"):
+    """Worker ``worker`` vanished mid-episode; key transitions/<worker>.
+
+    The episode ends as truncated after ``steps`` delivered transitions; the step in
+    flight (no s_{t+1}) is not a transition and is not sent."""
+
+    worker: str
+    episode: int
+    steps: int
+    """Transitions of this episode delivered before the abort."""
+    reason: str = "worker_lost"
+    t_ns: int = 0
+
+
+TransitionMessage = Union[Transition, EpisodeAbort]
+"""What arrives on transitions/<worker>."""
 
 
 class WeightsMeta(Message, tag="weights_meta"):
@@ -302,7 +327,7 @@ class Roster(Message, tag="roster"):
 
 ANY_MESSAGE = Union[
     StepObs, ActionCmd, TakeoverRequest, LeaseGrant, LeaseRevoke, Preemption,
-    OperatorInput, Handback, PreemptRequest, StationStatus, Transition,
+    OperatorInput, Handback, PreemptRequest, StationStatus, Transition, EpisodeAbort,
     WeightsMeta, Metrics, Roster,
 ]
 """Union of every message type (decoding an unknown key)."""

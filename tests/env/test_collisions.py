@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from hiril.env import EnvConfig
 from hiril.env.collision import box_corners, boxes_overlap
 
 
@@ -30,20 +31,25 @@ def _drive_until_collision(env, action, other_id: str, max_steps: int = 100):
     pytest.fail(f"no termination within {max_steps} steps")
 
 
-def test_forced_rear_end_is_detected(make_env, write_spec, base_spec):
+PLACEMENTS = ["moveTo", "moveToXY"]
+
+
+@pytest.mark.parametrize("placement", PLACEMENTS)
+def test_forced_rear_end_is_detected(make_env, write_spec, base_spec, placement):
     spec = base_spec(ego={"s": 10.0, "lane": 1, "speed": 4.0},
                      traffic=[{"type": "truck", "lane": 1, "s": 30.0, "speed": 0.0}])
-    env = make_env(str(write_spec(spec)))
+    env = make_env(str(write_spec(spec)), config=EnvConfig(ego_placement=placement))
     clear, info, overlap, r = _drive_until_collision(env, [0.0, 1.0], "truck_0")
     assert info["collision"] and info["collision_with"] == "truck_0" and not info["success"]
     assert overlap, "collision reported before the boxes touched"
     assert clear > 5 and info["reward_terms"]["collision"] == -30.0 and r < -25
 
 
-def test_forced_side_swipe_is_detected(make_env, write_spec, base_spec):
+@pytest.mark.parametrize("placement", PLACEMENTS)
+def test_forced_side_swipe_is_detected(make_env, write_spec, base_spec, placement):
     spec = base_spec(ego={"s": 15.0, "lane": 1, "speed": 5.0},
                      traffic=[{"type": "sedan", "lane": 2, "s": 15.0, "speed": 5.0}])
-    env = make_env(str(write_spec(spec)))
+    env = make_env(str(write_spec(spec)), config=EnvConfig(ego_placement=placement))
     clear, info, overlap, _ = _drive_until_collision(env, [0.4, 0.5], "sedan_0")
     assert info["collision"] and info["collision_with"] == "sedan_0"
     assert overlap and not info["off_road"]
@@ -62,15 +68,3 @@ def test_no_collision_when_passing_with_lane_gap(make_env, write_spec, base_spec
         assert not info["collision"]
         assert not (term or trunc)
 
-
-def test_rear_end_detected_with_moveto_placement(write_spec, base_spec):
-    from hiril.env import DriveEnv, EnvConfig
-
-    spec = base_spec(ego={"s": 10.0, "lane": 1, "speed": 4.0},
-                     traffic=[{"type": "truck", "lane": 1, "s": 30.0, "speed": 0.0}])
-    env = DriveEnv(str(write_spec(spec)), config=EnvConfig(ego_placement="moveTo"))
-    try:
-        clear, info, overlap, _ = _drive_until_collision(env, [0.0, 1.0], "truck_0")
-        assert info["collision"] and info["collision_with"] == "truck_0" and overlap and clear > 5
-    finally:
-        env.close()

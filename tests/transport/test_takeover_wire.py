@@ -164,9 +164,31 @@ def test_stopped_holder_loses_lease_by_silence_and_its_late_inputs_are_stale(sta
         os.kill(stack.procs[holder].pid, signal.SIGCONT)
     assert any(isinstance(e, Revoked) and e.reason == "silence" and e.station == holder for e in stack.events)
     stack.wait_report(lambda r: r[:2] == ("revoke", holder) and r[-1] == "silence")
-    # Inputs it sent on waking (old epoch) were dropped and counted, never applied.
-    stack.pump_until(lambda: stack.desk.metrics()["transport/rejected/stale_epoch"] >= 1, timeout=5)
-    assert stack.desk.control("w0").action == (STEER[other], 0.2)
+    # Whatever it sent on waking (old epoch) was not applied.
+    t_end = time.monotonic() + 0.3
+    while time.monotonic() < t_end:
+        stack.events += stack.desk.poll()
+        assert stack.desk.control("w0").action == (STEER[other], 0.2)
+        time.sleep(0.01)
+
+
+def test_input_with_the_epoch_of_an_ended_lease_is_stale_and_not_applied(stack: Stack) -> None:
+    k = stack.keys
+    with Node.connect(stack.endpoint, k, "station", "s3") as s3:  # a hand-driven station
+        s3.announce()
+        s3.publish(k.station_status("s3"), StationStatus(sender="s3", operator="three"))
+        stack.pump_until(lambda: stack.desk.arbiter.is_known("s3"))
+        stack.desk.request("w0", du=2.0)
+        assert stack.desk.arbiter.holder("w0") == ("s3", 1)
+        s3.publish(k.station_input("s3"), OperatorInput(sender="s3", worker="w0", epoch=1, seq=1, action=[0.9, 0.0]))
+        stack.pump_until(lambda: stack.desk.control("w0").action == (0.9, 0.0))
+        stack.start_station("s1")
+        # s3 goes silent: revoked after 200 ms, s1 takes over under epoch 2.
+        stack.pump_until(lambda: stack.desk.control("w0").station == "s1"
+                         and stack.desk.control("w0").source is Source.HUMAN)
+        s3.publish(k.station_input("s3"), OperatorInput(sender="s3", worker="w0", epoch=1, seq=2, action=[-0.9, 0.0]))
+        stack.pump_until(lambda: stack.desk.metrics()["transport/rejected/stale_epoch"] == 1)
+        assert stack.desk.control("w0").action == (STEER["s1"], 0.2)
 
 
 def test_preemption_by_higher_rank_tells_both_stations(stack: Stack) -> None:

@@ -1,0 +1,63 @@
+"""The risk gate (paper §5.1): who drives, per algorithm, batched over workers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hiril.agents import make_agent
+from hiril.gating import Gate
+from hiril.intervention import InterventionConfig
+
+OBS = (6,)
+
+
+def _obs(b: int) -> np.ndarray:
+    return np.random.default_rng(0).standard_normal((b, *OBS)).astype(np.float32)
+
+
+def test_hiril_hands_over_exactly_where_du_exceeds_tau() -> None:
+    agent = make_agent("hiril", OBS, 2)
+    obs = _obs(64)
+    low = Gate(agent, InterventionConfig(tau_risk=0.0), has_operator=True).propose(obs, explore=False)
+    assert np.all(low.risk_rl > 0) and low.delta.all()  # DU > 0 everywhere: all hand over
+    high = Gate(agent, InterventionConfig(tau_risk=1e9), has_operator=True).propose(obs, explore=False)
+    assert not high.delta.any()
+    tau = float(np.median(high.risk_rl))
+    d = Gate(agent, InterventionConfig(tau_risk=tau), has_operator=True).propose(obs, explore=False)
+    assert np.array_equal(d.delta, d.risk_rl > tau)  # Eq. (23), row by row, on the risk it scored
+
+
+def test_no_operator_means_no_takeover_whatever_the_risk() -> None:
+    agent = make_agent("hiril", OBS, 2)
+    d = Gate(agent, InterventionConfig(tau_risk=-1e9 + 1), has_operator=False).propose(_obs(8), explore=False)
+    assert not d.delta.any()
+
+
+def test_iarl_follows_the_operators_judgement() -> None:
+    agent = make_agent("iarl", OBS, 2)
+    gate = Gate(agent, InterventionConfig(), has_operator=True)
+    d = gate.propose(_obs(4), explore=False, wants_control=lambda i: i % 2 == 1)
+    assert d.delta.tolist() == [False, True, False, True]
+    with pytest.raises(ValueError, match="judgement"):
+        gate.propose(_obs(4), explore=False)
+
+
+def test_td3_never_asks_for_help() -> None:
+    d = Gate(make_agent("td3", OBS, 2), InterventionConfig(tau_risk=0.0), has_operator=True).propose(_obs(8), False)
+    assert not d.delta.any() and np.all(d.risk_rl == 0)
+
+
+def test_holding_rows_stay_with_the_operator() -> None:
+    agent = make_agent("hiril", OBS, 2)
+    d = Gate(agent, InterventionConfig(tau_risk=1e9), has_operator=True).propose(
+        _obs(3), explore=False, holding=np.array([False, True, False]))
+    assert d.delta.tolist() == [False, True, False]
+
+
+def test_human_action_is_scored_for_the_risk_difference() -> None:
+    agent = make_agent("hiril", OBS, 2)
+    gate = Gate(agent, InterventionConfig(), has_operator=True)
+    du_h = gate.score_human(_obs(5), np.zeros((5, 2), np.float32))
+    assert du_h.shape == (5,) and np.all(du_h >= 0) and np.any(du_h > 0)
+    assert np.all(Gate(make_agent("hula", OBS, 2), InterventionConfig(), True).score_human(_obs(5), np.zeros((5, 2), np.float32)) == 0)
