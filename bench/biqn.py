@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import copy
 import json
+import os
 import statistics
 import time
 from dataclasses import dataclass, replace
@@ -47,7 +48,7 @@ class BenchConfig:
     """DU calls timed for the p50/p99 latency."""
     bayesian_layers: int = 1
     """BIQN layout benchmarked for the headline numbers: Bayesian FC layers from the output."""
-    head_layers: int = 2
+    head_layers: int = 1
     """BIQN layout: FC layers after the tau merge."""
     shared_taus: bool = True
     """BIQN layout: one set of taus per batch (embedded once) instead of one per state."""
@@ -172,16 +173,18 @@ def time_updates(fns: dict[str, object], cfg: BenchConfig, b: Batch) -> dict[str
     return {k: statistics.median(v) for k, v in per.items()}
 
 
-def time_du(critic: BIQNCritic, cfg: BenchConfig, batch: int, g: torch.Generator) -> list[float]:
+def time_du(critic: BIQNCritic, cfg: BenchConfig, batch: int, g: torch.Generator) -> tuple[list[float], list[float]]:
+    """Sorted wall-clock and thread-CPU ms per DU call (CPU time excludes time descheduled)."""
     obs = torch.randn(batch, cfg.obs_dim, generator=g)
     act = torch.rand(batch, cfg.act_dim, generator=g) * 2 - 1
-    out = []
+    wall, cpu = [], []
     for i in range(cfg.du_calls + 200):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         dual_uncertainty(critic, obs, act, 8, 8, generator=g)
         if i >= 200:
-            out.append((time.perf_counter() - t0) * 1e3)
-    return sorted(out)
+            wall.append((time.perf_counter() - t0) * 1e3)
+            cpu.append((time.thread_time() - c0) * 1e3)
+    return sorted(wall), sorted(cpu)
 
 
 def layout_key(bayesian_layers: int, head_layers: int, shared_taus: bool) -> str:
@@ -202,10 +205,14 @@ def main(cfg: BenchConfig) -> dict[str, float]:
     b = make_batch(cfg, g)
     hiril = HirilNets(cfg, bcfg, g)
     td3 = TD3Nets(cfg, bcfg.hidden, g)
-    du1 = time_du(hiril.critic, cfg, 1, g)
-    du16 = time_du(hiril.critic, cfg, 16, g)
-    print(f"DU (K_theta=K_tau=8, {cfg.threads} threads): batch 1 p50 {pct(du1, .5):.3f} ms  "
-          f"p99 {pct(du1, .99):.3f} ms | batch 16 p50 {pct(du16, .5):.3f} ms  p99 {pct(du16, .99):.3f} ms")
+    load = os.getloadavg()[0]
+    du1, du1_cpu = time_du(hiril.critic, cfg, 1, g)
+    du16, du16_cpu = time_du(hiril.critic, cfg, 16, g)
+    print(f"load average (1 min) at start: {load:.2f} on {os.cpu_count()} CPUs")
+    print(f"DU (K_theta=K_tau=8, {cfg.threads} threads)  wall: batch 1 p50 {pct(du1, .5):.3f} p99 {pct(du1, .99):.3f} ms"
+          f" | batch 16 p50 {pct(du16, .5):.3f} p99 {pct(du16, .99):.3f} ms")
+    print(f"                              thread CPU: batch 1 p50 {pct(du1_cpu, .5):.3f} p99 "
+          f"{pct(du1_cpu, .99):.3f} ms | batch 16 p50 {pct(du16_cpu, .5):.3f} p99 {pct(du16_cpu, .99):.3f} ms")
     fns: dict[str, object] = {
         "td3": lambda bb, s: td3_update_step(td3, bb, s, g),
         main_key: lambda bb, s: hiril_update_step(hiril, bb, s, g),
@@ -227,7 +234,8 @@ def main(cfg: BenchConfig) -> dict[str, float]:
     main_ms = ms[main_key]
     result = {
         "du_p50_ms": round(pct(du1, .5), 4), "du_p99_ms": round(pct(du1, .99), 4),
-        "du_batch16_p50_ms": round(pct(du16, .5), 4), "biqn_update_ms": round(main_ms, 4),
+        "du_batch16_p50_ms": round(pct(du16, .5), 4), "du_cpu_p99_ms": round(pct(du1_cpu, .99), 4),
+        "du_batch16_cpu_p50_ms": round(pct(du16_cpu, .5), 4), "load_avg_1min": round(load, 2), "biqn_update_ms": round(main_ms, 4),
         "td3_update_ms": round(td3_ms, 4), "update_cost_ratio": round(main_ms / td3_ms, 4),
         "bayesian_layers": cfg.bayesian_layers, "head_layers": cfg.head_layers,
         "shared_taus": cfg.shared_taus, "threads": cfg.threads, "batch": cfg.batch,

@@ -27,7 +27,13 @@ class KLConfig:
     steps: int = 400
     """Updates before the first measurement (then 3 x more)."""
     kl_weights: tuple[float, ...] = (0.0, 1e-4, 1e-3, 1e-2, 1e-1)
+    """KL weights to compare (BIQNConfig.kl_weight)."""
     bayesian_layers: tuple[int, ...] = (1, 2)
+    """Layouts to compare: number of Bayesian FC layers from the output."""
+    head_layers: int = 1
+    """BIQNConfig.head_layers for every run."""
+    shared_taus: bool = True
+    """BIQNConfig.shared_taus for every run."""
     batch: int = 128
     seed: int = 0
     threads: int = 2
@@ -74,17 +80,19 @@ def main(cfg: KLConfig) -> list[dict[str, float]]:
     for bl in cfg.bayesian_layers:
         for kw in cfg.kl_weights:
             g = torch.Generator().manual_seed(cfg.seed)
-            critic = BIQNCritic((4,), 1, BIQNConfig(bayesian_layers=bl, kl_weight=kw), generator=g)
+            critic = BIQNCritic((4,), 1, BIQNConfig(bayesian_layers=bl, kl_weight=kw, head_layers=cfg.head_layers,
+                                                          shared_taus=cfg.shared_taus), generator=g)
             opt = torch.optim.Adam(critic.parameters(), lr=5e-4)
             t0 = time.perf_counter()
             train(critic, opt, cfg.steps, cfg.batch, g)
             m1 = measure(critic, g)
             train(critic, opt, 3 * cfg.steps, cfg.batch, g)
             m2 = measure(critic, g)
-            row = {"bayesian_layers": bl, "kl_weight": kw, **{f"{k}@1": round(v, 5) for k, v in m1.items()},
+            row = {"bayesian_layers": bl, "head_layers": cfg.head_layers, "shared_taus": cfg.shared_taus,
+                   "kl_weight": kw, **{f"{k}@1": round(v, 5) for k, v in m1.items()},
                    **{f"{k}@4": round(v, 5) for k, v in m2.items()}, "s": round(time.perf_counter() - t0, 1)}
             rows.append(row)
-            print(f"B{bl} kl={kw:<7g} | sigma {m1['sigma_mean']:.4f} -> {m2['sigma_mean']:.4f} | ep_in "
+            print(f"B{bl}H{cfg.head_layers}{'s' if cfg.shared_taus else 'p'} kl={kw:<7g} | sigma {m1['sigma_mean']:.4f} -> {m2['sigma_mean']:.4f} | ep_in "
                   f"{m1['ep_in']:.2e} -> {m2['ep_in']:.2e} | ep_out {m1['ep_out']:.2e} -> {m2['ep_out']:.2e} | "
                   f"ratio {m1['ratio']:.1f} -> {m2['ratio']:.1f} | aleatoric {m1['aleatoric']:.3f} -> "
                   f"{m2['aleatoric']:.3f} (true 0.26)", flush=True)

@@ -9,8 +9,8 @@ All in one process, one after the other (libsumo runs one simulation per process
    placement (moveTo, and moveToXY(keepRoute=2)) + setSpeed, simulationStep, one context
    read per step, the ego replaying the expert's seed-0 poses (the SUMO floor under DriveEnv.step);
 3. reset options on that simulation: simulation.load, loadState, remove + re-add;
-4. DriveEnv.step with obs="kinematic" and obs="bev" (ego_placement "moveTo", the
-   default, then "moveToXY"), replaying the expert's seed-0
+4. DriveEnv.step with obs="kinematic" and obs="bev" (ego_placement "moveToXY", the
+   default, then "moveTo"), replaying the expert's seed-0
    actions open loop (recorded untimed first; replay is deterministic, so the traffic is
    the same), resets excluded; DriveEnv.reset timed separately.
 
@@ -144,7 +144,7 @@ def expert_actions(scenario: str) -> tuple[list[np.ndarray], list[tuple]]:
 
 
 def bench_env(scenario: str, obs: str, actions: list[np.ndarray], steps: int,
-              placement: str = "moveTo") -> tuple[float, float]:
+              placement: str = "moveToXY") -> tuple[float, float]:
     env = DriveEnv(scenario, obs=obs, config=EnvConfig(ego_placement=placement))
     try:
         done, elapsed = 0, 0.0
@@ -175,16 +175,16 @@ def main() -> int:
     raw = bench_raw(spec, args.steps, poses)
     kin, reset_kin = bench_env(args.scenario, "kinematic", actions, args.steps)
     bev, reset_bev = bench_env(args.scenario, "bev", actions, args.steps)
-    kin_xy, _ = bench_env(args.scenario, "kinematic", actions, args.steps, "moveToXY")
-    bev_xy, _ = bench_env(args.scenario, "bev", actions, args.steps, "moveToXY")
+    kin_mt, _ = bench_env(args.scenario, "kinematic", actions, args.steps, "moveTo")
+    bev_mt, _ = bench_env(args.scenario, "bev", actions, args.steps, "moveTo")
     rows = [
         ("raw libsumo simulationStep", raw["raw_steps_per_s"], "steps/s"),
         ("raw libsumo + ego moveTo + setSpeed + context", raw["raw_ego_moveto_steps_per_s"], "steps/s"),
         ("raw libsumo + ego moveToXY + setSpeed + context", raw["raw_ego_steps_per_s"], "steps/s"),
         ("DriveEnv.step kinematic (target >= 5000)", kin, "steps/s"),
         ("DriveEnv.step bev (target >= 2000)", bev, "steps/s"),
-        ("DriveEnv.step kinematic, ego_placement=moveToXY", kin_xy, "steps/s"),
-        ("DriveEnv.step bev, ego_placement=moveToXY", bev_xy, "steps/s"),
+        ("DriveEnv.step kinematic, ego_placement=moveTo", kin_mt, "steps/s"),
+        ("DriveEnv.step bev, ego_placement=moveTo", bev_mt, "steps/s"),
         ("reset: simulation.load", raw["reset_load_ms"], "ms"),
         ("reset: simulation.loadState", raw["reset_loadstate_ms"], "ms"),
         ("reset: remove + re-add vehicles", raw["reset_readd_ms"], "ms"),
@@ -195,13 +195,13 @@ def main() -> int:
           f"{os.cpu_count()} CPUs")
     for name, value, unit in rows:
         print(f"  {name:<48s} {value:10.1f} {unit}")
-    print(f"  default (moveTo) / raw+moveTo floor: kinematic {kin / raw['raw_ego_moveto_steps_per_s']:.2f}, "
-          f"bev {bev / raw['raw_ego_moveto_steps_per_s']:.2f}")
-    print(f"  moveToXY variants / raw+moveToXY floor: kinematic {kin_xy / raw['raw_ego_steps_per_s']:.2f}, "
-          f"bev {bev_xy / raw['raw_ego_steps_per_s']:.2f}")
+    print(f"  default (moveToXY) / raw+moveToXY floor: kinematic {kin / raw['raw_ego_steps_per_s']:.2f}, "
+          f"bev {bev / raw['raw_ego_steps_per_s']:.2f}")
+    print(f"  moveTo variants / raw+moveTo floor: kinematic {kin_mt / raw['raw_ego_moveto_steps_per_s']:.2f}, "
+          f"bev {bev_mt / raw['raw_ego_moveto_steps_per_s']:.2f}")
     result = {"scenario": args.scenario, "steps": args.steps, **{k: round(v, 3) for k, v in raw.items()},
               "kinematic_steps_per_s": round(kin, 1), "bev_steps_per_s": round(bev, 1),
-              "kinematic_movetoxy_steps_per_s": round(kin_xy, 1), "bev_movetoxy_steps_per_s": round(bev_xy, 1),
+              "kinematic_moveto_steps_per_s": round(kin_mt, 1), "bev_moveto_steps_per_s": round(bev_mt, 1),
               "reset_ms": round(reset_kin, 3), "reset_bev_ms": round(reset_bev, 3)}
     print(json.dumps(result))
     return 0

@@ -57,13 +57,13 @@ class EnvConfig:
     """BEV row of the ego centre (0 = top = ahead): 36 m ahead, 12 m behind at the defaults."""
     time_limit_s: float | None = None
     """Overrides the scenario's time_limit_s when set."""
-    ego_placement: str = "moveTo"
-    """How the ego is put into SUMO each step. "moveTo" (default): lane + position along it,
-    so SUMO sees the ego in the lane containing its centre at exactly its distance (front
-    bumper identical to "moveToXY" to 1e-4 m), only without the lateral offset inside the
-    lane, which SUMO's lane-based IDM and collision check do not use; single-edge routes
-    only.  "moveToXY": moveToXY(keepRoute=2) with x, y and angle, ~30-100 us more per step
-    (measured by bench/env.py).  The env's own oriented-box test uses the true pose in both."""
+    ego_placement: str = "moveToXY"
+    """How the ego is put into SUMO each step. "moveToXY" (default, ARCHITECTURE §4):
+    moveToXY(keepRoute=2) with x, y and angle, so SUMO sees the ego's true pose. "moveTo":
+    lane + position along it (front bumper identical to "moveToXY" to 1e-4 m), only without
+    the lateral offset inside the lane, which SUMO's lane-based IDM and collision check do
+    not use; single-edge routes only; ~30-100 us cheaper per step (bench/env.py). The env's
+    own oriented-box test uses the true pose in both."""
     vehicle: VehicleModel = field(default_factory=VehicleModel)
     reward: RewardConfig = field(default_factory=RewardConfig)
 

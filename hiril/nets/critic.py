@@ -1,16 +1,17 @@
 """BIQN critic Z_{theta,tau}(s, a) for continuous actions (paper §4.1, Eq. 12, 14).
 
-Layout (Table A1 widths, hidden = (256, 128, 64)):
+Layout (Table A1 widths, hidden = (256, 128, 64); defaults head_layers = 1, bayesian_layers = 1):
 
     x = [encoder(obs), act]                       [B, D + A]      (BEV: conv (6,16) encoder)
-    psi = FC256-ReLU-FC128-ReLU (x)               [B, 128]        trunk
-    phi = ReLU(Linear(cos(pi i tau)))             [B, N, 128]     IQN cosine embedding
-    h = psi * phi                                 [B, N, 128]     IQN merge (Hadamard)
-    Z = FC64-ReLU-FC1 (h)                         [B, N]          head
+    psi = FC256-ReLU-FC128-ReLU-FC64-ReLU (x)     [B, 64]         deterministic trunk
+    phi = ReLU(Linear(cos(pi i tau)))             [1 or B, N, 64] IQN cosine embedding
+    h = psi * phi                                 [B, N, 64]      IQN merge (Hadamard)
+    Z = BayesFC1 (h), theta_1..theta_M            [M, B, N]       Bayesian output layer
 
+head_layers = 2 moves the merge one layer earlier (Dopamine's IQN: merge at 128, then FC64).
 `bayesian_layers` of the FC layers, counted from the output, are BayesLinear; every
 weight sample theta_m (m = 1..n_theta) is shared by the whole batch and all taus, so the
-output is Z [B, n_theta, N]. Which layers are Bayesian is a measured choice, see docs/biqn.md.
+output is Z [B, n_theta, N]. Both layout choices are measured in docs/biqn.md.
 """
 
 from __future__ import annotations
@@ -41,9 +42,9 @@ class BIQNConfig:
     """Default number of weight samples theta_m (M in Eq. 15, K_theta in Eq. 14); Table A1 k_theta."""
     kappa: float = 1.0
     """Huber threshold of the quantile Huber loss (Table A1)."""
-    head_layers: int = 2
-    """FC layers after the IQN merge psi(s,a) * phi(tau): 2 = standard IQN (FC hidden[-1], out),
-    1 = merge right before the output layer (cheaper; docs/biqn.md compares them)."""
+    head_layers: int = 1
+    """FC layers after the IQN merge psi(s,a) * phi(tau): 1 = merge right before the output layer
+    (default, measured cheapest), 2 = Dopamine-style IQN (FC hidden[-1] after the merge)."""
     shared_taus: bool = True
     """sample_taus draws ONE set of N taus for the whole batch, returned as a stride-0 expanded
     [B, N] view; forward sees the stride and embeds the N taus once instead of B*N times.
@@ -55,7 +56,7 @@ class BIQNConfig:
     """Std of the zero-mean Gaussian weight prior p(theta)."""
     init_sigma: float = 0.05
     """Initial posterior std of every Bayesian weight."""
-    kl_weight: float = 1e-3
+    kl_weight: float = 1e-2
     """Multiplier of KL(q||p) (summed over Bayesian params) added to the batch-mean BIQN loss.
     Eq. (10)-(11) drop it; without it the posterior std collapses (docs/biqn.md)."""
     conv_channels: tuple[int, ...] = (6, 16)

@@ -32,6 +32,8 @@ class StationDesk:
         self.counter = counter if counter is not None else RejectionCounter()
         self._alive: set[str] = set()
         self._kinds: dict[str, str] = {}
+        self.last_input: dict[str, OperatorInput] = {}
+        """Latest accepted OperatorInput per station (its ``step`` says what it answers)."""
         keys = node.keys
         self._inputs = node.subscribe(keys.station_input_all, capacity=4096)
         self._status = node.subscribe(keys.station_status_all, capacity=1024)
@@ -59,6 +61,14 @@ class StationDesk:
 
     def control(self, worker: str) -> Control:
         return self.arbiter.control(worker)
+
+    def kind(self, station: str) -> str:
+        """The ``kind`` from the station's last StationStatus ("human" until one arrived)."""
+        return self._kinds.get(station, "human")
+
+    def is_alive(self, station: str) -> bool:
+        """Whether ``station``'s liveliness token is present."""
+        return station in self._alive
 
     def decide(self, worker: str) -> Control:
         return self.arbiter.decide(worker)
@@ -89,6 +99,8 @@ class StationDesk:
             reason: Reject | None
             if isinstance(msg, OperatorInput):
                 reason = self.arbiter.on_input(msg.sender, msg.worker, msg.epoch, msg.action, msg.active)
+                if reason is None:
+                    self.last_input[msg.sender] = msg
             elif isinstance(msg, Handback):
                 reason, more = self.arbiter.on_handback(msg.sender, msg.worker, msg.epoch)
                 events += more

@@ -92,7 +92,10 @@ class ActionCmd(Message, tag="action_cmd"):
     paced: bool = False
     """True while a person holds control: the worker steps at wall-clock pace."""
     reset: bool = False
-    """True: ignore ``action``, reset the env (episode + 1) and publish StepObs step 0."""
+    """True: ignore ``action``, reset the env to episode ``episode`` and publish its StepObs step 0."""
+    scene: bool = False
+    """True: put the full ``scene`` in the StepObs this command produces (the gate sets it
+    while a takeover is pending or held, so stations see every step)."""
     t_ns: int = 0
     """Sender's time.time_ns() when published."""
 

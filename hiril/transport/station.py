@@ -52,6 +52,7 @@ class StationClient:
         self._lock = threading.Lock()
         self._action: tuple[float, float] = (0.0, 0.0)
         self._active = False
+        self._step = -1
         self._ready = True
         self._lease: Lease | None = None
         self._seq = 0
@@ -72,13 +73,22 @@ class StationClient:
         self._thread.start()
         return self
 
-    def set_input(self, action: Sequence[float], active: bool = True) -> None:
-        """Latest [steer, accel] and dead-man state; sent with every OperatorInput."""
+    def set_input(self, action: Sequence[float], active: bool = True, step: int = -1) -> None:
+        """Latest [steer, accel] and dead-man state; sent with every OperatorInput.
+
+        ``step``: the StepObs step this action answers (simulated stations), -1 for none."""
         bad = check_action(action)
         if bad is not None:
             raise ValueError(f"set_input: {bad[1]}")
         with self._lock:
-            self._action, self._active = (float(action[0]), float(action[1])), bool(active)
+            self._action, self._active, self._step = (float(action[0]), float(action[1])), bool(active), int(step)
+
+    def push(self) -> None:
+        """Send the current input now (from the caller's thread) instead of at the next period.
+
+        A simulated station calls it right after :meth:`set_input` for a new step, so the
+        lockstep worker does not wait for the timer. Safe to call from one other thread."""
+        self._send_input()
 
     def set_ready(self, ready: bool) -> None:
         with self._lock:
@@ -133,13 +143,13 @@ class StationClient:
 
     def _send_input(self) -> None:
         with self._lock:
-            lease, action, active = self._lease, self._action, self._active
+            lease, action, active, step = self._lease, self._action, self._active, self._step
             self._seq += 1
             seq = self._seq
         if lease is not None:
             self.node.publish(self.node.keys.station_input(self.id), OperatorInput(
                 sender=self.id, worker=lease.worker, epoch=lease.epoch, seq=seq,
-                action=list(action), active=active, t_ns=time.time_ns()), block=False)
+                action=list(action), active=active, step=step, t_ns=time.time_ns()), block=False)
             self.inputs_sent += 1
 
     def _send_status(self) -> None:

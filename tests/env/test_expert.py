@@ -59,10 +59,10 @@ def test_idm_brakes_for_close_slow_leader():
         ExpertConfig(longitudinal=LongitudinalConfig(desired_speed=0.0))
 
 
-def test_expert_with_movetoxy_placement_and_bad_placement_name():
+def test_expert_with_moveto_placement_and_bad_placement_name():
     from hiril.env import DriveEnv, EnvConfig
 
-    env = DriveEnv("s0", config=EnvConfig(ego_placement="moveToXY"))
+    env = DriveEnv("s0", config=EnvConfig(ego_placement="moveTo"))
     try:
         info = _episode(env, ExpertDriver(), seed=0)
         assert info["success"] and not info["collision"]

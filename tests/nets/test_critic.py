@@ -154,3 +154,16 @@ def test_training_twice_with_one_seed_is_bitwise_identical():
     a, b, c = _short_training(11), _short_training(11), _short_training(12)
     assert all(torch.equal(x, y) for x, y in zip(a, b))
     assert not all(torch.equal(x, y) for x, y in zip(a, c))
+
+
+@pytest.mark.parametrize("head_layers", [1, 2])
+def test_shared_tau_fast_path_equals_the_per_state_computation(head_layers):
+    critic = _critic(head_layers=head_layers, bayesian_layers=2)
+    taus = critic.sample_taus(5, 6, torch.Generator().manual_seed(8))
+    assert taus.shape == (5, 6) and taus.stride(0) == 0  # one row shared by the batch (default)
+    obs, act = torch.randn(5, 6), torch.rand(5, 2)
+    fast = critic(obs, act, taus, 4, torch.Generator().manual_seed(9))
+    slow = critic(obs, act, taus.contiguous(), 4, torch.Generator().manual_seed(9))
+    assert torch.allclose(fast, slow, atol=1e-6)
+    per_state = _critic(shared_taus=False).sample_taus(5, 6, torch.Generator().manual_seed(8))
+    assert per_state.stride(0) != 0 and not torch.allclose(per_state[0], per_state[1])

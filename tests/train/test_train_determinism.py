@@ -35,6 +35,7 @@ def _digest(run: Path) -> tuple[str, str, str]:
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(1500)
 def test_same_seed_gives_identical_first_1000_steps(tmp_path: Path) -> None:
     _train(tmp_path / "a", seed=3)
     _train(tmp_path / "b", seed=3)

@@ -1,0 +1,172 @@
+"""End-to-end numbers of the distributed stack on loopback (issue 5), measured side by side.
+
+    python bench/transport.py [--seconds 10] [--out bench/results/transport.json]
+
+Phases (one router; every service a real process, learner with --no-train):
+  embedded  hiril.train.Trainer's episode loop in this process, no learning, no takeovers
+  1 worker  gate (tau huge: no takeovers) + 1 sim: env steps/s, step RTT (sim -> gate -> sim,
+            measured by the sim from publishing s_t to receiving its ActionCmd)
+  2 workers same gate + 2 sims: summed env steps/s
+  handoff   gate (tau ~ median DU) + 1 sim + 1 expert station: the gate's takeover decision
+            (LeaseGrant) -> the station's action goes out to the worker (gate's clock)
+Ends with one JSON line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import socket
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from hiril.router import start_router  # noqa: E402
+from hiril.services import procs  # noqa: E402
+from hiril.transport.codec import Decoder, Rejected  # noqa: E402
+from hiril.transport.keys import Keys  # noqa: E402
+from hiril.transport.messages import Metrics  # noqa: E402
+from hiril.transport.session import Node  # noqa: E402
+
+RUN = "bench"
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def embedded_rate(seconds: float, scenario: str = "0") -> float:
+    """Env steps/s of the embedded trainer (hiril.train.Trainer's own episode loop: propose, Eq. (22),
+    env step, Eq. (25), replay add, metrics) with no learning and no takeovers (tau huge)."""
+    from hiril.train import TrainConfig, Trainer
+
+    cfg = TrainConfig(scenario=scenario, tau_risk=1e9, learning_starts=10**9, episodes=10**6, threads=1,
+                      progress=False, run_dir=Path(tempfile.mkdtemp(prefix="hiril-bench-emb-")) / "run")
+    trainer = Trainer(cfg)
+    try:
+        t0 = time.perf_counter()
+        while time.perf_counter() - t0 < seconds:
+            trainer._run_episode()
+        return trainer.total_steps / (time.perf_counter() - t0)
+    finally:
+        trainer.close()
+
+
+class Metered:
+    """Collects every Metrics message of the run."""
+
+    def __init__(self, endpoint: str) -> None:
+        self.node = Node.connect(endpoint, Keys(RUN), "station", "bench-observer")
+        self.q = self.node.subscribe(self.node.keys.metrics_all, capacity=65536)
+        self.dec = Decoder(Metrics)
+        self.msgs: list[Metrics] = []
+
+    def pump(self) -> None:
+        for it in self.q.drain():
+            m = self.dec.decode(it.payload)
+            if not isinstance(m, Rejected):
+                self.msgs.append(m)
+
+    def latest(self, sender: str) -> dict[str, float]:
+        self.pump()
+        ms = [m for m in self.msgs if m.sender == sender]
+        return dict(ms[-1].values) if ms else {}
+
+    def rate(self, senders: list[str], seconds: float, warmup: float) -> float:
+        """Summed rollout/env_steps per second of ``senders`` over ``seconds`` after ``warmup``."""
+        time.sleep(warmup)
+        self.pump()
+        t0, s0 = time.time_ns(), sum(self.latest(s).get("rollout/env_steps", 0) for s in senders)
+        time.sleep(seconds)
+        t1, s1 = time.time_ns(), sum(self.latest(s).get("rollout/env_steps", 0) for s in senders)
+        return (s1 - s0) / ((t1 - t0) / 1e9)
+
+    def close(self) -> None:
+        self.node.close()
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seconds", type=float, default=10.0, help="measurement window per phase (s)")
+    ap.add_argument("--warmup", type=float, default=3.0, help="skipped at the start of each phase (s)")
+    ap.add_argument("--out", type=Path, default=Path("bench/results/transport.json"))
+    ap.add_argument("--scene-every", type=int, default=0, help="hiril.sim --scene-every (0: scene on demand)")
+    ap.add_argument("--batch-window-ms", type=float, default=1.0, help="hiril.gate --batch-window-ms")
+    a = ap.parse_args()
+    sim_args = ["--scene-every", str(a.scene_every)]
+    gate_args = ["--batch-window-ms", str(a.batch_window_ms)]
+
+    emb = embedded_rate(a.seconds)
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    router = start_router(endpoint, timeout_s=30)
+    tmp = Path(tempfile.mkdtemp(prefix="hiril-bench-"))
+    common = ["--zenoh", endpoint, "--run", RUN, "--metrics-every-s", "0.2", "--log-level", "WARNING"]
+    running: list[procs.ServiceProcess] = []
+
+    def start(module: str, *args: str) -> procs.ServiceProcess:
+        p = procs.start(module, common + list(args), timeout_s=120)
+        running.append(p)
+        return p
+
+    def stop(p: procs.ServiceProcess) -> None:
+        p.stop()
+        running.remove(p)
+
+    obs = Metered(endpoint)
+    try:
+        start("hiril.learner", "--run-dir", str(tmp / "run"), "--no-train")
+        gate = start("hiril.gate", "--tau-risk", "1e9", *gate_args)
+        s0 = start("hiril.sim", "--worker-id", "w0", "--seed", "0", *sim_args)
+        one = obs.rate(["w0"], a.seconds, a.warmup)
+        v = obs.latest("w0")
+        rtt50, rtt99 = v.get("transport/step_rtt_p50_ms", float("nan")), v.get("transport/step_rtt_p99_ms", float("nan"))
+        g = obs.latest("gate-0")
+        dec50, dec99 = g.get("gate/decide_ms_p50", float("nan")), g.get("gate/decide_ms_p99", float("nan"))
+        s1 = start("hiril.sim", "--worker-id", "w1", "--seed", "1", *sim_args)
+        two = obs.rate(["w0", "w1"], a.seconds, a.warmup)
+        g2 = obs.latest("gate-0")
+        rows_per_batch = g2.get("gate/batched_rows", 0) / max(g2.get("gate/batches", 1), 1)
+        stop(s1)
+        stop(gate)
+        start("hiril.gate", "--tau-risk", "0.00503", *gate_args)
+        s0.stop()
+        running.remove(s0)
+        start("hiril.sim", "--worker-id", "w0", "--seed", "0", *sim_args)
+        start("hiril.operator", "--station-id", "op-0", "--model", "expert")
+        time.sleep(a.warmup + a.seconds)
+        h = obs.latest("gate-0")
+        ho50, ho99, ho_n = (h.get("gate/handoff_ms_p50", float("nan")), h.get("gate/handoff_ms_p99", float("nan")),
+                            h.get("gate/handoff_n", 0))
+    finally:
+        obs.close()
+        for p in reversed(list(running)):
+            p.stop()
+        router.stop()
+
+    res = {"step_rtt_p50_ms": round(rtt50, 3), "step_rtt_p99_ms": round(rtt99, 3),
+           "handoff_p50_ms": round(ho50, 3), "handoff_p99_ms": round(ho99, 3), "handoff_samples": int(ho_n),
+           "gate_decide_p50_ms": round(dec50, 3), "gate_decide_p99_ms": round(dec99, 3),
+           "embedded_steps_per_s": round(emb, 1), "distributed_1w_steps_per_s": round(one, 1),
+           "distributed_2w_steps_per_s": round(two, 1), "distributed_vs_embedded": round(one / emb, 3),
+           "two_worker_scaling": round(two / one, 3), "rows_per_gate_batch_2w": round(rows_per_batch, 2),
+           "seconds": a.seconds, "scene_every": a.scene_every, "batch_window_ms": a.batch_window_ms}
+    print(f"{'':28s}{'measured':>12s}{'target':>10s}")
+    for k, t in [("step_rtt_p50_ms", ""), ("step_rtt_p99_ms", "<= 2"), ("gate_decide_p99_ms", ""),
+                 ("handoff_p99_ms", "<= 20"), ("embedded_steps_per_s", ""), ("distributed_1w_steps_per_s", ""),
+                 ("distributed_2w_steps_per_s", ""), ("distributed_vs_embedded", ">= 0.8"),
+                 ("two_worker_scaling", ">= 1.6")]:
+        print(f"{k:28s}{res[k]:>12}{t:>10s}")
+    a.out.parent.mkdir(parents=True, exist_ok=True)
+    a.out.write_text(json.dumps(res, indent=1) + "\n")
+    print(json.dumps(res))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

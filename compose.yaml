@@ -1,0 +1,101 @@
+# The distributed HiRIL stack: one Zenoh router, simulator workers, the risk gate,
+# the learner and simulated operator stations, all from one image (services/Dockerfile).
+#
+#   services/build-image.sh              # offline-capable image build (see docs/deployment.md)
+#   docker compose up -d                 # or docker-compose (v1) up -d
+#   docker compose up -d --scale sim=3 --scale operator=2
+#
+# Networking: host networking (no NAT on the step loop; scaling needs no ports).
+# Only the router listens, on $HIRIL_BIND:$HIRIL_PORT (default 0.0.0.0:7447), and
+# other machines attach to it, e.g.
+#   python -m hiril.learner --zenoh tcp/THIS_HOST:7447 --run default ...
+# Tests and CI (services/compose-smoke.sh) set HIRIL_BIND=127.0.0.1: loopback only.
+# Overrides (add with -f): services/compose.bridge.yaml (own network namespace, port
+# published), services/compose.secure.yaml (TLS + user/password + ACL).
+# Settings come from the environment or an .env file: HIRIL_IMAGE, HIRIL_BASE_IMAGE,
+# HIRIL_BIND, HIRIL_PORT, HIRIL_RUN, HIRIL_ALGO, HIRIL_SCENARIO, HIRIL_TAU_RISK,
+# HIRIL_OPERATOR_MODEL.
+
+x-hiril: &hiril
+  image: ${HIRIL_IMAGE:-hiril:local}
+  build:
+    context: .
+    dockerfile: services/Dockerfile
+    args:
+      BASE_IMAGE: ${HIRIL_BASE_IMAGE:-debian:bookworm-slim}
+  init: true                 # tini as PID 1: forwards SIGTERM, reaps children
+  network_mode: host
+  restart: unless-stopped
+  stop_grace_period: 15s     # every service exits 0 on SIGTERM after undeclaring
+  environment:
+    HIRIL_ZENOH: tcp/127.0.0.1:${HIRIL_PORT:-7447}
+    HIRIL_LISTEN: tcp/${HIRIL_BIND:-0.0.0.0}:${HIRIL_PORT:-7447}
+    HIRIL_RUN: ${HIRIL_RUN:-default}
+  volumes:
+    - runs:/app/runs         # run directories, checkpoints, the durable transition log
+
+x-depends-router: &depends-router
+  router:
+    condition: service_healthy
+
+services:
+  router:
+    <<: *hiril
+    command: ["router"]
+    volumes: []
+    healthcheck:
+      test: ["CMD", "python", "/app/services/healthcheck.py", "router"]
+      interval: 5s
+      timeout: 10s
+      retries: 5
+      start_period: 5s
+
+  sim:                       # scalable: docker compose up --scale sim=3
+    <<: *hiril
+    command: ["sim", "--scenario", "${HIRIL_SCENARIO:-0}"]
+    depends_on: *depends-router
+    healthcheck:
+      test: ["CMD", "python", "/app/services/healthcheck.py", "sim"]
+      interval: 10s
+      timeout: 10s
+      retries: 3
+      start_period: 30s
+
+  gate:
+    <<: *hiril
+    command: ["gate", "--algo", "${HIRIL_ALGO:-hiril}", "--tau-risk", "${HIRIL_TAU_RISK:-1.0}"]
+    depends_on: *depends-router
+    healthcheck:
+      test: ["CMD", "python", "/app/services/healthcheck.py", "gate"]
+      interval: 10s
+      timeout: 10s
+      retries: 3
+      start_period: 30s
+
+  learner:
+    <<: *hiril
+    command: ["learner", "--algo", "${HIRIL_ALGO:-hiril}", "--run-dir", "runs/${HIRIL_RUN:-default}"]
+    depends_on: *depends-router
+    healthcheck:
+      test: ["CMD", "python", "/app/services/healthcheck.py", "learner"]
+      interval: 10s
+      timeout: 10s
+      retries: 3
+      start_period: 30s
+
+  operator:                  # simulated operator station; scalable like sim
+    <<: *hiril
+    command: ["operator", "--model", "${HIRIL_OPERATOR_MODEL:-expert}"]
+    depends_on: *depends-router
+    healthcheck:
+      test: ["CMD", "python", "/app/services/healthcheck.py", "operator"]
+      interval: 10s
+      timeout: 10s
+      retries: 3
+      start_period: 30s
+
+  # The web console joins here once hiril.console exists (same image, role "console",
+  # bound to localhost unless told otherwise; see docs/deployment.md).
+
+volumes:
+  runs:

@@ -1,0 +1,337 @@
+"""``python -m hiril.gate``: the risk gate of a distributed run.
+
+    python -m hiril.gate --zenoh tcp/HOST:7447 --run default --algo hiril --tau-risk 1.0
+
+Every loop it takes in the workers' StepObs, computes a_RL and DU(s, a_RL) for all
+workers waiting for an action in ONE batched call (:class:`hiril.gating.Gate`, the
+object the embedded trainer uses), decides takeovers by Eq. (23), arbitrates the
+operator stations (:class:`hiril.transport.desk.StationDesk`), answers each worker with
+an ActionCmd (a_RL, the lease holder's a_H, or the safe fallback; Eq. (22)), and ships
+each completed step as a labelled Transition (Eq. (24), onset shaping Eq. (25)) to the
+learner. A worker that waits for a station never blocks the others: waiting is a
+state of that worker's book, not a wait in the loop.
+
+Weights: starts from the same seeded initial networks as the learner (version 0) and
+loads each newer version the learner announces (fetched on a background thread).
+Simulated stations (StationStatus kind != "human") answer each step: the gate waits
+for their input computed for the worker's current step (OperatorInput.step); a person's
+console drives at wall-clock pace with its latest input (ActionCmd.paced).
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+import time
+from collections import deque
+from typing import Any
+
+import numpy as np
+
+from hiril.arbitration import Arbiter, Granted, Source
+from hiril.services.common import MetricsTicker, announce_ready, default_id, parse_cli, setup_logging, stop_on_signals
+from hiril.services.gate_config import GateConfig
+from hiril.services.gate_book import InFlight, Proposal, WorkerBook, make_transition
+from hiril.services.weights import WeightFetcher
+from hiril.transport.codec import Decoder, Reject, Rejected, RejectionCounter
+from hiril.transport.desk import StationDesk
+from hiril.transport.keys import Keys
+from hiril.transport.messages import ActionCmd, EpisodeAbort, StepObs, WeightsMeta, obs_from_bytes
+from hiril.transport.session import Node
+
+log = logging.getLogger("hiril.gate")
+
+
+class GateService:
+    """The gate's state and loop on an open node (role "gate"); :meth:`run_once` is one pass."""
+
+    def __init__(self, cfg: GateConfig, node: Node) -> None:
+        import torch
+
+        import hiril.agents  # noqa: F401 - import before READY, not on the first StepObs
+        from hiril.env.scene import Scene
+        from hiril.operators.models import DangerMonitor
+
+        torch.set_num_threads(cfg.threads)
+        self.cfg, self.node, self.keys = cfg, node, node.keys
+        self.tcfg = cfg.train_config()
+        self.counter = RejectionCounter()
+        self.desk = StationDesk(node, Arbiter(cfg.arbitration(), time.monotonic), self.counter, tau=cfg.tau_risk)
+        self.alive: dict[str, set[str]] = {"sim": set(), "learner": set()}
+        self.presence = node.watch_alive(None)
+        self.obs_q = node.subscribe(self.keys.obs_all, capacity=4096)
+        self.meta_q = node.subscribe(self.keys.weights_meta, capacity=64)
+        self.obs_dec = Decoder(StepObs, counter=self.counter, is_known_sender=self.alive["sim"].__contains__)
+        self.meta_dec = Decoder(WeightsMeta, counter=self.counter, is_known_sender=self.alive["learner"].__contains__)
+        self.fetcher = WeightFetcher(node)
+        self.metrics = MetricsTicker(node, cfg.metrics_every_s)
+        self.books: dict[str, WorkerBook] = {}
+        self.next_episode: dict[str, int] = {}
+        self.monitors: dict[str, Any] = {}
+        self._monitor_cls, self._scene_cls = DangerMonitor, Scene
+        self.agent: Any = None
+        self.gate: Any = None
+        self.weight_version = 0
+        self._asked_version = 0
+        self._next_roster = 0.0
+        self.counts = {"transitions": 0, "human": 0, "fallback": 0, "rl": 0, "aborts": 0, "batches": 0,
+                       "batched_rows": 0, "weight_loads": 0}
+        self.decide_ms: deque[float] = deque(maxlen=2000)  # the latest samples, for percentiles
+        self.handoff_ms: deque[float] = deque(maxlen=2000)
+        self._granted_at: dict[str, float] = {}  # worker -> perf_counter() of its LeaseGrant
+
+    # -- agent ---------------------------------------------------------------------------
+    def _ensure_agent(self, obs_shape: tuple[int, ...]) -> None:
+        if self.agent is not None:
+            return
+        from hiril.agents import make_agent
+        from hiril.gating import Gate
+
+        self.agent = make_agent(self.cfg.algo, obs_shape, 2, self.tcfg.agent_config())
+        self.gate = Gate(self.agent, self.tcfg.intervention(), has_operator=self.cfg.algo != "td3")
+        log.info("agent %s built for observations %s (weights version 0)", self.cfg.algo, obs_shape)
+
+    def _load_weights(self) -> None:
+        for item in self.meta_q.drain():
+            meta = self.meta_dec.decode(item.payload, key=item.key)
+            if not isinstance(meta, Rejected) and meta.version > max(self.weight_version, self._asked_version):
+                self._asked_version = meta.version
+                self.fetcher.request(meta)
+        for meta, state in self.fetcher.results():
+            if self.agent is None or meta.version <= self.weight_version:
+                continue
+            local_steps = self.agent.env_steps
+            self.agent.load_policy_state(state)
+            self.agent.env_steps = max(local_steps, self.agent.env_steps)
+            self.weight_version = meta.version
+            self.counts["weight_loads"] += 1
+            log.info("loaded weights version %d (learner step %d)", meta.version, meta.learner_step)
+
+    # -- workers -------------------------------------------------------------------------
+    def _send(self, book: WorkerBook, cmd: ActionCmd) -> None:
+        self.node.publish(self.keys.cmd(book.worker), cmd)
+
+    def _reset(self, book: WorkerBook, episode: int) -> None:
+        book.start_episode(episode)
+        book.seq += 1
+        self._send(book, ActionCmd(sender=self.node.ident, episode=episode, step=0, seq=book.seq, action=[0.0, 0.0],
+                                   reset=True, weight_version=self.weight_version, t_ns=time.time_ns()))
+
+    def _on_obs(self, msg: StepObs) -> None:
+        w = msg.sender
+        obs = obs_from_bytes(msg.obs, msg.obs_shape)
+        self._ensure_agent(tuple(msg.obs_shape))
+        if obs.shape != self.agent.obs_shape:
+            self.counter.add(Rejected(Reject.BAD_SHAPE, f"obs shape {list(obs.shape)}, the agent takes "
+                                      f"{list(self.agent.obs_shape)}", self.keys.obs(w), w))
+            return
+        book = self.books.get(w)
+        if book is None:
+            # A worker met mid-episode (this gate restarted) starts over at its next episode number.
+            nxt = max(self.next_episode.get(w, 0), msg.episode + (1 if msg.step > 0 else 0))
+            book = self.books[w] = WorkerBook(w, nxt, self.tcfg.intervention())
+            log.info("worker %s joined (at episode %d step %d)", w, msg.episode, msg.step)
+            if msg.step == 0 and msg.episode >= nxt:
+                book.episode = msg.episode
+                book.take_obs(msg, obs)
+            else:
+                self._reset(book, nxt)
+            return
+        if book.state == "resetting":
+            if msg.episode == book.episode and msg.step == 0:
+                book.take_obs(msg, obs)
+            elif time.monotonic() - book.reset_sent > 1.0:
+                self._reset(book, book.episode)
+        elif book.answers(msg):
+            self._complete(book, msg, obs)
+        elif book.is_repeat_of_inflight(msg):
+            f = book.inflight
+            assert f is not None
+            if time.monotonic() - f.sent > 0.5:  # the command may have been lost: send it again
+                self._send(book, self._cmd(book, f))
+
+    def _complete(self, book: WorkerBook, msg: StepObs, obs: np.ndarray) -> None:
+        tr = make_transition(self.node.ident, book, msg)
+        self.node.publish(self.keys.transitions(book.worker), tr)
+        book.delivered += 1
+        self.counts["transitions"] += 1
+        self.counts[tr.source] += 1
+        if msg.terminated or msg.truncated:
+            self.desk.release(book.worker)
+            self.next_episode[book.worker] = book.episode + 1
+            if book.worker in self.monitors:
+                self.monitors[book.worker].reset()
+            self._reset(book, book.episode + 1)
+        else:
+            book.take_obs(msg, obs)
+
+    def _worker_gone(self, w: str) -> None:
+        book = self.books.pop(w, None)
+        self.desk.release(w)
+        if book is None:
+            return
+        if book.delivered > 0:  # no transition of this episode went out: nothing to end, the number is reused
+            self.node.publish(self.keys.transitions(w), EpisodeAbort(
+                sender=self.node.ident, worker=w, episode=book.episode, steps=book.delivered, t_ns=time.time_ns()))
+            self.next_episode[w] = book.episode + 1
+            self.counts["aborts"] += 1
+        log.warning("worker %s left during episode %d after %d steps: episode ends truncated",
+                    w, book.episode, book.delivered)
+
+    def _take_obs(self, items: list[Any]) -> None:
+        for item in items:
+            msg = self.obs_dec.decode(item.payload, key=item.key, expected_sender=self.keys.chunk(item.key, 1))
+            if not isinstance(msg, Rejected):
+                self._on_obs(msg)
+
+    def _gather(self) -> None:
+        """Batching window: wait briefly for workers whose StepObs is about to arrive."""
+        window = self.cfg.batch_window_ms / 1e3
+        if window <= 0:
+            return
+        deadline = time.monotonic() + window
+        while any(b.state == "decide" and b.proposal is None for b in self.books.values()):
+            now = time.monotonic()
+            due = [b for b in self.books.values() if b.state == "inflight" and b.inflight is not None
+                   and now - b.inflight.sent < window]
+            if not due or now >= deadline:
+                return
+            item = self.obs_q.get(timeout=deadline - now)
+            if item is None:
+                return
+            self._take_obs([item] + self.obs_q.drain())
+
+    # -- decisions ---------------------------------------------------------------------
+    def _propose(self) -> None:
+        todo = [b for b in self.books.values() if b.state == "decide" and b.proposal is None]
+        if not todo:
+            return
+        t0 = time.perf_counter()
+        obs = np.stack([b.obs for b in todo])  # [B, *obs_shape]
+        def wants(i: int) -> bool:  # IARL: the operator's own danger judgement on the scene
+            mon = self.monitors.setdefault(todo[i].worker, self._monitor_cls())
+            return mon.wants_control(self._scene_cls.from_dict(todo[i].scene_dict()))
+        d = self.gate.propose(obs, explore=self.cfg.explore,  # one batched call, Eq. (21)-(23)
+                              wants_control=wants if self.cfg.algo == "iarl" else None)
+        for i, b in enumerate(todo):
+            b.proposal = Proposal(d.a_rl[i], float(d.risk_rl[i]), bool(d.delta[i]), self.weight_version)
+        self.decide_ms.append((time.perf_counter() - t0) * 1e3)
+        self.counts["batches"] += 1
+        self.counts["batched_rows"] += len(todo)
+
+    def _cmd(self, book: WorkerBook, f: InFlight) -> ActionCmd:
+        paced = f.source == "human" and self.desk.kind(f.station) == "human"
+        # Stations (and IARL's danger monitor) need the scene of every step while a human is involved.
+        scene = self.cfg.algo == "iarl" or self.desk.control(book.worker).source is not Source.RL
+        return ActionCmd(sender=self.node.ident, episode=book.episode, step=f.step, seq=f.seq, action=f.action,
+                         source=f.source, station=f.station,  # type: ignore[arg-type]
+                         epoch=0 if f.source != "human" else self._epoch(book),
+                         weight_version=f.weight_version, paced=paced, scene=scene, t_ns=time.time_ns())
+
+    def _epoch(self, book: WorkerBook) -> int:
+        h = self.desk.arbiter.holder(book.worker)
+        return h[1] if h else 0
+
+    def _act(self, book: WorkerBook) -> None:
+        p, w = book.proposal, book.worker
+        assert p is not None and book.obs_msg is not None
+        if p.want:
+            self._note(self.desk.request(w, p.du_rl))
+        elif self.desk.control(w).source is not Source.RL:
+            self.desk.release(w)  # risk back under tau (rule 7)
+        c = self.desk.control(w)
+        if c.source is Source.WAITING:
+            return
+        if c.source is Source.HUMAN and self.desk.kind(c.station) != "human":
+            li = self.desk.last_input.get(c.station)
+            if li is None or li.worker != w or li.epoch != c.epoch or li.step != book.step:
+                return  # a simulated station answers each step: wait for its input for this one
+        c = self.desk.decide(w)  # counted in human/* stats
+        a_rl = [float(x) for x in p.a_rl]
+        a_h = du_h = None
+        if c.source in (Source.HUMAN, Source.FALLBACK):
+            assert c.action is not None
+            a_h = [float(x) for x in c.action]
+            du_h = float(self.gate.score_human(book.obs[None], np.asarray([a_h], dtype=np.float32))[0])
+        delta = int(c.source is Source.HUMAN)  # the fallback is no demonstration: Delta = 0
+        action = a_h if a_h is not None else a_rl  # Eq. (22)
+        book.seq += 1
+        f = InFlight(seq=book.seq, step=book.step, obs=book.obs_msg.obs, obs_shape=list(book.obs_msg.obs_shape),
+                     action=action, a_rl=a_rl, a_h=a_h, du_rl=max(p.du_rl, 0.0), du_h=du_h, delta=delta,
+                     source=c.source.value, station=c.station if delta else "", weight_version=p.weight_version)
+        book.inflight, book.state = f, "inflight"
+        self._send(book, self._cmd(book, f))
+        t_grant = self._granted_at.pop(w, None)
+        if t_grant is not None and delta:  # handoff: takeover decision -> the station's action goes out
+            self.handoff_ms.append((time.perf_counter() - t_grant) * 1e3)
+
+    def _note(self, events: list[Any]) -> None:
+        for e in events:
+            if isinstance(e, Granted):
+                self._granted_at[e.worker] = time.perf_counter()
+
+    # -- loop --------------------------------------------------------------------------
+    def run_once(self) -> None:
+        for item in self.presence.drain():
+            try:
+                role, ident = self.keys.parse_alive(item.key)
+            except ValueError:
+                continue
+            if role in self.alive:
+                (self.alive[role].add if item.kind == "put" else self.alive[role].discard)(ident)
+                if role == "sim" and item.kind == "delete":
+                    self._worker_gone(ident)
+        self._note(self.desk.poll())
+        waiting = any(b.state == "decide" for b in self.books.values())
+        first = self.obs_q.get(timeout=0.002 if waiting else 0.01)
+        self._take_obs(([first] if first else []) + self.obs_q.drain())
+        self._gather()
+        self._load_weights()
+        self._note(self.desk.poll())
+        self._propose()
+        for book in list(self.books.values()):
+            if book.state == "decide" and book.proposal is not None:
+                self._act(book)
+        now = time.monotonic()
+        if now >= self._next_roster:
+            self._next_roster = now + self.cfg.roster_every_s
+            self.desk.publish_roster(sorted(self.books))
+        if self.metrics.due():
+            self.metrics.publish(self.values(), self.counts["transitions"])
+
+    def values(self) -> dict[str, float]:
+        v: dict[str, float] = {**self.desk.metrics(), "weights/version": self.weight_version,
+                               "gate/workers": len(self.books), **{f"gate/{k}": n for k, n in self.counts.items()}}
+        for name, xs in (("decide", self.decide_ms), ("handoff", self.handoff_ms)):
+            if xs:
+                arr = np.asarray(xs)
+                v[f"gate/{name}_ms_p50"], v[f"gate/{name}_ms_p99"] = np.percentile(arr, 50), np.percentile(arr, 99)
+                v[f"gate/{name}_n"] = len(xs)  # samples in the window (at most 2000)
+        return v
+
+    def close(self) -> None:
+        self.fetcher.close()
+
+
+def main(argv: list[str] | None = None) -> int:
+    cfg = parse_cli(GateConfig, argv, __doc__)
+    setup_logging(cfg.log_level)
+    stop = stop_on_signals()
+    node = Node.connect(cfg.zenoh, Keys(cfg.run), "gate", cfg.gate_id or default_id("gate"), cfg.connect_timeout_s)
+    service = None
+    try:
+        service = GateService(cfg, node)
+        node.announce()
+        announce_ready("gate", node.ident, cfg.zenoh)
+        while not stop.is_set():
+            service.run_once()
+        service.metrics.publish(service.values(), service.counts["transitions"])
+        return 0
+    finally:
+        if service is not None:
+            service.close()
+        node.close()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,66 @@
+"""Configuration of the risk gate service (``python -m hiril.gate``)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from hiril.arbitration import ArbitrationConfig
+from hiril.services.common import ServiceConfig
+from hiril.transport.keys import check_id
+
+
+@dataclass(frozen=True)
+class GateConfig(ServiceConfig):
+    """The risk gate (one per run)."""
+
+    gate_id: str = "gate-0"
+    """This gate's id (sender of its commands, leases and transitions)."""
+    algo: str = "hiril"
+    """Agent: hiril, td3, iarl or hula (must match the learner's)."""
+    seed: int = 0
+    """Agent seed (must match the learner's: both start from the same version-0 networks)."""
+    tau_risk: float = 1.0
+    """Takeover threshold of Eq. (23) on DU(s, a_RL) (hula: return variance)."""
+    r_p: float = -1.0
+    """Onset shaping of Eq. (25) (<= 0)."""
+    shaping: bool = True
+    """Apply Eq. (25)."""
+    du_mode: str = "dual"
+    """HiRIL risk: dual, epistemic or aleatoric."""
+    expl_decay_steps: int = 30_000
+    """Env steps over which exploration decays (Eq. (21)); must match the learner's."""
+    explore: bool = True
+    """Add Eq. (21) exploration noise to a_RL (--no-explore for evaluation)."""
+    max_wait_s: float = 1.0
+    """A pending takeover waits this long for a free station, then the safe fallback drives (s)."""
+    lease_timeout_s: float = 0.2
+    """Revoke a lease after this much input silence (s)."""
+    batch_window_ms: float = 1.0
+    """When some workers wait for an action and others' next StepObs is due (command out
+    less than this long ago), wait up to this long for them so a_RL and DU of all are
+    computed in one batched call (0 = never wait)."""
+    roster_every_s: float = 0.5
+    """Publish the Roster this often (s)."""
+    threads: int = 1
+    """torch CPU threads."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_id(self.gate_id, "--gate-id")
+        if self.batch_window_ms < 0:
+            raise ValueError(f"--batch-window-ms must be >= 0, got {self.batch_window_ms}")
+        if self.roster_every_s <= 0 or self.threads < 1:
+            raise ValueError("--roster-every-s must be > 0 and --threads >= 1")
+        self.train_config()  # validates algo, tau_risk, r_p, du_mode
+        self.arbitration()
+
+    def train_config(self) -> Any:
+        from hiril.train import TrainConfig
+
+        return TrainConfig(algo=self.algo, seed=self.seed, tau_risk=self.tau_risk,  # type: ignore[arg-type]
+                           r_p=self.r_p, shaping=self.shaping, du_mode=self.du_mode,  # type: ignore[arg-type]
+                           expl_decay_steps=self.expl_decay_steps)
+
+    def arbitration(self) -> ArbitrationConfig:
+        return ArbitrationConfig(lease_timeout_s=self.lease_timeout_s, max_wait_s=self.max_wait_s)

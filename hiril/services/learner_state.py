@@ -1,0 +1,162 @@
+"""The learner's durable state: agent, replay, open episodes, transition log, checkpoints.
+
+Kept apart from the bus loop (hiril.learner) so that rebuilding after a restart —
+checkpoint, then every log record after the checkpoint's offset — is plain code.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from hiril.experiments.rundir import RunDir
+from hiril.metrics import EpisodeRecorder
+from hiril.replay.buffer import ReplayBuffer, ReplayConfig
+from hiril.replay.buffer import Transition as ReplayTransition
+from hiril.services.translog import TransitionLog, read_records
+from hiril.transport.codec import Decoder, Rejected
+from hiril.transport.messages import EpisodeAbort, Transition, TransitionMessage, obs_from_bytes
+
+log = logging.getLogger(__name__)
+
+LOG_NAME = "transitions.log"
+
+
+def to_replay(msg: Transition) -> ReplayTransition:
+    """The replay row of a wire Transition (a_H and DU(s, a_H) are 0 when no human acted: Delta = 0)."""
+    zeros = np.zeros(len(msg.action), dtype=np.float32)
+    human = bool(msg.delta)
+    return ReplayTransition(
+        obs=obs_from_bytes(msg.obs, msg.obs_shape), action=np.asarray(msg.action, dtype=np.float32),
+        reward=float(msg.reward_shaped), next_obs=obs_from_bytes(msg.next_obs, msg.obs_shape),
+        terminated=bool(msg.terminated), truncated=bool(msg.truncated), delta=human,
+        a_rl=np.asarray(msg.action_rl, dtype=np.float32),
+        a_h=np.asarray(msg.action_h, dtype=np.float32) if human and msg.action_h is not None else zeros,
+        du_rl=float(msg.du_rl), du_h=float(msg.du_h) if human and msg.du_h is not None else 0.0)
+
+
+class LearnerState:
+    """Everything the learner must not lose; see the module docstring."""
+
+    def __init__(self, run_dir: Path, algo: str, agent_config: Any, replay_config: ReplayConfig,
+                 config: Any = None) -> None:
+        self.rundir = RunDir(run_dir)
+        self.algo, self.agent_config, self.replay_config = algo, agent_config, replay_config
+        self.agent: Any = None
+        self.replay: ReplayBuffer | None = None
+        self.received = self.episodes_done = self.aborts = self.weight_version = 0
+        self.max_version_seen = 0
+        self.label_counts: dict[str, int] = {}
+        self.recorders: dict[tuple[str, int], EpisodeRecorder] = {}
+        self._written: set[tuple[str, int]] = set()  # episodes already in episodes.jsonl (rebuild only)
+        ckpt = self.rundir.checkpoints / "last.pt"
+        offset = 0
+        if ckpt.exists():
+            offset = self._load(ckpt)
+        elif not (self.rundir.path / "config.json").exists():
+            self.rundir.create(config if config is not None else {"algo": algo}, exist_ok=True)
+        log_path = self.rundir.path / LOG_NAME
+        if log_path.exists():
+            self._rebuild(log_path, offset)
+        self.log = TransitionLog(log_path)
+
+    # -- data ---------------------------------------------------------------------------
+    def _ensure(self, obs_shape: list[int]) -> None:
+        if self.agent is None:
+            from hiril.agents import make_agent
+
+            self.agent = make_agent(self.algo, tuple(obs_shape), 2, self.agent_config)
+            self.replay = ReplayBuffer(tuple(obs_shape), 2, self.replay_config)
+
+    def add(self, msg: Transition) -> None:
+        """One delivered transition: replay row, episode metrics, label counts."""
+        self._ensure(msg.obs_shape)
+        assert self.replay is not None
+        self.replay.add(to_replay(msg))
+        self.received += 1
+        key = f"{msg.worker}/{msg.source}"
+        self.label_counts[key] = self.label_counts.get(key, 0) + 1
+        self.max_version_seen = max(self.max_version_seen, msg.weight_version)
+        rec = self.recorders.setdefault((msg.worker, msg.episode), EpisodeRecorder(msg.episode, msg.worker))
+        rec.step(msg.reward, msg.reward_shaped - msg.reward, bool(msg.delta), msg.info,
+                 fallback=msg.source == "fallback")
+        if msg.terminated or msg.truncated:
+            self._finish(msg.worker, msg.episode, du_rl_last=msg.du_rl)
+
+    def abort(self, msg: EpisodeAbort) -> None:
+        """The worker vanished: its open episode ends as truncated."""
+        self.aborts += 1
+        self._finish(msg.worker, msg.episode, truncated=True, end=msg.reason)
+
+    def _finish(self, worker: str, episode: int, **extra: Any) -> None:
+        rec = self.recorders.pop((worker, episode), None)
+        if rec is None:
+            return
+        self.episodes_done += 1
+        if (worker, episode) not in self._written:
+            self.rundir.append("episodes.jsonl", rec.finish(**extra).to_dict())
+
+    # -- persistence ---------------------------------------------------------------------
+    def save(self) -> Path | None:
+        """Checkpoint (atomic rename); the log is fsynced first so its offset is durable."""
+        self.log.sync()
+        state = {
+            "agent": self.agent.state_dict() if self.agent is not None else None,
+            "obs_shape": list(self.agent.obs_shape) if self.agent is not None else None,
+            "replay": self.replay.state_dict() if self.replay is not None else None,
+            "counters": {"received": self.received, "episodes_done": self.episodes_done, "aborts": self.aborts,
+                         "weight_version": self.weight_version, "max_version_seen": self.max_version_seen},
+            "label_counts": dict(self.label_counts),
+            "recorders": {f"{w}|{e}": dict(vars(r)) for (w, e), r in self.recorders.items()},
+            "log_offset": self.log.offset,
+        }
+        self.rundir.checkpoints.mkdir(parents=True, exist_ok=True)
+        tmp = self.rundir.checkpoints / "last.pt.tmp"
+        torch.save(state, tmp)
+        tmp.replace(self.rundir.checkpoints / "last.pt")
+        return self.rundir.checkpoints / "last.pt"
+
+    def _load(self, path: Path) -> int:
+        from hiril.agents import agent_from_state
+
+        state = torch.load(path, weights_only=False)
+        if state["agent"] is not None:
+            shape = tuple(state["obs_shape"])
+            self.agent = agent_from_state(state["agent"], shape, 2)
+            self.replay = ReplayBuffer(shape, 2, self.replay_config)
+            self.replay.load_state_dict(state["replay"])
+        c = state["counters"]
+        self.received, self.episodes_done, self.aborts = c["received"], c["episodes_done"], c["aborts"]
+        self.weight_version, self.max_version_seen = c["weight_version"], c["max_version_seen"]
+        self.label_counts = dict(state["label_counts"])
+        for k, d in state["recorders"].items():
+            w, e = k.rsplit("|", 1)
+            rec = EpisodeRecorder.__new__(EpisodeRecorder)
+            rec.__dict__.update(d)
+            self.recorders[(w, int(e))] = rec
+        log.info("checkpoint %s: %d transitions, weights v%d", path, self.received, self.weight_version)
+        return int(state["log_offset"])
+
+    def _rebuild(self, path: Path, offset: int) -> None:
+        dec = Decoder(TransitionMessage)
+        self._written = {(r.get("worker", ""), int(r["episode"])) for r in self.rundir.read("episodes.jsonl")}
+        n = 0
+        for _, payload in read_records(path, offset):
+            msg = dec.decode(payload)
+            if isinstance(msg, Rejected):
+                continue
+            if isinstance(msg, EpisodeAbort):
+                self.abort(msg)
+            else:
+                self.add(msg)
+                n += 1
+        self._written = set()
+        if n:
+            log.info("re-added %d logged transitions after the checkpoint (log offset %d)", n, offset)
+
+    def close(self) -> None:
+        self.log.close()

@@ -1,0 +1,103 @@
+"""Durable, append-only transition log (ARCHITECTURE §7: human data must not be lost).
+
+File layout: the 8-byte magic ``HIRILTL1``, then records ``<u32 length><u32 crc32><payload>``
+(little-endian), one per message received on ``transitions/<worker>``. The payload is
+the message exactly as it came off the wire (MessagePack, already validated), so the
+log is readable with any MessagePack library and decodes with
+``hiril.transport.codec.Decoder(TransitionMessage)``.
+
+The learner appends a record *before* it adds the transition to replay; a restarted
+learner loads its checkpoint (which stores the log offset it had reached) and re-adds
+every record after that offset. A torn last record (crash mid-write) is detected by
+its length / CRC and ignored, and the next append truncates it away.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import struct
+import zlib
+from collections.abc import Iterator
+from pathlib import Path
+
+log = logging.getLogger(__name__)
+
+MAGIC = b"HIRILTL1"
+_HEAD = struct.Struct("<II")
+
+
+def read_records(path: Path | str, start: int = 0) -> Iterator[tuple[int, bytes]]:
+    """(offset after the record, payload) for every intact record at or after byte ``start``.
+
+    ``start`` 0 means the beginning (after the magic). Stops at the first torn record."""
+    p = Path(path)
+    if not p.exists():
+        raise FileNotFoundError(f"no transition log at {p}")
+    with open(p, "rb") as fh:
+        if fh.read(len(MAGIC)) != MAGIC:
+            raise ValueError(f"{p} is not a HiRIL transition log (bad magic); point --run-dir at a learner run")
+        pos = max(start, len(MAGIC))
+        fh.seek(pos)
+        while True:
+            head = fh.read(_HEAD.size)
+            if len(head) < _HEAD.size:
+                if head:
+                    log.warning("%s: torn record header at byte %d ignored", p, pos)
+                return
+            n, crc = _HEAD.unpack(head)
+            payload = fh.read(n)
+            if len(payload) < n or zlib.crc32(payload) != crc:
+                log.warning("%s: torn or corrupt record at byte %d ignored (and everything after it)", p, pos)
+                return
+            pos += _HEAD.size + n
+            yield pos, payload
+
+
+class TransitionLog:
+    """Appends records to ``path`` (created with its magic when new)."""
+
+    def __init__(self, path: Path | str, fsync_every: int = 256) -> None:
+        if fsync_every < 1:
+            raise ValueError(f"fsync_every must be >= 1, got {fsync_every}")
+        self.path = Path(path)
+        self.fsync_every = fsync_every
+        end = len(MAGIC)
+        if self.path.exists() and self.path.stat().st_size > 0:
+            for end, _ in read_records(self.path):
+                pass
+            if end != self.path.stat().st_size:
+                log.warning("%s: truncating a torn tail of %d bytes", self.path, self.path.stat().st_size - end)
+                os.truncate(self.path, end)
+            self._fh = open(self.path, "ab")  # noqa: SIM115
+        else:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._fh = open(self.path, "wb")  # noqa: SIM115
+            self._fh.write(MAGIC)
+            self._fh.flush()
+        self.offset = end
+        self.records = 0
+        self._unsynced = 0
+
+    def append(self, payload: bytes) -> int:
+        """Write one record (flushed to the OS at once); returns the offset after it."""
+        self._fh.write(_HEAD.pack(len(payload), zlib.crc32(payload)))
+        self._fh.write(payload)
+        self._fh.flush()
+        self.offset += _HEAD.size + len(payload)
+        self.records += 1
+        self._unsynced += 1
+        if self._unsynced >= self.fsync_every:
+            self.sync()
+        return self.offset
+
+    def sync(self) -> None:
+        """fsync: the records survive a machine crash, not just a process crash."""
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
+        self._unsynced = 0
+
+    def close(self) -> None:
+        if not self._fh.closed:
+            self.sync()
+            self._fh.close()

@@ -1,0 +1,242 @@
+"""``python -m hiril.sim``: one simulator worker (libsumo DriveEnv) on the Zenoh bus.
+
+    python -m hiril.sim --zenoh tcp/HOST:7447 --run default --worker-id sim-0 --scenario 0 --seed 0
+
+Lockstep with the gate: publish ``StepObs`` on ``sim/<worker>/obs`` after every reset and
+step, wait for the ``ActionCmd`` on ``sim/<worker>/cmd`` that answers it, apply it, repeat.
+Steps as fast as the gate answers, or at wall-clock pace (one ``step_length`` per step)
+while the command says ``paced`` (a person drives). Episode ``e`` is reset with seed
+``seed * 100_003 + e``, as in the embedded trainer.
+
+Building the scene costs as much as a SUMO step, so (like the embedded trainer, which
+builds it only when an operator looks) ``StepObs.scene`` is filled on step 0 (with the
+road, static within an episode), when the command asked for it (``ActionCmd.scene``: the
+gate sets it while a takeover is pending or held) and every ``scene_every`` steps;
+otherwise it is empty. The queryable ``sim/<worker>/scene`` answers a get with the
+current full scene (MessagePack map with road, ``episode`` and ``step``), e.g. for a
+station granted a worker whose last StepObs had no scene, or a console watching.
+While a StepObs stays unanswered the worker re-publishes it
+every ``republish_s`` (a gate that starts later, or restarts, picks the worker up).
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+import time
+from collections import deque
+from dataclasses import dataclass
+from typing import Any
+
+import msgspec
+import numpy as np
+
+from hiril.services.common import (
+    MetricsTicker, ServiceConfig, announce_ready, default_id, parse_cli, setup_logging, stop_on_signals,
+)
+from hiril.transport.codec import Decoder, Rejected
+from hiril.transport.keys import Keys, check_id
+from hiril.transport.messages import ActionCmd, StepObs, obs_to_bytes
+from hiril.transport.session import Node
+
+log = logging.getLogger("hiril.sim")
+
+INFO_KEYS = ("distance_travelled", "success", "collision", "off_road", "timeout")
+"""The env info fields a StepObs carries (what hiril.metrics.EpisodeRecorder reads)."""
+
+
+@dataclass(frozen=True)
+class SimConfig(ServiceConfig):
+    """One simulator worker."""
+
+    worker_id: str = ""
+    """Worker id (key chunk); default sim-<hostname>-<pid>, unique per process (compose --scale)."""
+    scenario: str = "0"
+    """Scenario: 0-5, s0-s5, or a path to a scenario spec."""
+    seed: int = 0
+    """Seeds the resets: episode e uses seed * 100_003 + e."""
+    obs: str = "kinematic"
+    """Observation: kinematic or bev (the gate and learner take the shape from the messages)."""
+    time_limit_s: float | None = None
+    """Override the scenario's episode time limit (s)."""
+    scene_every: int = 0
+    """Also fill StepObs.scene every this many steps (0: only step 0 and when the gate asks)."""
+    republish_s: float = 0.5
+    """Re-publish an unanswered StepObs this often (s)."""
+    max_episodes: int | None = None
+    """Exit 0 after this many finished episodes (benchmarks); None = run until SIGTERM."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.worker_id:
+            check_id(self.worker_id, "--worker-id")
+        if self.obs not in ("kinematic", "bev"):
+            raise ValueError(f"--obs must be kinematic or bev, got {self.obs!r}")
+        if self.scene_every < 0:
+            raise ValueError(f"--scene-every must be >= 0 (0 = on demand only), got {self.scene_every}")
+        if self.republish_s <= 0:
+            raise ValueError(f"--republish-s must be > 0, got {self.republish_s}")
+        if self.max_episodes is not None and self.max_episodes < 1:
+            raise ValueError(f"--max-episodes must be >= 1 or omitted, got {self.max_episodes}")
+
+
+def episode_seed(seed: int, episode: int) -> int:
+    """The reset seed of ``episode`` (same rule as hiril.train.Trainer)."""
+    return seed * 100_003 + episode
+
+
+def step_info(info: dict[str, Any]) -> dict[str, Any]:
+    """The metric fields of an env info dict, as plain floats / bools."""
+    return {k: (bool(info[k]) if isinstance(info[k], (bool, np.bool_)) else float(info[k]))
+            for k in INFO_KEYS if k in info}
+
+
+class SimWorker:
+    """The worker's loop state around one DriveEnv (call :meth:`run`)."""
+
+    def __init__(self, cfg: SimConfig, node: Node, env: Any) -> None:
+        self.cfg, self.node, self.env = cfg, node, env
+        self.worker = node.ident
+        keys = node.keys
+        self.cmds = node.subscribe(keys.cmd(self.worker), capacity=64)
+        self.scene_q = node.serve(keys.scene(self.worker))
+        self.gates: set[str] = set()
+        self.presence = node.watch_alive("gate")
+        self.dec = Decoder(ActionCmd, is_known_sender=self.gates.__contains__)
+        self.metrics = MetricsTicker(node, cfg.metrics_every_s)
+        self.episode, self.step, self.done = -1, 0, False
+        self.last_obs: StepObs | None = None
+        self.last_pub = 0.0
+        self._sent_ns, self._republished = 0, False
+        self.last_step_t = 0.0
+        self.ep_reward, self.episodes_done, self.steps_total = 0.0, 0, 0
+        self.rtt_ms: deque[float] = deque(maxlen=2000)  # step round trips (rl steps), latest window
+        self._road: dict[str, Any] = {}
+
+    # -- env side -------------------------------------------------------------------
+    def _publish(self, obs: np.ndarray, reward: float, terminated: bool, truncated: bool,
+                 info: dict[str, Any], seq: int, want_scene: bool = False) -> None:
+        every = self.cfg.scene_every
+        light: dict[str, Any] = {}
+        if self.step == 0:
+            light = self.env.scene().to_dict()
+            self._road = light["road"]
+        elif want_scene or (every > 0 and self.step % every == 0):
+            light = {k: v for k, v in self.env.scene().to_dict().items() if k != "road"}
+        data, shape = obs_to_bytes(obs)
+        self.last_obs = StepObs(sender=self.worker, episode=self.episode, step=self.step, obs=data, obs_shape=shape,
+                                reward=float(reward), terminated=bool(terminated), truncated=bool(truncated),
+                                scene=light, info=step_info(info), action_seq=seq, t_ns=time.time_ns())
+        self._send()
+
+    def _send(self) -> None:
+        assert self.last_obs is not None
+        self._republished = self.last_pub > 0 and self.last_obs.t_ns == self._sent_ns
+        self._sent_ns = self.last_obs.t_ns
+        self.last_pub = time.monotonic()
+        self.node.publish(self.node.keys.obs(self.worker), self.last_obs)
+
+    def reset(self, episode: int) -> None:
+        self.episode, self.step, self.done, self.ep_reward = episode, 0, False, 0.0
+        obs, info = self.env.reset(seed=episode_seed(self.cfg.seed, episode))
+        self.last_step_t = time.monotonic()
+        self._publish(obs, 0.0, False, False, info, -1)
+
+    def apply(self, cmd: ActionCmd) -> None:
+        if cmd.paced:  # a person drives: one step per step_length of wall-clock time
+            wait = self.last_step_t + self.env.cfg.step_length - time.monotonic()
+            if wait > 0:
+                time.sleep(wait)
+        self.last_step_t = time.monotonic()
+        obs, reward, terminated, truncated, info = self.env.step(np.asarray(cmd.action, dtype=np.float32))
+        self.step += 1
+        self.steps_total += 1
+        self.ep_reward += float(reward)
+        self.done = bool(terminated or truncated)
+        self._publish(obs, reward, terminated, truncated, info, cmd.seq, cmd.scene)
+        if self.done:
+            self.episodes_done += 1
+            log.info("episode %d ended after %d steps: reward %.2f, distance %.1f m%s", self.episode, self.step,
+                     self.ep_reward, info.get("distance_travelled", 0.0),
+                     " (collision)" if info.get("collision") else "")
+            self.metrics.publish(self._values(info), self.steps_total)
+
+    def _values(self, info: dict[str, Any] | None = None) -> dict[str, float]:
+        v = {"rollout/env_steps": self.steps_total, "rollout/episodes": self.episodes_done,
+             "rollout/episode": self.episode, "transport/rejected/total": self.dec.counter.total}
+        v.update(self.dec.counter.as_metrics())
+        if info is not None:  # the finished episode as this worker saw it (cross-check of the learner's metrics)
+            v.update({"rollout/last_episode": self.episode, "rollout/last_reward": self.ep_reward,
+                      "rollout/last_steps": self.step,
+                      "rollout/last_distance_m": float(info.get("distance_travelled", 0.0))})
+        if self.rtt_ms:
+            arr = np.asarray(self.rtt_ms)
+            v.update({"transport/step_rtt_p50_ms": float(np.percentile(arr, 50)),
+                      "transport/step_rtt_p99_ms": float(np.percentile(arr, 99))})
+        return v
+
+    # -- bus side -------------------------------------------------------------------
+    def _serve_scene(self) -> None:
+        while (q := self.scene_q.try_recv()) is not None:
+            with q:
+                q.reply(q.key_expr, msgspec.msgpack.encode({**self.env.scene().to_dict(), "episode": self.episode}))
+
+    def _accept(self, cmd: ActionCmd) -> bool:
+        if cmd.reset:
+            return True
+        if self.done or cmd.episode != self.episode or cmd.step != self.step:
+            log.debug("ignoring command for episode %d step %d (at %d/%d)",
+                      cmd.episode, cmd.step, self.episode, self.step)
+            return False
+        return True
+
+    def run(self, stop: Any) -> int:
+        self.reset(0)
+        while not stop.is_set():
+            for item in self.presence.drain():
+                gid = item.key.rsplit("/", 1)[-1]
+                (self.gates.add if item.kind == "put" else self.gates.discard)(gid)
+            self._serve_scene()
+            item = self.cmds.get(timeout=0.002)  # short: scene gets are served between waits
+            if item is None:
+                if time.monotonic() - self.last_pub > self.cfg.republish_s:
+                    self._send()
+                if self.metrics.due():
+                    self.metrics.publish(self._values(), self.steps_total)
+                continue
+            cmd = self.dec.decode(item.payload, key=item.key)
+            if isinstance(cmd, Rejected) or not self._accept(cmd):
+                continue
+            if self.last_obs is not None and not cmd.reset and cmd.source == "rl" and not self._republished:
+                self.rtt_ms.append((time.time_ns() - self.last_obs.t_ns) / 1e6)
+            if cmd.reset:
+                if self.cfg.max_episodes is not None and self.episodes_done >= self.cfg.max_episodes:
+                    break
+                self.reset(cmd.episode)
+            else:
+                self.apply(cmd)
+        self.metrics.publish(self._values(), self.steps_total)
+        return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    cfg = parse_cli(SimConfig, argv, __doc__)
+    setup_logging(cfg.log_level)
+    stop = stop_on_signals()
+    from hiril.env import DriveEnv  # libsumo: imported here, not at module import
+
+    env = DriveEnv(cfg.scenario, obs=cfg.obs, time_limit_s=cfg.time_limit_s)
+    ident = cfg.worker_id or default_id("sim")
+    node = Node.connect(cfg.zenoh, Keys(cfg.run), "sim", ident, cfg.connect_timeout_s)
+    try:
+        worker = SimWorker(cfg, node, env)
+        node.announce()
+        announce_ready("sim", ident, cfg.zenoh)
+        return worker.run(stop)
+    finally:
+        node.close()
+        env.close()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,137 @@
+"""Helpers of the service tests. A real distributed stack on 127.0.0.1 for the service tests: router, learner, gate,
+two sim workers, two simulated stations, each its own process (started with fork+exec,
+never a fork of a process holding a session), plus a test-side Zenoh client.
+Every wait is bounded."""
+
+from __future__ import annotations
+
+import socket
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import msgspec
+
+from hiril.router import start_router
+from hiril.services import procs
+from hiril.transport.codec import Decoder, Rejected
+from hiril.transport.keys import Keys
+from hiril.transport.messages import ActionCmd, Metrics
+from hiril.transport.session import Node
+
+RUN = "svc"
+TAU = 0.00503  # about the median DU(s, a_RL) of the seed-0 initial networks: takeovers come and go
+WAIT = 60.0
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+class Watcher:
+    """Test-side subscriptions (a thread drains them; callbacks only queue)."""
+
+    def __init__(self, node: Node) -> None:
+        self.node = node
+        self.metrics: dict[str, list[Metrics]] = {}
+        self.cmds: list[tuple[float, str, ActionCmd]] = []
+        self._lock = threading.Lock()
+        self._mq = node.subscribe(node.keys.metrics_all, capacity=8192)
+        self._cq = node.subscribe(f"{node.keys.root}/sim/*/cmd", capacity=65536)
+        self._mdec, self._cdec = Decoder(Metrics), Decoder(ActionCmd)
+        self._stop = threading.Event()
+        self._t = threading.Thread(target=self._run, daemon=True)
+        self._t.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            time.sleep(0.01)
+            for it in self._mq.drain():
+                m = self._mdec.decode(it.payload)
+                if not isinstance(m, Rejected):
+                    with self._lock:
+                        self.metrics.setdefault(m.sender, []).append(m)
+            for it in self._cq.drain():
+                c = self._cdec.decode(it.payload)
+                if not isinstance(c, Rejected):
+                    with self._lock:
+                        self.cmds.append((it.t_recv, self.node.keys.chunk(it.key, 1), c))
+
+    def latest(self, sender: str) -> dict[str, float]:
+        with self._lock:
+            ms = self.metrics.get(sender, [])
+            return dict(ms[-1].values) if ms else {}
+
+    def history(self, sender: str) -> list[Metrics]:
+        with self._lock:
+            return list(self.metrics.get(sender, []))
+
+    def commands(self) -> list[tuple[float, str, ActionCmd]]:
+        """(receipt time.monotonic(), worker, command) of every ActionCmd seen."""
+        with self._lock:
+            return list(self.cmds)
+
+    def close(self) -> None:
+        self._stop.set()
+        self._t.join(5)
+
+
+def wait_until(cond: Callable[[], Any], timeout: float = WAIT, what: str = "condition") -> Any:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        v = cond()
+        if v:
+            return v
+        time.sleep(0.05)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+class Stack:
+    """router + learner + gate + ``sims`` workers + ``stations`` expert stations + a test client."""
+
+    def __init__(self, run_dir: Path, sims: int = 2, stations: int = 2, tau: float = TAU,
+                 time_limit_s: float = 6.0, learner_args: tuple[str, ...] = ()) -> None:
+        self.time_limit_s = time_limit_s
+        self.endpoint = f"tcp/127.0.0.1:{free_port()}"
+        self.run_dir = run_dir
+        self.router = start_router(self.endpoint, timeout_s=30)
+        self.procs: dict[str, procs.ServiceProcess] = {}
+        self.common = ["--zenoh", self.endpoint, "--run", RUN, "--metrics-every-s", "0.1", "--log-level", "WARNING"]
+        self.learner_args = ["--run-dir", str(run_dir), "--learning-starts", "32", "--publish-every", "20",
+                             "--checkpoint-every-s", "5", *learner_args]
+        self.start("learner", "hiril.learner", self.learner_args)
+        self.start("gate", "hiril.gate", ["--tau-risk", str(tau), "--max-wait-s", "0.3"])
+        for i in range(sims):
+            self.start_sim(f"sim-{i}")
+        for j in range(stations):
+            self.start(f"op-{j}", "hiril.operator", ["--station-id", f"op-{j}", "--model", "expert", "--seed", str(j)])
+        self.node = Node.connect(self.endpoint, Keys(RUN), "station", "intruder")
+        self.watch = Watcher(self.node)
+
+    def start(self, name: str, module: str, args: list[str]) -> procs.ServiceProcess:
+        p = procs.start(module, self.common + args, timeout_s=120, log_path=self.run_dir.parent / f"{name}.log")
+        self.procs[name] = p
+        return p
+
+    def start_sim(self, wid: str) -> procs.ServiceProcess:
+        return self.start(wid, "hiril.sim", ["--worker-id", wid, "--scenario", "0", "--seed", wid[-1],
+                                             "--time-limit-s", str(self.time_limit_s)])
+
+    def close(self) -> dict[str, int]:
+        self.watch.close()
+        self.node.close()
+        codes = {name: p.stop() for name, p in reversed(list(self.procs.items()))}
+        self.router.stop()
+        return codes
+
+
+def decode_log(path: Path) -> list[Any]:
+    from hiril.services.translog import read_records
+    from hiril.transport.messages import TransitionMessage
+
+    dec = msgspec.msgpack.Decoder(TransitionMessage)
+    return [dec.decode(p) for _, p in read_records(path)]

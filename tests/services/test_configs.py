@@ -1,0 +1,62 @@
+"""Service configs refuse bad input with a message that says what to fix; ids are unique."""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+
+import pytest
+
+from hiril.gate import GateConfig
+from hiril.learner import LearnerConfig
+from hiril.operator import OperatorConfig
+from hiril.services.common import default_id
+from hiril.sim import SimConfig, episode_seed
+from hiril.up import UpConfig, child_args
+
+
+@pytest.mark.parametrize(("make", "match"), [
+    (lambda: GateConfig(zenoh="localhost"), "PROTO/HOST:PORT"),
+    (lambda: GateConfig(run="a/b"), "valid key chunk"),
+    (lambda: GateConfig(algo="ppo"), "algo must be one of"),
+    (lambda: GateConfig(r_p=1.0), "r_p"),
+    (lambda: GateConfig(max_wait_s=-1.0), "max_wait_s"),
+    (lambda: SimConfig(worker_id="sim 0"), "--worker-id"),
+    (lambda: SimConfig(obs="rgb"), "--obs"),
+    (lambda: OperatorConfig(model="pro"), "--model must be one of"),
+    (lambda: OperatorConfig(input_hz=5.0), ">= 20"),
+    (lambda: LearnerConfig(publish_every=0), "--publish-every"),
+    (lambda: LearnerConfig(log_level="LOUD"), "log_level"),
+    (lambda: UpConfig(workers=0), "--workers"),
+])
+def test_bad_config_values_are_refused_with_a_fix(make, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        make()
+
+
+def test_default_ids_are_valid_key_chunks_unique_per_process() -> None:
+    ident = default_id("sim")
+    assert re.fullmatch(r"sim-[A-Za-z0-9_.\-]+-\d+", ident) and ident.endswith(f"-{os.getpid()}")
+    other = subprocess.run([sys.executable, "-c", "from hiril.services.common import default_id; print(default_id('sim'))"],
+                           capture_output=True, text=True, timeout=60, check=True).stdout.strip()
+    assert other != ident
+
+
+def test_episode_seeds_follow_the_embedded_trainer() -> None:
+    assert episode_seed(2, 5) == 2 * 100_003 + 5
+
+
+def test_up_starts_one_learner_one_gate_and_the_requested_workers_and_stations() -> None:
+    args = child_args(UpConfig(workers=3, operators=2, listen="tcp/127.0.0.1:9999", tau_risk=0.5))
+    mods = [m for m, _ in args]
+    assert mods == ["hiril.learner", "hiril.gate"] + ["hiril.sim"] * 3 + ["hiril.operator"] * 2
+    assert all(a[a.index("--zenoh") + 1] == "tcp/127.0.0.1:9999" for _, a in args)
+    assert len({a[a.index("--worker-id") + 1] for m, a in args if m == "hiril.sim"}) == 3
+
+
+def test_cli_rejects_a_bad_endpoint_with_exit_2() -> None:
+    p = subprocess.run([sys.executable, "-m", "hiril.sim", "--zenoh", "localhost:7447"], capture_output=True,
+                       text=True, timeout=60)
+    assert p.returncode == 2 and "PROTO/HOST:PORT" in p.stdout + p.stderr

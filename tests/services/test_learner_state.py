@@ -1,0 +1,87 @@
+"""The learner's durable state: replay rebuilt from checkpoint + log after a crash."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from hiril.replay.buffer import ReplayConfig
+from hiril.services.learner_state import LearnerState, to_replay
+from hiril.train import TrainConfig
+from hiril.transport.codec import encode
+from hiril.transport.messages import EpisodeAbort, Transition, obs_to_bytes
+
+OBS = 5
+
+
+@pytest.fixture(autouse=True)
+def _threads() -> None:
+    torch.set_num_threads(1)
+
+
+def tr(worker: str, episode: int, step: int, source: str = "rl", done: bool = False) -> Transition:
+    o, shape = obs_to_bytes(np.full(OBS, step, np.float32))
+    o2, _ = obs_to_bytes(np.full(OBS, step + 1, np.float32))
+    human = source == "human"
+    return Transition(sender="gate-0", worker=worker, episode=episode, step=step, obs=o, next_obs=o2, obs_shape=shape,
+                      action=[0.3, 0.3] if source != "rl" else [0.1, 0.1], action_rl=[0.1, 0.1],
+                      action_h=None if source == "rl" else [0.3, 0.3], reward=1.0,
+                      reward_shaped=0.0 if human and step == 1 else 1.0, terminated=done, truncated=False,
+                      du_rl=0.2, du_h=0.1 if source != "rl" else None, delta=int(human), source=source,  # type: ignore[arg-type]
+                      station="op-0" if human else "", weight_version=1, info={"distance_travelled": float(step)})
+
+
+def make(path: Path) -> LearnerState:
+    return LearnerState(path, "hiril", TrainConfig(algo="hiril").agent_config(), ReplayConfig(capacity=256))
+
+
+def feed(state: LearnerState, msgs: list) -> None:
+    for m in msgs:
+        state.log.append(encode(m))  # durable first, as the learner does
+        state.abort(m) if isinstance(m, EpisodeAbort) else state.add(m)
+
+
+def test_fallback_and_rl_rows_have_no_human_action() -> None:
+    fb, hu = to_replay(tr("w", 0, 0, "fallback")), to_replay(tr("w", 0, 1, "human"))
+    assert not fb.delta and np.all(fb.a_h == 0) and fb.du_h == 0.0 and list(fb.action) == pytest.approx([0.3, 0.3])
+    assert hu.delta and list(hu.a_h) == pytest.approx([0.3, 0.3]) and hu.du_h == pytest.approx(0.1)
+    assert hu.reward == 0.0  # the shaped reward goes to replay
+
+
+def test_restart_rebuilds_replay_and_open_episodes_from_checkpoint_and_log(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    s = make(run)
+    feed(s, [tr("a", 0, 0), tr("a", 0, 1, "human"), tr("b", 0, 0), tr("a", 0, 2, "human")])
+    s.save()  # checkpoint mid-episode
+    feed(s, [tr("a", 0, 3, done=True), tr("b", 0, 1, "fallback"),
+             EpisodeAbort(sender="gate-0", worker="b", episode=0, steps=2)])
+    rows_before = (run / "episodes.jsonl").read_text().splitlines()
+    s.log.close()  # crash: no checkpoint after the last three records
+    r = make(run)
+    assert r.received == 6 and len(r.replay) == 6 and r.replay.n_human == 2
+    assert sorted(r.replay.get(np.arange(6)).obs[:, 0].tolist()) == [0, 0, 1, 1, 2, 3]
+    rows = [json.loads(x) for x in (run / "episodes.jsonl").read_text().splitlines()]
+    assert len(rows) == len(rows_before) == 2  # not written twice
+    a = next(x for x in rows if x["worker"] == "a")
+    assert (a["steps"], a["human_steps"], a["takeovers"], a["distance_m"]) == (4, 2, 1, 3.0)
+    b = next(x for x in rows if x["worker"] == "b")
+    assert b["steps"] == 2 and b["extra"] == {"truncated": True, "end": "worker_lost"}
+    feed(r, [tr("a", 1, 0)])  # goes on
+    assert r.received == 7
+    r.close()
+
+
+def test_checkpoint_holds_agent_and_replay(tmp_path: Path) -> None:
+    s = make(tmp_path / "run")
+    feed(s, [tr("a", 0, i) for i in range(3)])
+    s.agent.n_updates = 42
+    s.weight_version = 5
+    s.save()
+    s.close()
+    r = make(tmp_path / "run")
+    assert (r.agent.n_updates, r.weight_version, len(r.replay)) == (42, 5, 3)
+    r.close()

@@ -1,0 +1,188 @@
+"""The distributed stack end to end over a real router on 127.0.0.1 (see conftest.Stack):
+2 sim workers + 2 simulated stations + gate + learner. Tests run in file order on one
+stack (starting it costs most of the time); each wait is bounded."""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+
+import pytest
+
+from hiril.metrics import EpisodeRecorder
+from hiril.transport.keys import Keys
+from hiril.transport.messages import EpisodeAbort, OperatorInput, StationStatus, Transition
+from hiril.transport.session import Node
+
+from stack_helpers import RUN, TAU, Stack, decode_log, wait_until
+
+pytestmark = pytest.mark.timeout(400)
+
+
+def transitions(stack: Stack) -> list[Transition]:
+    return [m for m in decode_log(stack.run_dir / "transitions.log") if isinstance(m, Transition)]
+
+
+def episodes(stack: Stack) -> list[dict]:
+    p = stack.run_dir / "episodes.jsonl"
+    return [json.loads(x) for x in p.read_text().splitlines() if x.strip()] if p.exists() else []
+
+
+def test_rejected_messages_are_counted_in_gate_metrics(stack: Stack) -> None:
+    w = stack.watch
+    wait_until(lambda: w.latest("gate-0").get("gate/transitions", 0) > 0, what="the gate to run")
+    keys, node = Keys(RUN), stack.node
+    node.announce()  # "intruder" is a known station ...
+    node.publish(keys.station_status("intruder"), StationStatus(sender="intruder", operator="x", kind="expert",
+                                                               ready=False))  # ... that takes no takeovers
+    time.sleep(0.5)  # the gate has seen the token and the status
+    before = w.latest("gate-0")
+    key = keys.station_input("intruder")
+    node.publish(key, OperatorInput(sender="intruder", worker="sim-0", epoch=1, seq=1, action=[0.0, 0.0], schema=2))
+    node.publish(key, b"\xc1 not msgpack")
+    node.publish(key, OperatorInput(sender="intruder", worker="sim-0", epoch=1, seq=2, action=[math.nan, 0.0]))
+    node.publish(key, OperatorInput(sender="intruder", worker="sim-0", epoch=1, seq=3, action=[3.0, 0.0]))
+    node.publish(key, OperatorInput(sender="intruder", worker="sim-0", epoch=10_000, seq=4, action=[0.0, 0.0]))
+    with Node.connect(stack.endpoint, keys, "station", "ghost") as ghost:  # no liveliness token
+        ghost.publish(keys.station_input("ghost"), OperatorInput(sender="ghost", worker="sim-0", epoch=1, seq=1,
+                                                                 action=[0.0, 0.0]))
+        time.sleep(0.3)
+    reasons = ["schema_version", "undecodable", "non_finite", "out_of_range", "not_holder", "unknown_sender"]
+
+    def counted() -> bool:
+        now = w.latest("gate-0")
+        return all(now.get(f"transport/rejected/{r}", 0) >= before.get(f"transport/rejected/{r}", 0) + 1
+                   for r in reasons)
+
+    wait_until(counted, 20, "every rejection to show in the gate's metrics")
+    now = w.latest("gate-0")
+    for r in ["schema_version", "undecodable", "non_finite", "out_of_range", "unknown_sender"]:
+        assert now[f"transport/rejected/{r}"] == before.get(f"transport/rejected/{r}", 0) + 1, r
+    assert now["transport/rejected/total"] >= before.get("transport/rejected/total", 0) + 6
+
+
+def test_two_workers_reach_learner_labelled_and_weights_flow_back(stack: Stack) -> None:
+    w = stack.watch
+
+    def enough() -> bool:
+        v = w.latest("learner-0")
+        return all(v.get(f"learner/from/sim-{i}/{s}", 0) >= 20 for i in (0, 1) for s in ("rl", "human")) \
+            and w.latest("gate-0").get("weights/version", 0) >= 2 and v.get("learner/episodes", 0) >= 4
+    wait_until(enough, 150, "human and RL transitions from both workers and two weight versions at the gate")
+    trs = transitions(stack)
+    assert {t.worker for t in trs} == {"sim-0", "sim-1"}
+    for t in trs:
+        if t.source == "human":
+            assert t.station in ("op-0", "op-1") and t.delta == 1 and t.action == t.action_h and t.du_h is not None
+        elif t.source == "rl":
+            assert t.station == "" and t.delta == 0 and t.action == t.action_rl and t.action_h is None
+        else:
+            assert t.source == "fallback" and t.delta == 0 and t.action == t.action_h
+    assert {t.station for t in trs if t.source == "human"} == {"op-0", "op-1"}
+    for wid in ("sim-0", "sim-1"):  # weights flow back: versions rise, never fall, per worker
+        vs = [t.weight_version for t in trs if t.worker == wid]
+        assert vs == sorted(vs) and vs[-1] >= 1
+    # No step lost or repeated: each (worker, episode) is steps 0..n-1.
+    by_ep: dict[tuple[str, int], list[int]] = {}
+    for t in trs:
+        by_ep.setdefault((t.worker, t.episode), []).append(t.step)
+    for k, steps in by_ep.items():
+        assert steps == list(range(len(steps))), k
+
+
+def test_episode_metrics_match_embedded_definitions_and_sim_view(stack: Stack) -> None:
+    trs, eps = transitions(stack), episodes(stack)
+    assert len(eps) >= 4
+    for e in eps[:20]:  # the learner's rows are hiril.metrics.EpisodeRecorder over the delivered steps
+        rows = [t for t in trs if t.worker == e["worker"] and t.episode == e["episode"]]
+        rec = EpisodeRecorder(e["episode"], e["worker"])
+        for t in rows:
+            rec.step(t.reward, t.reward_shaped - t.reward, bool(t.delta), t.info, fallback=t.source == "fallback")
+        m = rec.finish().to_dict()
+        for k in ("steps", "reward", "shaped_reward", "human_steps", "takeovers", "fallback_steps", "distance_m",
+                  "success", "collision", "timeout"):
+            assert m[k] == pytest.approx(e[k]), (k, e)
+        assert e["shaped_reward"] == pytest.approx(e["reward"] - 1.0 * e["takeovers"])  # Eq. (25), r_p = -1
+    # ... and they agree with what each sim worker itself counted for its finished episodes.
+    matched = 0
+    for wid in ("sim-0", "sim-1"):
+        for m in stack.watch.history(wid):
+            v = m.values
+            if "rollout/last_episode" not in v:
+                continue
+            row = [e for e in eps if e["worker"] == wid and e["episode"] == int(v["rollout/last_episode"])]
+            if row:
+                matched += 1
+                assert row[0]["steps"] == int(v["rollout/last_steps"])
+                assert row[0]["reward"] == pytest.approx(v["rollout/last_reward"], rel=1e-6, abs=1e-6)
+                assert row[0]["distance_m"] == pytest.approx(v["rollout/last_distance_m"], rel=1e-6, abs=1e-6)
+    assert matched >= 3
+
+
+def test_killing_and_restarting_a_sim_worker(stack: Stack) -> None:
+    w = stack.watch
+    stack.procs["sim-1"].kill()
+    t_kill = time.time()
+
+    def aborted() -> list[EpisodeAbort]:
+        return [m for m in decode_log(stack.run_dir / "transitions.log") if isinstance(m, EpisodeAbort)
+                and m.worker == "sim-1"]
+    ab = wait_until(aborted, 20, "the gate to end sim-1's episode")[-1]
+    row = wait_until(lambda: [e for e in episodes(stack) if e["worker"] == "sim-1" and e["episode"] == ab.episode],
+                     20, "the learner to record the aborted episode")[0]
+    assert row["extra"]["truncated"] is True and row["extra"]["end"] == "worker_lost" and row["steps"] == ab.steps
+    n0 = w.latest("learner-0").get("learner/from/sim-0/rl", 0) + w.latest("learner-0").get("learner/from/sim-0/human", 0)
+    wait_until(lambda: sum(v for k, v in w.latest("learner-0").items() if k.startswith("learner/from/sim-0/")) > n0 + 20,
+               60, "sim-0 to go on alone")
+    stack.start_sim("sim-1")  # rejoin with the same id
+    wait_until(lambda: [t for t in transitions(stack) if t.worker == "sim-1" and t.episode > ab.episode
+                        and t.t_ns > t_kill * 1e9], 60, "sim-1 to rejoin and deliver transitions")
+    later = sorted({t.episode for t in transitions(stack) if t.worker == "sim-1" and t.t_ns > t_kill * 1e9})
+    assert later[0] == ab.episode + 1  # the episode count carries on
+
+
+def test_killed_gate_restarts_and_the_workers_go_on(stack: Stack) -> None:
+    before = transitions(stack)
+    last_ep = {wid: max(t.episode for t in before if t.worker == wid) for wid in ("sim-0", "sim-1")}
+    stack.procs["gate"].kill()
+    t_kill = time.time_ns()
+    stack.start("gate", "hiril.gate", ["--tau-risk", str(TAU), "--max-wait-s", "0.3"])
+
+    def both_back() -> bool:
+        new = [t for t in transitions(stack) if t.t_ns > t_kill]
+        return all(sum(1 for t in new if t.worker == wid) >= 10 for wid in ("sim-0", "sim-1"))
+    wait_until(both_back, 60, "both workers to deliver through the new gate")
+    new = [t for t in transitions(stack) if t.t_ns > t_kill]
+    for wid in ("sim-0", "sim-1"):
+        mine = [t for t in new if t.worker == wid]
+        assert min(t.episode for t in mine) > last_ep[wid]  # no episode number is reused
+        assert mine[0].step == 0
+
+
+def test_killed_learner_restarts_from_checkpoint_and_log(stack: Stack) -> None:
+    w = stack.watch
+    wait_until(lambda: (stack.run_dir / "checkpoints" / "last.pt").exists(), 30, "a first checkpoint")
+    stack.procs["learner"].kill()
+    logged = [m for m in decode_log(stack.run_dir / "transitions.log") if isinstance(m, Transition)]
+    version_before = w.latest("gate-0")["weights/version"]
+    t_restart = time.time_ns()
+    stack.start("learner", "hiril.learner", stack.learner_args)
+
+    def rebuilt() -> dict | None:
+        ms = [m for m in w.history("learner-0") if m.t_ns > t_restart]
+        return ms[0].values if ms else None
+    first = wait_until(rebuilt, 60, "the restarted learner's metrics")
+    assert first["replay/size"] >= len(logged)  # every delivered transition is back in replay
+    assert first["learner/received"] >= len(logged)
+    # The new learner publishes past every version the gate used, and the gate follows.
+    wait_until(lambda: w.latest("gate-0")["weights/version"] > version_before, 60, "new weights at the gate")
+
+
+def test_services_exit_zero_on_sigterm(stack: Stack) -> None:
+    for name in ["op-0", "op-1", "sim-0", "sim-1", "gate", "learner"]:
+        p = stack.procs[name]
+        if p.proc.poll() is not None:  # killed by a test above
+            continue
+        assert p.stop(timeout_s=20) == 0, name
+    assert (stack.run_dir / "checkpoints" / "last.pt").exists()
