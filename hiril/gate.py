@@ -119,7 +119,7 @@ class GateService:
 
     def _on_obs(self, msg: StepObs) -> None:
         w = msg.sender
-        obs = obs_from_bytes(msg.obs, msg.obs_shape)
+        obs = obs_from_bytes(msg.obs, msg.obs_shape).copy()  # writable: torch warns on read-only buffers
         self._ensure_agent(tuple(msg.obs_shape))
         if obs.shape != self.agent.obs_shape:
             self.counter.add(Rejected(Reject.BAD_SHAPE, f"obs shape {list(obs.shape)}, the agent takes "
@@ -179,6 +179,8 @@ class GateService:
                     w, book.episode, book.delivered)
 
     def _take_obs(self, items: list[Any]) -> None:
+        if items:
+            self._presence()  # a new worker's token may have come in while we waited
         for item in items:
             msg = self.obs_dec.decode(item.payload, key=item.key, expected_sender=self.keys.chunk(item.key, 1))
             if not isinstance(msg, Rejected):
@@ -271,7 +273,7 @@ class GateService:
                 self._granted_at[e.worker] = time.perf_counter()
 
     # -- loop --------------------------------------------------------------------------
-    def run_once(self) -> None:
+    def _presence(self) -> None:
         for item in self.presence.drain():
             try:
                 role, ident = self.keys.parse_alive(item.key)
@@ -281,6 +283,9 @@ class GateService:
                 (self.alive[role].add if item.kind == "put" else self.alive[role].discard)(ident)
                 if role == "sim" and item.kind == "delete":
                     self._worker_gone(ident)
+
+    def run_once(self) -> None:
+        self._presence()
         self._note(self.desk.poll())
         waiting = any(b.state == "decide" for b in self.books.values())
         first = self.obs_q.get(timeout=0.002 if waiting else 0.01)

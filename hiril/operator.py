@@ -126,7 +126,8 @@ class SimulatedStation:
                 if self.client.lease is None:
                     self.client.set_input([0.0, 0.0], active=True, step=-1)
                 log.info("lease ended: %s", n)
-        item = self.obs_q.get(timeout=0.005)
+        # Short wait: a LeaseGrant arrives on the client's queue, not this one (1 ms to notice it).
+        item = self.obs_q.get(timeout=0.001 if self.client.lease is None else 0.005)
         for it in ([item] if item else []) + self.obs_q.drain():
             msg = self.dec.decode(it.payload, key=it.key)
             if isinstance(msg, Rejected):

@@ -197,7 +197,7 @@ class SimWorker:
                 gid = item.key.rsplit("/", 1)[-1]
                 (self.gates.add if item.kind == "put" else self.gates.discard)(gid)
             self._serve_scene()
-            item = self.cmds.get(timeout=0.002)  # short: scene gets are served between waits
+            item = self.cmds.get(timeout=0.001)  # short: scene gets are served between waits
             if item is None:
                 if time.monotonic() - self.last_pub > self.cfg.republish_s:
                     self._send()

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import re
 import threading
 import time
@@ -49,8 +50,20 @@ def check_endpoint(endpoint: str) -> str:
     return endpoint
 
 
+CONFIG_ENV = "HIRIL_ZENOH_CONFIG"
+
+
 def _base_config(mode: str) -> zenoh.Config:
-    cfg = zenoh.Config()
+    """Zenoh config to start from: the JSON5 file named by $HIRIL_ZENOH_CONFIG (TLS, user/password,
+    ACL: services/zenoh/, docs/deployment.md) or zenoh's defaults; mode and no multicast scouting on top."""
+    path = os.environ.get(CONFIG_ENV)
+    if path:
+        if not os.path.isfile(path):
+            raise FileNotFoundError(f"${CONFIG_ENV}={path!r} does not name a file; unset it or point it at a "
+                                    "zenoh JSON5 config (see services/zenoh/ and docs/deployment.md)")
+        cfg = zenoh.Config.from_file(path)
+    else:
+        cfg = zenoh.Config()
     cfg.insert_json5("mode", json.dumps(mode))
     cfg.insert_json5("scouting/multicast/enabled", "false")
     return cfg

@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import subprocess
 import threading
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -72,6 +73,16 @@ class Inbox:
         with self._cond:
             assert self._cond.wait_for(lambda: key in self.keys, timeout=timeout_s), f"{key} never arrived: {self.keys}"
 
+    def warm_up(self, session: zenoh.Session, key: str, timeout_s: float = 10.0) -> None:
+        """Put on ``key`` from ``session`` until one arrives (the subscription reached the router), then forget it."""
+        deadline = time.monotonic() + timeout_s
+        with self._cond:
+            while key not in self.keys:
+                assert time.monotonic() < deadline, f"subscription for {key} never became active"
+                session.put(key, b"warm-up")
+                self._cond.wait_for(lambda: key in self.keys, timeout=0.1)
+            self.keys.clear()
+
 
 def test_make_secrets_writes_a_cert_for_the_router_names_and_a_client_config_per_user(secrets: Path) -> None:
     san = subprocess.run(["openssl", "x509", "-in", str(secrets / "router.pem"), "-noout", "-ext", "subjectAltName"],
@@ -89,10 +100,9 @@ def test_acl_stations_publish_only_their_own_input_and_only_the_gate_commands(se
         to_gate, to_sim = Inbox(), Inbox()
         subs = [gate.declare_subscriber("hiril/t/v1/station/*/input", to_gate),
                 sim.declare_subscriber("hiril/t/v1/sim/w0/cmd", to_sim)]
-        # The subscriptions reach the router before the puts: wait on one allowed put each.
-        gate.put("hiril/t/v1/sim/w0/cmd", b"warm-up")
-        to_sim.wait_for("hiril/t/v1/sim/w0/cmd")
-        to_sim.keys.clear()
+        # Both subscriptions are active on the router before the checked puts.
+        to_sim.warm_up(gate, "hiril/t/v1/sim/w0/cmd")
+        to_gate.warm_up(op0, "hiril/t/v1/station/op-0/input")
         # Denied puts first, then an allowed one on the same route: once the allowed one
         # arrived, a denied one would have arrived before it.
         op0.put("hiril/t/v1/station/op-1/input", b"not mine")
@@ -119,3 +129,22 @@ def test_wrong_password_and_plain_tcp_are_refused(secrets: Path, secure_router: 
     plain.insert_json5("connect/endpoints", json.dumps([secure_router.replace("tls/", "tcp/")]))
     with pytest.raises(zenoh.ZError):
         zenoh.open(plain)
+
+
+def test_project_sessions_read_the_secure_config_from_the_environment(
+    secrets: Path, secure_router: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from hiril.transport.session import open_client
+
+    text = (secrets / "client-op-1.json5").read_text().replace("/app/secrets/ca.pem", str(secrets / "ca.pem"))
+    cfg_file = tmp_path / "client-op-1.json5"
+    cfg_file.write_text(text)
+    monkeypatch.setenv("HIRIL_ZENOH_CONFIG", str(cfg_file))
+    session = open_client(secure_router, timeout_s=10)  # TLS + op-1's password from the file
+    session.close()
+    monkeypatch.setenv("HIRIL_ZENOH_CONFIG", str(tmp_path / "missing.json5"))
+    with pytest.raises(FileNotFoundError, match="HIRIL_ZENOH_CONFIG"):
+        open_client(secure_router, timeout_s=1)
+    monkeypatch.delenv("HIRIL_ZENOH_CONFIG")
+    with pytest.raises(ConnectionError):  # without the config: no TLS, no password -> refused
+        open_client(secure_router.replace("tls/", "tcp/"), timeout_s=1)
