@@ -169,14 +169,22 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=3000)
     ap.add_argument("--scenario", default="s0")
+    ap.add_argument("--repeats", type=int, default=5,
+                    help="interleaved rounds of every variant; medians are reported (the machine is shared)")
     args = ap.parse_args()
     spec = load_scenario(args.scenario)
     actions, poses = expert_actions(args.scenario)
-    raw = bench_raw(spec, args.steps, poses)
-    kin, reset_kin = bench_env(args.scenario, "kinematic", actions, args.steps)
-    bev, reset_bev = bench_env(args.scenario, "bev", actions, args.steps)
-    kin_mt, _ = bench_env(args.scenario, "kinematic", actions, args.steps, "moveTo")
-    bev_mt, _ = bench_env(args.scenario, "bev", actions, args.steps, "moveTo")
+    rounds: dict[str, list] = {}
+    for _ in range(args.repeats):  # interleaved, so a noisy moment hits every variant alike
+        for name, obs, placement in (("kin", "kinematic", "moveToXY"), ("bev", "bev", "moveToXY"),
+                                     ("kin_mt", "kinematic", "moveTo"), ("bev_mt", "bev", "moveTo")):
+            rounds.setdefault(name, []).append(bench_env(args.scenario, obs, actions, args.steps, placement))
+        rounds.setdefault("raw", []).append(bench_raw(spec, args.steps, poses))
+    med = lambda xs: float(np.median(xs))  # noqa: E731
+    raw = {k: med([r[k] for r in rounds["raw"]]) for k in rounds["raw"][0]}
+    kin, reset_kin = med([r[0] for r in rounds["kin"]]), med([r[1] for r in rounds["kin"]])
+    bev, reset_bev = med([r[0] for r in rounds["bev"]]), med([r[1] for r in rounds["bev"]])
+    kin_mt, bev_mt = med([r[0] for r in rounds["kin_mt"]]), med([r[0] for r in rounds["bev_mt"]])
     rows = [
         ("raw libsumo simulationStep", raw["raw_steps_per_s"], "steps/s"),
         ("raw libsumo + ego moveTo + setSpeed + context", raw["raw_ego_moveto_steps_per_s"], "steps/s"),
@@ -191,7 +199,7 @@ def main() -> int:
         ("DriveEnv.reset kinematic (target <= 20)", reset_kin, "ms"),
         ("DriveEnv.reset bev", reset_bev, "ms"),
     ]
-    print(f"scenario {args.scenario}, {args.steps} steps each, episode of {len(actions)} expert actions, "
+    print(f"medians of {args.repeats} interleaved rounds; scenario {args.scenario}, {args.steps} steps each, episode of {len(actions)} expert actions, "
           f"{os.cpu_count()} CPUs")
     for name, value, unit in rows:
         print(f"  {name:<48s} {value:10.1f} {unit}")
@@ -199,7 +207,7 @@ def main() -> int:
           f"bev {bev / raw['raw_ego_steps_per_s']:.2f}")
     print(f"  moveTo variants / raw+moveTo floor: kinematic {kin_mt / raw['raw_ego_moveto_steps_per_s']:.2f}, "
           f"bev {bev_mt / raw['raw_ego_moveto_steps_per_s']:.2f}")
-    result = {"scenario": args.scenario, "steps": args.steps, **{k: round(v, 3) for k, v in raw.items()},
+    result = {"scenario": args.scenario, "steps": args.steps, "repeats": args.repeats, **{k: round(v, 3) for k, v in raw.items()},
               "kinematic_steps_per_s": round(kin, 1), "bev_steps_per_s": round(bev, 1),
               "kinematic_moveto_steps_per_s": round(kin_mt, 1), "bev_moveto_steps_per_s": round(bev_mt, 1),
               "reset_ms": round(reset_kin, 3), "reset_bev_ms": round(reset_bev, 3)}
