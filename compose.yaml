@@ -94,8 +94,25 @@ services:
       retries: 3
       start_period: 30s
 
-  # The web console joins here once hiril.console exists (same image, role "console",
-  # bound to localhost unless told otherwise; see docs/deployment.md).
+  console:                   # the operator console for people (docs/console.md): docker compose --profile console up -d
+    <<: *hiril
+    profiles: ["console"]
+    # Loopback by default; HIRIL_CONSOLE_HOST=0.0.0.0 needs HIRIL_CONSOLE_TOKEN (the console refuses otherwise).
+    command: ["python", "-m", "hiril.console", "--zenoh", "tcp/127.0.0.1:${HIRIL_PORT:-7447}",
+              "--run", "${HIRIL_RUN:-default}", "--host", "${HIRIL_CONSOLE_HOST:-127.0.0.1}",
+              "--port", "${HIRIL_CONSOLE_PORT:-8080}"]
+    environment:
+      HIRIL_ZENOH: tcp/127.0.0.1:${HIRIL_PORT:-7447}
+      HIRIL_RUN: ${HIRIL_RUN:-default}
+      HIRIL_CONSOLE_TOKEN: ${HIRIL_CONSOLE_TOKEN:-}
+    volumes: []
+    depends_on: *depends-router
+    healthcheck:
+      test: ["CMD", "python", "-c", "import urllib.request, sys; urllib.request.urlopen('http://${HIRIL_CONSOLE_HOST:-127.0.0.1}:${HIRIL_CONSOLE_PORT:-8080}/config.json', timeout=5)"]
+      interval: 10s
+      timeout: 10s
+      retries: 3
+      start_period: 20s
 
 volumes:
   runs:

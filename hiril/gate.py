@@ -222,7 +222,10 @@ class GateService:
         self.counts["batched_rows"] += len(todo)
 
     def _cmd(self, book: WorkerBook, f: InFlight) -> ActionCmd:
-        paced = f.source == "human" and self.desk.kind(f.station) == "human"
+        # Wall-clock pace while a person holds the worker: their input, or the fallback of a released dead-man.
+        holder = self.desk.arbiter.holder(book.worker)
+        paced = (f.source == "human" and self.desk.kind(f.station) == "human") or (
+            f.source == "fallback" and holder is not None and self.desk.kind(holder[0]) == "human")
         # Stations (and IARL's danger monitor) need the scene of every step while a human is involved.
         scene = self.cfg.algo == "iarl" or self.desk.control(book.worker).source is not Source.RL
         return ActionCmd(sender=self.node.ident, episode=book.episode, step=f.step, seq=f.seq, action=f.action,

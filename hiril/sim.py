@@ -143,12 +143,14 @@ class SimWorker:
         self._publish(obs, 0.0, False, False, info, -1)
 
     def apply(self, cmd: ActionCmd) -> None:
+        obs, reward, terminated, truncated, info = self.env.step(np.asarray(cmd.action, dtype=np.float32))
         if cmd.paced:  # a person drives: one step per step_length of wall-clock time
+            # Wait before *publishing* the new state (not before stepping): the gate then answers
+            # with the person's input as of the step boundary, and this worker applies it at once.
             wait = self.last_step_t + self.env.cfg.step_length - time.monotonic()
             if wait > 0:
                 time.sleep(wait)
         self.last_step_t = time.monotonic()
-        obs, reward, terminated, truncated, info = self.env.step(np.asarray(cmd.action, dtype=np.float32))
         self.step += 1
         self.steps_total += 1
         self.ep_reward += float(reward)

@@ -50,8 +50,9 @@ class TrainConfig:
     """Simulated human: expert, erroneous (25% random), novice, or none (no takeovers)."""
     obs: Literal["kinematic", "bev"] = "kinematic"
     """Observation: kinematic vector (default) or the paper's BEV raster."""
-    tau_risk: float = 1.0
-    """Takeover threshold of Eq. (23) on the agent's risk score (hiril: DU; hula: return variance)."""
+    tau_risk: float = 0.1
+    """Takeover threshold of Eq. (23) on the agent's risk score (hiril: DU; hula: return variance).
+    The paper gives no value; 0.1 from a first sweep on S0 (docs/results/tau-sweep.md)."""
     r_p: float = -1.0
     """Onset shaping of Eq. (25) (<= 0), added once per takeover, excluded from the reported reward."""
     shaping: bool = True
@@ -144,6 +145,7 @@ class Trainer:
         self._stats_acc: dict[str, list[float]] = {}
         if c.resume is not None:
             self.rundir = RunDir(c.resume)
+            self._check_resume_config(self.rundir.config())
             self._load(self.rundir.checkpoints / "last.pt")
         else:
             path = c.run_dir or c.runs_root / run_name(f"s{c.scenario}" if c.scenario.isdigit() else Path(c.scenario).stem, c.algo, c.seed)
@@ -245,8 +247,7 @@ class Trainer:
             "replay": self.replay.state_dict(),
             "episode": self.episode,
             "total_steps": self.total_steps,
-            "operator_rng": getattr(getattr(self.operator, "rng", None), "bit_generator", None) and
-            self.operator.rng.bit_generator.state,
+            "operator_rng": self._operator_rng_state(),
             "config": dataclasses.asdict(self.config),
         }
         self.rundir.checkpoints.mkdir(parents=True, exist_ok=True)
@@ -256,6 +257,23 @@ class Trainer:
         torch.save(state, tmp)
         tmp.replace(self.rundir.checkpoints / "last.pt")
         return path
+
+    #: Options that may change when a run is resumed; everything else must match config.json.
+    RESUMABLE = ("episodes", "max_steps", "resume", "run_dir", "runs_root", "progress", "checkpoint_every", "threads")
+
+    def _check_resume_config(self, saved: dict[str, Any]) -> None:
+        from hiril.experiments.rundir import _jsonable
+
+        now = _jsonable(self.config)
+        diff = sorted(k for k in now if k not in self.RESUMABLE and saved.get(k) != now[k])
+        if diff:
+            raise ValueError(f"--resume {self.config.resume}: options differ from the run's config.json: "
+                             + ", ".join(f"{k} (run: {saved.get(k)!r}, now: {now[k]!r})" for k in diff)
+                             + "; pass the run's own values (only " + ", ".join(self.RESUMABLE) + " may change)")
+
+    def _operator_rng_state(self) -> dict | None:
+        rng = getattr(self.operator, "rng", None)
+        return rng.bit_generator.state if isinstance(rng, np.random.Generator) else None
 
     def _load(self, path: Path) -> None:
         if not path.exists():

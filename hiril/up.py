@@ -1,11 +1,12 @@
 """``python -m hiril.up``: the whole distributed stack on one machine, as local processes.
 
-    python -m hiril.up --workers 2 --operators 2 [--algo hiril --scenario 0 --seconds 60]
+    python -m hiril.up --workers 2 --operators 2 [--consoles 1 --algo hiril --scenario 0 --seconds 60]
 
 Opens an embedded Zenoh router (this process, router mode, listening on ``--listen``),
 then starts ``hiril.learner``, ``hiril.gate``, ``--workers`` x ``hiril.sim`` and
-``--operators`` x ``hiril.operator`` as child processes connected to it, waits for each
-READY line, runs for ``--seconds`` (or until SIGTERM / Ctrl-C), stops the children
+``--operators`` x ``hiril.operator`` and ``--consoles`` x ``hiril.console`` (web pages for
+people on 127.0.0.1, ports ``--console-port`` + k) as child processes connected to it, waits
+for each READY line, runs for ``--seconds`` (or until SIGTERM / Ctrl-C), stops the children
 (SIGTERM, newest first) and prints the run's episode summary (hiril.metrics.summarize
 over ``<run-dir>/episodes.jsonl``). Children's output goes to ``<run-dir>/logs/``.
 """
@@ -38,6 +39,10 @@ class UpConfig:
     """Simulator workers (hiril.sim processes)."""
     operators: int = 2
     """Simulated operator stations (hiril.operator processes)."""
+    consoles: int = 0
+    """Operator consoles for people (hiril.console processes on 127.0.0.1; console k on --console-port + k)."""
+    console_port: int = 8080
+    """Port of the first console's page."""
     algo: str = "hiril"
     """Agent: hiril, td3, iarl or hula."""
     scenario: str = "0"
@@ -69,6 +74,9 @@ class UpConfig:
         Keys(self.run)
         if self.workers < 1 or self.operators < 0:
             raise ValueError(f"--workers must be >= 1 and --operators >= 0, got {self.workers}, {self.operators}")
+        if self.consoles < 0 or not 0 < self.console_port <= 65535 - self.consoles:
+            raise ValueError(f"--consoles must be >= 0 and --console-port + consoles a port, got {self.consoles}, "
+                             f"{self.console_port}")
         if self.seconds is not None and self.seconds <= 0:
             raise ValueError(f"--seconds must be > 0, got {self.seconds}")
         if self.model not in ("expert", "erroneous", "novice"):
@@ -86,6 +94,8 @@ def child_args(cfg: UpConfig) -> list[tuple[str, list[str]]]:
              + limit) for i in range(cfg.workers)]
     out += [("hiril.operator", common + ["--station-id", f"op-{j}", "--model", cfg.model, "--seed", str(cfg.seed + j)])
             for j in range(cfg.operators)]
+    out += [("hiril.console", common + ["--console-id", f"con-{k}", "--host", "127.0.0.1",
+                                        "--port", str(cfg.console_port + k)]) for k in range(cfg.consoles)]
     return out
 
 
@@ -112,9 +122,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"hiril.up READY router {cfg.listen}", flush=True)
         for module, args in child_args(cfg):
             name = args[args.index("--worker-id") + 1] if "--worker-id" in args else (
-                args[args.index("--station-id") + 1] if "--station-id" in args else module.split(".")[1])
+                args[args.index("--station-id") + 1] if "--station-id" in args else (
+                    args[args.index("--console-id") + 1] if "--console-id" in args else module.split(".")[1]))
             children.append(start(module, args, cfg.start_timeout_s, logs / f"{name}.log"))
             log.info("%s started (pid %d)", name, children[-1].pid)
+            if module == "hiril.console":
+                log.info("%s: open %s", name, children[-1].lines[-1].split()[-1])
         log.info("stack up: %d workers, %d operators; run directory %s", cfg.workers, cfg.operators, cfg.run_dir)
         deadline = None if cfg.seconds is None else time.monotonic() + cfg.seconds
         while not stop.wait(0.5):

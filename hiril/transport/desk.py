@@ -121,7 +121,8 @@ class StationDesk:
             for sid, (op, ready, w, ep) in sorted(self.arbiter.stations().items())
         ]
         return Roster(sender=self.node.ident, stations=stations, workers=sorted(workers),
-                      pending=self.arbiter.pending(), fallback=self.arbiter.fallback_workers(), t_ns=time.time_ns())
+                      pending=self.arbiter.pending(), fallback=self.arbiter.fallback_workers(), tau=float(self.tau),
+                      t_ns=time.time_ns())
 
     def publish_roster(self, workers: list[str]) -> None:
         self.node.publish(self.node.keys.roster, self.roster(workers), block=False)

@@ -325,6 +325,8 @@ class Roster(Message, tag="roster"):
     """Workers waiting for a station, highest DU first."""
     fallback: list[str] = []
     """Workers currently driven by the safe fallback."""
+    tau: float = -1.0
+    """The gate's tau_risk (Eq. (23)), for DU gauges; -1 = not given (older gates)."""
     t_ns: int = 0
 
 

@@ -1,0 +1,178 @@
+"""Operator console latency: key press in the browser -> action applied in the simulator.
+Run: python bench/console.py [--presses 60]
+
+A real stack on 127.0.0.1 (router, learner --no-train, gate with tau_risk = 0 so the
+console holds the worker, one sim worker, ``python -m hiril.console``) and Debian's
+headless Chromium (playwright). The page holds Space (dead-man closed, action [0, 0])
+and presses ArrowUp / ArrowDown alternately at random moments (np.random.Generator,
+--seed), so every press changes the action. For each press:
+
+  key_to_action   the key event's time (performance.timeOrigin + event.timeStamp, epoch
+                  ms, read from the page) -> the first ActionCmd carrying the new accel
+                  (source human, this console's station) reaching a subscriber here. The
+                  sim applies a command the moment it arrives (it waits for the pace
+                  *before* publishing its next state), so this is press -> applied.
+  step_wait       press -> the next StepObs the worker published: the wait for the next
+                  0.1 s step boundary (a person drives at wall-clock pace, 10 steps/s).
+  pipeline        key_to_action - step_wait: StepObs out -> gate decides with the new
+                  input -> ActionCmd in (what the console and the transport add).
+
+Prints the three side by side (p50 / p99 / max) and ends with ONE JSON line
+(``key_to_action_p99_ms``, ...), also written to --out.
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import tyro
+
+from hiril.router import start_router
+from hiril.services import procs
+from hiril.transport.codec import Decoder, Rejected
+from hiril.transport.keys import Keys
+from hiril.transport.messages import ActionCmd, StepObs
+from hiril.transport.session import Node
+
+CHROMIUM = "/usr/bin/chromium"
+ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+        "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+
+
+@dataclass(frozen=True)
+class BenchConfig:
+    presses: int = 60
+    """Key presses measured."""
+    seed: int = 0
+    """Seeds the press timing."""
+    out: Path = Path("bench/results/console.json")
+    """Where the final JSON line is also written."""
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+class Tap:
+    """(epoch ms at receipt, message) of every ActionCmd and StepObs of the run."""
+
+    def __init__(self, node: Node) -> None:
+        root = node.keys.root
+        self.subs = [(node.subscribe(f"{root}/sim/*/cmd", 65536), Decoder(ActionCmd), []),
+                     (node.subscribe(node.keys.obs_all, 65536), Decoder(StepObs), [])]
+        self.offset_ms = time.time() * 1e3 - time.monotonic() * 1e3  # monotonic receipt -> epoch ms
+        self.lock, self.stop = threading.Lock(), threading.Event()
+        self.t = threading.Thread(target=self._run, daemon=True)
+        self.t.start()
+
+    def _run(self) -> None:
+        while not self.stop.wait(0.002):
+            for q, dec, out in self.subs:
+                for it in q.drain():
+                    m = dec.decode(it.payload)
+                    if not isinstance(m, Rejected):
+                        with self.lock:
+                            out.append((it.t_recv * 1e3 + self.offset_ms, m))
+
+    def cmds(self) -> list[tuple[float, ActionCmd]]:
+        with self.lock:
+            return list(self.subs[0][2])
+
+    def obs(self) -> list[tuple[float, StepObs]]:
+        with self.lock:
+            return list(self.subs[1][2])
+
+
+def pct(xs: list[float], q: float) -> float:
+    return float(np.percentile(np.asarray(xs), 100 * q)) if xs else float("nan")
+
+
+def main(cfg: BenchConfig) -> dict[str, Any]:
+    from playwright.sync_api import sync_playwright
+
+    rng = np.random.default_rng(cfg.seed)
+    logs = Path(tempfile.mkdtemp(prefix="bench-console-"))
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    common = ["--zenoh", endpoint, "--run", "bench", "--log-level", "WARNING"]
+    router = start_router(endpoint, timeout_s=30)
+    children: list[procs.ServiceProcess] = []
+    samples: list[tuple[float, float]] = []  # (key_to_action, step_wait) ms
+    missed = 0
+    try:
+        for module, args in [("hiril.learner", ["--run-dir", str(logs / "run"), "--no-train"]),
+                             ("hiril.gate", ["--tau-risk", "0", "--max-wait-s", "0.3"]),
+                             ("hiril.sim", ["--worker-id", "sim-0", "--scenario", "1", "--time-limit-s", "600"]),
+                             ("hiril.console", ["--port", "0", "--console-id", "bench"])]:
+            children.append(procs.start(module, common + args, 120, logs / f"{module}.log"))
+        url = next(x for x in children[-1].lines if " READY " in x).split()[-1]
+        node = Node.connect(endpoint, Keys("bench"), "station", "bench-tap")
+        tap = Tap(node)
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+            page = browser.new_page()
+            page.goto(url)
+            page.fill("#operator", "bench")
+            page.click("#connect")
+            page.wait_for_function("window.hiril.state === 'leased'", timeout=60_000)
+            station = page.evaluate("window.hiril.station")
+            page.keyboard.down("Space")
+            time.sleep(0.5)
+            for i in range(cfg.presses):
+                page.wait_for_function("window.hiril.state === 'leased'", timeout=60_000)
+                key, accel = ("ArrowUp", 1.0) if i % 2 == 0 else ("ArrowDown", -1.0)
+                n_keys = page.evaluate("window.hiril.keyTimes.length")
+                page.keyboard.down(key)
+                time.sleep(float(rng.uniform(0.15, 0.35)))
+                page.keyboard.up(key)
+                time.sleep(float(rng.uniform(0.10, 0.30)))
+                t_key = page.evaluate(f"window.hiril.keyTimes[{n_keys}].t_ms")
+                hit = [t for t, c in tap.cmds() if t >= t_key and c.source == "human" and c.station == station
+                       and c.action[1] == accel]
+                nxt = [t for t, o in tap.obs() if t >= t_key]
+                if not hit or not nxt:
+                    missed += 1
+                    continue
+                samples.append((hit[0] - t_key, nxt[0] - t_key))
+            page.keyboard.up("Space")
+            browser.close()
+        tap.stop.set()
+        tap.t.join(5)
+        node.close()
+    finally:
+        for c in reversed(children):
+            c.stop()
+        router.stop()
+    total = [a for a, _ in samples]
+    wait = [b for _, b in samples]
+    pipe = [a - b for a, b in samples]
+    print(f"key press -> action applied in the simulator, {len(samples)} presses ({missed} missed), loopback, "
+          "a person's worker paced at 0.1 s/step:")
+    print(f"  {'':14s} {'p50 ms':>8s} {'p99 ms':>8s} {'max ms':>8s}")
+    for name, xs in (("key_to_action", total), ("step_wait", wait), ("pipeline", pipe)):
+        print(f"  {name:14s} {pct(xs, .5):8.1f} {pct(xs, .99):8.1f} {max(xs, default=float('nan')):8.1f}")
+    result = {"key_to_action_p50_ms": round(pct(total, .5), 2), "key_to_action_p99_ms": round(pct(total, .99), 2),
+              "step_wait_p50_ms": round(pct(wait, .5), 2), "step_wait_p99_ms": round(pct(wait, .99), 2),
+              "pipeline_p50_ms": round(pct(pipe, .5), 2), "pipeline_p99_ms": round(pct(pipe, .99), 2),
+              "presses": len(samples), "missed": missed,
+              "config": {k: str(v) if isinstance(v, Path) else v for k, v in asdict(cfg).items()}}
+    line = json.dumps(result)
+    cfg.out.parent.mkdir(parents=True, exist_ok=True)
+    cfg.out.write_text(line + "\n")
+    print(line)
+    return result
+
+
+if __name__ == "__main__":
+    main(tyro.cli(BenchConfig))
+    sys.exit(0)

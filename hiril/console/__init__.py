@@ -1,0 +1,1 @@
+"""The operator console for people: ``python -m hiril.console`` (docs/console.md)."""

@@ -1,0 +1,61 @@
+"""``python -m hiril.console``: the operator console for people (docs/console.md).
+
+    python -m hiril.console --zenoh tcp/HOST:7447 [--host 127.0.0.1 --port 8080 --operator NAME --token ...]
+
+Serves the page on --host:--port (loopback by default; any other address needs an
+operator token) and bridges every logged-in page to the run as its own operator station
+(kind "human"). Prints ``hiril.console READY <console-id> http://HOST:PORT/`` when it
+serves, exits 0 on SIGTERM / SIGINT after ending every page's station.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import signal
+import sys
+
+from aiohttp import web
+
+from hiril.console.config import ConsoleConfig
+from hiril.console.server import ConsoleServer
+from hiril.services.common import READY, default_id, parse_cli, setup_logging
+
+log = logging.getLogger("hiril.console")
+
+
+async def serve(cfg: ConsoleConfig) -> int:
+    console_id = cfg.console_id or default_id("con")[:24].rstrip("-.")
+    server = ConsoleServer(cfg, console_id)
+    runner = web.AppRunner(server.app, access_log=None, handle_signals=False)
+    await runner.setup()
+    site = web.TCPSite(runner, cfg.host, cfg.port)
+    try:
+        await site.start()
+    except OSError as exc:
+        log.error("cannot serve on %s:%d: %s (port in use? pass --port)", cfg.host, cfg.port, exc)
+        await runner.cleanup()
+        return 2
+    port = runner.addresses[0][1]
+    host = f"[{cfg.host}]" if ":" in cfg.host else cfg.host
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        loop.add_signal_handler(sig, stop.set)
+    log.info("console %s serving http://%s:%d/ for run %s at %s", console_id, host, port, cfg.run, cfg.zenoh)
+    print(f"hiril.console {READY} {console_id} http://{host}:{port}/", flush=True)
+    await stop.wait()
+    log.info("shutting down")
+    await server.close()
+    await runner.cleanup()
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    cfg = parse_cli(ConsoleConfig, argv, __doc__)
+    setup_logging(cfg.log_level)
+    return asyncio.run(serve(cfg))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,173 @@
+// The console page: login, WebSocket to hiril.console, live view, takeover alert, input at 50 Hz.
+"use strict";
+
+const $ = (id) => document.getElementById(id);
+const I = window.hirilInput, D = window.hirilDraw;
+const S = window.hiril = {  // page state, read by the browser tests
+  station: "", operator: "", state: "connecting", lease: null, road: null, roadKey: "",
+  prev: null, cur: null, curAt: 0, du: null, tau: null, fps: 0, frames: 0, beeps: 0, alerts: 0,
+  sent: 0, keyTimes: [], last: { steer: 0, accel: 0, active: false }, messages: [],
+};
+const held = new Set();
+let ws = null, audio = null;
+
+function say(text) {
+  S.messages.push(text);
+  const m = $("messages"); const d = document.createElement("div");
+  d.textContent = new Date().toLocaleTimeString() + " " + text; m.prepend(d);
+  while (m.childNodes.length > 30) m.removeChild(m.lastChild);
+}
+
+function beep() {  // WebAudio: three short tones, generated here (no audio files)
+  try {
+    audio = audio || new (window.AudioContext || window.webkitAudioContext)();
+    for (let i = 0; i < 3; i++) {
+      const o = audio.createOscillator(), g = audio.createGain(), t = audio.currentTime + i * 0.22;
+      o.type = "square"; o.frequency.value = 880; g.gain.value = 0.15;
+      o.connect(g); g.connect(audio.destination); o.start(t); o.stop(t + 0.15);
+    }
+    S.beeps += 1;
+  } catch (e) { say("sound failed: " + e); }
+}
+
+function setState(state, text) {
+  S.state = state;
+  const el = $("state"); el.dataset.state = state; el.textContent = text;
+  $("alert").hidden = state !== "leased";
+  $("handback").disabled = state !== "leased";
+}
+
+function send(msg) { if (ws && ws.readyState === WebSocket.OPEN) { ws.send(JSON.stringify(msg)); return true; } return false; }
+
+function currentInput() {
+  const pads = navigator.getGamepads ? [...navigator.getGamepads()].filter(Boolean) : [];
+  const pad = pads.length ? I.gamepadToAction(pads[0]) : null;
+  $("pad").textContent = pads.length ? "gamepad: " + pads[0].id.slice(0, 24) : "no gamepad";
+  return I.combine(I.keysToAction(held), pad);
+}
+
+function sendInput(tMs) {
+  const a = currentInput();
+  S.last = a;
+  $("in-steer").textContent = a.steer.toFixed(2); $("in-accel").textContent = a.accel.toFixed(2);
+  $("in-active").textContent = a.active ? "HELD" : "released";
+  if (send({ t: "input", steer: a.steer, accel: a.accel, active: a.active, t_ms: tMs || Date.now() })) S.sent += 1;
+}
+
+function onMessage(m) {
+  switch (m.t) {
+    case "welcome":
+      S.station = m.station; S.operator = m.operator;
+      $("station").textContent = m.station; $("opname").textContent = m.operator;
+      $("login").hidden = true; $("main").hidden = false; setState("free", "free: waiting for a takeover");
+      break;
+    case "error":
+      if (m.fatal) { $("login-error").textContent = m.message; $("login").hidden = false; $("main").hidden = true; }
+      say("error: " + m.message);
+      break;
+    case "lease":
+      if (m.event === "grant") {
+        S.lease = { worker: m.worker, epoch: m.epoch }; S.alerts += 1;
+        setState("leased", "TAKEOVER: you drive " + m.worker); beep();
+        say(`takeover granted: ${m.worker} epoch ${m.epoch} (DU ${m.du.toFixed(3)})`);
+      } else if (m.event === "revoke" || m.event === "preempted") {
+        if (S.lease && S.lease.worker === m.worker) S.lease = null;
+        setState("free", "free (last lease ended: " + (m.reason || "preempted") + ")");
+        say(`lease on ${m.worker} ended: ${m.reason || "preempted by " + m.to}`);
+      }
+      break;
+    case "request":
+      S.tau = m.tau; say(`takeover requested: ${m.worker} DU ${m.du.toFixed(3)} > tau ${m.tau.toFixed(3)}`);
+      break;
+    case "roster": {
+      const tb = $("roster").querySelector("tbody"); tb.innerHTML = "";
+      for (const s of m.stations) {
+        const tr = document.createElement("tr"); if (s.station === m.me) tr.className = "me";
+        tr.dataset.station = s.station; tr.dataset.worker = s.worker;
+        for (const v of [s.station, s.operator, s.kind + (s.ready ? "" : " (not ready)"), s.worker || "-"]) {
+          const td = document.createElement("td"); td.textContent = v; tr.appendChild(td);
+        }
+        tb.appendChild(tr);
+      }
+      S.roster = m; if (m.tau != null) { S.tau = m.tau; gauge(); }
+      $("pending").textContent = m.pending.join(", ") || "-"; $("fallback").textContent = m.fallback.join(", ") || "-";
+      const mine = S.lease && S.lease.worker;
+      const taken = m.stations.filter((s) => s.worker && s.station !== m.me).map((s) => `${s.worker} by ${s.operator}`);
+      if (!mine && taken.length) setState("watching", "taken: " + taken.join(", "));
+      else if (!mine && S.state === "watching") setState("free", "free: waiting for a takeover");
+      break;
+    }
+    case "road":
+      S.road = m.road; S.roadKey = m.worker + "/" + m.episode; S.prev = null; S.cur = null;
+      break;
+    case "scene":
+      if (S.roadKey !== m.worker + "/" + m.episode) break;
+      S.prev = S.cur; S.cur = m.scene; S.curAt = performance.now(); S.du = m.du; if (m.tau != null) S.tau = m.tau;
+      $("worker").textContent = m.worker + " step " + m.scene.step;
+      $("speed").textContent = m.scene.ego.speed.toFixed(1); $("lat").textContent = m.scene.ego.lateral_offset.toFixed(2);
+      gauge();
+      break;
+    case "stats": {
+      const p = m.progress, pct = (x) => (100 * x).toFixed(0) + "%";
+      $("takeovers").textContent = m.takeovers; $("seconds").textContent = m.seconds_in_control.toFixed(1);
+      $("hsteps").textContent = m.human_steps; $("episode").textContent = p.episode; $("episodes").textContent = p.episodes;
+      $("success").textContent = pct(p.success_rate); $("collision").textContent = pct(p.collision_rate);
+      $("intervention").textContent = pct(p.episode_intervention_rate); $("step-int").textContent = pct(p.step_intervention_rate);
+      S.stats = m;
+      break;
+    }
+  }
+}
+
+function gauge() {  // DU bar on a scale of 2 x tau (or 2 x DU when tau is unknown); tau marked
+  const du = S.du, tau = S.tau;
+  $("du").textContent = du == null ? "-" : du.toFixed(4); $("tau").textContent = tau == null ? "-" : tau.toFixed(4);
+  const top = Math.max(2 * (tau || 0), 1.25 * (du || 0), 1e-6);
+  $("gauge-fill").style.width = Math.min(100, (100 * (du || 0)) / top) + "%";
+  $("gauge-fill").className = tau != null && du > tau ? "over" : "";
+  $("gauge-tau").style.left = tau == null ? "50%" : Math.min(100, (100 * tau) / top) + "%";
+}
+
+function frame(now) {
+  const ctx = $("view").getContext("2d");
+  const u = S.cur && S.cur.t != null ? Math.min(1, (now - S.curAt) / 100) : 1;
+  D.drawScene(ctx, D.interpolate(S.prev, S.cur, u), S.road, { driving: S.state === "leased" });
+  S.frames += 1;
+  requestAnimationFrame(frame);
+}
+setInterval(() => { S.fps = S.frames; S.frames = 0; $("fps").textContent = S.fps; }, 1000);
+
+function connect() {
+  const operator = $("operator").value.trim(), token = $("token").value;
+  try { audio = audio || new (window.AudioContext || window.webkitAudioContext)(); } catch (e) { /* no sound */ }
+  ws = new WebSocket((location.protocol === "https:" ? "wss://" : "ws://") + location.host + "/ws");
+  ws.onopen = () => ws.send(JSON.stringify({ t: "hello", operator, token }));
+  ws.onmessage = (ev) => onMessage(JSON.parse(ev.data));
+  ws.onclose = (ev) => { setState("closed", "disconnected (" + (ev.reason || ev.code) + ")"); S.lease = null; };
+}
+
+const isDriveKey = (code) => code in I.KEYMAP;
+window.addEventListener("keydown", (ev) => {
+  if (ev.target.tagName === "INPUT") return;
+  if (ev.code === "KeyH") { send({ t: "handback" }); return; }
+  if (!isDriveKey(ev.code)) return;
+  ev.preventDefault();
+  if (ev.repeat) return;
+  held.add(ev.code);
+  const t = performance.timeOrigin + ev.timeStamp;  // epoch ms of the key press (the benchmark reads it)
+  S.keyTimes.push({ code: ev.code, t_ms: t });
+  sendInput(t);
+});
+window.addEventListener("keyup", (ev) => { if (held.delete(ev.code)) sendInput(); });
+window.addEventListener("blur", () => { held.clear(); sendInput(); });  // a key released elsewhere never comes back
+document.addEventListener("visibilitychange", () => { if (document.hidden) { held.clear(); sendInput(); } });
+
+$("connect").addEventListener("click", connect);
+$("handback").addEventListener("click", () => send({ t: "handback" }));
+$("ready").addEventListener("change", (ev) => send({ t: "ready", ready: ev.target.checked }));
+setInterval(() => sendInput(), 20);  // 50 Hz: the console's dead-man heartbeat (the gate needs >= 20 Hz)
+fetch("/config.json").then((r) => r.json()).then((c) => {
+  if (c.operator && !$("operator").value) $("operator").value = c.operator;
+  $("token-row").hidden = !c.token_required;
+});
+requestAnimationFrame(frame);

@@ -1,0 +1,181 @@
+"""Paper-style comparison: train several algorithms x seeds on S0, evaluate on test scenarios.
+
+    python -m hiril.experiments.compare --algos hiril td3 --seeds 0 1 --episodes 400 \
+        --eval-scenarios 0-5 --eval-episodes 30 --out docs/results/s0-hiril-vs-td3 [--extra="--min-hold-steps 5"]
+
+Runs up to ``--parallel`` trainings at once (separate processes: one libsumo env per
+process), then ``hiril.evaluate`` on each run, and writes into ``--out``:
+
+* ``summary.md`` / ``summary.json``: per algorithm (mean ± std over seeds) training reward,
+  surviving distance, collision rate, step- and episode-based intervention rates over all
+  training episodes, and greedy success / collision / distance per test scenario;
+* ``training.png``: the Fig. 3-style curves (mean ± std over seeds);
+* ``eval_success.png``: success per scenario and algorithm (Fig. 4-style);
+* the exact commands run (``commands.txt``); the run directories stay under ``--runs-root``.
+"""
+
+from __future__ import annotations
+
+import json
+import shlex
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hiril.experiments.plots import plot_training_curves
+from hiril.experiments.rundir import RunDir
+
+
+@dataclass(frozen=True)
+class CompareConfig:
+    """Train algos x seeds, evaluate, summarise."""
+
+    out: Path
+    """Directory for summary.md/json, plots and commands.txt."""
+    algos: tuple[str, ...] = ("hiril", "td3")
+    seeds: tuple[int, ...] = (0, 1)
+    scenario: str = "0"
+    """Training scenario."""
+    episodes: int = 400
+    operator: str = "expert"
+    tau_risk: float = 1.0
+    eval_scenarios: str = "0-5"
+    eval_episodes: int = 30
+    parallel: int = 2
+    """Trainings run at once (each with --threads 1)."""
+    runs_root: Path = Path("runs/compare")
+    extra: str = ""
+    """Extra hiril.train arguments as one string, e.g. --extra="--min-hold-steps 5"."""
+
+
+def _train_cmd(c: CompareConfig, algo: str, seed: int) -> list[str]:
+    return [sys.executable, "-m", "hiril.train", "--algo", algo, "--seed", str(seed), "--scenario", c.scenario,
+            "--episodes", str(c.episodes), "--operator", c.operator, "--tau-risk", str(c.tau_risk), "--threads", "1",
+            "--run-dir", str(c.runs_root / f"{algo}__{seed}"), "--no-progress", *shlex.split(c.extra)]
+
+
+def _eval_cmd(c: CompareConfig, algo: str, seed: int) -> list[str]:
+    return [sys.executable, "-m", "hiril.evaluate", "--run", str(c.runs_root / f"{algo}__{seed}"),
+            "--scenarios", c.eval_scenarios, "--episodes", str(c.eval_episodes), "--no-progress"]
+
+
+def _run_all(cmds: list[list[str]], parallel: int, log_dir: Path) -> None:
+    from tqdm.auto import tqdm
+
+    pending = list(cmds)
+    running: list[tuple[subprocess.Popen, list[str]]] = []
+    with tqdm(total=len(cmds), unit="job") as bar:
+        while pending or running:
+            while pending and len(running) < parallel:
+                cmd = pending.pop(0)
+                log = open(log_dir / f"job{len(cmds) - len(pending):02d}.log", "w")
+                running.append((subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT), cmd))
+            time.sleep(1.0)
+            for p, cmd in list(running):
+                if p.poll() is not None:
+                    running.remove((p, cmd))
+                    bar.update(1)
+                    if p.returncode != 0:
+                        raise RuntimeError(f"job failed ({p.returncode}): {shlex.join(cmd)}; see {log_dir}")
+
+
+def _mean_std(xs: list[float]) -> tuple[float, float]:
+    a = np.asarray(xs, dtype=float)
+    return float(a.mean()), float(a.std())
+
+
+def summarise(c: CompareConfig) -> dict:
+    out: dict = {"config": {k: (str(v) if isinstance(v, Path) else v) for k, v in c.__dict__.items()}, "algos": {}}
+    curves = {}
+    for algo in c.algos:
+        per_seed, evals = [], []
+        for seed in c.seeds:
+            rd = RunDir(c.runs_root / f"{algo}__{seed}")
+            eps = list(rd.read("episodes.jsonl"))
+            per_seed.append(eps)
+            ev = json.loads((rd.path / "eval.json").read_text())["scenarios"]
+            evals.append(ev)
+        curves[algo] = per_seed
+        train = {
+            "reward": _mean_std([np.mean([e["reward"] for e in s]) for s in per_seed]),
+            "distance_m": _mean_std([np.mean([e["distance_m"] for e in s]) for s in per_seed]),
+            "collision_rate": _mean_std([np.mean([e["collision"] for e in s]) for s in per_seed]),
+            "success_rate": _mean_std([np.mean([e["success"] for e in s]) for s in per_seed]),
+            "step_intervention_rate": _mean_std([sum(e["human_steps"] for e in s) / sum(e["steps"] for e in s) for s in per_seed]),
+            "episode_intervention_rate": _mean_std([np.mean([e["takeovers"] > 0 for e in s]) for s in per_seed]),
+        }
+        scen = {}
+        for name in evals[0]:
+            scen[name] = {k: _mean_std([ev[name][k] for ev in evals]) for k in ("success_rate", "collision_rate", "mean_distance_m")}
+        out["algos"][algo] = {"train": train, "eval": scen}
+    c.out.mkdir(parents=True, exist_ok=True)
+    (c.out / "summary.json").write_text(json.dumps(out, indent=2))
+    plot_training_curves(curves, c.out / "training.png", title=f"S{c.scenario}, {len(c.seeds)} seeds")
+    _plot_eval(out, c.out / "eval_success.png")
+    (c.out / "summary.md").write_text(to_markdown(out, c))
+    return out
+
+
+def _plot_eval(summary: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    algos = list(summary["algos"])
+    scens = list(summary["algos"][algos[0]]["eval"])
+    fig, ax = plt.subplots(figsize=(1.4 * len(scens) + 2, 3.2))
+    w = 0.8 / len(algos)
+    for i, a in enumerate(algos):
+        m = [summary["algos"][a]["eval"][s]["success_rate"][0] for s in scens]
+        sd = [summary["algos"][a]["eval"][s]["success_rate"][1] for s in scens]
+        ax.bar(np.arange(len(scens)) + i * w, m, w, yerr=sd, label=a, capsize=3)
+    ax.set_xticks(np.arange(len(scens)) + 0.4 - w / 2, [f"S{s}" for s in scens])
+    ax.set_ylabel("greedy success rate")
+    ax.set_ylim(0, 1.05)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def to_markdown(s: dict, c: CompareConfig) -> str:
+    f = lambda ms, pct=False: (f"{100 * ms[0]:.1f} ± {100 * ms[1]:.1f}%" if pct else f"{ms[0]:.2f} ± {ms[1]:.2f}")  # noqa: E731
+    lines = [f"# S{c.scenario}: {' vs '.join(c.algos)}, seeds {', '.join(map(str, c.seeds))}, {c.episodes} episodes", "",
+             "Commands: see commands.txt. Mean ± std over seeds.", "",
+             "## Training (all episodes)", "",
+             "| algo | reward (no shaping) | surviving distance (m) | success | collision | step interv. | episode interv. |",
+             "|---|---|---|---|---|---|---|"]
+    for a, r in s["algos"].items():
+        t = r["train"]
+        lines.append(f"| {a} | {f(t['reward'])} | {f(t['distance_m'])} | {f(t['success_rate'], True)} | "
+                     f"{f(t['collision_rate'], True)} | {f(t['step_intervention_rate'], True)} | {f(t['episode_intervention_rate'], True)} |")
+    lines += ["", f"## Greedy policy alone, {c.eval_episodes} episodes per scenario", "",
+              "| algo | " + " | ".join(f"S{k} success" for k in s["algos"][c.algos[0]]["eval"]) + " |",
+              "|---|" + "---|" * len(s["algos"][c.algos[0]]["eval"])]
+    for a, r in s["algos"].items():
+        lines.append(f"| {a} | " + " | ".join(f(v["success_rate"], True) for v in r["eval"].values()) + " |")
+    lines += ["", "![training](training.png)", "", "![eval](eval_success.png)", ""]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> None:
+    import tyro
+
+    c = tyro.cli(CompareConfig, args=argv, description=__doc__)
+    c.out.mkdir(parents=True, exist_ok=True)
+    c.runs_root.mkdir(parents=True, exist_ok=True)
+    trains = [_train_cmd(c, a, s) for a in c.algos for s in c.seeds]
+    evals = [_eval_cmd(c, a, s) for a in c.algos for s in c.seeds]
+    (c.out / "commands.txt").write_text("\n".join(shlex.join(x) for x in trains + evals) + "\n")
+    _run_all(trains, c.parallel, c.out)
+    _run_all(evals, c.parallel, c.out)
+    print(to_markdown(summarise(c), c))
+
+
+if __name__ == "__main__":
+    main()

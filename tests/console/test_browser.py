@@ -1,0 +1,175 @@
+"""The console in a real browser: a real stack on 127.0.0.1 (router, learner, gate with tau_risk = 0
+so every step wants a human, one sim worker, the console server) and Debian's headless Chromium
+driven by playwright. The screenshot of the first test is docs/img/console.png (set
+HIRIL_CONSOLE_SCREENSHOT to write it there)."""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+from console_helpers import ConsoleStack, login, wait_until
+
+from hiril.transport.messages import LeaseGrant
+
+pytestmark = [pytest.mark.browser, pytest.mark.timeout(240)]
+
+VIEW = {"width": 1100, "height": 720}
+
+
+def new_page(browser: Any) -> Any:
+    ctx = browser.new_context(viewport=VIEW)  # a context = its own browser profile: another operator
+    return ctx.new_page()
+
+
+def wait_leased(page: Any, timeout_s: float = 30.0) -> dict:
+    page.wait_for_function("window.hiril.state === 'leased' && window.hiril.lease !== null",
+                           timeout=timeout_s * 1000)
+    return dict(page.evaluate("window.hiril.lease"))
+
+
+def ego_steers(stack: ConsoleStack, since: float) -> list[float]:
+    return [s.msg.scene["ego"]["steer"] for s in stack.watch.get("obs", since) if "ego" in s.msg.scene]
+
+
+@pytest.fixture(scope="module")
+def alice(browser: Any, stack: ConsoleStack) -> Any:
+    page = new_page(browser)
+    page.station = login(page, stack.url, "alice")
+    yield page
+    if not page.is_closed():
+        page.context.close()
+
+
+def test_takeover_alert_keys_drive_the_ego_labelled_human_and_release_hands_back(stack: ConsoleStack,
+                                                                                  alice: Any) -> None:
+    sid, w = alice.station, stack.watch
+    assert sid == "con-alice-0"
+    lease = wait_leased(alice)
+    assert lease["worker"] == "sim-0"
+    assert alice.is_visible("#alert") and alice.evaluate("window.hiril.beeps") >= 1  # visual + sound
+    wait_until(lambda: alice.evaluate("window.hiril.cur !== null && window.hiril.road !== null"), 10, "a scene")
+    t0 = time.monotonic()
+    alice.keyboard.down("ArrowLeft")
+    alice.keyboard.down("ArrowUp")
+    wait_until(lambda: len(w.human_cmds(sid, t0)) >= 8, 15, "8 human commands from this console")
+    shot = Path(os.environ.get("HIRIL_CONSOLE_SCREENSHOT", str(stack.logs / "console.png")))
+    alice.screenshot(path=str(shot))
+    assert shot.stat().st_size > 10_000
+    cmds = w.human_cmds(sid, t0)
+    assert all(c.msg.paced for c in cmds)  # a person drives: wall-clock pace
+    assert sum(c.msg.action == [1.0, 1.0] for c in cmds) >= 5  # full left, full throttle arrived
+    assert max(ego_steers(stack, t0)) > 0.05  # the ego's steering changed: it turns left
+    trs = wait_until(lambda: [t for t in w.transitions(t0) if t.station == sid], 10, "transitions")
+    assert all(t.source == "human" and t.delta == 1 for t in trs)
+    assert sum(t.action_h == [1.0, 1.0] for t in trs) >= 3
+    assert alice.evaluate("window.hiril.fps") >= 15  # the live view redraws at >= 15 fps
+    assert float(alice.inner_text("#speed")) >= 0.0 and alice.inner_text("#du") != "-"
+    # Release: dead-man, the fallback brakes (paced), then the gate takes the car back (deadman).
+    alice.keyboard.up("ArrowLeft")
+    alice.keyboard.up("ArrowUp")
+    t_rel = time.monotonic()
+    rev = wait_until(lambda: w.revokes(sid, t_rel), 5, "the dead-man revoke")[0]
+    assert rev.msg.reason in ("deadman", "released")  # released: the episode ended meanwhile
+    late = [c for c in w.human_cmds(sid, t_rel + 0.15)]
+    assert late == [], "input applied after the keys were released"
+    fb = [c.msg for c in w.get("cmd", t_rel + 0.15) if c.t < rev.t]
+    if rev.msg.reason == "deadman":
+        assert fb and all(c.source == "fallback" and c.paced for c in fb)
+    alice.wait_for_function("window.hiril.messages.some(m => m.includes('ended'))", timeout=5000)
+    stats = alice.evaluate("window.hiril.stats")
+    assert stats["takeovers"] >= 1 and stats["human_steps"] >= 3 and stats["seconds_in_control"] > 0.5
+
+
+def test_hand_back_button(stack: ConsoleStack, alice: Any) -> None:
+    sid, w = alice.station, stack.watch
+    lease = wait_leased(alice)  # tau_risk = 0: the gate asks again at once
+    alice.keyboard.down("KeyD")  # drive right, held
+    t0 = time.monotonic()
+    wait_until(lambda: len(w.human_cmds(sid, t0)) >= 3, 10, "input from the held key")
+    alice.click("#handback")
+    t_click = time.monotonic()
+    rev = wait_until(lambda: [r for r in w.revokes(sid, t0) if r.msg.epoch == lease["epoch"]], 5, "the revoke")[0]
+    alice.keyboard.up("KeyD")
+    assert rev.msg.reason in ("handback", "released")
+    assert rev.t - t_click < 1.0
+    assert not [c for c in w.human_cmds(sid, rev.t + 0.05) if c.msg.epoch == lease["epoch"]]
+    assert all(c.msg.action[0] == -1.0 for c in w.human_cmds(sid, t0 + 0.3))  # KeyD = steer right
+
+
+def test_two_consoles_only_the_holder_moves_the_ego(browser: Any, stack: ConsoleStack, alice: Any) -> None:
+    w = stack.watch
+    bob = new_page(browser)
+    try:
+        bob.station = login(bob, stack.url, "bob")
+        assert bob.station == "con-bob-1"
+        wait_until(lambda: alice.evaluate("window.hiril.state") == "leased"
+                   or bob.evaluate("window.hiril.state") == "leased", 30, "a takeover of either console")
+        holder, other = (alice, bob) if alice.evaluate("window.hiril.state") == "leased" else (bob, alice)
+        other.wait_for_function("window.hiril.state === 'watching'", timeout=5000)  # sees it as taken
+        assert "sim-0" in other.inner_text("#state")
+        assert other.get_attribute(f"#roster tr[data-station='{holder.station}']", "data-worker") == "sim-0"
+        holder.keyboard.down("ArrowLeft")
+        other.keyboard.down("ArrowRight")
+        t0 = time.monotonic()
+        wait_until(lambda: len(w.human_cmds(holder.station, t0)) >= 8, 15, "the holder's commands")
+        other.keyboard.up("ArrowRight")
+        holder.keyboard.up("ArrowLeft")
+        human = [c.msg for c in w.get("cmd", t0) if c.msg.source == "human"]
+        assert {c.station for c in human} == {holder.station}
+        assert all(c.action[0] == 1.0 for c in human[2:])  # only the holder's left steer
+        assert max(ego_steers(stack, t0)) > 0.05  # and the ego turns left, not right
+        assert not [s for s in w.get("lease", t0) if isinstance(s.msg, LeaseGrant) and s.msg.station == other.station]
+    finally:
+        bob.context.close()
+
+
+def test_closing_the_tab_mid_takeover_revokes_within_300ms(stack: ConsoleStack, alice: Any) -> None:
+    sid, w = alice.station, stack.watch
+    wait_leased(alice)
+    alice.keyboard.down("ArrowUp")
+    t0 = time.monotonic()
+    wait_until(lambda: len(w.human_cmds(sid, t0)) >= 3, 10, "input from the held key")
+    t_close = time.monotonic()
+    alice.context.close()  # the tab (and its profile) goes away mid-takeover, key still held
+    rev = wait_until(lambda: w.revokes(sid, t_close), 5, "the revoke of the closed tab's lease")[0]
+    assert rev.msg.reason in ("handback", "liveliness", "silence")
+    assert rev.t - t_close <= 0.300, f"revoked {1e3 * (rev.t - t_close):.0f} ms after the close"
+    time.sleep(0.5)
+    assert not w.human_cmds(sid, rev.t + 0.02), "input of the closed tab applied after the revoke"
+
+
+def test_gamepad_and_keyboard_mapping(browser: Any, stack: ConsoleStack) -> None:
+    page = new_page(browser)
+    try:
+        page.goto(stack.url)
+        ev = lambda expr: page.evaluate(expr)  # noqa: E731
+        pad = "({connected: true, id: 'fake', axes: %s, buttons: %s})"
+        b = lambda *v: "[" + ",".join("{pressed: %s, value: %s}" % ("true" if x > 0.5 else "false", x)
+                                      for x in v) + "]"  # noqa: E731
+        idle = b(0, 0, 0, 0, 0, 0, 0, 0)
+        # stick hard left, no button: steer +1 but the dead-man is open
+        assert ev(f"hirilInput.gamepadToAction({pad % ('[-1, 0]', idle)})") == {"steer": 1, "accel": 0,
+                                                                              "active": False}
+        # right trigger half: throttle 0.5, held; stick inside the dead zone: no steer
+        got = ev(f"hirilInput.gamepadToAction({pad % ('[0.05, 0]', b(0, 0, 0, 0, 0, 0, 0, 0.5))})")
+        assert got == {"steer": 0, "accel": 0.5, "active": True}
+        # left trigger full + stick right: brake, steer right
+        got = ev(f"hirilInput.gamepadToAction({pad % ('[1, 0]', b(0, 0, 0, 0, 0, 0, 1, 0))})")
+        assert got == {"steer": -1, "accel": -1, "active": True}
+        # a wheel with few buttons: axis 1 is the pedal (up = throttle); A button = dead-man
+        got = ev(f"hirilInput.gamepadToAction({pad % ('[-0.54, -1]', b(1, 0))})")
+        assert got["active"] and got["accel"] == 1 and got["steer"] == pytest.approx(0.5)
+        assert ev("hirilInput.gamepadToAction({connected: false, axes: [], buttons: []})") is None
+        assert ev("hirilInput.keysToAction(new Set(['KeyA', 'KeyW']))") == {"steer": 1, "accel": 1, "active": True}
+        assert ev("hirilInput.keysToAction(new Set(['ArrowRight', 'ArrowDown']))") == {"steer": -1, "accel": -1,
+                                                                                        "active": True}
+        assert ev("hirilInput.keysToAction(new Set(['Space']))") == {"steer": 0, "accel": 0, "active": True}
+        assert ev("hirilInput.keysToAction(new Set(['KeyQ']))") == {"steer": 0, "accel": 0, "active": False}
+        assert ev("hirilInput.combine({steer: 1, accel: 0, active: true}, {steer: -1, accel: 1, active: false})")[
+            "steer"] == 1  # a pad with its dead-man open does not override the keys
+    finally:
+        page.context.close()

@@ -1,0 +1,45 @@
+"""--resume continues a run exactly: stop after 2 episodes + resume to 4 == 4 episodes straight."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+COMMON = ["--algo", "hiril", "--seed", "5", "--time-limit-s", "5", "--learning-starts", "48",
+          "--tau-risk", "0.05", "--no-progress", "--threads", "1"]
+
+
+def _train(*args: str) -> None:
+    out = subprocess.run([sys.executable, "-m", "hiril.train", *COMMON, *args], capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-3000:]
+
+
+def _episodes(run: Path) -> list[dict]:
+    return [json.loads(x) for x in (run / "episodes.jsonl").read_text().splitlines()]
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(900)
+def test_resume_continues_identically(tmp_path: Path) -> None:
+    straight, split = tmp_path / "straight", tmp_path / "split"
+    _train("--episodes", "4", "--run-dir", str(straight))
+    _train("--episodes", "2", "--run-dir", str(split))
+    assert len(_episodes(split)) == 2
+    _train("--episodes", "4", "--resume", str(split))
+    a, b = _episodes(straight), _episodes(split)
+    assert [e["episode"] for e in b] == [0, 1, 2, 3]
+    assert a == b, "a resumed run must reproduce the uninterrupted one episode for episode"
+    out = subprocess.run([sys.executable, "-m", "hiril.train", *COMMON, "--tau-risk", "0.5", "--episodes", "5",
+                          "--resume", str(split)], capture_output=True, text=True, timeout=300)
+    assert out.returncode != 0 and "tau_risk" in out.stderr, "a changed option must be refused on resume"
+
+
+def test_resume_without_checkpoint_says_what_is_missing(tmp_path: Path) -> None:
+    (tmp_path / "empty").mkdir()
+    out = subprocess.run([sys.executable, "-m", "hiril.train", "--resume", str(tmp_path / "empty"), "--no-progress"],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode != 0 and "run directory" in out.stderr
