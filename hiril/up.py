@@ -127,7 +127,8 @@ def main(argv: list[str] | None = None) -> int:
             children.append(start(module, args, cfg.start_timeout_s, logs / f"{name}.log"))
             log.info("%s started (pid %d)", name, children[-1].pid)
             if module == "hiril.console":
-                log.info("%s: open %s", name, children[-1].lines[-1].split()[-1])
+                ready = next(x for x in children[-1].lines if " READY " in x)
+                log.info("%s: operators open %s", name, ready.split()[-1])
         log.info("stack up: %d workers, %d operators; run directory %s", cfg.workers, cfg.operators, cfg.run_dir)
         deadline = None if cfg.seconds is None else time.monotonic() + cfg.seconds
         while not stop.wait(0.5):

@@ -216,7 +216,7 @@ class PageStation:
                 self.progress.abort(m.worker, m.episode)
                 continue
             assert isinstance(m, Transition)
-            self.progress.add(m.worker, m.episode, m.delta, m.terminated, m.truncated, dict(m.info))
+            self.progress.add(m.worker, m.episode, m.delta, m.terminated, m.truncated, dict(m.info), m.reward)
             self._du[m.worker] = m.du_rl
             if m.source == "human" and m.station == self.id:
                 self.stats.human_steps += 1

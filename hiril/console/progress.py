@@ -1,9 +1,8 @@
 """What the console shows about the run and its operator, tallied from the gate's Transitions.
 
 Pure bookkeeping (no zenoh): :class:`RunProgress` counts finished episodes and the
-paper's rates as the console saw them since it started (same definitions as
-hiril.metrics: success / collision rate per episode, episode-based intervention =
-episodes with any human step, step-based = human steps / steps); :class:`OperatorStats`
+paper's rates as the console saw them since it started (hiril.metrics' definitions,
+computed by hiril.metrics); :class:`OperatorStats`
 counts one station's takeovers and seconds in control.
 """
 
@@ -12,59 +11,45 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-
-@dataclass
-class _Episode:
-    steps: int = 0
-    human_steps: int = 0
+from hiril.metrics import EpisodeMetrics, EpisodeRecorder, summarize
 
 
 @dataclass
 class RunProgress:
-    """Episode tallies over every worker's Transitions (feed :meth:`add` in arrival order)."""
+    """Episode tallies over every worker's Transitions (feed :meth:`add` in arrival order).
 
-    episodes: int = 0
-    successes: int = 0
-    collisions: int = 0
-    intervened: int = 0
-    steps: int = 0
-    human_steps: int = 0
+    Each (worker, episode) is an :class:`hiril.metrics.EpisodeRecorder`, and the rates are
+    :func:`hiril.metrics.summarize` of the finished ones: one definition for every path."""
+
     latest_episode: dict[str, int] = field(default_factory=dict)
     """Per worker, the highest episode number seen."""
-    _open: dict[tuple[str, int], _Episode] = field(default_factory=dict)
+    _open: dict[tuple[str, int], EpisodeRecorder] = field(default_factory=dict)
+    _done: list[EpisodeMetrics] = field(default_factory=list)
 
     def add(self, worker: str, episode: int, delta: int, terminated: bool, truncated: bool,
-            info: dict[str, Any]) -> None:
+            info: dict[str, Any], reward: float = 0.0) -> None:
         """One transition of ``worker``'s ``episode`` (delta = 1 when a human drove it)."""
-        ep = self._open.setdefault((worker, episode), _Episode())
-        ep.steps += 1
-        ep.human_steps += int(delta)
-        self.steps += 1
-        self.human_steps += int(delta)
+        key = (worker, episode)
+        rec = self._open.setdefault(key, EpisodeRecorder(episode, worker))
+        rec.step(float(reward), 0.0, bool(delta), info)
         self.latest_episode[worker] = max(episode, self.latest_episode.get(worker, -1))
         if terminated or truncated:
-            self.abort(worker, episode, finished=True, info=info)
+            self._done.append(self._open.pop(key).finish())
 
-    def abort(self, worker: str, episode: int, *, finished: bool = False, info: dict[str, Any] | None = None) -> None:
-        """End ``worker``'s ``episode`` (an EpisodeAbort counts as an episode that neither succeeded nor crashed)."""
-        ep = self._open.pop((worker, episode), None)
-        if ep is None and not finished:
-            return
-        ep = ep or _Episode()
-        info = info or {}
-        self.episodes += 1
-        self.successes += int(bool(info.get("success", False)))
-        self.collisions += int(bool(info.get("collision", False)))
-        self.intervened += int(ep.human_steps > 0)
+    def abort(self, worker: str, episode: int) -> None:
+        """End ``worker``'s ``episode`` early (EpisodeAbort: the worker was lost); unknown episodes are ignored."""
+        rec = self._open.pop((worker, episode), None)
+        if rec is not None:
+            self._done.append(rec.finish(end="worker_lost"))
 
     def to_dict(self) -> dict[str, float]:
-        n = self.episodes
-        return {"episodes": n, "steps": self.steps,
+        s = summarize(self._done)
+        return {"episodes": s.episodes,
+                "steps": sum(e.steps for e in self._done) + sum(r.steps for r in self._open.values()),
                 "episode": max(self.latest_episode.values(), default=0),
-                "success_rate": self.successes / n if n else 0.0,
-                "collision_rate": self.collisions / n if n else 0.0,
-                "episode_intervention_rate": self.intervened / n if n else 0.0,
-                "step_intervention_rate": self.human_steps / self.steps if self.steps else 0.0}
+                "success_rate": s.success_rate, "collision_rate": s.collision_rate,
+                "episode_intervention_rate": s.episode_intervention_rate,
+                "step_intervention_rate": s.step_intervention_rate}
 
 
 @dataclass

@@ -8,6 +8,7 @@ from __future__ import annotations
 import os
 import time
 from pathlib import Path
+from collections.abc import Iterator
 from typing import Any
 
 import pytest
@@ -36,7 +37,7 @@ def ego_steers(stack: ConsoleStack, since: float) -> list[float]:
 
 
 @pytest.fixture(scope="module")
-def alice(browser: Any, stack: ConsoleStack) -> Any:
+def alice(browser: Any, stack: ConsoleStack) -> Iterator[Any]:
     page = new_page(browser)
     page.station = login(page, stack.url, "alice")
     yield page
@@ -63,9 +64,11 @@ def test_takeover_alert_keys_drive_the_ego_labelled_human_and_release_hands_back
     assert all(c.msg.paced for c in cmds)  # a person drives: wall-clock pace
     assert sum(c.msg.action == [1.0, 1.0] for c in cmds) >= 5  # full left, full throttle arrived
     assert max(ego_steers(stack, t0)) > 0.05  # the ego's steering changed: it turns left
-    trs = wait_until(lambda: [t for t in w.transitions(t0) if t.station == sid], 10, "transitions")
-    assert all(t.source == "human" and t.delta == 1 for t in trs)
-    assert sum(t.action_h == [1.0, 1.0] for t in trs) >= 3
+    # The transitions of the steps this console drove: labelled human, this station, Delta = 1.
+    mine = wait_until(lambda: [t for t in w.transitions(t0) if t.action_h == [1.0, 1.0]], 10, "transitions")
+    assert len(mine) >= 3
+    assert all(t.source == "human" and t.station == sid and t.delta == 1 and t.action == [1.0, 1.0] for t in mine)
+    assert all(t.station == sid for t in w.transitions(t0) if t.source == "human")
     assert alice.evaluate("window.hiril.fps") >= 15  # the live view redraws at >= 15 fps
     assert float(alice.inner_text("#speed")) >= 0.0 and alice.inner_text("#du") != "-"
     # Release: dead-man, the fallback brakes (paced), then the gate takes the car back (deadman).
@@ -106,23 +109,30 @@ def test_two_consoles_only_the_holder_moves_the_ego(browser: Any, stack: Console
     try:
         bob.station = login(bob, stack.url, "bob")
         assert bob.station == "con-bob-1"
+        steer = {alice.station: 1.0, bob.station: -1.0}  # alice holds Left, bob holds Right, both all along
+        t0 = time.monotonic()
+        alice.keyboard.down("ArrowLeft")
+        bob.keyboard.down("ArrowRight")
         wait_until(lambda: alice.evaluate("window.hiril.state") == "leased"
                    or bob.evaluate("window.hiril.state") == "leased", 30, "a takeover of either console")
         holder, other = (alice, bob) if alice.evaluate("window.hiril.state") == "leased" else (bob, alice)
         other.wait_for_function("window.hiril.state === 'watching'", timeout=5000)  # sees it as taken
         assert "sim-0" in other.inner_text("#state")
         assert other.get_attribute(f"#roster tr[data-station='{holder.station}']", "data-worker") == "sim-0"
-        holder.keyboard.down("ArrowLeft")
-        other.keyboard.down("ArrowRight")
-        t0 = time.monotonic()
-        wait_until(lambda: len(w.human_cmds(holder.station, t0)) >= 8, 15, "the holder's commands")
-        other.keyboard.up("ArrowRight")
-        holder.keyboard.up("ArrowLeft")
+        t1 = time.monotonic()
+        wait_until(lambda: len(w.human_cmds(holder.station, t1)) >= 8, 15, "the holder's commands")
+        bob.keyboard.up("ArrowRight")
+        alice.keyboard.up("ArrowLeft")
+        grants = {(s.msg.station, s.msg.epoch) for s in w.get("lease") if isinstance(s.msg, LeaseGrant)}
         human = [c.msg for c in w.get("cmd", t0) if c.msg.source == "human"]
-        assert {c.station for c in human} == {holder.station}
-        assert all(c.action[0] == 1.0 for c in human[2:])  # only the holder's left steer
-        assert max(ego_steers(stack, t0)) > 0.05  # and the ego turns left, not right
-        assert not [s for s in w.get("lease", t0) if isinstance(s.msg, LeaseGrant) and s.msg.station == other.station]
+        assert human
+        for c in human:  # every human step: the station holding that lease epoch, with that station's key
+            assert (c.station, c.epoch) in grants, (c.station, c.epoch, grants)
+            assert c.action[0] == steer[c.station], (c.station, c.action)
+        during = [c.msg for c in w.get("cmd", t1) if c.msg.source == "human"]
+        assert {c.station for c in during[:8]} == {holder.station}  # while the other watched
+        sign = 1.0 if holder is alice else -1.0
+        assert max(sign * x for x in ego_steers(stack, t1)) > 0.05  # the ego turns the holder's way
     finally:
         bob.context.close()
 

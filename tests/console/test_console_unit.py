@@ -89,7 +89,9 @@ def test_run_progress_rates() -> None:
     assert d["episodes"] == 3 and d["steps"] == 8 and d["episode"] == 1
     assert d["success_rate"] == pytest.approx(1 / 3) and d["collision_rate"] == pytest.approx(1 / 3)
     assert d["episode_intervention_rate"] == pytest.approx(2 / 3)
-    assert d["step_intervention_rate"] == pytest.approx(3 / 8)
+    assert d["step_intervention_rate"] == pytest.approx(3 / 8)  # every episode has finished
+    p.add("sim-1", 1, 0, False, False, {})  # an open episode's steps count, its rates not yet
+    assert p.to_dict()["steps"] == 9 and p.to_dict()["step_intervention_rate"] == pytest.approx(3 / 8)
     p.abort("sim-9", 0)  # unknown episode: ignored
     assert p.to_dict()["episodes"] == 3
 
@@ -133,3 +135,16 @@ def test_websocket_login_checks_token_and_name(tmp_path) -> None:
         assert p.proc.poll() is None
     finally:
         assert p.stop() == 0
+
+
+def test_up_starts_consoles_on_loopback_ports() -> None:
+    from hiril.up import UpConfig, child_args
+
+    args = child_args(UpConfig(workers=1, operators=0, consoles=2, console_port=9100, listen="tcp/127.0.0.1:9999"))
+    consoles = [a for m, a in args if m == "hiril.console"]
+    assert len(consoles) == 2
+    for k, a in enumerate(consoles):
+        assert a[a.index("--port") + 1] == str(9100 + k) and a[a.index("--host") + 1] == "127.0.0.1"
+        assert a[a.index("--console-id") + 1] == f"con-{k}" and a[a.index("--zenoh") + 1] == "tcp/127.0.0.1:9999"
+    with pytest.raises(ValueError, match="--consoles"):
+        UpConfig(consoles=-1)
