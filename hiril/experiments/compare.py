@@ -11,7 +11,7 @@ process), then ``hiril.evaluate`` on each run, and writes into ``--out``:
   training episodes, and greedy success / collision / distance per test scenario;
 * ``training.png``: the Fig. 3-style curves (mean ± std over seeds);
 * ``eval_success.png``: success per scenario and algorithm (Fig. 4-style);
-* the exact commands run (``commands.txt``); the run directories stay under ``--runs-root``.
+* the exact commands run (``commands.txt``); run directories and job logs stay under ``--runs-root``.
 """
 
 from __future__ import annotations
@@ -63,7 +63,7 @@ def _eval_cmd(c: CompareConfig, algo: str, seed: int) -> list[str]:
             "--scenarios", c.eval_scenarios, "--episodes", str(c.eval_episodes), "--no-progress"]
 
 
-def _run_all(cmds: list[list[str]], parallel: int, log_dir: Path) -> None:
+def _run_all(cmds: list[list[str]], parallel: int, log_dir: Path, phase: str) -> None:
     from tqdm.auto import tqdm
 
     pending = list(cmds)
@@ -72,7 +72,7 @@ def _run_all(cmds: list[list[str]], parallel: int, log_dir: Path) -> None:
         while pending or running:
             while pending and len(running) < parallel:
                 cmd = pending.pop(0)
-                log = open(log_dir / f"job{len(cmds) - len(pending):02d}.log", "w")
+                log = open(log_dir / f"{phase}{len(cmds) - len(pending):02d}.log", "w")
                 running.append((subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT), cmd))
             time.sleep(1.0)
             for p, cmd in list(running):
@@ -80,7 +80,7 @@ def _run_all(cmds: list[list[str]], parallel: int, log_dir: Path) -> None:
                     running.remove((p, cmd))
                     bar.update(1)
                     if p.returncode != 0:
-                        raise RuntimeError(f"job failed ({p.returncode}): {shlex.join(cmd)}; see {log_dir}")
+                        raise RuntimeError(f"job failed ({p.returncode}): {shlex.join(cmd)}; see the logs in {log_dir}")
 
 
 def _mean_std(xs: list[float]) -> tuple[float, float]:
@@ -172,8 +172,10 @@ def main(argv: list[str] | None = None) -> None:
     trains = [_train_cmd(c, a, s) for a in c.algos for s in c.seeds]
     evals = [_eval_cmd(c, a, s) for a in c.algos for s in c.seeds]
     (c.out / "commands.txt").write_text("\n".join(shlex.join(x) for x in trains + evals) + "\n")
-    _run_all(trains, c.parallel, c.out)
-    _run_all(evals, c.parallel, c.out)
+    logs = c.runs_root / "logs"
+    logs.mkdir(parents=True, exist_ok=True)
+    _run_all(trains, c.parallel, logs, "train")
+    _run_all(evals, c.parallel, logs, "eval")
     print(to_markdown(summarise(c), c))
 
 
