@@ -72,6 +72,7 @@ class PageStation:
         self._chosen: str = ""  # worker the page asked to watch
         self._roads: dict[tuple[str, int], dict[str, Any]] = {}
         self._sent_road: tuple[str, int] | None = None
+        self._need_road: str = ""  # a worker whose scenes arrive without this episode's road yet
         self._du: dict[str, float] = {}
         self._tau: float | None = None
         self._pending: list[str] = []
@@ -187,8 +188,11 @@ class PageStation:
         if "road" in scene:
             self._roads[(worker, episode)] = scene["road"]
         road = self._roads.get((worker, episode))
-        if road is None:
+        if road is None:  # e.g. leased mid-episode: the road came at step 0; the watch thread fetches it
+            self._need_road = worker
             return
+        if self._need_road == worker:
+            self._need_road = ""
         if self._sent_road != (worker, episode):
             self.emit({"t": "road", "worker": worker, "episode": episode, "road": road})
             self._sent_road = (worker, episode)
@@ -275,7 +279,9 @@ class PageStation:
         period = 1.0 / self.cfg.watch_hz
         while not self._stop.wait(period):
             worker = self._watch
-            if not worker or self.client.lease is not None:
+            if self._need_road:
+                worker = self._need_road  # one scene get brings the road (held worker included)
+            elif not worker or self.client.lease is not None:
                 continue  # the held worker's StepObs carry its scene every step
             for blob in self.node.get(self.node.keys.scene(worker), timeout_s=0.5):
                 try:
@@ -284,5 +290,5 @@ class PageStation:
                 except (msgspec.DecodeError, KeyError, TypeError, ValueError) as exc:
                     log.warning("bad scene reply from %s: %s", worker, exc)
                     continue
-                if self.client.lease is None and worker == self._watch:
+                if worker == self._need_road or (self.client.lease is None and worker == self._watch):
                     self._show_scene(worker, episode, d)

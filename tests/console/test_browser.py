@@ -130,7 +130,10 @@ def test_two_consoles_only_the_holder_moves_the_ego(browser: Any, stack: Console
             assert (c.station, c.epoch) in grants, (c.station, c.epoch, grants)
             assert c.action[0] == steer[c.station], (c.station, c.action)
         during = [c.msg for c in w.get("cmd", t1) if c.msg.source == "human"]
-        assert {c.station for c in during[:8]} == {holder.station}  # while the other watched
+        assert during and during[0].station == holder.station  # while the other watched, only the holder drives
+        for prev, c in zip(during, during[1:]):  # control changes hands only through a new lease epoch
+            # (on a loaded machine the holder can miss its 200 ms input window and lose the lease)
+            assert c.station == prev.station or c.epoch > prev.epoch, (prev.station, prev.epoch, c.station, c.epoch)
         sign = 1.0 if holder is alice else -1.0
         assert max(sign * x for x in ego_steers(stack, t1)) > 0.05  # the ego turns the holder's way
     finally:
