@@ -9,15 +9,19 @@ and presses ArrowUp / ArrowDown alternately at random moments (np.random.Generat
 
   key_to_action   the key event's time (performance.timeOrigin + event.timeStamp, epoch
                   ms, read from the page) -> the first ActionCmd carrying the new accel
-                  (source human, this console's station) reaching a subscriber here. The
-                  sim applies a command the moment it arrives (it waits for the pace
-                  *before* publishing its next state), so this is press -> applied.
-  step_wait       press -> the next StepObs the worker published: the wait for the next
-                  0.1 s step boundary (a person drives at wall-clock pace, 10 steps/s).
-  pipeline        key_to_action - step_wait: StepObs out -> gate decides with the new
-                  input -> ActionCmd in (what the console and the transport add).
+                  (source human, this console's station) reaching a subscriber here: the
+                  gate forwards a changed input at once as an ActionCmd *update* and the
+                  paced worker drives the ego with it from its arrival on, within the
+                  current 0.1 s step (late binding, docs/protocol.md), so this is
+                  press -> applied. ``via_update`` = share of presses that went that way
+                  (the rest arrived just before a step boundary, in a regular command).
+  key_to_frame    press -> the first StepObs published after that command: the first
+                  state a console can draw that includes the input (bounded below by the
+                  wait for the step to end; the worker publishes at 10 steps/s).
+  worker check    the worker's own count of applied updates (human/late_inputs metric)
+                  must be > 0, or the run is reported as failed.
 
-Prints the three side by side (p50 / p99 / max) and ends with ONE JSON line
+Prints them side by side (p50 / p99 / max) and ends with ONE JSON line
 (``key_to_action_p99_ms``, ...), also written to --out.
 """
 
@@ -40,7 +44,7 @@ from hiril.router import start_router
 from hiril.services import procs
 from hiril.transport.codec import Decoder, Rejected
 from hiril.transport.keys import Keys
-from hiril.transport.messages import ActionCmd, StepObs
+from hiril.transport.messages import ActionCmd, Metrics, StepObs
 from hiril.transport.session import Node
 
 CHROMIUM = "/usr/bin/chromium"
@@ -94,6 +98,22 @@ class Tap:
             return list(self.subs[1][2])
 
 
+def _late_inputs(node: Node, timeout_s: float = 5.0) -> int:
+    """The sim worker's human/late_inputs metric (it publishes metrics about once a second)."""
+    q = node.subscribe(node.keys.metrics_all, 1024)
+    dec = Decoder(Metrics)
+    deadline, best = time.monotonic() + timeout_s, 0
+    while time.monotonic() < deadline:
+        for it in q.drain():
+            m = dec.decode(it.payload)
+            if not isinstance(m, Rejected) and m.sender == "sim-0":
+                best = max(best, int(m.values.get("human/late_inputs", 0)))
+        if best:
+            break
+        time.sleep(0.05)
+    return best
+
+
 def pct(xs: list[float], q: float) -> float:
     return float(np.percentile(np.asarray(xs), 100 * q)) if xs else float("nan")
 
@@ -107,7 +127,7 @@ def main(cfg: BenchConfig) -> dict[str, Any]:
     common = ["--zenoh", endpoint, "--run", "bench", "--log-level", "WARNING"]
     router = start_router(endpoint, timeout_s=30)
     children: list[procs.ServiceProcess] = []
-    samples: list[tuple[float, float]] = []  # (key_to_action, step_wait) ms
+    samples: list[tuple[float, float, bool]] = []  # (key_to_action ms, key_to_frame ms, via update)
     missed = 0
     try:
         for module, args in [("hiril.learner", ["--run-dir", str(logs / "run"), "--no-train"]),
@@ -137,15 +157,16 @@ def main(cfg: BenchConfig) -> dict[str, Any]:
                 page.keyboard.up(key)
                 time.sleep(float(rng.uniform(0.10, 0.30)))
                 t_key = page.evaluate(f"window.hiril.keyTimes[{n_keys}].t_ms")
-                hit = [t for t, c in tap.cmds() if t >= t_key and c.source == "human" and c.station == station
-                       and c.action[1] == accel]
-                nxt = [t for t, o in tap.obs() if t >= t_key]
+                hit = [(t, c.update) for t, c in tap.cmds() if t >= t_key and c.source == "human"
+                       and c.station == station and c.action[1] == accel]
+                nxt = [t for t, o in tap.obs() if hit and t >= hit[0][0]]
                 if not hit or not nxt:
                     missed += 1
                     continue
-                samples.append((hit[0] - t_key, nxt[0] - t_key))
+                samples.append((hit[0][0] - t_key, nxt[0] - t_key, hit[0][1]))
             page.keyboard.up("Space")
             browser.close()
+        late_inputs = _late_inputs(node)
         tap.stop.set()
         tap.t.join(5)
         node.close()
@@ -153,17 +174,20 @@ def main(cfg: BenchConfig) -> dict[str, Any]:
         for c in reversed(children):
             c.stop()
         router.stop()
-    total = [a for a, _ in samples]
-    wait = [b for _, b in samples]
-    pipe = [a - b for a, b in samples]
+    total = [a for a, _, _ in samples]
+    frame = [b for _, b, _ in samples]
+    via_update = float(np.mean([u for _, _, u in samples])) if samples else float("nan")
     print(f"key press -> action applied in the simulator, {len(samples)} presses ({missed} missed), loopback, "
-          "a person's worker paced at 0.1 s/step:")
+          f"a person's worker paced at 0.1 s/step; {100 * via_update:.0f}% applied within the step as updates, "
+          f"worker counted {late_inputs} applied updates:")
     print(f"  {'':14s} {'p50 ms':>8s} {'p99 ms':>8s} {'max ms':>8s}")
-    for name, xs in (("key_to_action", total), ("step_wait", wait), ("pipeline", pipe)):
+    for name, xs in (("key_to_action", total), ("key_to_frame", frame)):
         print(f"  {name:14s} {pct(xs, .5):8.1f} {pct(xs, .99):8.1f} {max(xs, default=float('nan')):8.1f}")
+    if not late_inputs:
+        raise SystemExit("the worker applied no late input: late binding is not working")
     result = {"key_to_action_p50_ms": round(pct(total, .5), 2), "key_to_action_p99_ms": round(pct(total, .99), 2),
-              "step_wait_p50_ms": round(pct(wait, .5), 2), "step_wait_p99_ms": round(pct(wait, .99), 2),
-              "pipeline_p50_ms": round(pct(pipe, .5), 2), "pipeline_p99_ms": round(pct(pipe, .99), 2),
+              "key_to_frame_p50_ms": round(pct(frame, .5), 2), "key_to_frame_p99_ms": round(pct(frame, .99), 2),
+              "via_update": round(via_update, 3), "worker_late_inputs": late_inputs,
               "presses": len(samples), "missed": missed,
               "config": {k: str(v) if isinstance(v, Path) else v for k, v in asdict(cfg).items()}}
     line = json.dumps(result)

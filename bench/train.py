@@ -24,7 +24,7 @@ from hiril.train import Trainer, TrainConfig
 def measure(algo: str, args, root: Path) -> dict[str, float]:
     cfg = TrainConfig(algo=algo, scenario=args.scenario, seed=0, episodes=10_000, max_steps=args.warmup,
                       learning_starts=args.warmup // 2, run_dir=root / algo, progress=False, threads=args.threads,
-                      tau_risk=args.tau_risk, checkpoint_every=10_000)
+                      tau_risk=args.tau_risk, checkpoint_every=10_000, eval_every=0)
     tr = Trainer(cfg)
     try:
         tr.run()  # warm-up: fills the replay and starts updating

@@ -46,7 +46,7 @@ def embedded_rate(seconds: float, scenario: str = "0") -> float:
     env step, Eq. (25), replay add, metrics) with no learning and no takeovers (tau huge)."""
     from hiril.train import TrainConfig, Trainer
 
-    cfg = TrainConfig(scenario=scenario, tau_risk=1e9, learning_starts=10**9, episodes=10**6, threads=1,
+    cfg = TrainConfig(scenario=scenario, threshold="fixed", tau_risk=1e9, learning_starts=10**9, episodes=10**6, threads=1,
                       progress=False, run_dir=Path(tempfile.mkdtemp(prefix="hiril-bench-emb-")) / "run")
     trainer = Trainer(cfg)
     try:

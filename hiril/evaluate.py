@@ -12,13 +12,14 @@ import json
 import logging
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Iterable
 
 import numpy as np
 import torch
 
 from hiril.agents import agent_from_state
 from hiril.experiments.rundir import RunDir
-from hiril.metrics import EpisodeRecorder, summarize
+from hiril.metrics import EpisodeMetrics, EpisodeRecorder, summarize
 
 log = logging.getLogger(__name__)
 
@@ -69,14 +70,41 @@ class EvalConfig:
             raise ValueError(f"control_noise is a fraction of the control range in [0, 1], got {self.control_noise}")
 
 
-def load_policy(run: Path, checkpoint: str, obs_shape: tuple[int, ...], act_dim: int):
-    """The agent of ``run`` with its checkpoint loaded."""
+def load_policy(run: Path, checkpoint: str, obs_shape: tuple[int, ...], act_dim: int, info: dict | None = None):
+    """The agent of ``run`` with its checkpoint loaded; ``info`` (if given) gets the checkpoint's episode."""
     rd = RunDir(run)
     ckpt = rd.checkpoints / checkpoint
     if not ckpt.exists():
         raise FileNotFoundError(f"checkpoint {ckpt} not found; train first or pick one of "
                                 f"{sorted(p.name for p in rd.checkpoints.glob('*.pt'))}")
-    return agent_from_state(torch.load(ckpt, weights_only=False)["agent"], obs_shape, act_dim)
+    state = torch.load(ckpt, weights_only=False)
+    if info is not None:
+        info["episode"] = int(state.get("episode", -1))
+    return agent_from_state(state["agent"], obs_shape, act_dim)
+
+
+def greedy_episodes(env, agent, seeds: Iterable[int]) -> list[EpisodeMetrics]:
+    """Run the agent's greedy actor (no exploration, no human) for one episode per seed."""
+    eps = []
+    for k, seed in enumerate(seeds):
+        obs, _ = env.reset(seed=int(seed))
+        rec = EpisodeRecorder(k)
+        done = False
+        while not done:
+            a = agent.act(obs[None], explore=False)[0]
+            obs, r, term, trunc, info = env.step(a)
+            rec.step(float(r), 0.0, False, info)
+            done = term or trunc
+        eps.append(rec.finish(seed=int(seed)))
+    return eps
+
+
+def summary_row(eps: list[EpisodeMetrics]) -> dict[str, float]:
+    """The per-scenario figures of an evaluation (success, collision, off-road, distance, reward)."""
+    s = summarize(eps)
+    return {"episodes": s.episodes, "success_rate": s.success_rate, "collision_rate": s.collision_rate,
+            "mean_distance_m": s.mean_distance_m, "mean_reward": s.mean_reward,
+            "off_road_rate": float(np.mean([e.off_road for e in eps]))}
 
 
 def evaluate(config: EvalConfig) -> dict:
@@ -87,6 +115,7 @@ def evaluate(config: EvalConfig) -> dict:
     run_cfg = RunDir(config.run).config()
     results: dict[str, dict] = {}
     agent = None
+    ck_info: dict = {}
     scenarios = parse_scenarios(config.scenarios)
     bar = tqdm(total=len(scenarios) * config.episodes, disable=not config.progress, unit="ep")
     for scen in scenarios:
@@ -96,28 +125,17 @@ def evaluate(config: EvalConfig) -> dict:
         try:
             if agent is None:
                 agent = load_policy(config.run, config.checkpoint, env.observation_space.shape,
-                                       int(env.action_space.shape[0]))
+                                    int(env.action_space.shape[0]), ck_info)
             eps = []
             for k in range(config.episodes):
-                obs, _ = env.reset(seed=config.seed + k)
-                rec = EpisodeRecorder(k)
-                done = False
-                while not done:
-                    a = agent.act(obs[None], explore=False)[0]
-                    obs, r, term, trunc, info = env.step(a)
-                    rec.step(float(r), 0.0, False, info)
-                    done = term or trunc
-                eps.append(rec.finish())
+                eps += greedy_episodes(env, agent, [config.seed + k])
                 bar.update(1)
-            s = summarize(eps)
-            results[scen] = {"episodes": s.episodes, "success_rate": s.success_rate,
-                             "collision_rate": s.collision_rate, "mean_distance_m": s.mean_distance_m,
-                             "mean_reward": s.mean_reward,
-                             "off_road_rate": float(np.mean([e.off_road for e in eps]))}
+            results[scen] = summary_row(eps)
         finally:
             env.close()
     bar.close()
-    out = {"run": str(config.run), "checkpoint": config.checkpoint, "control_noise": config.control_noise,
+    out = {"run": str(config.run), "checkpoint": config.checkpoint, "checkpoint_episode": ck_info.get("episode", -1),
+           "control_noise": config.control_noise,
            "episodes_per_scenario": config.episodes, "first_seed": config.seed, "scenarios": results}
     path = config.out or Path(config.run) / (f"eval_noise{config.control_noise:g}.json" if config.control_noise else "eval.json")
     path.write_text(json.dumps(out, indent=2))

@@ -75,10 +75,11 @@ class GateService:
         self._asked_version = 0
         self._next_roster = 0.0
         self.counts = {"transitions": 0, "human": 0, "fallback": 0, "rl": 0, "aborts": 0, "batches": 0,
-                       "batched_rows": 0, "weight_loads": 0}
+                       "batched_rows": 0, "weight_loads": 0, "input_updates": 0}
         self.decide_ms: deque[float] = deque(maxlen=2000)  # the latest samples, for percentiles
         self.handoff_ms: deque[float] = deque(maxlen=2000)
         self._granted_at: dict[str, float] = {}  # worker -> perf_counter() of its LeaseGrant
+        self._outbox: list[tuple[str, Any]] = []  # transitions completed this pass, in order
 
     # -- agent ---------------------------------------------------------------------------
     def _ensure_agent(self, obs_shape: tuple[int, ...]) -> None:
@@ -152,7 +153,8 @@ class GateService:
 
     def _complete(self, book: WorkerBook, msg: StepObs, obs: np.ndarray) -> None:
         tr = make_transition(self.node.ident, book, msg)
-        self.node.publish(self.keys.transitions(book.worker), tr)
+        # Published after this pass's commands went out (_flush): the learner is not on the step's critical path.
+        self._outbox.append((self.keys.transitions(book.worker), tr))
         book.delivered += 1
         self.counts["transitions"] += 1
         self.counts[tr.source] += 1
@@ -170,6 +172,7 @@ class GateService:
         self.desk.release(w)
         if book is None:
             return
+        self._flush()  # this worker's finished transitions go out before its abort
         if book.delivered > 0:  # no transition of this episode went out: nothing to end, the number is reused
             self.node.publish(self.keys.transitions(w), EpisodeAbort(
                 sender=self.node.ident, worker=w, episode=book.episode, steps=book.delivered, t_ns=time.time_ns()))
@@ -259,16 +262,47 @@ class GateService:
             a_h = [float(x) for x in c.action]
             du_h = float(self.gate.score_human(book.obs[None], np.asarray([a_h], dtype=np.float32))[0])
         delta = int(c.source is Source.HUMAN)  # the fallback is no demonstration: Delta = 0
+        # The budget threshold counts every step taken from the policy for risk (human or fallback).
+        self.gate.observe(np.array([c.source is not Source.RL]))
+        self.desk.tau = self.gate.tau_risk
         action = a_h if a_h is not None else a_rl  # Eq. (22)
         book.seq += 1
         f = InFlight(seq=book.seq, step=book.step, obs=book.obs_msg.obs, obs_shape=list(book.obs_msg.obs_shape),
                      action=action, a_rl=a_rl, a_h=a_h, du_rl=max(p.du_rl, 0.0), du_h=du_h, delta=delta,
                      source=c.source.value, station=c.station if delta else "", weight_version=p.weight_version)
         book.inflight, book.state = f, "inflight"
-        self._send(book, self._cmd(book, f))
+        cmd = self._cmd(book, f)
+        f.paced, f.forwarded = cmd.paced and c.source is Source.HUMAN, list(action)
+        self._send(book, cmd)
         t_grant = self._granted_at.pop(w, None)
         if t_grant is not None and delta:  # handoff: takeover decision -> the station's action goes out
             self.handoff_ms.append((time.perf_counter() - t_grant) * 1e3)
+
+    def _forward_inputs(self) -> None:
+        """Late binding: a person's input that changed since their paced step's command went out
+        is sent on at once as an ActionCmd update; the worker applies it from its arrival on."""
+        for book in self.books.values():
+            f = book.inflight
+            if book.state != "inflight" or f is None or not f.paced:
+                continue
+            li = self.desk.last_input.get(f.station)
+            epoch = self._epoch(book)
+            if li is None or li.worker != book.worker or li.epoch != epoch or not li.active:
+                continue
+            if list(li.action) == f.forwarded:
+                continue
+            f.forwarded = [float(x) for x in li.action]
+            self._send(book, ActionCmd(sender=self.node.ident, episode=book.episode, step=f.step, seq=f.seq,
+                                       action=f.forwarded, source="human", station=f.station, epoch=epoch,
+                                       weight_version=f.weight_version, paced=True, scene=True, update=True,
+                                       t_ns=time.time_ns()))
+            self.counts["input_updates"] += 1
+
+    def _flush(self) -> None:
+        """Publish the transitions completed so far (after the commands that were due)."""
+        out, self._outbox = self._outbox, []
+        for key, tr in out:
+            self.node.publish(key, tr)
 
     def _note(self, events: list[Any]) -> None:
         for e in events:
@@ -290,16 +324,21 @@ class GateService:
     def run_once(self) -> None:
         self._presence()
         self._note(self.desk.poll())
+        self._forward_inputs()
         waiting = any(b.state == "decide" for b in self.books.values())
-        first = self.obs_q.get(timeout=0.002 if waiting else 0.01)
+        # While a person drives, look at their input every millisecond (late binding, _forward_inputs).
+        paced = any(b.state == "inflight" and b.inflight is not None and b.inflight.paced for b in self.books.values())
+        first = self.obs_q.get(timeout=0.001 if paced else 0.002 if waiting else 0.01)
         self._take_obs(([first] if first else []) + self.obs_q.drain())
         self._gather()
         self._load_weights()
         self._note(self.desk.poll())
+        self._forward_inputs()
         self._propose()
         for book in list(self.books.values()):
             if book.state == "decide" and book.proposal is not None:
                 self._act(book)
+        self._flush()
         now = time.monotonic()
         if now >= self._next_roster:
             self._next_roster = now + self.cfg.roster_every_s
@@ -318,6 +357,7 @@ class GateService:
         return v
 
     def close(self) -> None:
+        self._flush()
         self.fetcher.close()
 
 

@@ -21,7 +21,7 @@ from typing import Callable
 
 import numpy as np
 
-from hiril.intervention import InterventionConfig, decide
+from hiril.intervention import InterventionConfig, RiskThreshold, decide
 
 __all__ = ["GateDecision", "Gate", "GATED_BY_RISK", "GATED_BY_OPERATOR"]
 
@@ -46,6 +46,17 @@ class Gate:
         self.config = intervention
         self.has_operator = has_operator
         self.algo = agent.name
+        self.threshold = RiskThreshold(intervention)
+
+    @property
+    def tau_risk(self) -> float:
+        """The threshold Eq. (23) uses now (fixed, or the budget rule's current value)."""
+        return self.threshold.tau
+
+    def observe(self, delta: np.ndarray) -> None:
+        """Feed the executed Delta of each row [B] (after holds) to the threshold rule."""
+        if self.has_operator and self.algo in GATED_BY_RISK:
+            self.threshold.observe(delta)
 
     def propose(
         self, obs: np.ndarray, explore: bool, wants_control: Callable[[int], bool] | None = None,
@@ -64,7 +75,7 @@ class Gate:
         if not self.has_operator or self.algo not in GATED_BY_RISK + GATED_BY_OPERATOR:
             delta = np.zeros(b, dtype=bool)
         elif self.algo in GATED_BY_RISK:
-            delta = decide(risk_rl, self.config.tau_risk)  # Eq. (23)
+            delta = decide(risk_rl, self.threshold.tau)  # Eq. (23)
         else:
             if wants_control is None:
                 raise ValueError("IARL needs the operator's own judgement: pass wants_control")

@@ -23,11 +23,12 @@ One step, as the trainer and the gate do it::
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import NamedTuple
+import math
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 
-__all__ = ["InterventionConfig", "decide", "takeover", "blend", "onset", "shaped_reward", "StepRecord", "EpisodeInterventions"]
+__all__ = ["InterventionConfig", "RiskThreshold", "decide", "takeover", "blend", "onset", "shaped_reward", "StepRecord", "EpisodeInterventions"]
 
 
 @dataclass(frozen=True)
@@ -49,15 +50,96 @@ class InterventionConfig:
     per-step rule, DU hovering at tau_risk flips control every 100 ms, which no person can
     follow and which multiplies the Eq. (25) onsets. 1 gives the paper's per-step rule."""
 
+    threshold: Literal["fixed", "budget"] = "fixed"
+    """How tau_risk moves. "fixed": the paper's constant threshold (Eq. 23). "budget": tau_risk
+    is the starting value of a threshold that adapts so that the fraction of human-driven
+    steps tracks the budget schedule below (see :class:`RiskThreshold`). DU still decides
+    *which* steps go to the human; the budget decides how many."""
+    budget_start: float = 0.8
+    """Target fraction of human-driven steps at the start ("budget" threshold)."""
+    budget_end: float = 0.1
+    """Target fraction after ``budget_decay_steps`` env steps, kept afterwards."""
+    budget_decay_steps: int = 30_000
+    """Env steps of the linear budget decay (the exploration schedule's length by default)."""
+    threshold_lr: float = 0.02
+    """Step of log(tau_risk) per env step and unit of (human - budget): with the human driving
+    every step against a budget of 0.5, tau doubles in about 70 steps."""
+
     def __post_init__(self) -> None:
         if not np.isfinite(self.tau_risk):
             raise ValueError(f"tau_risk must be finite, got {self.tau_risk}")
+        if self.threshold not in ("fixed", "budget"):
+            raise ValueError(f"threshold must be 'fixed' (Eq. 23) or 'budget', got {self.threshold!r}")
+        if self.threshold == "budget":
+            if not self.tau_risk > 0:
+                raise ValueError(f"the budget threshold adapts log(tau_risk): tau_risk must be > 0, got {self.tau_risk}")
+            for name in ("budget_start", "budget_end"):
+                v = getattr(self, name)
+                if not 0.0 <= v <= 1.0:
+                    raise ValueError(f"{name} is a fraction of env steps and must be in [0, 1], got {v}")
+            if not isinstance(self.budget_decay_steps, int) or self.budget_decay_steps < 0:
+                raise ValueError(f"budget_decay_steps must be an int >= 0, got {self.budget_decay_steps!r}")
+            if not self.threshold_lr > 0:
+                raise ValueError(f"threshold_lr must be > 0, got {self.threshold_lr}")
         if not np.isfinite(self.r_p):
             raise ValueError(f"r_p must be finite, got {self.r_p}")
         if self.r_p > 0:
             raise ValueError(f"r_p is added at takeover onset and must be <= 0 (a penalty), got {self.r_p}")
         if not isinstance(self.min_hold_steps, int) or self.min_hold_steps < 1:
             raise ValueError(f"min_hold_steps must be an int >= 1 (1 = the paper's per-step rule), got {self.min_hold_steps!r}")
+
+
+class RiskThreshold:
+    """tau_risk of Eq. (23), fixed (the paper) or adapted to a human-time budget.
+
+    Why a budget: DU is in squared return units and has an aleatoric floor (traffic makes
+    returns spread even for the best action), and both the floor and the scale move as the
+    critic learns. With a constant tau the takeover rate drifted to 0 in one S0 seed and to
+    1 in the other (docs/results/s0-fixed-tau); a person's time is the scarce resource a
+    deployment actually budgets. The "budget" rule keeps Eq. (23)'s form, Delta = DU > tau_t,
+    and moves tau_t by a stochastic-approximation step on log tau (Robbins-Monro) so that
+    the human-driven fraction of steps h_t tracks the schedule rho_t:
+
+        log tau_{t+1} = log tau_t + eta * (h_t - rho_t)
+
+    (h_t counts minimum-hold steps too, so the budget is what the operator really spends).
+    The fixed point is the (1 - rho) quantile of DU(s, a_RL) under the current policy.
+    """
+
+    LOG_TAU_BOUND = 50.0  # |log tau| stays below this: e^50 is beyond any DU in float32 use
+
+    def __init__(self, config: InterventionConfig) -> None:
+        self.config = config
+        self.log_tau = math.log(config.tau_risk) if config.threshold == "budget" else 0.0
+        self.steps = 0
+
+    @property
+    def tau(self) -> float:
+        c = self.config
+        return c.tau_risk if c.threshold == "fixed" else math.exp(self.log_tau)
+
+    def budget(self) -> float:
+        """rho_t: the target human-step fraction now (linear from budget_start to budget_end)."""
+        c = self.config
+        if c.budget_decay_steps <= 0:
+            return c.budget_end
+        frac = min(self.steps / c.budget_decay_steps, 1.0)
+        return c.budget_start + frac * (c.budget_end - c.budget_start)
+
+    def observe(self, human: np.ndarray) -> None:
+        """Account executed steps: ``human`` bool [B], True where the operator drove."""
+        c = self.config
+        for h in np.asarray(human, dtype=bool).reshape(-1):
+            if c.threshold == "budget":
+                self.log_tau += c.threshold_lr * (float(h) - self.budget())
+                self.log_tau = min(max(self.log_tau, -self.LOG_TAU_BOUND), self.LOG_TAU_BOUND)
+            self.steps += 1
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"log_tau": self.log_tau, "steps": self.steps}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.log_tau, self.steps = float(state["log_tau"]), int(state["steps"])
 
 
 def takeover(risk: np.ndarray, tau_risk: float) -> np.ndarray:

@@ -56,6 +56,9 @@ class LearnerConfig(ServiceConfig):
     bc: bool = True
     """Behaviour cloning on human samples (Eq. (32))."""
     bc_weight: float = 1.0
+    """lambda of Eq. (32)."""
+    q_normalize: bool = True
+    """Divide the actor's Q term by mean |Q| (TD3+BC), as hiril.train does."""
     risk_difference: bool = True
     """The Eq. (28) risk-difference priority (hiril)."""
     expl_decay_steps: int = 30_000
@@ -91,7 +94,7 @@ class LearnerConfig(ServiceConfig):
 
         return TrainConfig(algo=self.algo, seed=self.seed, du_mode=self.du_mode, bc=self.bc,  # type: ignore[arg-type]
                            bc_weight=self.bc_weight, risk_difference=self.risk_difference,
-                           expl_decay_steps=self.expl_decay_steps, replay=self.replay)
+                           q_normalize=self.q_normalize, expl_decay_steps=self.expl_decay_steps, replay=self.replay)
 
 
 class LearnerService:

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 from enum import Enum
 
+import numpy as np
 import torch
 from torch import Tensor
 
@@ -60,14 +61,18 @@ def du_from_samples(z: Tensor, mode: DUMode | str = DUMode.DUAL, sigma_z: float 
     _, m, n = z.shape
     if n < 2:
         raise ValueError(f"DU needs >= 2 tau samples (got N={n}); use k_tau >= 2")
+    if mode is not DUMode.ALEATORIC and m < 2:
+        raise ValueError(f"{mode.value} DU needs >= 2 weight samples (got M={m}); use k_theta >= 2")
+    if not z.requires_grad and z.device.type == "cpu" and z.numel() <= _NUMPY_MAX:
+        # The gate's per-step case (a few rows): the same formulas in float64 NumPy, about 10x
+        # less per-op overhead than torch on tensors this small (bench/biqn.py, DU latency).
+        return torch.from_numpy(_du_numpy(z.numpy().astype(np.float64), mode, sigma_z)).to(z.dtype)
     row = z.mean(dim=2, keepdim=True)  # tau-mean per theta        batch x M x 1
     within = z - row  # batch x M x N
     ss_within = within.square().sum(dim=(1, 2))  # SSB + SSE   batch
     aleatoric = ss_within / (m * (n - 1)) + sigma_z
     if mode is DUMode.ALEATORIC:
         return aleatoric
-    if m < 2:
-        raise ValueError(f"{mode.value} DU needs >= 2 weight samples (got M={m}); use k_theta >= 2")
     col = z.mean(dim=1, keepdim=True)  # theta-mean per tau        batch x 1 x N
     grand = row.mean(dim=1, keepdim=True)  # batch x 1 x 1
     ss_a = n * (row - grand).square().sum(dim=(1, 2))  # SSA      batch
@@ -78,6 +83,25 @@ def du_from_samples(z: Tensor, mode: DUMode | str = DUMode.DUAL, sigma_z: float 
     return epistemic + aleatoric
 
 
+_NUMPY_MAX = 8192  # elements of z up to which du_from_samples computes in NumPy (no grad, CPU)
+
+
+def _du_numpy(z: np.ndarray, mode: DUMode, sigma_z: float) -> np.ndarray:
+    """du_from_samples on a float64 array [B, M, N] (same estimator, line for line)."""
+    _, m, n = z.shape
+    row = z.mean(axis=2, keepdims=True)
+    within = z - row
+    aleatoric = np.square(within).sum(axis=(1, 2)) / (m * (n - 1)) + sigma_z
+    if mode is DUMode.ALEATORIC:
+        return aleatoric
+    col = z.mean(axis=1, keepdims=True)
+    grand = row.mean(axis=1, keepdims=True)
+    ss_a = n * np.square(row - grand).sum(axis=(1, 2))
+    ss_e = np.square(within - col + grand).sum(axis=(1, 2))
+    epistemic = (ss_a / (m - 1) - ss_e / ((m - 1) * (n - 1))) / n
+    return epistemic if mode is DUMode.EPISTEMIC else epistemic + aleatoric
+
+
 def plugin_variance(z: Tensor, sigma_z: float = 0.0) -> Tensor:
     """Eq. (19)-(20) with the 1/(M M') factor restored but NO sample correction: biased low.
 
@@ -86,7 +110,7 @@ def plugin_variance(z: Tensor, sigma_z: float = 0.0) -> Tensor:
     return sigma_z + z.square().mean(dim=(1, 2)) - z.mean(dim=(1, 2)).square()
 
 
-@torch.no_grad()
+@torch.inference_mode()
 def dual_uncertainty(
     critic: torch.nn.Module,
     obs: Tensor,

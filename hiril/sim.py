@@ -5,7 +5,9 @@
 Lockstep with the gate: publish ``StepObs`` on ``sim/<worker>/obs`` after every reset and
 step, wait for the ``ActionCmd`` on ``sim/<worker>/cmd`` that answers it, apply it, repeat.
 Steps as fast as the gate answers, or at wall-clock pace (one ``step_length`` per step)
-while the command says ``paced`` (a person drives). Episode ``e`` is reset with seed
+while the command says ``paced`` (a person drives): then the worker holds the step for its
+0.1 s and applies the person's fresher inputs (ActionCmd ``update``) from the moment they
+arrive (late binding, DriveEnv.step(changes=...)). Episode ``e`` is reset with seed
 ``seed * 100_003 + e``, as in the embedded trainer.
 
 Building the scene costs as much as a SUMO step, so (like the embedded trainer, which
@@ -111,11 +113,14 @@ class SimWorker:
         self.last_step_t = 0.0
         self.ep_reward, self.episodes_done, self.steps_total = 0.0, 0, 0
         self.rtt_ms: deque[float] = deque(maxlen=2000)  # step round trips (rl steps), latest window
+        self._stash: deque[ActionCmd] = deque()  # commands met while holding a paced step
+        self.inputs_late = 0  # ActionCmd updates applied within a paced step
         self._road: dict[str, Any] = {}
 
     # -- env side -------------------------------------------------------------------
     def _publish(self, obs: np.ndarray, reward: float, terminated: bool, truncated: bool,
-                 info: dict[str, Any], seq: int, want_scene: bool = False) -> None:
+                 info: dict[str, Any], seq: int, want_scene: bool = False,
+                 applied: list[float] | None = None) -> None:
         every = self.cfg.scene_every
         light: dict[str, Any] = {}
         if self.step == 0:
@@ -126,7 +131,8 @@ class SimWorker:
         data, shape = obs_to_bytes(obs)
         self.last_obs = StepObs(sender=self.worker, episode=self.episode, step=self.step, obs=data, obs_shape=shape,
                                 reward=float(reward), terminated=bool(terminated), truncated=bool(truncated),
-                                scene=light, info=step_info(info), action_seq=seq, t_ns=time.time_ns())
+                                scene=light, info=step_info(info), action_seq=seq,
+                                applied=[float(x) for x in applied] if applied else [], t_ns=time.time_ns())
         self._send()
 
     def _send(self) -> None:
@@ -142,20 +148,49 @@ class SimWorker:
         self.last_step_t = time.monotonic()
         self._publish(obs, 0.0, False, False, info, -1)
 
+    def _hold(self, cmd: ActionCmd) -> list[tuple[float, list[float]]]:
+        """Paced step: wait out this step's wall-clock interval, taking the person's fresher
+        inputs (ActionCmd updates) as they arrive; returns them as (fraction of the step,
+        action) for DriveEnv.step(changes=...): each drives the ego from its arrival on."""
+        dt = self.env.cfg.step_length
+        start = self.last_step_t
+        changes: list[tuple[float, list[float]]] = []
+        while (now := time.monotonic()) < start + dt:
+            self._serve_scene()
+            item = self.cmds.get(timeout=min(start + dt - now, 0.005))
+            if item is None:
+                continue
+            upd = self.dec.decode(item.payload, key=item.key)
+            if isinstance(upd, Rejected):
+                continue
+            if not upd.update:
+                self._stash.append(upd)  # e.g. a reset from a restarted gate: handled after this step
+                continue
+            if (upd.episode, upd.step, upd.seq, upd.station, upd.epoch) != (cmd.episode, cmd.step, cmd.seq,
+                                                                            cmd.station, cmd.epoch):
+                continue  # late update of an earlier step, or of another lease: stale
+            frac = (time.monotonic() - start) / dt
+            if changes and frac <= changes[-1][0]:
+                changes[-1] = (changes[-1][0], list(upd.action))  # same instant: the newer input wins
+            elif 0.0 < frac < 1.0:
+                changes.append((frac, list(upd.action)))
+                self.inputs_late += 1
+        return changes
+
     def apply(self, cmd: ActionCmd) -> None:
-        obs, reward, terminated, truncated, info = self.env.step(np.asarray(cmd.action, dtype=np.float32))
+        changes: list[tuple[float, list[float]]] = []
         if cmd.paced:  # a person drives: one step per step_length of wall-clock time
-            # Wait before *publishing* the new state (not before stepping): the gate then answers
-            # with the person's input as of the step boundary, and this worker applies it at once.
-            wait = self.last_step_t + self.env.cfg.step_length - time.monotonic()
-            if wait > 0:
-                time.sleep(wait)
+            # The command carries the person's input as of the step boundary; fresher inputs
+            # (updates) take effect within the step from the moment they arrive (late binding),
+            # so a key press acts on the ego within the transport latency, not at the next step.
+            changes = self._hold(cmd)
+        obs, reward, terminated, truncated, info = self.env.step(np.asarray(cmd.action, dtype=np.float32), changes)
         self.last_step_t = time.monotonic()
         self.step += 1
         self.steps_total += 1
         self.ep_reward += float(reward)
         self.done = bool(terminated or truncated)
-        self._publish(obs, reward, terminated, truncated, info, cmd.seq, cmd.scene)
+        self._publish(obs, reward, terminated, truncated, info, cmd.seq, cmd.scene, info.get("applied_action"))
         if self.done:
             self.episodes_done += 1
             log.info("episode %d ended after %d steps: reward %.2f, distance %.1f m%s", self.episode, self.step,
@@ -165,7 +200,8 @@ class SimWorker:
 
     def _values(self, info: dict[str, Any] | None = None) -> dict[str, float]:
         v = {"rollout/env_steps": self.steps_total, "rollout/episodes": self.episodes_done,
-             "rollout/episode": self.episode, "transport/rejected/total": self.dec.counter.total}
+             "rollout/episode": self.episode, "transport/rejected/total": self.dec.counter.total,
+             "human/late_inputs": self.inputs_late}
         v.update(self.dec.counter.as_metrics())
         if info is not None:  # the finished episode as this worker saw it (cross-check of the learner's metrics)
             v.update({"rollout/last_episode": self.episode, "rollout/last_reward": self.ep_reward,
@@ -199,16 +235,19 @@ class SimWorker:
                 gid = item.key.rsplit("/", 1)[-1]
                 (self.gates.add if item.kind == "put" else self.gates.discard)(gid)
             self._serve_scene()
-            item = self.cmds.get(timeout=0.001)  # short: scene gets are served between waits
-            if item is None:
-                if time.monotonic() - self.last_pub > self.cfg.republish_s:
-                    self._send()
-                if self.metrics.due():
-                    self.metrics.publish(self._values(), self.steps_total)
-                continue
-            cmd = self.dec.decode(item.payload, key=item.key)
-            if isinstance(cmd, Rejected) or not self._accept(cmd):
-                continue
+            if self.metrics.due():
+                self.metrics.publish(self._values(), self.steps_total)
+            if self._stash:
+                cmd = self._stash.popleft()
+            else:
+                item = self.cmds.get(timeout=0.001)  # short: scene gets are served between waits
+                if item is None:
+                    if time.monotonic() - self.last_pub > self.cfg.republish_s:
+                        self._send()
+                    continue
+                cmd = self.dec.decode(item.payload, key=item.key)
+            if isinstance(cmd, Rejected) or cmd.update or not self._accept(cmd):
+                continue  # an update that arrives after its step was taken is stale
             if self.last_obs is not None and not cmd.reset and cmd.source == "rl" and not self._republished:
                 self.rtt_ms.append((time.time_ns() - self.last_obs.t_ns) / 1e6)
             if cmd.reset:

@@ -20,7 +20,7 @@ import numpy as np
 import torch
 
 from hiril.agents import CONFIGS, BaseAgent, make_agent
-from hiril.experiments.plots import plot_training_curves
+from hiril.experiments.plots import plot_eval_curves, plot_training_curves
 from hiril.experiments.rundir import RunDir, run_name
 from hiril.gating import Gate
 from hiril.intervention import EpisodeInterventions, InterventionConfig, blend
@@ -51,8 +51,22 @@ class TrainConfig:
     obs: Literal["kinematic", "bev"] = "kinematic"
     """Observation: kinematic vector (default) or the paper's BEV raster."""
     tau_risk: float = 0.1
-    """Takeover threshold of Eq. (23) on the agent's risk score (hiril: DU; hula: return variance).
-    The paper gives no value; 0.1 from a first sweep on S0 (docs/results/tau-sweep.md)."""
+    """Takeover threshold of Eq. (23) on the agent's risk score (hiril: DU; hula: return variance):
+    constant with --threshold fixed, the starting value with --threshold budget. The paper gives
+    no value; 0.1 from a first sweep on S0 (docs/results/tau-sweep.md)."""
+    threshold: Literal["fixed", "budget"] = "budget"
+    """tau_risk rule: "budget" (tau adapts so the human-driven fraction of steps tracks
+    budget_start -> budget_end; hiril.intervention.RiskThreshold) or "fixed" (Eq. 23 as
+    printed). Default budget: with a fixed tau the takeover rate drifted to 0 or 1 on S0
+    (docs/results/s0-fixed-tau/)."""
+    budget_start: float = 0.8
+    """"budget" threshold: target human-step fraction at the start."""
+    budget_end: float = 0.1
+    """"budget" threshold: target human-step fraction after budget_decay_steps env steps."""
+    budget_decay_steps: int = 30_000
+    """"budget" threshold: env steps of the linear decay."""
+    threshold_lr: float = 0.02
+    """"budget" threshold: step of log(tau) per env step and unit of rate error."""
     r_p: float = -1.0
     """Onset shaping of Eq. (25) (<= 0), added once per takeover, excluded from the reported reward."""
     shaping: bool = True
@@ -63,10 +77,24 @@ class TrainConfig:
     """HiRIL risk: dual, epistemic or aleatoric (Fig. 6 ablation)."""
     bc: bool = True
     """Behaviour cloning on human samples (hiril, iarl); --no-bc is the ablation."""
-    bc_weight: float = 1.0
-    """lambda of Eq. (32)."""
+    bc_weight: float = 5.0
+    """lambda of Eq. (32). The paper gives none; with the Q term normalised (~1), lambda = 1 let
+    the greedy S0 policy fall from 100% to 0% in a short run (docs/results/s0-short-runs.md)."""
+    kappa: float | None = None
+    """hiril, hula: Huber threshold kappa of the quantile loss (Eq. 13); None = BIQNConfig's."""
+    kl_weight: float | None = None
+    """hiril, hula: weight of the BIQN KL term; None = BIQNConfig's."""
+    target_drop: int = 2
+    """hiril, hula: drop this many of the k_tau = 8 highest target samples per weight sample
+    (TQC truncation against the single critic's overestimation; 0 = Eq. (13) as printed)."""
+    q_normalize: bool = True
+    """Divide the actor's Q term by mean |Q| (TD3+BC) so lambda is scale-free (hiril, iarl);
+    --no-q-normalize is Eq. (32) as printed."""
     risk_difference: bool = True
     """The Eq. (28) risk-difference priority (hiril); --no-risk-difference is the ablation."""
+    rd_scale: float | None = 1.0
+    """hiril: the Eq. (28) risk difference made scale-free and bounded, kappa (DU_RL - DU_H) /
+    (|DU_RL| + |DU_H|) with kappa = rd_scale; None = exp(DU_RL - DU_H) as printed (docs/hiril.md)."""
     learning_starts: int = 256
     """Env steps collected before the first update."""
     updates_per_step: int = 1
@@ -75,6 +103,15 @@ class TrainConfig:
     """Env steps over which the exploration std decays from 1 to 0.05 (Table A1 ends)."""
     checkpoint_every: int = 50
     """Write a checkpoint every this many episodes (and always at the end)."""
+    eval_every: int = 25
+    """Every this many episodes, run the greedy actor alone (no noise, no human) for
+    eval_episodes episodes of the training scenario on validation seeds; writes eval.jsonl,
+    plots/eval.png and checkpoints/best.pt (highest success, then reward). 0 = off."""
+    eval_episodes: int = 10
+    """Greedy episodes per periodic evaluation."""
+    eval_seed: int = 20_000
+    """First validation seed: apart from the training seeds and from hiril.evaluate's
+    test seeds (10,000+), so choosing best.pt does not see the test episodes."""
     max_steps: int | None = None
     """Stop after this many env steps in total (smoke tests); None = run all episodes."""
     time_limit_s: float | None = None
@@ -99,6 +136,9 @@ class TrainConfig:
             raise ValueError(f"operator must be expert, erroneous, novice or none, got {self.operator!r}")
         if self.episodes < 1:
             raise ValueError(f"episodes must be >= 1, got {self.episodes}")
+        if self.eval_every < 0 or self.eval_episodes < 1:
+            raise ValueError(f"eval_every must be >= 0 (0 = off) and eval_episodes >= 1, got {self.eval_every}, "
+                             f"{self.eval_episodes}")
         for name in ("learning_starts", "updates_per_step", "checkpoint_every", "threads"):
             if getattr(self, name) < (0 if name in ("learning_starts", "updates_per_step") else 1):
                 raise ValueError(f"{name} must be >= {0 if name in ('learning_starts', 'updates_per_step') else 1}, got {getattr(self, name)}")
@@ -112,12 +152,18 @@ class TrainConfig:
         cls = CONFIGS[self.algo]
         names = {f.name for f in dataclasses.fields(cls)}
         wanted = {"seed": self.seed, "expl_decay_steps": self.expl_decay_steps, "du_mode": self.du_mode,
-                  "bc": self.bc, "bc_weight": self.bc_weight, "risk_difference": self.risk_difference}
+                  "bc": self.bc, "bc_weight": self.bc_weight, "risk_difference": self.risk_difference,
+                  "q_normalize": self.q_normalize, "target_drop": self.target_drop, "rd_scale": self.rd_scale}
+        biqn = {k: v for k, v in (("kappa", self.kappa), ("kl_weight", self.kl_weight)) if v is not None}
+        if biqn and "biqn" in names:
+            wanted["biqn"] = dataclasses.replace(cls().biqn, **biqn)
         return cls(**{k: v for k, v in wanted.items() if k in names})
 
     def intervention(self) -> InterventionConfig:
         return InterventionConfig(tau_risk=self.tau_risk, r_p=self.r_p, shaping=self.shaping,
-                                  min_hold_steps=self.min_hold_steps)
+                                  min_hold_steps=self.min_hold_steps, threshold=self.threshold,
+                                  budget_start=self.budget_start, budget_end=self.budget_end,
+                                  budget_decay_steps=self.budget_decay_steps, threshold_lr=self.threshold_lr)
 
 
 class Trainer:
@@ -142,6 +188,7 @@ class Trainer:
         self.episode = 0
         self.total_steps = 0
         self.history: list[EpisodeMetrics] = []
+        self.best: tuple[float, float] | None = None  # (success, reward) of checkpoints/best.pt
         self._stats_acc: dict[str, list[float]] = {}
         if c.resume is not None:
             self.rundir = RunDir(c.resume)
@@ -173,6 +220,8 @@ class Trainer:
                 bar.update(1)
                 bar.set_postfix(reward=f"{m.reward:.1f}", coll=f"{s.collision_rate:.2f}",
                                 interv=f"{s.episode_intervention_rate:.2f}", succ=f"{s.success_rate:.2f}")
+                if c.eval_every and self.episode % c.eval_every == 0:
+                    self.periodic_eval()
                 if self.episode % c.checkpoint_every == 0:
                     self.save()
         finally:
@@ -209,6 +258,7 @@ class Trainer:
                 a_h = np.asarray(self.operator.act(scene()), dtype=np.float32)
                 du_h = float(self.gate.score_human(obs[None], a_h[None])[0])
             action = blend(a_rl[None], a_h[None], np.array([delta]))[0]  # Eq. (22)
+            self.gate.observe(np.array([delta]))
             next_obs, reward, terminated, truncated, info = self.env.step(action)
             step = self.interventions.record(delta, float(reward))  # Eq. (25)
             self.replay.add(Transition(obs, action, step.reward_shaped, next_obs, terminated, truncated,
@@ -223,7 +273,7 @@ class Trainer:
             if c.max_steps is not None and self.total_steps >= c.max_steps:
                 break
         self.episode += 1
-        return rec.finish(seed=seed, du_rl_last=float(d.risk_rl[0]))
+        return rec.finish(seed=seed, du_rl_last=float(d.risk_rl[0]), human_at_end=delta)
 
     def _accumulate(self, stats: dict[str, float]) -> None:
         for k, v in stats.items():
@@ -234,10 +284,30 @@ class Trainer:
             return
         rec: dict[str, float] = {k: float(np.mean(v)) for k, v in self._stats_acc.items()}
         rec.update({"episode": self.episode, "time/env_steps": self.total_steps,
-                    "risk/expl_std": self.agent.exploration_std(), "replay/size": len(self.replay),
+                    "risk/expl_std": self.agent.exploration_std(), "risk/tau": self.gate.tau_risk,
+                    "risk/budget": self.gate.threshold.budget(), "replay/size": len(self.replay),
                     "replay/human": self.replay.n_human})
         self.rundir.append("train_stats.jsonl", rec)
         self._stats_acc.clear()
+
+    def periodic_eval(self) -> dict[str, float]:
+        """Greedy actor on validation seeds of the training scenario (same env; the next
+        training episode resets it with its own seed, so training is unchanged)."""
+        from hiril.evaluate import greedy_episodes, summary_row
+
+        c = self.config
+        row = summary_row(greedy_episodes(self.env, self.agent, range(c.eval_seed, c.eval_seed + c.eval_episodes)))
+        row = {"episode": self.episode, "env_steps": self.total_steps, **row}
+        self.rundir.append("eval.jsonl", row)
+        key = (row["success_rate"], row["mean_reward"])
+        if self.best is None or key >= self.best:
+            self.best = key
+            self.rundir.checkpoints.mkdir(parents=True, exist_ok=True)
+            torch.save({"agent": self.agent.state_dict(), "episode": self.episode, "eval": row,
+                        "config": dataclasses.asdict(self.config)}, self.rundir.checkpoints / "best.pt")
+        log.info("greedy eval after %d episodes: success %.2f, collision %.2f", self.episode,
+                 row["success_rate"], row["collision_rate"])
+        return row
 
     # ------------------------------------------------------------------ persistence
     def save(self) -> Path:
@@ -248,6 +318,8 @@ class Trainer:
             "episode": self.episode,
             "total_steps": self.total_steps,
             "operator_rng": self._operator_rng_state(),
+            "threshold": self.gate.threshold.state_dict(),
+            "best": self.best,
             "config": dataclasses.asdict(self.config),
         }
         self.rundir.checkpoints.mkdir(parents=True, exist_ok=True)
@@ -259,7 +331,7 @@ class Trainer:
         return path
 
     #: Options that may change when a run is resumed; everything else must match config.json.
-    RESUMABLE = ("episodes", "max_steps", "resume", "run_dir", "runs_root", "progress", "checkpoint_every", "threads")
+    RESUMABLE = ("episodes", "max_steps", "eval_every", "eval_episodes", "resume", "run_dir", "runs_root", "progress", "checkpoint_every", "threads")
 
     def _check_resume_config(self, saved: dict[str, Any]) -> None:
         from hiril.experiments.rundir import _jsonable
@@ -282,6 +354,9 @@ class Trainer:
         self.agent.load_state_dict(state["agent"])
         self.replay.load_state_dict(state["replay"])
         self.episode, self.total_steps = int(state["episode"]), int(state["total_steps"])
+        self.best = tuple(state["best"]) if state.get("best") is not None else None
+        if "threshold" in state:
+            self.gate.threshold.load_state_dict(state["threshold"])
         if state.get("operator_rng") and hasattr(self.operator, "rng"):
             self.operator.rng.bit_generator.state = state["operator_rng"]
         self.history = [EpisodeMetrics(**{k: v for k, v in r.items() if k in EpisodeMetrics.__dataclass_fields__})
@@ -289,6 +364,9 @@ class Trainer:
 
     def plot(self) -> Path:
         label = f"{self.config.algo} seed {self.config.seed}"
+        evals = list(self.rundir.read("eval.jsonl"))
+        if evals:
+            plot_eval_curves({label: [evals]}, self.rundir.plots / "eval.png", title=str(self.rundir.path.name))
         return plot_training_curves({label: [[m.to_dict() for m in self.history]]},
                                     self.rundir.plots / "training.png", title=str(self.rundir.path.name))
 

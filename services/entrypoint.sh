@@ -1,15 +1,16 @@
 #!/bin/sh
 # Entrypoint of the HiRIL image: `ROLE [ARGS...]` runs `python -m hiril.ROLE ARGS...`.
 #
-# ROLE: router | sim | gate | learner | operator | train | up | evaluate,
+# ROLE: router | sim | gate | learner | operator | console | train | up | evaluate,
 #       or `python ...` / `sh ...` to run something else in the image.
 # Fills in the flags a compose deployment shares, unless ARGS already give them:
 #   router:              --listen  $HIRIL_LISTEN  (default tcp/0.0.0.0:7447)
-#   sim gate learner operator:
+#   sim gate learner operator console:
 #                        --zenoh   $HIRIL_ZENOH   (default tcp/127.0.0.1:7447)
 #                        --run     $HIRIL_RUN     (default "default")
 #   sim:                 --worker-id sim-<container id>, --seed <from the container id>
 #   operator:            --station-id op-<container id>
+#   console:             --console-id console-<container id> (its page: --host/--port, default 127.0.0.1:8080)
 # An id made here is also written to $HIRIL_IDENT_FILE (default /tmp/hiril-ident), which
 # services/healthcheck.py reads. HIRIL_ENTRYPOINT_PRINT=1 prints the command instead of
 # running it (to see what a compose service will run).
@@ -20,7 +21,7 @@ set -eu
 ident_file="${HIRIL_IDENT_FILE:-/tmp/hiril-ident}"
 
 if [ "$#" -eq 0 ]; then
-  echo "entrypoint: give a role: router, sim, gate, learner, operator, train, up, evaluate, python or sh" >&2
+  echo "entrypoint: give a role: router, sim, gate, learner, operator, console, train, up, evaluate, python or sh" >&2
   exit 2
 fi
 role="$1"; shift
@@ -47,7 +48,7 @@ case "$role" in
   router)
     has_flag --listen "$@" || set -- --listen "${HIRIL_LISTEN:-tcp/0.0.0.0:7447}" "$@"
     ;;
-  sim|gate|learner|operator)
+  sim|gate|learner|operator|console)
     has_flag --zenoh "$@" || set -- --zenoh "${HIRIL_ZENOH:-tcp/127.0.0.1:7447}" "$@"
     has_flag --run "$@" || set -- --run "${HIRIL_RUN:-default}" "$@"
     cid="$(container_id)"
@@ -57,11 +58,13 @@ case "$role" in
       has_flag --seed "$@" || set -- --seed "$(printf '%d' "0x$(echo "$cid" | cut -c1-7)")" "$@"
     elif [ "$role" = operator ]; then
       has_flag --station-id "$@" || { set -- --station-id "op-$cid" "$@"; echo "op-$cid" > "$ident_file"; }
+    elif [ "$role" = console ]; then
+      has_flag --console-id "$@" || { set -- --console-id "console-$cid" "$@"; echo "console-$cid" > "$ident_file"; }
     fi
     ;;
   train|up|evaluate) ;;
   *)
-    echo "entrypoint: unknown role '$role'; use router, sim, gate, learner, operator, train, up, evaluate, python or sh" >&2
+    echo "entrypoint: unknown role '$role'; use router, sim, gate, learner, operator, console, train, up, evaluate, python or sh" >&2
     exit 2
     ;;
 esac

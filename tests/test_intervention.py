@@ -96,3 +96,63 @@ def test_min_hold_one_is_the_papers_per_step_rule() -> None:
 def test_min_hold_must_be_a_positive_int() -> None:
     with pytest.raises(ValueError, match="min_hold_steps"):
         InterventionConfig(min_hold_steps=0)
+
+
+# ---------------------------------------------------------------- the "budget" threshold
+from hiril.intervention import RiskThreshold  # noqa: E402
+
+
+def test_fixed_threshold_never_moves():
+    th = RiskThreshold(InterventionConfig(tau_risk=0.3))
+    th.observe(np.ones(500, dtype=bool))
+    assert th.tau == 0.3 and th.steps == 500
+
+
+def test_budget_schedule_is_linear_then_constant():
+    th = RiskThreshold(InterventionConfig(tau_risk=1.0, threshold="budget", budget_start=0.5, budget_end=0.1,
+                                          budget_decay_steps=100))
+    assert th.budget() == pytest.approx(0.5)
+    th.observe(np.zeros(50, dtype=bool))
+    assert th.budget() == pytest.approx(0.3)
+    th.observe(np.zeros(100, dtype=bool))
+    assert th.budget() == pytest.approx(0.1)
+
+
+@pytest.mark.parametrize("rho", [0.05, 0.2, 0.5])
+def test_budget_threshold_tracks_the_budget_and_finds_the_du_quantile(rho):
+    """Eq. (23) with tau from the budget rule: the human-step rate converges to rho and tau to
+    the (1 - rho) quantile of the DU stream, from a start 1000x off."""
+    rng = np.random.default_rng(0)
+    th = RiskThreshold(InterventionConfig(tau_risk=100.0, threshold="budget", budget_start=rho, budget_end=rho,
+                                          threshold_lr=0.02))
+    human = []
+    for _ in range(40_000):
+        du = rng.lognormal(mean=-3.0, sigma=1.0)  # DU spans decades, like the critic's
+        d = takeover(np.array([du]), th.tau)
+        th.observe(d)
+        human.append(bool(d[0]))
+    rate = np.mean(human[-20_000:])
+    assert rate == pytest.approx(rho, abs=0.02)
+    q = np.quantile(rng.lognormal(-3.0, 1.0, 200_000), 1 - rho)
+    assert th.tau == pytest.approx(q, rel=0.25)
+
+
+def test_budget_threshold_state_round_trip():
+    cfg = InterventionConfig(tau_risk=1.0, threshold="budget")
+    a, b = RiskThreshold(cfg), RiskThreshold(cfg)
+    a.observe(np.array([True, True, False]))
+    b.load_state_dict(a.state_dict())
+    assert (b.tau, b.steps, b.budget()) == (a.tau, a.steps, a.budget())
+
+
+@pytest.mark.parametrize("kw, match", [
+    ({"threshold": "quantile"}, "threshold must be"),
+    ({"threshold": "budget", "tau_risk": 0.0}, "tau_risk must be > 0"),
+    ({"threshold": "budget", "budget_start": 1.5}, "budget_start"),
+    ({"threshold": "budget", "budget_end": -0.1}, "budget_end"),
+    ({"threshold": "budget", "threshold_lr": 0.0}, "threshold_lr"),
+    ({"threshold": "budget", "budget_decay_steps": -1}, "budget_decay_steps"),
+])
+def test_budget_threshold_bad_config_says_what_to_fix(kw, match):
+    with pytest.raises(ValueError, match=match):
+        InterventionConfig(**kw)

@@ -133,3 +133,13 @@ def test_return_variance_of_plain_iqn_is_the_variance_over_taus():
     with torch.no_grad():
         z = critic(obs, act, taus, 1, g)[:, 0]  # [B, N]
     assert torch.allclose(rv, z.var(dim=1), rtol=1e-5)
+
+
+@pytest.mark.parametrize("mode", ["dual", "epistemic", "aleatoric"])
+def test_numpy_fast_path_matches_the_torch_estimator(mode):
+    """Small no-grad batches (the gate's case) take a NumPy path; it must give the torch numbers."""
+    z = torch.randn(5, 8, 8, dtype=torch.float64) * 3 + torch.randn(5, 8, 1, dtype=torch.float64)
+    fast = du_from_samples(z, mode, sigma_z=0.2)
+    slow = du_from_samples(z.clone().requires_grad_(True), mode, sigma_z=0.2).detach()  # grad: torch path
+    torch.testing.assert_close(fast, slow, rtol=1e-12, atol=1e-12)
+    assert fast.dtype == z.dtype

@@ -181,6 +181,12 @@ class BaseAgent:
         """lambda of Eq. (32); 0 for agents without behaviour cloning."""
         return 0.0
 
+    @property
+    def q_normalize(self) -> bool:
+        """Whether the actor's Q term is divided by mean |Q| (hiril.nets.losses.hiril_actor_loss);
+        only with a BC term to balance (without one it would only rescale the loss)."""
+        return bool(getattr(self.config, "q_normalize", False)) and self.bc_weight > 0
+
     def _priorities(self, td_error: np.ndarray, batch: ReplayBatch, eps: float) -> np.ndarray:
         """k_i for the sampled rows: Eq. (27) by default."""
         return td_priority(td_error, eps)
@@ -206,7 +212,7 @@ class BaseAgent:
             raise ValueError(f"act must be [{b}, {self.act_dim}], got {a.shape}")
         return torch.as_tensor(a, device=self.device)
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def act(self, obs: np.ndarray, explore: bool) -> np.ndarray:
         """Eq. (21): a_RL = clip(pi(s) + xi * a_std, -1, 1), xi ~ N(0, I); greedy pi(s) when not explore.
 
@@ -275,7 +281,7 @@ class BaseAgent:
         finally:
             self.critic.requires_grad_(True)
         human = self._bc_mask(b["delta"])  # [B] bool
-        loss = hiril_actor_loss(q_pi, pi, b["a_h"], human, self.bc_weight)
+        loss = hiril_actor_loss(q_pi, pi, b["a_h"], human, self.bc_weight, self.q_normalize)
         norm = _grad_step(self.actor_opt, loss, list(self.actor.parameters()), self.config.max_grad_norm)
         bc = None
         if self.bc_weight > 0 and bool(human.any()):

@@ -32,10 +32,18 @@ class DistributionalConfig(AgentConfig):
     """Critic widths, k_tau = k_theta = 8, kappa = 1 (Table A1), Bayesian layers, KL weight.
     The critic's widths are ``biqn.hidden``; ``hidden`` above sizes the actor."""
 
+    target_drop: int = 0
+    """Drop this many of the k_tau highest target samples per weight sample before the
+    quantile loss (TQC, Kuznetsov et al. 2020). A single distributional critic has no twin
+    to take a minimum over, and an actor climbing Q-bar exploits its overestimation; the
+    paper says nothing on this. 0 = Eq. (13) as printed."""
+
     def __post_init__(self) -> None:
         super().__post_init__()
         if not isinstance(self.biqn, BIQNConfig):
             raise TypeError(f"biqn must be a BIQNConfig, got {type(self.biqn).__name__}")
+        if not isinstance(self.target_drop, int) or not 0 <= self.target_drop < self.biqn.k_tau:
+            raise ValueError(f"target_drop must be an int in [0, biqn.k_tau={self.biqn.k_tau}), got {self.target_drop!r}")
 
 
 class DistributionalAgent(BaseAgent):
@@ -56,6 +64,8 @@ class DistributionalAgent(BaseAgent):
         # Eq. (13) target, treated as a constant.                 batch x M x N'
         target = biqn_td_target(self.critic_target, b["reward"], b["next_obs"], next_act, b["terminated"],
                                 self.config.gamma, m, n, g)
+        if self.config.target_drop > 0:  # TQC truncation: keep the N' - d lowest target samples per theta
+            target = target.sort(dim=-1).values[..., : n - self.config.target_drop]
         taus = self.critic.sample_taus(b["obs"].shape[0], n, g)  # batch x N
         z = self.critic(b["obs"], b["action"], taus, m, g)  # batch x M x N
         _, per_sample = quantile_huber_loss(z, target, taus, cfg.kappa, None)  # [B], with grad

@@ -38,12 +38,19 @@ class HiRILConfig(DistributionalConfig):
     """lambda of Eq. (32). The paper gives no value; 1.0 is an untuned default."""
     bc: bool = True
     """Behaviour cloning on D2; False is the "no BC" ablation (actor loss -Q-bar on D1 only)."""
+    q_normalize: bool = True
+    """Divide Eq. (32)'s Q term by mean |Q-bar| (TD3+BC), so lambda trades Q against BC
+    independently of the return scale; False is Eq. (32) as printed (see hiril_actor_loss)."""
     risk_difference: bool = True
     """The exp(DU_RL - DU_H) term of Eq. (28); False is the "no RD" ablation (Eq. 27 for all)."""
     rd_du: Literal["stored", "current"] = "stored"
     """DU values in the Eq. (28) RD term: the ones the gate stored at takeover time ("stored"),
     or DU(s, a_RL) and DU(s, a_H) re-scored by the current critic at update time ("current";
     costs two DU passes over the human rows of each batch)."""
+    rd_scale: float | None = 1.0
+    """kappa of the scale-free risk difference in the Eq. (28) priority (hiril.replay.priorities.
+    tdrd_priority): RD = kappa (DU_RL - DU_H) / (|DU_RL| + |DU_H|); None = exp(DU_RL - DU_H) as
+    printed, which made single rows dominate the replay on S0."""
     critic_pooling: Literal["per_set", "batch"] = "per_set"
     """Eq. (29) as written, E_D1[.] + E_D2[.] each a mean over its own rows ("per_set"),
     or one IS-weighted mean over the batch ("batch")."""
@@ -57,6 +64,8 @@ class HiRILConfig(DistributionalConfig):
             raise ValueError(f"bc_weight (lambda of Eq. 32) must be >= 0, got {self.bc_weight}")
         if self.rd_du not in ("stored", "current"):
             raise ValueError(f"rd_du must be 'stored' or 'current', got {self.rd_du!r}")
+        if self.rd_scale is not None and not self.rd_scale > 0:
+            raise ValueError(f"rd_scale must be > 0 or None (Eq. (28) as printed), got {self.rd_scale}")
         if self.critic_pooling not in _POOLING:
             raise ValueError(f"critic_pooling must be one of {_POOLING}, got {self.critic_pooling!r}")
         if self.biqn.k_tau < 2:
@@ -102,8 +111,8 @@ class HiRILAgent(DistributionalAgent):
         if self.config.risk_difference and self.config.rd_du == "current" and human.any():
             du_rl, du_h = du_rl.astype(np.float64), du_h.astype(np.float64)
             du_rl[human], du_h[human] = self._du(batch.obs[human], batch.a_rl[human], batch.a_h[human])
-        return tdrd_priority(td_error, human, du_rl, du_h, eps,
-                             risk_difference=self.config.risk_difference)  # Eq. (28)
+        return tdrd_priority(td_error, human, du_rl, du_h, eps, risk_difference=self.config.risk_difference,
+                             rd_scale=self.config.rd_scale)  # Eq. (28)
 
     def _du(self, obs: np.ndarray, a_rl: np.ndarray, a_h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """DU(s, a_RL) and DU(s, a_H) [H] by the current critic, one pass (learner's generator)."""

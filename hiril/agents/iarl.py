@@ -27,6 +27,8 @@ class IARLConfig(TD3Config):
     """lambda of the BC term on human rows (the paper gives no value; untuned on SUMO)."""
     bc: bool = True
     """Behaviour cloning on human rows; False drops it (then IARL's actor is TD3's)."""
+    q_normalize: bool = True
+    """Divide the actor's Q term by mean |Q| (TD3+BC), as for HiRIL (see hiril_actor_loss)."""
 
     def __post_init__(self) -> None:
         super().__post_init__()

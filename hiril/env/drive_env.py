@@ -167,10 +167,8 @@ class DriveEnv(gym.Env):
         info.update(scenario=self.spec_.name, seed=seed)
         return self._observe(), info
 
-    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
-        if not self._reset_done:
-            raise RuntimeError("call reset() before step()")
-        sim = self._require_sim()
+    def _command(self, action: Any) -> tuple[float, float]:
+        """(steer, accel) commands of one action: NaN/inf -> ValueError, out of range -> clipped."""
         a = np.asarray(action)
         if a.shape != (2,):
             raise ValueError(f"action must have shape (2,) = (steer, accel), got shape {a.shape}")
@@ -180,10 +178,39 @@ class DriveEnv(gym.Env):
         if not (-1.0 <= steer_cmd <= 1.0 and -1.0 <= accel_cmd <= 1.0):
             self._clipped += 1
             steer_cmd, accel_cmd = min(max(steer_cmd, -1.0), 1.0), min(max(accel_cmd, -1.0), 1.0)
+        return steer_cmd, accel_cmd
+
+    def step(self, action: Any, changes: Any = ()) -> tuple[np.ndarray, float, bool, bool, dict]:
+        """One step_length of simulated time.
+
+        changes: optional late inputs within the step, [(fraction, action), ...] with
+            0 < fraction < 1 increasing: from ``fraction * step_length`` on, the ego is driven
+            by that action (zero-order hold; the bicycle model is integrated piecewise). The
+            paced simulator worker uses this to apply a person's input at the moment it
+            arrives instead of at the next step boundary. SUMO's traffic still steps once.
+            Empty (the default, and the only form gymnasium wrappers pass): the usual step.
+            With changes, ``info["applied_action"]`` is the time-weighted mean command.
+        """
+        if not self._reset_done:
+            raise RuntimeError("call reset() before step()")
+        sim = self._require_sim()
+        pieces = [(0.0, self._command(action))]
+        for frac, act in changes:
+            f = float(frac)
+            if not pieces[-1][0] < f < 1.0:
+                raise ValueError(f"changes must have increasing fractions in (0, 1), got {[c[0] for c in changes]}")
+            pieces.append((f, self._command(act)))
         m = self.model
+        mean_cmd = [0.0, 0.0]
+        for i, (f0, (steer_i, accel_i)) in enumerate(pieces):
+            f1 = pieces[i + 1][0] if i + 1 < len(pieces) else 1.0
+            self._x, self._y, self._psi, self._v = bicycle_step(
+                self._x, self._y, self._psi, self._v, m.steer_angle(steer_i), m.acceleration(accel_i),
+                (f1 - f0) * self.cfg.step_length, m)
+            mean_cmd[0] += (f1 - f0) * steer_i
+            mean_cmd[1] += (f1 - f0) * accel_i
+        steer_cmd, accel_cmd = pieces[-1][1]
         delta = m.steer_angle(steer_cmd)
-        self._x, self._y, self._psi, self._v = bicycle_step(
-            self._x, self._y, self._psi, self._v, delta, m.acceleration(accel_cmd), self.cfg.step_length, m)
         s_prev = self._s
         self._s, self._d, self._idx = self.road.project(self._x, self._y, self._idx)
         steer_change = steer_cmd - self._steer_cmd
@@ -207,6 +234,8 @@ class DriveEnv(gym.Env):
         terms = reward_terms(self.cfg.reward, self._s - s_prev, self._lane_offset(), self.road.lane_width,
                              self._heading_error(), steer_change, self.cfg.step_length, goal, collision, off_road)
         info = self._info(terms, collision, partner, off_road, goal, truncated)
+        if len(pieces) > 1:
+            info["applied_action"] = mean_cmd
         return self._observe(), float(sum(terms.values())), terminated, truncated, info
 
     def _info(self, terms: dict[str, float], collision: bool, partner: str | None, off_road: bool, goal: bool,

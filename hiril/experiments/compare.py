@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hiril.experiments.plots import plot_training_curves
+from hiril.experiments.plots import plot_eval_curves, plot_training_curves
 from hiril.experiments.rundir import RunDir
 
 
@@ -42,7 +42,8 @@ class CompareConfig:
     """Training scenario."""
     episodes: int = 400
     operator: str = "expert"
-    tau_risk: float = 1.0
+    tau_risk: float = 0.1
+    """--tau-risk of every training (the budget threshold's starting value by default)."""
     eval_scenarios: str = "0-5"
     eval_episodes: int = 30
     parallel: int = 2
@@ -58,9 +59,14 @@ def _train_cmd(c: CompareConfig, algo: str, seed: int) -> list[str]:
             "--run-dir", str(c.runs_root / f"{algo}__{seed}"), "--no-progress", *shlex.split(c.extra)]
 
 
-def _eval_cmd(c: CompareConfig, algo: str, seed: int) -> list[str]:
-    return [sys.executable, "-m", "hiril.evaluate", "--run", str(c.runs_root / f"{algo}__{seed}"),
-            "--scenarios", c.eval_scenarios, "--episodes", str(c.eval_episodes), "--no-progress"]
+def _eval_cmd(c: CompareConfig, algo: str, seed: int, checkpoint: str = "last.pt") -> list[str]:
+    """hiril.evaluate of the final policy (eval.json) or of checkpoints/best.pt (eval_best.json)."""
+    run = c.runs_root / f"{algo}__{seed}"
+    cmd = [sys.executable, "-m", "hiril.evaluate", "--run", str(run), "--scenarios", c.eval_scenarios,
+           "--episodes", str(c.eval_episodes), "--no-progress"]
+    if checkpoint != "last.pt":
+        cmd += ["--checkpoint", checkpoint, "--out", str(run / f"eval_{Path(checkpoint).stem}.json")]
+    return cmd
 
 
 def _run_all(cmds: list[list[str]], parallel: int, log_dir: Path, phase: str) -> None:
@@ -90,16 +96,21 @@ def _mean_std(xs: list[float]) -> tuple[float, float]:
 
 def summarise(c: CompareConfig) -> dict:
     out: dict = {"config": {k: (str(v) if isinstance(v, Path) else v) for k, v in c.__dict__.items()}, "algos": {}}
-    curves = {}
+    curves, val_curves = {}, {}
     for algo in c.algos:
-        per_seed, evals = [], []
+        per_seed, evals, best, val = [], [], [], []
         for seed in c.seeds:
             rd = RunDir(c.runs_root / f"{algo}__{seed}")
             eps = list(rd.read("episodes.jsonl"))
             per_seed.append(eps)
             ev = json.loads((rd.path / "eval.json").read_text())["scenarios"]
             evals.append(ev)
+            best_path = rd.path / "eval_best.json"
+            if best_path.exists():
+                best.append(json.loads(best_path.read_text()))
+            val.append(list(rd.read("eval.jsonl")))
         curves[algo] = per_seed
+        val_curves[algo] = val
         train = {
             "reward": _mean_std([np.mean([e["reward"] for e in s]) for s in per_seed]),
             "distance_m": _mean_std([np.mean([e["distance_m"] for e in s]) for s in per_seed]),
@@ -112,10 +123,17 @@ def summarise(c: CompareConfig) -> dict:
         for name in evals[0]:
             scen[name] = {k: _mean_std([ev[name][k] for ev in evals]) for k in ("success_rate", "collision_rate", "mean_distance_m")}
         out["algos"][algo] = {"train": train, "eval": scen}
+        if len(best) == len(c.seeds):  # checkpoints/best.pt: chosen on S0 validation seeds during training
+            out["algos"][algo]["eval_best"] = {
+                name: {k: _mean_std([b["scenarios"][name][k] for b in best])
+                       for k in ("success_rate", "collision_rate", "mean_distance_m")} for name in best[0]["scenarios"]}
+            out["algos"][algo]["best_episode"] = [int(b.get("checkpoint_episode", -1)) for b in best]
     c.out.mkdir(parents=True, exist_ok=True)
     (c.out / "summary.json").write_text(json.dumps(out, indent=2))
     plot_training_curves(curves, c.out / "training.png", title=f"S{c.scenario}, {len(c.seeds)} seeds")
     _plot_eval(out, c.out / "eval_success.png")
+    if any(any(v) for v in val_curves.values()):
+        plot_eval_curves(val_curves, c.out / "validation.png", title=f"greedy on S{c.scenario} validation seeds")
     (c.out / "summary.md").write_text(to_markdown(out, c))
     return out
 
@@ -159,7 +177,17 @@ def to_markdown(s: dict, c: CompareConfig) -> str:
               "|---|" + "---|" * len(s["algos"][c.algos[0]]["eval"])]
     for a, r in s["algos"].items():
         lines.append(f"| {a} | " + " | ".join(f(v["success_rate"], True) for v in r["eval"].values()) + " |")
+    if any("eval_best" in r for r in s["algos"].values()):
+        lines += ["", "Greedy success of checkpoints/best.pt (the periodic evaluation's best on S0 validation "
+                  "seeds 20000+, not the test seeds above):", "",
+                  "| algo | " + " | ".join(f"S{k} success" for k in s["algos"][c.algos[0]]["eval"]) + " |",
+                  "|---|" + "---|" * len(s["algos"][c.algos[0]]["eval"])]
+        for a, r in s["algos"].items():
+            if "eval_best" in r:
+                lines.append(f"| {a} | " + " | ".join(f(v["success_rate"], True) for v in r["eval_best"].values()) + " |")
     lines += ["", "![training](training.png)", "", "![eval](eval_success.png)", ""]
+    if (c.out / "validation.png").exists():
+        lines += ["![validation](validation.png)", ""]
     return "\n".join(lines)
 
 
@@ -170,11 +198,15 @@ def main(argv: list[str] | None = None) -> None:
     c.out.mkdir(parents=True, exist_ok=True)
     c.runs_root.mkdir(parents=True, exist_ok=True)
     trains = [_train_cmd(c, a, s) for a in c.algos for s in c.seeds]
-    evals = [_eval_cmd(c, a, s) for a in c.algos for s in c.seeds]
-    (c.out / "commands.txt").write_text("\n".join(shlex.join(x) for x in trains + evals) + "\n")
+    (c.out / "commands.txt").write_text("\n".join(shlex.join(x) for x in trains) + "\n")
     logs = c.runs_root / "logs"
     logs.mkdir(parents=True, exist_ok=True)
     _run_all(trains, c.parallel, logs, "train")
+    # The final policy of every run, and checkpoints/best.pt where periodic evaluation made one.
+    evals = [_eval_cmd(c, a, s, ck) for a in c.algos for s in c.seeds for ck in ("last.pt", "best.pt")
+             if ck == "last.pt" or (c.runs_root / f"{a}__{s}" / "checkpoints" / ck).exists()]
+    with open(c.out / "commands.txt", "a") as fh:
+        fh.write("\n".join(shlex.join(x) for x in evals) + "\n")
     _run_all(evals, c.parallel, logs, "eval")
     print(to_markdown(summarise(c), c))
 

@@ -71,3 +71,47 @@ def plot_training_curves(
     fig.savefig(out_path, dpi=110)
     plt.close(fig)
     return out_path
+
+
+def plot_eval_curves(
+    runs: Mapping[str, Sequence[Sequence[Mapping]]],
+    out_path: str | Path,
+    title: str = "",
+) -> Path:
+    """Greedy success and collision rates of the periodic evaluations (eval.jsonl rows).
+
+    Args:
+        runs: label -> list of seeds, each a sequence of eval rows ({"episode", "success_rate",
+            "collision_rate", ...}). Several seeds: mean line with a min-max band.
+        out_path: PNG file to write.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    panels = [("success_rate", "greedy success rate"), ("collision_rate", "greedy collision rate")]
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.6 * len(panels), 3.4))
+    for label, seeds in runs.items():
+        seed_rows = [list(s) for s in seeds if s]
+        if not seed_rows:
+            continue
+        n = min(len(s) for s in seed_rows)
+        x = np.array([float(r["episode"]) for r in seed_rows[0][:n]])
+        for ax, (key, ylabel) in zip(axes, panels):
+            curves = np.array([[float(r[key]) for r in s[:n]] for s in seed_rows])
+            ax.plot(x, curves.mean(0), marker="o", ms=3, label=label)
+            if len(seed_rows) > 1:
+                ax.fill_between(x, curves.min(0), curves.max(0), alpha=0.2)
+            ax.set_xlabel("training episode")
+            ax.set_ylabel(ylabel)
+            ax.set_ylim(-0.03, 1.03)
+    axes[0].legend(fontsize=8)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    out_path = Path(out_path)
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out_path, dpi=110)
+    plt.close(fig)
+    return out_path

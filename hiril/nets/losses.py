@@ -196,17 +196,28 @@ def hiril_actor_loss(
     human_action: Tensor,
     is_human: Tensor,
     bc_weight: float,
+    q_normalize: bool = False,
 ) -> Tensor:
     """Eq. (32): E_{D1}[-Q-bar(s, pi(s))] + lambda * E_{D2}[||pi(s) - a_H||^2] (scalar).
 
     q_pi [B] = Q-bar(s, pi(s)) (Eq. 14), pi_action / human_action [B, A], is_human [B] bool
     (True = transition from D2, a human-corrected one). An empty D1 or D2 part contributes 0.
+
+    q_normalize: divide the Q term by mean |Q-bar(s, pi(s))| over the batch (no gradient
+    through the scale), as TD3+BC does (Fujimoto & Gu, 2021). Eq. (32) adds a term in return
+    units (|Q| ~ 10-60 here) to one in squared action units (~1e-3-1e-1), so with any fixed
+    lambda the balance drifts with the return scale and, with lambda = 1, BC has no
+    measurable effect (docs/results/s0-fixed-tau: the actor collapses once takeovers
+    stop). Normalised, lambda is a scale-free trade-off. Adam is invariant to a constant
+    loss scale, so without BC rows this changes nothing.
     """
     if bc_weight < 0:
         raise ValueError(f"bc_weight (lambda of Eq. 32) must be >= 0, got {bc_weight}")
     h = is_human.to(q_pi.dtype)  # [B]
     rl = 1.0 - h
-    rl_term = -(q_pi * rl).sum() / rl.sum().clamp_min(1.0)
+    rl_term = -(q_pi * rl).sum() / rl.sum().clamp_min(1.0)  # Eq. (32), first term
+    if q_normalize:
+        rl_term = rl_term / q_pi.detach().abs().mean().clamp_min(1e-6)
     bc = ((pi_action - human_action) ** 2).sum(dim=-1)  # [B]
     bc_term = (bc * h).sum() / h.sum().clamp_min(1.0)
     return rl_term + bc_weight * bc_term

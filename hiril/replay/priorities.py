@@ -10,6 +10,7 @@ import numpy as np
 __all__ = [
     "td_priority",
     "tdrd_priority",
+    "RD_SCALE",
     "is_human",
     "importance_weights",
     "sampling_probabilities",
@@ -36,6 +37,12 @@ def td_priority(td_error: np.ndarray, eps: float) -> np.ndarray:
     return np.abs(td) + eps
 
 
+RD_SCALE = 1.0
+"""kappa of the scale-free risk difference in :func:`tdrd_priority`: the RD term lies in
+[exp(-kappa), exp(kappa)] = [0.37, 2.7], next to TD errors of 0.01-30 (kappa = 3 made
+human rows 98% of every batch on S0)."""
+
+
 def tdrd_priority(
     td_error: np.ndarray,
     delta: np.ndarray,
@@ -43,14 +50,21 @@ def tdrd_priority(
     du_h: np.ndarray,
     eps: float,
     risk_difference: bool = True,
+    rd_scale: float | None = RD_SCALE,
 ) -> np.ndarray:
-    """Eq. (28): k_i^H = |delta_i^TD| + eps + [Delta_i = I] * exp(DU(s_i, a_i^RL) - DU(s_i, a_i^H)).
+    """Eq. (28): k_i^H = |delta_i^TD| + eps + [Delta_i = I] * exp(RD_i) for human rows.
 
     td_error, du_rl, du_h: float [B]; delta: bool [B] (True = human acted, D2).
     For RL samples (delta False) this equals Eq. (27). ``risk_difference=False``
-    is the paper's "no RD" ablation (Eq. (27) for everyone). The exponent is
-    clipped at MAX_RD_EXPONENT so a badly scaled DU cannot overflow to inf.
-    Returns float64 [B].
+    is the paper's "no RD" ablation (Eq. (27) for everyone).
+
+    RD_i: Eq. (28) prints exp(DU(s, a_RL) - DU(s, a_H)), a difference in squared return units
+    inside an exponential: on S0 those differences reach 40, one human row got priority 1.7e17,
+    and since PER gives every new row the maximum priority, each batch was that row plus
+    the newest ones (docs/hiril.md). By default (``rd_scale`` = kappa) the difference is made
+    scale-free, RD = kappa (DU_RL - DU_H) / (|DU_RL| + |DU_H|), in [-kappa, kappa]: same sign and
+    order as the printed term, bounded. ``rd_scale=None`` is Eq. (28) as printed (exponent
+    clipped at MAX_RD_EXPONENT so it cannot overflow). Returns float64 [B].
     """
     base = td_priority(td_error, eps)  # [B]
     if not risk_difference:
@@ -63,7 +77,12 @@ def tdrd_priority(
     diff = np.where(d, rl - h, 0.0)  # [B]; ignore whatever RL rows store in du_h
     if np.any(~np.isfinite(diff)):
         raise ValueError("DU values of human samples contain NaN/inf")
-    rd = np.where(d, np.exp(np.minimum(diff, MAX_RD_EXPONENT)), 0.0)  # [B]
+    if rd_scale is not None:
+        if not rd_scale > 0:
+            raise ValueError(f"rd_scale must be > 0 (or None for Eq. (28) as printed), got {rd_scale}")
+        denom = np.where(d, np.abs(rl) + np.abs(h), 1.0)
+        diff = rd_scale * np.divide(diff, denom, out=np.zeros_like(diff), where=denom > 1e-12)
+    rd = np.where(d, np.exp(np.minimum(diff, MAX_RD_EXPONENT)), 0.0)  # [B] Eq. (28)
     return base + rd
 
 

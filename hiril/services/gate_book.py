@@ -52,6 +52,8 @@ class InFlight:
     station: str
     weight_version: int
     sent: float = field(default_factory=time.monotonic)
+    paced: bool = False  # a person drives at wall-clock pace: fresher inputs go out as updates
+    forwarded: list[float] | None = None  # the last input sent for this step (command or update)
 
 
 @dataclass
@@ -112,9 +114,12 @@ def make_transition(sender: str, book: WorkerBook, nxt: StepObs) -> Transition:
     f = book.inflight
     assert f is not None
     rec = book.book.record(bool(f.delta), float(nxt.reward))  # Eq. (25) onset shaping
+    action, a_h = f.action, f.a_h
+    if nxt.applied and f.a_h is not None:  # the person's inputs changed within the step (late binding):
+        action = a_h = list(nxt.applied)  # record what the ego was driven with (time-weighted mean)
     return Transition(
         sender=sender, worker=book.worker, episode=book.episode, step=f.step, obs=f.obs, next_obs=nxt.obs,
-        obs_shape=f.obs_shape, action=f.action, action_rl=f.a_rl, action_h=f.a_h, reward=float(nxt.reward),
+        obs_shape=f.obs_shape, action=action, action_rl=f.a_rl, action_h=a_h, reward=float(nxt.reward),
         reward_shaped=rec.reward_shaped, terminated=nxt.terminated, truncated=nxt.truncated, du_rl=f.du_rl,
         du_h=f.du_h, delta=f.delta, source=f.source, station=f.station,  # type: ignore[arg-type]
         weight_version=f.weight_version, info=dict(nxt.info), t_ns=time.time_ns())

@@ -22,6 +22,16 @@ class GateConfig(ServiceConfig):
     """Agent seed (must match the learner's: both start from the same version-0 networks)."""
     tau_risk: float = 1.0
     """Takeover threshold of Eq. (23) on DU(s, a_RL) (hula: return variance)."""
+    threshold: str = "fixed"
+    """tau_risk rule: fixed (Eq. 23) or budget (tau adapts so the fraction of steps taken from
+    the policy tracks --budget-start -> --budget-end; hiril.intervention.RiskThreshold).
+    The adapted tau lives in the gate's memory: a restarted gate starts again from --tau-risk."""
+    budget_start: float = 0.8
+    """budget threshold: target fraction of steps at the start."""
+    budget_end: float = 0.1
+    """budget threshold: target fraction after --budget-decay-steps steps."""
+    budget_decay_steps: int = 30_000
+    """budget threshold: steps of the linear decay."""
     r_p: float = -1.0
     """Onset shaping of Eq. (25) (<= 0)."""
     shaping: bool = True
@@ -60,6 +70,8 @@ class GateConfig(ServiceConfig):
 
         return TrainConfig(algo=self.algo, seed=self.seed, tau_risk=self.tau_risk,  # type: ignore[arg-type]
                            r_p=self.r_p, shaping=self.shaping, du_mode=self.du_mode,  # type: ignore[arg-type]
+                           threshold=self.threshold, budget_start=self.budget_start,  # type: ignore[arg-type]
+                           budget_end=self.budget_end, budget_decay_steps=self.budget_decay_steps,
                            expl_decay_steps=self.expl_decay_steps)
 
     def arbitration(self) -> ArbitrationConfig:

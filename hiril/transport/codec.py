@@ -176,7 +176,8 @@ def validate(msg: Message) -> tuple[Reject, str] | None:
     if isinstance(msg, ActionCmd):
         return None if msg.reset else check_action(msg.action)
     if isinstance(msg, StepObs):
-        return _check_finite(reward=msg.reward) or _check_obs(msg.obs, msg.obs_shape, "obs")
+        return (_check_finite(reward=msg.reward) or _check_obs(msg.obs, msg.obs_shape, "obs")
+                or (check_action(msg.applied, "applied") if msg.applied else None))
     if isinstance(msg, Transition):
         return (
             check_action(msg.action, "action")

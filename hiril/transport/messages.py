@@ -18,7 +18,7 @@ from typing import Any, Literal, Union
 import msgspec
 import numpy as np
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 """Minor schema version carried in every message; receivers reject any other value."""
 
 ACTION_DIM = 2
@@ -66,6 +66,10 @@ class StepObs(Message, tag="step_obs"):
     """Env info of the step (distance, success, collision, off_road, ...)."""
     action_seq: int = -1
     """``seq`` of the ActionCmd that produced this step (-1 after reset)."""
+    applied: list[float] = []
+    """When ActionCmd updates changed the input within the step (a person driving, paced):
+    the time-weighted mean [steer, accel] the ego was driven with, which the transition
+    records as its action; empty when the command's action was applied for the whole step."""
     t_ns: int = 0
     """Sender's time.time_ns() when published."""
 
@@ -96,6 +100,11 @@ class ActionCmd(Message, tag="action_cmd"):
     scene: bool = False
     """True: put the full ``scene`` in the StepObs this command produces (the gate sets it
     while a takeover is pending or held, so stations see every step)."""
+    update: bool = False
+    """True: a fresher input of the same person for the step already commanded (same
+    ``episode``, ``step``, ``seq``, ``station``, ``epoch``), sent by the gate the moment the
+    station's input arrives; a paced worker applies it from that moment of the step on
+    (late binding, docs/protocol.md). Ignored by a worker that already stepped."""
     t_ns: int = 0
     """Sender's time.time_ns() when published."""
 

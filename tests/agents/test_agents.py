@@ -158,8 +158,11 @@ def test_hiril_priorities_are_tdrd_eq28_and_ablation_is_eq27():
     b = buf.sample(2, np.random.default_rng(0))
     b = b._replace(delta=np.array([True, False]), du_rl=np.array([2.0, 2.0], np.float32),
                    du_h=np.array([0.5, 0.0], np.float32))
-    np.testing.assert_allclose(agent._priorities(td, b, 1e-3), [0.501 + np.exp(1.5), 0.201])
+    # Default: the scale-free RD, kappa (DU_RL - DU_H) / (|DU_RL| + |DU_H|), kappa = 1.
+    np.testing.assert_allclose(agent._priorities(td, b, 1e-3), [0.501 + np.exp(1.5 / 2.5), 0.201], rtol=1e-6)
     np.testing.assert_allclose(agent._priorities(td, b, 1e-3), tdrd_priority(td, b.delta, b.du_rl, b.du_h, 1e-3))
+    printed = _agent("hiril", rd_scale=None)  # Eq. (28) as printed
+    np.testing.assert_allclose(printed._priorities(td, b, 1e-3), [0.501 + np.exp(1.5), 0.201], rtol=1e-6)
     no_rd = _agent("hiril", risk_difference=False)
     np.testing.assert_allclose(no_rd._priorities(td, b, 1e-3), td_priority(td, 1e-3))
     for name in ("td3", "iarl", "hula"):  # baselines: Eq. (27) even on human rows
@@ -167,7 +170,7 @@ def test_hiril_priorities_are_tdrd_eq28_and_ablation_is_eq27():
 
 
 def test_hiril_rd_term_can_use_du_rescored_by_the_current_critic():
-    agent, buf = _agent("hiril", rd_du="current"), filled_replay()
+    agent, buf = _agent("hiril", rd_du="current", rd_scale=None), filled_replay()
     b = buf.sample(6, np.random.default_rng(0))
     b = b._replace(delta=np.array([True, False, True, False, False, False]),
                    du_rl=np.full(6, 50.0, np.float32), du_h=np.zeros(6, np.float32))  # stale stored values

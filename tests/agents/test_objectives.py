@@ -65,9 +65,10 @@ def _tiny_batch(agent):
     }
 
 
-def test_hiril_actor_loss_eq32_bc_only_on_human_rows_hand_checked():
+@pytest.mark.parametrize("q_normalize", [False, True])
+def test_hiril_actor_loss_eq32_bc_only_on_human_rows_hand_checked(q_normalize):
     lam = 2.0
-    agent = make_agent("hiril", (OBS_DIM,), ACT_DIM, small_config("hiril", bc_weight=lam))
+    agent = make_agent("hiril", (OBS_DIM,), ACT_DIM, small_config("hiril", bc_weight=lam, q_normalize=q_normalize))
     b = _tiny_batch(agent)
     state = agent.gen_learn.get_state()
     with torch.no_grad():
@@ -75,7 +76,10 @@ def test_hiril_actor_loss_eq32_bc_only_on_human_rows_hand_checked():
         k = agent.config.biqn
         q = agent.critic.q_bar(b["obs"], pi, k.k_tau, k.k_theta, agent.gen_learn)
     bc_row2 = float(((pi[2] - b["a_h"][2]) ** 2).sum())
-    expected = -float(q[:2].mean()) + lam * bc_row2  # E_D1[-Q-bar] + lambda E_D2[||pi - a_H||^2]
+    q_term = -float(q[:2].mean())  # E_D1[-Q-bar]
+    if q_normalize:  # TD3+BC: divided by mean |Q-bar(s, pi(s))| over the batch
+        q_term /= float(q.abs().mean())
+    expected = q_term + lam * bc_row2  # + lambda E_D2[||pi - a_H||^2]
     agent.gen_learn.set_state(state)
     out = agent._actor_step(b)
     assert out["actor_loss"] == pytest.approx(expected, rel=1e-5)

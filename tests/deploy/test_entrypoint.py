@@ -76,3 +76,12 @@ def test_missing_or_unknown_role_is_refused_with_the_list_of_roles(tmp_path: Pat
     rc, cmd, err = dry_run(tmp_path, *args)
     assert rc == 2 and cmd == ""
     assert "router, sim, gate, learner, operator" in err
+
+
+def test_console_role_gets_endpoint_run_and_a_console_id(tmp_path: Path) -> None:
+    (tmp_path / "mountinfo").write_text(MOUNTINFO)
+    rc, cmd, _ = dry_run(tmp_path, "console", "--port", "8090", HIRIL_ZENOH="tcp/10.0.0.5:7447",
+                         HIRIL_MOUNTINFO=str(tmp_path / "mountinfo"))
+    assert rc == 0 and cmd.startswith("python -m hiril.console ")
+    assert flag(cmd, "--zenoh") == "tcp/10.0.0.5:7447" and flag(cmd, "--run") == "default"
+    assert flag(cmd, "--console-id") == "console-4f3c2b1a0e9d" and flag(cmd, "--port") == "8090"

@@ -130,3 +130,23 @@ def test_hiril_actor_loss_eq32_by_hand():
     assert hiril_actor_loss(q, pi, a_h, torch.zeros(4, dtype=torch.bool), 2.0).item() == pytest.approx(-2.5)
     with pytest.raises(ValueError, match="bc_weight"):
         hiril_actor_loss(q, pi, a_h, is_h, -1.0)
+
+
+def test_hiril_actor_loss_q_normalized_by_hand_and_scale_free():
+    q = torch.tensor([1.0, 2.0, 3.0, 4.0])
+    pi = torch.zeros(4, 2)
+    a_h = torch.tensor([[0.0, 0.0], [0.0, 0.0], [1.0, 1.0], [0.5, 0.0]])
+    is_h = torch.tensor([False, False, True, True])
+    # mean |Q| over the batch = 2.5: the D1 term -1.5 becomes -0.6; the BC term is unchanged.
+    assert hiril_actor_loss(q, pi, a_h, is_h, 2.0, q_normalize=True).item() == pytest.approx(-0.6 + 2 * 1.125)
+
+    # The gradient reaching the actor does not depend on the return scale (TD3+BC's point).
+    def grads(scale: float) -> torch.Tensor:
+        p = torch.full((4, 2), 0.1, requires_grad=True)
+        qq = scale * (p ** 2).sum(-1) + scale  # a Q that depends on the action
+        hiril_actor_loss(qq, p, a_h, is_h, 1.0, q_normalize=True).backward()
+        return p.grad
+    torch.testing.assert_close(grads(1.0), grads(50.0))
+    p = torch.full((4, 2), 0.1, requires_grad=True)
+    hiril_actor_loss(50 * (p ** 2).sum(-1) + 50, p, a_h, is_h, 1.0).backward()
+    assert not torch.allclose(p.grad, grads(1.0))  # unnormalised: the Q term grows with the scale

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from hiril.replay.priorities import MAX_RD_EXPONENT, importance_weights, is_human, sampling_probabilities, td_priority, tdrd_priority
+from hiril.replay.priorities import MAX_RD_EXPONENT, RD_SCALE, importance_weights, is_human, sampling_probabilities, td_priority, tdrd_priority
 
 
 def test_td_priority_eq27():
@@ -17,9 +17,27 @@ def test_tdrd_priority_eq28_adds_exp_risk_difference_only_for_human_samples():
     delta = np.array([False, True, True, False])
     du_rl = np.array([3.0, 2.0, 0.5, 9.0])
     du_h = np.array([0.0, 0.5, 1.5, 0.0])  # row 0/3: RL rows, du_h ignored
-    k = tdrd_priority(td, delta, du_rl, du_h, eps=1e-3)
+    k = tdrd_priority(td, delta, du_rl, du_h, eps=1e-3, rd_scale=None)  # Eq. (28) as printed
     expected = [0.501, 1.001 + math.exp(1.5), 0.201 + math.exp(-1.0), 0.001]
     np.testing.assert_allclose(k, expected, rtol=1e-12)
+
+
+def test_tdrd_default_risk_difference_is_scale_free_and_bounded():
+    td = np.array([0.5, -1.0, 0.2, 0.0])
+    delta = np.array([False, True, True, False])
+    du_rl = np.array([3.0, 2.0, 0.5, 9.0])
+    du_h = np.array([0.0, 0.5, 1.5, 0.0])
+    k = tdrd_priority(td, delta, du_rl, du_h, eps=1e-3)  # kappa = RD_SCALE
+    expected = [0.501, 1.001 + math.exp(RD_SCALE * 1.5 / 2.5), 0.201 + math.exp(RD_SCALE * -1.0 / 2.0), 0.001]
+    np.testing.assert_allclose(k, expected, rtol=1e-12)
+    # The same risks in other return units give the same priority boost ...
+    k100 = tdrd_priority(td, delta, 100 * du_rl, 100 * du_h, eps=1e-3)
+    np.testing.assert_allclose(k100 - np.abs(td), k - np.abs(td), rtol=1e-12)
+    # ... and no difference, however large, gives more than exp(kappa) (S0: printed Eq. 28 gave 1.7e17).
+    big = tdrd_priority(np.zeros(2), np.array([True, True]), np.array([40.0, 0.0]), np.array([0.0, 0.0]), 1e-3)
+    assert big[0] == pytest.approx(1e-3 + math.exp(RD_SCALE)) and big[1] == pytest.approx(1e-3 + 1.0)
+    with pytest.raises(ValueError, match="rd_scale"):
+        tdrd_priority(td, delta, du_rl, du_h, 1e-3, rd_scale=0.0)
 
 
 def test_tdrd_without_risk_difference_is_eq27():
@@ -29,7 +47,7 @@ def test_tdrd_without_risk_difference_is_eq27():
 
 
 def test_tdrd_exponent_is_clipped_not_inf():
-    k = tdrd_priority(np.array([0.0]), np.array([True]), np.array([1e6]), np.array([0.0]), 1e-3)
+    k = tdrd_priority(np.array([0.0]), np.array([True]), np.array([1e6]), np.array([0.0]), 1e-3, rd_scale=None)
     assert np.isfinite(k).all() and k[0] == pytest.approx(1e-3 + math.exp(MAX_RD_EXPONENT))
 
 

@@ -12,7 +12,7 @@ import pytest
 
 from hiril.metrics import EpisodeRecorder
 from hiril.transport.keys import Keys
-from hiril.transport.messages import EpisodeAbort, OperatorInput, StationStatus, Transition
+from hiril.transport.messages import SCHEMA_VERSION, EpisodeAbort, OperatorInput, StationStatus, Transition
 from hiril.transport.session import Node
 
 from stack_helpers import RUN, TAU, Stack, decode_log, wait_until
@@ -39,7 +39,8 @@ def test_rejected_messages_are_counted_in_gate_metrics(stack: Stack) -> None:
     time.sleep(0.5)  # the gate has seen the token and the status
     before = w.latest("gate-0")
     key = keys.station_input("intruder")
-    node.publish(key, OperatorInput(sender="intruder", worker="sim-0", epoch=1, seq=1, action=[0.0, 0.0], schema=2))
+    node.publish(key, OperatorInput(sender="intruder", worker="sim-0", epoch=1, seq=1, action=[0.0, 0.0],
+                                    schema=SCHEMA_VERSION + 1))
     node.publish(key, b"\xc1 not msgpack")
     node.publish(key, OperatorInput(sender="intruder", worker="sim-0", epoch=1, seq=2, action=[math.nan, 0.0]))
     node.publish(key, OperatorInput(sender="intruder", worker="sim-0", epoch=1, seq=3, action=[3.0, 0.0]))

@@ -17,7 +17,8 @@ def test_compare_trains_evaluates_and_summarises(tmp_path: Path) -> None:
     proc = subprocess.run(
         [sys.executable, "-m", "hiril.experiments.compare", "--out", str(out), "--algos", "hiril", "td3",
          "--seeds", "0", "1", "--episodes", "2", "--eval-scenarios", "1", "--eval-episodes", "1",
-         "--runs-root", str(tmp_path / "runs"), "--extra=--max-steps 60 --learning-starts 32"],
+         "--runs-root", str(tmp_path / "runs"),
+         "--extra=--max-steps 60 --learning-starts 32 --eval-every 1 --eval-episodes 1"],
         capture_output=True, text=True, timeout=880)
     assert proc.returncode == 0, proc.stderr[-3000:]
     s = json.loads((out / "summary.json").read_text())
@@ -29,4 +30,8 @@ def test_compare_trains_evaluates_and_summarises(tmp_path: Path) -> None:
     assert s["algos"]["td3"]["train"]["step_intervention_rate"] == [0.0, 0.0]
     assert (out / "training.png").stat().st_size > 1000 and (out / "eval_success.png").stat().st_size > 1000
     assert "| hiril |" in (out / "summary.md").read_text()
-    assert len((out / "commands.txt").read_text().splitlines()) == 8
+    # 4 trainings, then the final policy and checkpoints/best.pt of each run evaluated
+    assert len((out / "commands.txt").read_text().splitlines()) == 12
+    for algo in ("hiril", "td3"):
+        assert set(s["algos"][algo]["eval_best"]) == {"1"} and len(s["algos"][algo]["best_episode"]) == 2
+    assert (out / "validation.png").stat().st_size > 1000

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 COMMON = ["--algo", "hiril", "--seed", "5", "--time-limit-s", "5", "--learning-starts", "48",
-          "--tau-risk", "0.05", "--no-progress", "--threads", "1"]
+          "--tau-risk", "0.05", "--no-progress", "--threads", "1", "--eval-every", "1", "--eval-episodes", "1"]
 
 
 def _train(*args: str) -> None:
@@ -33,6 +33,11 @@ def test_resume_continues_identically(tmp_path: Path) -> None:
     a, b = _episodes(straight), _episodes(split)
     assert [e["episode"] for e in b] == [0, 1, 2, 3]
     assert a == b, "a resumed run must reproduce the uninterrupted one episode for episode"
+    # The budget threshold's state and the best checkpoint's score are resumed too.
+    ev = lambda run: (run / "eval.jsonl").read_text()  # noqa: E731
+    assert ev(straight) == ev(split)
+    stats = lambda run: [json.loads(x)["risk/tau"] for x in (run / "train_stats.jsonl").read_text().splitlines()]  # noqa: E731
+    assert stats(straight) == stats(split)
     out = subprocess.run([sys.executable, "-m", "hiril.train", *COMMON, "--tau-risk", "0.5", "--episodes", "5",
                           "--resume", str(split)], capture_output=True, text=True, timeout=300)
     assert out.returncode != 0 and "tau_risk" in out.stderr, "a changed option must be refused on resume"

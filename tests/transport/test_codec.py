@@ -10,7 +10,7 @@ import pytest
 
 from hiril.transport.codec import Decoder, Reject, Rejected, RejectionCounter, encode
 from hiril.transport.messages import (
-    ActionCmd, Handback, Metrics, OperatorInput, StationMessage, StepObs, Transition,
+    SCHEMA_VERSION, ActionCmd, Handback, Metrics, OperatorInput, StationMessage, StepObs, Transition,
     obs_from_bytes, obs_to_bytes,
 )
 
@@ -66,10 +66,10 @@ def _reject(decoder: Decoder, payload: bytes, reason: Reject, **kw: str) -> Reje
 
 def test_wrong_schema_version_is_rejected() -> None:
     d = Decoder(OperatorInput)
-    msg = OperatorInput(sender="s1", worker="w0", epoch=1, seq=0, action=[0.0, 0.0], schema=2)
-    assert "schema 2" in _reject(d, encode(msg), Reject.SCHEMA_VERSION).detail
+    msg = OperatorInput(sender="s1", worker="w0", epoch=1, seq=0, action=[0.0, 0.0], schema=SCHEMA_VERSION - 1)
+    assert f"schema {SCHEMA_VERSION - 1}" in _reject(d, encode(msg), Reject.SCHEMA_VERSION).detail
     # A future schema with fields this build does not know is still a schema rejection.
-    raw = msgspec.msgpack.encode({"t": "operator_input", "schema": 3, "sender": "s1", "new_field": 1})
+    raw = msgspec.msgpack.encode({"t": "operator_input", "schema": SCHEMA_VERSION + 1, "sender": "s1", "new_field": 1})
     _reject(d, raw, Reject.SCHEMA_VERSION)
 
 
