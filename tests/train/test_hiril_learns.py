@@ -22,8 +22,11 @@ def _run(args: list[str], timeout: float) -> None:
 @pytest.mark.timeout(1500)
 def test_hiril_with_expert_beats_random_policy_on_s0(tmp_path: Path) -> None:
     run = tmp_path / "hiril"
-    _run(["-m", "hiril.train", "--algo", "hiril", "--scenario", "0", "--seed", "0", "--episodes", "12",
-          "--max-steps", "1800", "--tau-risk", "0.05", "--run-dir", str(run), "--no-progress"], timeout=900)
+    # ~30 episodes: with the budget threshold the expert drives ~70% of these steps; the greedy
+    # policy was still crashing after 3,000 steps and drove S0 cleanly after 4,500 (seed 0).
+    _run(["-m", "hiril.train", "--algo", "hiril", "--scenario", "0", "--seed", "0", "--episodes", "40",
+          "--max-steps", "4500", "--tau-risk", "0.05", "--eval-every", "0", "--run-dir", str(run), "--no-progress"],
+         timeout=900)
     _run(["-m", "hiril.evaluate", "--run", str(run), "--scenarios", "0", "--episodes", str(EPISODES),
           "--no-progress"], timeout=300)
     policy = json.loads((run / "eval.json").read_text())["scenarios"]["0"]
