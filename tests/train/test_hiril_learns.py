@@ -22,7 +22,7 @@ def _run(args: list[str], timeout: float) -> None:
 @pytest.mark.timeout(1500)
 def test_hiril_with_expert_beats_random_policy_on_s0(tmp_path: Path) -> None:
     run = tmp_path / "hiril"
-    # ~30 episodes: with the budget threshold the expert drives ~70% of these steps; the greedy
+    # ~30 episodes: with the budget threshold the expert drives ~76% of these steps; the greedy
     # policy was still crashing after 3,000 steps and drove S0 cleanly after 4,500 (seed 0).
     _run(["-m", "hiril.train", "--algo", "hiril", "--scenario", "0", "--seed", "0", "--episodes", "40",
           "--max-steps", "4500", "--tau-risk", "0.05", "--eval-every", "0", "--run-dir", str(run), "--no-progress"],
