@@ -20,6 +20,21 @@ def _smooth(x: np.ndarray, window: int) -> np.ndarray:
     return out
 
 
+def _finish(fig, axes, out_path: str | Path, title: str) -> Path:
+    """Legend, title, layout; write the PNG (creating its folder) and close the figure."""
+    import matplotlib.pyplot as plt
+
+    axes[0].legend(fontsize=8)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    out_path = Path(out_path)
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out_path, dpi=110)
+    plt.close(fig)
+    return out_path
+
+
 def plot_training_curves(
     runs: Mapping[str, Sequence[Iterable[Mapping]]],
     out_path: str | Path,
@@ -62,15 +77,7 @@ def plot_training_curves(
                 ax.fill_between(x, mean - std, mean + std, alpha=0.2)
             ax.set_xlabel("episode")
             ax.set_ylabel(ylabel)
-    axes[0].legend(fontsize=8)
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    out_path = Path(out_path)
-    out_path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out_path, dpi=110)
-    plt.close(fig)
-    return out_path
+    return _finish(fig, axes, out_path, title)
 
 
 def plot_eval_curves(
@@ -106,12 +113,4 @@ def plot_eval_curves(
             ax.set_xlabel("training episode")
             ax.set_ylabel(ylabel)
             ax.set_ylim(-0.03, 1.03)
-    axes[0].legend(fontsize=8)
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    out_path = Path(out_path)
-    out_path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out_path, dpi=110)
-    plt.close(fig)
-    return out_path
+    return _finish(fig, axes, out_path, title)
