@@ -21,6 +21,7 @@ from hiril.transport.messages import (
     ActionCmd, LeaseNotice, LeaseRevoke, StepObs, Transition, TransitionMessage,
 )
 from hiril.transport.session import Node
+from waiting import wait_until as _wait_until
 
 RUN = "console"
 CHROMIUM = "/usr/bin/chromium"
@@ -41,13 +42,8 @@ def free_port() -> int:
 
 
 def wait_until(cond: Callable[[], Any], timeout: float = WAIT, what: str = "condition") -> Any:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        v = cond()
-        if v:
-            return v
-        time.sleep(0.02)
-    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+    """tests/waiting.py's wait_until, polling every 20 ms (browser state changes fast)."""
+    return _wait_until(cond, timeout, what, poll_s=0.02)
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,6 @@ from __future__ import annotations
 import socket
 import threading
 import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -20,10 +19,10 @@ from hiril.transport.codec import Decoder, Rejected
 from hiril.transport.keys import Keys
 from hiril.transport.messages import ActionCmd, Metrics
 from hiril.transport.session import Node
+from waiting import WAIT, wait_until  # noqa: F401 - re-exported for the service tests
 
 RUN = "svc"
 TAU = 0.00503  # about the median DU(s, a_RL) of the seed-0 initial networks: takeovers come and go
-WAIT = 60.0
 
 
 def free_port() -> int:
@@ -78,16 +77,6 @@ class Watcher:
     def close(self) -> None:
         self._stop.set()
         self._t.join(5)
-
-
-def wait_until(cond: Callable[[], Any], timeout: float = WAIT, what: str = "condition") -> Any:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        v = cond()
-        if v:
-            return v
-        time.sleep(0.05)
-    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
 
 
 class Stack:
