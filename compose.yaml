@@ -13,7 +13,7 @@
 # Overrides (add with -f): services/compose.bridge.yaml (own network namespace, port
 # published), services/compose.secure.yaml (TLS + user/password + ACL).
 # Settings come from the environment or an .env file: HIRIL_IMAGE, HIRIL_BASE_IMAGE,
-# HIRIL_BIND, HIRIL_PORT, HIRIL_RUN, HIRIL_ALGO, HIRIL_SCENARIO, HIRIL_TAU_RISK,
+# HIRIL_BIND, HIRIL_PORT, HIRIL_RUN, HIRIL_ZENOH_MODE (peer | client), HIRIL_ALGO, HIRIL_SCENARIO, HIRIL_TAU_RISK,
 # HIRIL_OPERATOR_MODEL.
 
 x-hiril: &hiril
@@ -31,6 +31,9 @@ x-hiril: &hiril
     HIRIL_ZENOH: tcp/127.0.0.1:${HIRIL_PORT:-7447}
     HIRIL_LISTEN: tcp/${HIRIL_BIND:-0.0.0.0}:${HIRIL_PORT:-7447}
     HIRIL_RUN: ${HIRIL_RUN:-default}
+    # peer: sim, gate, learner and stations also link to each other directly (the step loop
+    # skips the router hop); client: everything through the router.
+    HIRIL_ZENOH_MODE: ${HIRIL_ZENOH_MODE:-peer}
   volumes:
     - runs:/app/runs         # run directories, checkpoints, the durable transition log
 

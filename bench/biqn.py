@@ -22,6 +22,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import NamedTuple
 
+import numpy as np
 import torch
 import tyro
 from torch import Tensor, nn
@@ -187,6 +188,27 @@ def time_du(critic: BIQNCritic, cfg: BenchConfig, batch: int, g: torch.Generator
     return sorted(wall), sorted(cpu)
 
 
+def time_du_fast(critic: BIQNCritic, cfg: BenchConfig, batch: int, seed: int) -> list[float]:
+    """Sorted wall-clock ms per DU call on the NumPy mirror (hiril.nets.fast, what agents use for
+    up to MAX_ROWS states): same critic, same K_theta = K_tau = 8, same estimator."""
+    from hiril.nets.actor import Actor
+    from hiril.nets.fast import FastPolicy
+    from hiril.risk import DUMode, du_numpy
+
+    fast = FastPolicy(Actor((cfg.obs_dim,), cfg.act_dim, critic.config.hidden), critic)
+    rng = np.random.default_rng(seed)
+    obs = rng.standard_normal((batch, cfg.obs_dim), dtype=np.float32)
+    act = rng.uniform(-1, 1, (batch, cfg.act_dim)).astype(np.float32)
+    wall = []
+    for i in range(cfg.du_calls + 200):
+        t0 = time.perf_counter()
+        z = fast.critic_z(obs, act, rng.random(8, dtype=np.float32), fast.bayes_samples(8, rng))
+        du_numpy(z.astype(np.float64), DUMode.DUAL, 0.0)
+        if i >= 200:
+            wall.append((time.perf_counter() - t0) * 1e3)
+    return sorted(wall)
+
+
 def layout_key(bayesian_layers: int, head_layers: int, shared_taus: bool) -> str:
     """e.g. hiril_B1H2s = 1 Bayesian layer, 2 FC layers after the merge, shared taus ('p': per-state)."""
     return f"hiril_B{bayesian_layers}H{head_layers}{'s' if shared_taus else 'p'}"
@@ -208,11 +230,14 @@ def main(cfg: BenchConfig) -> dict[str, float]:
     load = os.getloadavg()[0]
     du1, du1_cpu = time_du(hiril.critic, cfg, 1, g)
     du16, du16_cpu = time_du(hiril.critic, cfg, 16, g)
+    fast1, fast16 = time_du_fast(hiril.critic, cfg, 1, cfg.seed), time_du_fast(hiril.critic, cfg, 16, cfg.seed)
     print(f"load average (1 min) at start: {load:.2f} on {os.cpu_count()} CPUs")
     print(f"DU (K_theta=K_tau=8, {cfg.threads} threads)  wall: batch 1 p50 {pct(du1, .5):.3f} p99 {pct(du1, .99):.3f} ms"
           f" | batch 16 p50 {pct(du16, .5):.3f} p99 {pct(du16, .99):.3f} ms")
     print(f"                              thread CPU: batch 1 p50 {pct(du1_cpu, .5):.3f} p99 "
           f"{pct(du1_cpu, .99):.3f} ms | batch 16 p50 {pct(du16_cpu, .5):.3f} p99 {pct(du16_cpu, .99):.3f} ms")
+    print(f"DU on the NumPy mirror (hiril.nets.fast) wall: batch 1 p50 {pct(fast1, .5):.3f} p99 {pct(fast1, .99):.3f} "
+          f"ms | batch 16 p50 {pct(fast16, .5):.3f} ms | torch / NumPy p50 {pct(du1, .5) / pct(fast1, .5):.2f}")
     fns: dict[str, object] = {
         "td3": lambda bb, s: td3_update_step(td3, bb, s, g),
         main_key: lambda bb, s: hiril_update_step(hiril, bb, s, g),
@@ -235,7 +260,10 @@ def main(cfg: BenchConfig) -> dict[str, float]:
     result = {
         "du_p50_ms": round(pct(du1, .5), 4), "du_p99_ms": round(pct(du1, .99), 4),
         "du_batch16_p50_ms": round(pct(du16, .5), 4), "du_cpu_p99_ms": round(pct(du1_cpu, .99), 4),
-        "du_batch16_cpu_p50_ms": round(pct(du16_cpu, .5), 4), "load_avg_1min": round(load, 2), "biqn_update_ms": round(main_ms, 4),
+        "du_batch16_cpu_p50_ms": round(pct(du16_cpu, .5), 4),
+        "du_fast_p50_ms": round(pct(fast1, .5), 4), "du_fast_p99_ms": round(pct(fast1, .99), 4),
+        "du_fast_batch16_p50_ms": round(pct(fast16, .5), 4),
+        "du_torch_over_fast_p50": round(pct(du1, .5) / pct(fast1, .5), 3), "load_avg_1min": round(load, 2), "biqn_update_ms": round(main_ms, 4),
         "td3_update_ms": round(td3_ms, 4), "update_cost_ratio": round(main_ms / td3_ms, 4),
         "bayesian_layers": cfg.bayesian_layers, "head_layers": cfg.head_layers,
         "shared_taus": cfg.shared_taus, "threads": cfg.threads, "batch": cfg.batch,

@@ -5,11 +5,13 @@
 Phases (one router; every service a real process, learner with --no-train):
   embedded  hiril.train.Trainer's episode loop in this process, no learning, no takeovers
   1 worker  gate (tau huge: no takeovers) + 1 sim: env steps/s, step RTT (sim -> gate -> sim,
-            measured by the sim from publishing s_t to receiving its ActionCmd)
+            measured by the sim from publishing s_t to receiving its ActionCmd), and the gate's
+            share of it (turnaround: StepObs received -> its ActionCmd published)
   2 workers same gate + 2 sims: summed env steps/s
   handoff   gate (tau ~ median DU) + 1 sim + 1 expert station: the gate's takeover decision
             (LeaseGrant) -> the station's action goes out to the worker (gate's clock)
-Ends with one JSON line.
+The services run in --zenoh-mode peer (as hiril.up and compose.yaml start them) unless told
+--zenoh-mode client. Ends with one JSON line.
 """
 
 from __future__ import annotations
@@ -98,6 +100,8 @@ def main() -> int:
     ap.add_argument("--out", type=Path, default=Path("bench/results/transport.json"))
     ap.add_argument("--scene-every", type=int, default=0, help="hiril.sim --scene-every (0: scene on demand)")
     ap.add_argument("--batch-window-ms", type=float, default=1.0, help="hiril.gate --batch-window-ms")
+    ap.add_argument("--zenoh-mode", choices=["peer", "client"], default="peer",
+                    help="the services' --zenoh-mode (peer: direct links, as hiril.up and compose.yaml run them)")
     a = ap.parse_args()
     sim_args = ["--scene-every", str(a.scene_every)]
     gate_args = ["--batch-window-ms", str(a.batch_window_ms)]
@@ -106,7 +110,8 @@ def main() -> int:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     router = start_router(endpoint, timeout_s=30)
     tmp = Path(tempfile.mkdtemp(prefix="hiril-bench-"))
-    common = ["--zenoh", endpoint, "--run", RUN, "--metrics-every-s", "0.2", "--log-level", "WARNING"]
+    common = ["--zenoh", endpoint, "--zenoh-mode", a.zenoh_mode, "--run", RUN, "--metrics-every-s", "0.2",
+              "--log-level", "WARNING"]
     running: list[procs.ServiceProcess] = []
 
     def start(module: str, *args: str) -> procs.ServiceProcess:
@@ -128,6 +133,7 @@ def main() -> int:
         rtt50, rtt99 = v.get("transport/step_rtt_p50_ms", float("nan")), v.get("transport/step_rtt_p99_ms", float("nan"))
         g = obs.latest("gate-0")
         dec50, dec99 = g.get("gate/decide_ms_p50", float("nan")), g.get("gate/decide_ms_p99", float("nan"))
+        turn50, turn99 = g.get("gate/turnaround_ms_p50", float("nan")), g.get("gate/turnaround_ms_p99", float("nan"))
         s1 = start("hiril.sim", "--worker-id", "w1", "--seed", "1", *sim_args)
         two = obs.rate(["w0", "w1"], a.seconds, a.warmup)
         g2 = obs.latest("gate-0")
@@ -152,12 +158,15 @@ def main() -> int:
     res = {"step_rtt_p50_ms": round(rtt50, 3), "step_rtt_p99_ms": round(rtt99, 3),
            "handoff_p50_ms": round(ho50, 3), "handoff_p99_ms": round(ho99, 3), "handoff_samples": int(ho_n),
            "gate_decide_p50_ms": round(dec50, 3), "gate_decide_p99_ms": round(dec99, 3),
+           "gate_turnaround_p50_ms": round(turn50, 3), "gate_turnaround_p99_ms": round(turn99, 3),
            "embedded_steps_per_s": round(emb, 1), "distributed_1w_steps_per_s": round(one, 1),
            "distributed_2w_steps_per_s": round(two, 1), "distributed_vs_embedded": round(one / emb, 3),
            "two_worker_scaling": round(two / one, 3), "rows_per_gate_batch_2w": round(rows_per_batch, 2),
-           "seconds": a.seconds, "scene_every": a.scene_every, "batch_window_ms": a.batch_window_ms}
+           "seconds": a.seconds, "scene_every": a.scene_every, "batch_window_ms": a.batch_window_ms,
+           "zenoh_mode": a.zenoh_mode}
     print(f"{'':28s}{'measured':>12s}{'target':>10s}")
     for k, t in [("step_rtt_p50_ms", ""), ("step_rtt_p99_ms", "<= 2"), ("gate_decide_p99_ms", ""),
+                 ("gate_turnaround_p50_ms", ""), ("gate_turnaround_p99_ms", ""),
                  ("handoff_p99_ms", "<= 20"), ("embedded_steps_per_s", ""), ("distributed_1w_steps_per_s", ""),
                  ("distributed_2w_steps_per_s", ""), ("distributed_vs_embedded", ">= 0.8"),
                  ("two_worker_scaling", ">= 1.6")]:

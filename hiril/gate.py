@@ -29,13 +29,14 @@ from typing import Any
 import numpy as np
 
 from hiril.arbitration import Arbiter, Granted, Source
-from hiril.services.common import MetricsTicker, announce_ready, default_id, parse_cli, setup_logging, stop_on_signals
+from hiril.services.common import (
+    MetricsTicker, announce_ready, connect, default_id, parse_cli, setup_logging, stop_on_signals,
+)
 from hiril.services.gate_config import GateConfig
 from hiril.services.gate_book import InFlight, Proposal, WorkerBook, make_transition
 from hiril.services.weights import WeightFetcher
 from hiril.transport.codec import Decoder, Reject, Rejected, RejectionCounter
 from hiril.transport.desk import StationDesk
-from hiril.transport.keys import Keys
 from hiril.transport.messages import ActionCmd, EpisodeAbort, StepObs, WeightsMeta, obs_from_bytes
 from hiril.transport.session import Node
 
@@ -78,6 +79,8 @@ class GateService:
                        "batched_rows": 0, "weight_loads": 0, "input_updates": 0}
         self.decide_ms: deque[float] = deque(maxlen=2000)  # the latest samples, for percentiles
         self.handoff_ms: deque[float] = deque(maxlen=2000)
+        self.turnaround_ms: deque[float] = deque(maxlen=2000)  # StepObs received -> its ActionCmd out
+        self._recv_at: dict[str, float] = {}  # worker -> monotonic receipt time of the StepObs it waits on
         self._granted_at: dict[str, float] = {}  # worker -> perf_counter() of its LeaseGrant
         self._outbox: list[tuple[str, Any]] = []  # transitions completed this pass, in order
 
@@ -118,8 +121,9 @@ class GateService:
         self._send(book, ActionCmd(sender=self.node.ident, episode=episode, step=0, seq=book.seq, action=[0.0, 0.0],
                                    reset=True, weight_version=self.weight_version, t_ns=time.time_ns()))
 
-    def _on_obs(self, msg: StepObs) -> None:
+    def _on_obs(self, msg: StepObs, t_recv: float) -> None:
         w = msg.sender
+        self._recv_at[w] = t_recv
         obs = obs_from_bytes(msg.obs, msg.obs_shape).copy()  # writable: torch warns on read-only buffers
         self._ensure_agent(tuple(msg.obs_shape))
         if obs.shape != self.agent.obs_shape:
@@ -169,6 +173,7 @@ class GateService:
 
     def _worker_gone(self, w: str) -> None:
         book = self.books.pop(w, None)
+        self._recv_at.pop(w, None)
         self.desk.release(w)
         if book is None:
             return
@@ -187,7 +192,7 @@ class GateService:
         for item in items:
             msg = self.obs_dec.decode(item.payload, key=item.key, expected_sender=self.keys.chunk(item.key, 1))
             if not isinstance(msg, Rejected):
-                self._on_obs(msg)
+                self._on_obs(msg, item.t_recv)
 
     def _gather(self) -> None:
         """Batching window: wait briefly for workers whose StepObs is about to arrive."""
@@ -274,6 +279,9 @@ class GateService:
         cmd = self._cmd(book, f)
         f.paced, f.forwarded = cmd.paced and c.source is Source.HUMAN, list(action)
         self._send(book, cmd)
+        t_recv = self._recv_at.pop(w, None)
+        if t_recv is not None and c.source is Source.RL:
+            self.turnaround_ms.append((time.monotonic() - t_recv) * 1e3)
         t_grant = self._granted_at.pop(w, None)
         if t_grant is not None and delta:  # handoff: takeover decision -> the station's action goes out
             self.handoff_ms.append((time.perf_counter() - t_grant) * 1e3)
@@ -349,7 +357,7 @@ class GateService:
     def values(self) -> dict[str, float]:
         v: dict[str, float] = {**self.desk.metrics(), "weights/version": self.weight_version,
                                "gate/workers": len(self.books), **{f"gate/{k}": n for k, n in self.counts.items()}}
-        for name, xs in (("decide", self.decide_ms), ("handoff", self.handoff_ms)):
+        for name, xs in (("decide", self.decide_ms), ("handoff", self.handoff_ms), ("turnaround", self.turnaround_ms)):
             if xs:
                 arr = np.asarray(xs)
                 v[f"gate/{name}_ms_p50"], v[f"gate/{name}_ms_p99"] = np.percentile(arr, 50), np.percentile(arr, 99)
@@ -365,7 +373,7 @@ def main(argv: list[str] | None = None) -> int:
     cfg = parse_cli(GateConfig, argv, __doc__)
     setup_logging(cfg.log_level)
     stop = stop_on_signals()
-    node = Node.connect(cfg.zenoh, Keys(cfg.run), "gate", cfg.gate_id or default_id("gate"), cfg.connect_timeout_s)
+    node = connect(cfg, "gate", cfg.gate_id or default_id("gate"))
     service = None
     try:
         service = GateService(cfg, node)

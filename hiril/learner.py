@@ -28,12 +28,12 @@ import numpy as np
 
 from hiril.replay.buffer import ReplayConfig
 from hiril.services.common import (
-    MetricsTicker, ServiceConfig, announce_ready, parse_cli, setup_logging, stop_on_signals,
+    MetricsTicker, ServiceConfig, announce_ready, connect, parse_cli, setup_logging, stop_on_signals,
 )
 from hiril.services.learner_state import LearnerState
 from hiril.services.weights import encode_policy, sha256
 from hiril.transport.codec import Decoder, Reject, Rejected, RejectionCounter
-from hiril.transport.keys import Keys, check_id
+from hiril.transport.keys import check_id
 from hiril.transport.messages import EpisodeAbort, TransitionMessage, WeightsMeta
 from hiril.transport.session import Node
 
@@ -227,7 +227,7 @@ def main(argv: list[str] | None = None) -> int:
     cfg = parse_cli(LearnerConfig, argv, __doc__)
     setup_logging(cfg.log_level)
     stop = stop_on_signals()
-    node = Node.connect(cfg.zenoh, Keys(cfg.run), "learner", cfg.learner_id, cfg.connect_timeout_s)
+    node = connect(cfg, "learner", cfg.learner_id)
     service = None
     try:
         service = LearnerService(cfg, node)

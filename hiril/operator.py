@@ -21,10 +21,10 @@ from typing import Any
 import msgspec
 
 from hiril.services.common import (
-    MetricsTicker, ServiceConfig, announce_ready, default_id, parse_cli, setup_logging, stop_on_signals,
+    MetricsTicker, ServiceConfig, announce_ready, connect, default_id, parse_cli, setup_logging, stop_on_signals,
 )
 from hiril.transport.codec import Decoder, Rejected
-from hiril.transport.keys import Keys, check_id
+from hiril.transport.keys import check_id
 from hiril.transport.messages import LeaseGrant, LeaseRevoke, Preemption, StepObs
 from hiril.transport.session import Node
 from hiril.transport.station import StationClient
@@ -150,7 +150,7 @@ def main(argv: list[str] | None = None) -> int:
     cfg = parse_cli(OperatorConfig, argv, __doc__)
     setup_logging(cfg.log_level)
     stop = stop_on_signals()
-    node = Node.connect(cfg.zenoh, Keys(cfg.run), "station", cfg.station_id or default_id("op"), cfg.connect_timeout_s)
+    node = connect(cfg, "station", cfg.station_id or default_id("op"))
     station = SimulatedStation(cfg, node)
     try:
         station.start()

@@ -66,7 +66,7 @@ def du_from_samples(z: Tensor, mode: DUMode | str = DUMode.DUAL, sigma_z: float 
     if not z.requires_grad and z.device.type == "cpu" and z.numel() <= _NUMPY_MAX:
         # The gate's per-step case (a few rows): the same formulas in float64 NumPy, about 10x
         # less per-op overhead than torch on tensors this small (bench/biqn.py, DU latency).
-        return torch.from_numpy(_du_numpy(z.numpy().astype(np.float64), mode, sigma_z)).to(z.dtype)
+        return torch.from_numpy(du_numpy(z.numpy().astype(np.float64), mode, sigma_z)).to(z.dtype)
     row = z.mean(dim=2, keepdim=True)  # tau-mean per theta        batch x M x 1
     within = z - row  # batch x M x N
     ss_within = within.square().sum(dim=(1, 2))  # SSB + SSE   batch
@@ -86,7 +86,7 @@ def du_from_samples(z: Tensor, mode: DUMode | str = DUMode.DUAL, sigma_z: float 
 _NUMPY_MAX = 8192  # elements of z up to which du_from_samples computes in NumPy (no grad, CPU)
 
 
-def _du_numpy(z: np.ndarray, mode: DUMode, sigma_z: float) -> np.ndarray:
+def du_numpy(z: np.ndarray, mode: DUMode, sigma_z: float) -> np.ndarray:
     """du_from_samples on a float64 array [B, M, N] (same estimator, line for line)."""
     _, m, n = z.shape
     row = z.mean(axis=2, keepdims=True)

@@ -34,10 +34,10 @@ import msgspec
 import numpy as np
 
 from hiril.services.common import (
-    MetricsTicker, ServiceConfig, announce_ready, default_id, parse_cli, setup_logging, stop_on_signals,
+    MetricsTicker, ServiceConfig, announce_ready, connect, default_id, parse_cli, setup_logging, stop_on_signals,
 )
 from hiril.transport.codec import Decoder, Rejected
-from hiril.transport.keys import Keys, check_id
+from hiril.transport.keys import check_id
 from hiril.transport.messages import ActionCmd, StepObs, obs_to_bytes
 from hiril.transport.session import Node
 
@@ -268,7 +268,7 @@ def main(argv: list[str] | None = None) -> int:
 
     env = DriveEnv(cfg.scenario, obs=cfg.obs, time_limit_s=cfg.time_limit_s)
     ident = cfg.worker_id or default_id("sim")
-    node = Node.connect(cfg.zenoh, Keys(cfg.run), "sim", ident, cfg.connect_timeout_s)
+    node = connect(cfg, "sim", ident)
     try:
         worker = SimWorker(cfg, node, env)
         node.announce()

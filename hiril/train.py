@@ -95,6 +95,11 @@ class TrainConfig:
     rd_scale: float | None = 1.0
     """hiril: the Eq. (28) risk difference made scale-free and bounded, kappa (DU_RL - DU_H) /
     (|DU_RL| + |DU_H|) with kappa = rd_scale; None = exp(DU_RL - DU_H) as printed (docs/hiril.md)."""
+    obs_noise: float = 0.0
+    """Std of Gaussian noise added to every observation the agent sees while training (then
+    clipped to the observation space): a robustness regulariser against over-fitting S0's
+    fixed layout. The operator (it reads the scene), the periodic eval and hiril.evaluate see
+    clean observations. 0 = off, as in the paper."""
     learning_starts: int = 256
     """Env steps collected before the first update."""
     updates_per_step: int = 1
@@ -136,6 +141,8 @@ class TrainConfig:
             raise ValueError(f"operator must be expert, erroneous, novice or none, got {self.operator!r}")
         if self.episodes < 1:
             raise ValueError(f"episodes must be >= 1, got {self.episodes}")
+        if not self.obs_noise >= 0:
+            raise ValueError(f"obs_noise must be >= 0 (a std; 0 = off), got {self.obs_noise}")
         if self.eval_every < 0 or self.eval_episodes < 1:
             raise ValueError(f"eval_every must be >= 0 (0 = off) and eval_episodes >= 1, got {self.eval_every}, "
                              f"{self.eval_episodes}")
@@ -185,6 +192,7 @@ class Trainer:
         self.monitor = DangerMonitor()
         self.gate = Gate(self.agent, c.intervention(), has_operator=self.operator is not None)
         self.interventions = EpisodeInterventions(c.intervention())
+        self.obs_rng = np.random.default_rng([c.seed, 0x0B5])  # --obs-noise only (default runs draw nothing)
         self.episode = 0
         self.total_steps = 0
         self.history: list[EpisodeMetrics] = []
@@ -235,6 +243,7 @@ class Trainer:
         c = self.config
         seed = c.seed * 100_003 + self.episode
         obs, _ = self.env.reset(seed=seed)
+        obs = self._perceive(obs)
         if self.operator is not None:
             self.operator.reset(seed=seed)
         self.monitor.reset()
@@ -260,6 +269,7 @@ class Trainer:
             action = blend(a_rl[None], a_h[None], np.array([delta]))[0]  # Eq. (22)
             self.gate.observe(np.array([delta]))
             next_obs, reward, terminated, truncated, info = self.env.step(action)
+            next_obs = self._perceive(next_obs)
             step = self.interventions.record(delta, float(reward))  # Eq. (25)
             self.replay.add(Transition(obs, action, step.reward_shaped, next_obs, terminated, truncated,
                                        delta, a_rl, a_h, float(d.risk_rl[0]), du_h))
@@ -274,6 +284,15 @@ class Trainer:
                 break
         self.episode += 1
         return rec.finish(seed=seed, du_rl_last=float(d.risk_rl[0]), human_at_end=delta)
+
+    def _perceive(self, obs: np.ndarray) -> np.ndarray:
+        """The observation as the agent sees it in training (``obs_noise``: plus Gaussian noise)."""
+        sigma = self.config.obs_noise
+        if sigma <= 0:
+            return obs
+        space = self.env.observation_space
+        noisy = obs + self.obs_rng.normal(0.0, sigma, obs.shape)
+        return np.clip(noisy, space.low, space.high).astype(obs.dtype)
 
     def _accumulate(self, stats: dict[str, float]) -> None:
         for k, v in stats.items():
@@ -318,6 +337,7 @@ class Trainer:
             "episode": self.episode,
             "total_steps": self.total_steps,
             "operator_rng": self._operator_rng_state(),
+            "obs_rng": self.obs_rng.bit_generator.state,
             "threshold": self.gate.threshold.state_dict(),
             "best": self.best,
             "config": dataclasses.asdict(self.config),
@@ -359,6 +379,8 @@ class Trainer:
             self.gate.threshold.load_state_dict(state["threshold"])
         if state.get("operator_rng") and hasattr(self.operator, "rng"):
             self.operator.rng.bit_generator.state = state["operator_rng"]
+        if state.get("obs_rng"):
+            self.obs_rng.bit_generator.state = state["obs_rng"]
         self.history = [EpisodeMetrics(**{k: v for k, v in r.items() if k in EpisodeMetrics.__dataclass_fields__})
                         for r in self.rundir.read("episodes.jsonl")][: self.episode]
 

@@ -26,7 +26,7 @@ from hiril.metrics import EpisodeMetrics, summarize
 from hiril.services.common import parse_cli, setup_logging, stop_on_signals
 from hiril.services.procs import ServiceProcess, start
 from hiril.transport.keys import Keys
-from hiril.transport.session import check_endpoint, router_config
+from hiril.transport.session import MODES, check_endpoint, router_config
 
 log = logging.getLogger("hiril.up")
 
@@ -61,6 +61,9 @@ class UpConfig:
     """Run this long, then stop (None: until SIGTERM / Ctrl-C)."""
     listen: str = "tcp/127.0.0.1:7447"
     """The embedded router's endpoint (children connect to it)."""
+    zenoh_mode: str = "peer"
+    """Children's session mode: peer (they also link to each other on loopback, so the step loop
+    skips the router) or client (everything through the router)."""
     run: str = "default"
     """Run name (key prefix hiril/<run>/v1)."""
     run_dir: Path = Path("runs/up")
@@ -71,6 +74,8 @@ class UpConfig:
 
     def __post_init__(self) -> None:
         check_endpoint(self.listen)
+        if self.zenoh_mode not in MODES:
+            raise ValueError(f"--zenoh-mode must be one of {', '.join(MODES)}, got {self.zenoh_mode!r}")
         Keys(self.run)
         if self.workers < 1 or self.operators < 0:
             raise ValueError(f"--workers must be >= 1 and --operators >= 0, got {self.workers}, {self.operators}")
@@ -85,7 +90,7 @@ class UpConfig:
 
 def child_args(cfg: UpConfig) -> list[tuple[str, list[str]]]:
     """(module, argv) of every child, in start order."""
-    common = ["--zenoh", cfg.listen, "--run", cfg.run, "--log-level", cfg.log_level]
+    common = ["--zenoh", cfg.listen, "--zenoh-mode", cfg.zenoh_mode, "--run", cfg.run, "--log-level", cfg.log_level]
     limit = ["--time-limit-s", str(cfg.time_limit_s)] if cfg.time_limit_s is not None else []
     out = [("hiril.learner", common + ["--algo", cfg.algo, "--seed", str(cfg.seed), "--run-dir", str(cfg.run_dir),
                                        "--learning-starts", str(cfg.learning_starts)]),

@@ -18,21 +18,25 @@ services:
   sim:
     environment:
       HIRIL_ZENOH: tls/127.0.0.1:${HIRIL_PORT:-7447}
+      HIRIL_ZENOH_MODE: client  # every link through the router's TLS + ACL
       HIRIL_ZENOH_CONFIG: /app/secrets/client-sim.json5
     volumes: *secrets
   gate:
     environment:
       HIRIL_ZENOH: tls/127.0.0.1:${HIRIL_PORT:-7447}
+      HIRIL_ZENOH_MODE: client  # every link through the router's TLS + ACL
       HIRIL_ZENOH_CONFIG: /app/secrets/client-gate.json5
     volumes: *secrets
   learner:
     environment:
       HIRIL_ZENOH: tls/127.0.0.1:${HIRIL_PORT:-7447}
+      HIRIL_ZENOH_MODE: client  # every link through the router's TLS + ACL
       HIRIL_ZENOH_CONFIG: /app/secrets/client-learner.json5
     volumes: *secrets
   operator:
     command: ["operator", "--model", "${HIRIL_OPERATOR_MODEL:-expert}", "--station-id", "op-0"]
     environment:
       HIRIL_ZENOH: tls/127.0.0.1:${HIRIL_PORT:-7447}
+      HIRIL_ZENOH_MODE: client  # every link through the router's TLS + ACL
       HIRIL_ZENOH_CONFIG: /app/secrets/client-op-0.json5
     volumes: *secrets

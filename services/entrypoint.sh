@@ -8,6 +8,7 @@
 #   sim gate learner operator console:
 #                        --zenoh   $HIRIL_ZENOH   (default tcp/127.0.0.1:7447)
 #                        --run     $HIRIL_RUN     (default "default")
+#                        --zenoh-mode $HIRIL_ZENOH_MODE (when set: client or peer)
 #   sim:                 --worker-id sim-<container id>, --seed <from the container id>
 #   operator:            --station-id op-<container id>
 #   console:             --console-id console-<container id> (its page: --host/--port, default 127.0.0.1:8080)
@@ -51,6 +52,9 @@ case "$role" in
   sim|gate|learner|operator|console)
     has_flag --zenoh "$@" || set -- --zenoh "${HIRIL_ZENOH:-tcp/127.0.0.1:7447}" "$@"
     has_flag --run "$@" || set -- --run "${HIRIL_RUN:-default}" "$@"
+    if [ -n "${HIRIL_ZENOH_MODE:-}" ] && ! has_flag --zenoh-mode "$@"; then
+      set -- --zenoh-mode "$HIRIL_ZENOH_MODE" "$@"
+    fi
     cid="$(container_id)"
     if [ "$role" = sim ]; then
       has_flag --worker-id "$@" || { set -- --worker-id "sim-$cid" "$@"; echo "sim-$cid" > "$ident_file"; }

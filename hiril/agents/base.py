@@ -64,6 +64,10 @@ class AgentConfig:
     """Seed of every generator the agent owns (nets init, noise, replay sampling, tau/theta)."""
     device: str = "cpu"
     """Torch device of the networks."""
+    fast_inference: bool = True
+    """Act (and score DU) on batches of up to hiril.nets.fast.MAX_ROWS flat observations with the
+    NumPy mirror of the nets (hiril.nets.fast: same formulas, ~3-4x less time per gate step);
+    False = always torch. The random draws differ from torch's, the distributions do not."""
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.gamma < 1.0:
@@ -149,6 +153,8 @@ class BaseAgent:
         self.rng_learn = np.random.default_rng(int(seeds[2]))  # replay sampling
         self.gen_act = torch.Generator(device=self.device).manual_seed(int(seeds[3]))  # risk scoring
         self.gen_learn = torch.Generator(device=self.device).manual_seed(int(seeds[4]))  # taus/thetas/target noise
+        self.rng_fast = np.random.default_rng([int(seeds[3]), 1])  # risk scoring on the NumPy path
+        self._fast: Any = None  # hiril.nets.fast.FastPolicy, built on first use (False: not supported)
         self.actor = Actor(self.obs_shape, act_dim, config.hidden, config.conv_channels, init_gen).to(self.device)
         self.critic = self._build_critic(init_gen).to(self.device)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
@@ -206,6 +212,28 @@ class BaseAgent:
             raise ValueError(f"obs must be [B, {', '.join(map(str, self.obs_shape))}], got {o.shape}")
         return torch.as_tensor(o, device=self.device)
 
+    def _check_obs(self, obs: np.ndarray) -> np.ndarray:
+        o = np.asarray(obs, dtype=np.float32)
+        if o.shape[1:] != self.obs_shape or o.ndim != len(self.obs_shape) + 1:
+            raise ValueError(f"obs must be [B, {', '.join(map(str, self.obs_shape))}], got {o.shape}")
+        return o
+
+    def _fast_critic(self) -> nn.Module | None:
+        """The critic the NumPy path mirrors for risk scoring (None: actor only)."""
+        return None
+
+    def fast_policy(self, rows: int) -> Any:
+        """The NumPy mirror (hiril.nets.fast.FastPolicy) for a batch of ``rows`` states, or None when
+        the torch path is to be used (switched off, too many rows, unsupported nets)."""
+        from hiril.nets import fast
+
+        if not self.config.fast_inference or rows > fast.MAX_ROWS or self._fast is False:
+            return None
+        if self._fast is None or not self._fast.valid():  # first use, or a parameter was replaced
+            critic = self._fast_critic()
+            self._fast = fast.FastPolicy(self.actor, critic) if fast.supports(self.actor, critic) else False
+        return self._fast or None
+
     def _act_tensor(self, act: np.ndarray, b: int) -> Tensor:
         a = np.asarray(act, dtype=np.float32)
         if a.shape != (b, self.act_dim):
@@ -218,8 +246,9 @@ class BaseAgent:
 
         obs [B, *obs_shape] -> float32 [B, A]. Exploratory calls advance the noise schedule by B.
         """
-        o = self._obs_tensor(obs)
-        a = self.actor(o).cpu().numpy()  # [B, A]
+        o = self._check_obs(obs)
+        fast = self.fast_policy(o.shape[0])
+        a = fast.actor(o) if fast is not None else self.actor(self._obs_tensor(o)).cpu().numpy()  # [B, A]
         if explore:
             std = self.exploration_std()
             a = np.clip(a + std * self.rng_act.standard_normal(a.shape), -1.0, 1.0)
@@ -311,6 +340,7 @@ class BaseAgent:
                 "learn": self.rng_learn.bit_generator.state,
                 "gen_act": self.gen_act.get_state(),
                 "gen_learn": self.gen_learn.get_state(),
+                "fast": self.rng_fast.bit_generator.state,
             },
         })
 
@@ -328,6 +358,8 @@ class BaseAgent:
         self.rng_learn.bit_generator.state = state["rng"]["learn"]
         self.gen_act.set_state(state["rng"]["gen_act"])
         self.gen_learn.set_state(state["rng"]["gen_learn"])
+        if "fast" in state["rng"]:  # checkpoints from before the NumPy path lack it
+            self.rng_fast.bit_generator.state = state["rng"]["fast"]
 
     def policy_state(self) -> dict[str, Any]:
         """What an actor-side process needs to act and score risk: actor (+ critic) weights, env_steps."""

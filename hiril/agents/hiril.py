@@ -15,13 +15,13 @@ from dataclasses import dataclass
 from typing import ClassVar, Literal
 
 import numpy as np
-from torch import Tensor
+from torch import Tensor, nn
 
 from hiril.agents.distributional import DistributionalAgent, DistributionalConfig
 from hiril.agents.objectives import pool_batch, pool_d1_d2
 from hiril.replay.buffer import ReplayBatch
 from hiril.replay.priorities import tdrd_priority
-from hiril.risk import DUMode, dual_uncertainty
+from hiril.risk import DUMode, du_numpy, dual_uncertainty
 
 __all__ = ["HiRILConfig", "HiRILAgent"]
 
@@ -85,8 +85,21 @@ class HiRILAgent(DistributionalAgent):
             raise TypeError(f"config must be a HiRILConfig, got {type(config).__name__}")
         super().__init__(obs_shape, act_dim, config)
 
+    def _fast_critic(self) -> nn.Module | None:
+        return self.critic if self.config.biqn.shared_taus else None
+
     def risk(self, obs: np.ndarray, act: np.ndarray) -> np.ndarray:
         """DU(s, a) [B] in the configured mode (Eq. 16-20), K_theta x K_tau = biqn.k_theta x k_tau."""
+        cfg = self.config.biqn
+        fast = self.fast_policy(len(obs))
+        if fast is not None and fast.has_critic:  # the gate's per-step case: the NumPy mirror
+            o = self._check_obs(obs)
+            a = np.asarray(act, dtype=np.float32)
+            if a.shape != (o.shape[0], self.act_dim):
+                raise ValueError(f"act must be [{o.shape[0]}, {self.act_dim}], got {a.shape}")
+            taus = self.rng_fast.random(cfg.k_tau, dtype=np.float32)  # one set shared by the batch (shared_taus)
+            z = fast.critic_z(o, a, taus, fast.bayes_samples(cfg.k_theta, self.rng_fast))  # [B, K_theta, K_tau]
+            return du_numpy(z.astype(np.float64), DUMode(self.config.du_mode), float(cfg.sigma_z))  # Eq. (16)-(20)
         o = self._obs_tensor(obs)
         a = self._act_tensor(act, o.shape[0])
         cfg = self.config.biqn

@@ -28,8 +28,8 @@ import msgspec
 
 from hiril.console.config import ConsoleConfig
 from hiril.console.progress import OperatorStats, RunProgress
+from hiril.services.common import connect
 from hiril.transport.codec import Decoder, Rejected
-from hiril.transport.keys import Keys
 from hiril.transport.messages import (
     EpisodeAbort, LeaseGrant, LeaseRevoke, Preemption, Roster, StepObs, TakeoverRequest, Transition,
     TransitionMessage,
@@ -84,7 +84,7 @@ class PageStation:
     # -- lifecycle -----------------------------------------------------------------
     def start(self) -> None:
         """Connect (blocking, up to connect_timeout_s), announce the station, start the threads."""
-        node = Node.connect(self.cfg.zenoh, Keys(self.cfg.run), "station", self.id, self.cfg.connect_timeout_s)
+        node = connect(self.cfg, "station", self.id)
         self.node = node
         self.client = StationClient(node, operator=self.operator, kind="human", rank=self.cfg.rank,
                                     input_hz=self.cfg.input_hz)

@@ -20,7 +20,7 @@ from typing import TypeVar
 
 from hiril.transport.keys import Keys, check_id
 from hiril.transport.messages import Metrics
-from hiril.transport.session import Node, check_endpoint
+from hiril.transport.session import MODES, Node, check_endpoint, session_config
 
 log = logging.getLogger(__name__)
 
@@ -37,6 +37,13 @@ class ServiceConfig:
     """Router endpoint to connect to, PROTO/HOST:PORT (start one with python -m hiril.router)."""
     run: str = "default"
     """Run name: the <run> chunk of every key; all processes of one run use the same value."""
+    zenoh_mode: str = "client"
+    """client: every sample goes through the router (works from anywhere the router is reachable);
+    peer: also listen (--zenoh-listen) so the run's other peers link to this process directly and
+    skip the router hop (fastest on one machine or one LAN; every peer must reach the others)."""
+    zenoh_listen: str = ""
+    """Peer mode only: where to listen, PROTO/HOST:PORT (port 0 = any); default an OS-chosen port on
+    127.0.0.1 when the router is on loopback, else on 0.0.0.0."""
     connect_timeout_s: float = 30.0
     """Give up when no router answers within this many seconds."""
     metrics_every_s: float = 1.0
@@ -46,11 +53,20 @@ class ServiceConfig:
 
     def __post_init__(self) -> None:
         check_endpoint(self.zenoh)
+        if self.zenoh_mode not in MODES:
+            raise ValueError(f"--zenoh-mode must be one of {', '.join(MODES)}, got {self.zenoh_mode!r}")
+        session_config(self.zenoh, self.zenoh_mode, self.zenoh_listen)  # a bad --zenoh-listen fails here
         Keys(self.run)
         if self.connect_timeout_s <= 0 or self.metrics_every_s <= 0:
             raise ValueError("connect_timeout_s and metrics_every_s must be > 0 (seconds)")
         if not isinstance(logging.getLevelName(self.log_level.upper()), int):
             raise ValueError(f"log_level {self.log_level!r} is not a logging level; use DEBUG, INFO, WARNING or ERROR")
+
+
+def connect(cfg: ServiceConfig, role: str, ident: str) -> Node:
+    """The service's node: ``cfg.zenoh`` in ``cfg.zenoh_mode``, waiting up to ``cfg.connect_timeout_s``."""
+    return Node.connect(cfg.zenoh, Keys(cfg.run), role, ident, cfg.connect_timeout_s, cfg.zenoh_mode,
+                        cfg.zenoh_listen)
 
 
 def parse_cli(cls: type[T], argv: list[str] | None, description: str | None) -> T:

@@ -1,9 +1,13 @@
 """Zenoh sessions, liveliness and non-blocking subscriptions.
 
-- :func:`client_config` / :func:`router_config`: configs from a ``tcp/HOST:PORT``
-  endpoint (client = connect to the router; router = listen). Multicast scouting is
-  off: processes find each other only through the router they are given.
-- :func:`open_client`: open a client session, retrying until the router answers
+- :func:`client_config` / :func:`peer_config` / :func:`router_config`: configs from a
+  ``tcp/HOST:PORT`` endpoint. client = every sample goes through the router; peer = connect
+  to the router too, but also listen, so that the run's other peers (told by the router's
+  gossip) connect straight to this process and samples between two peers skip the router
+  (one process hop less each way on the sim -> gate -> sim loop; bench/transport.py);
+  router = listen. Multicast scouting is off: processes find each other only through the
+  router they are given.
+- :func:`open_client`: open a session (client or peer), retrying until the router answers
   (bounded by a timeout).
 - :class:`Node`: one process's session plus everything it declared; :meth:`Node.close`
   undeclares all of it (reverse order) before closing the session.
@@ -69,11 +73,60 @@ def _base_config(mode: str) -> zenoh.Config:
     return cfg
 
 
+MODES = ("client", "peer")
+"""Session modes a service may use (--zenoh-mode)."""
+
+
 def client_config(endpoint: str) -> zenoh.Config:
     """Client-mode config that connects to the router at ``endpoint``."""
     cfg = _base_config("client")
     cfg.insert_json5("connect/endpoints", json.dumps([check_endpoint(endpoint)]))
     return cfg
+
+
+def default_peer_listen(endpoint: str) -> str:
+    """Where a peer listens when not told: an OS-chosen port on loopback when the router is on
+    loopback (one machine: nothing is exposed), else on every interface (other machines' peers
+    must reach it)."""
+    host = check_endpoint(endpoint).split("/", 1)[1].rsplit(":", 1)[0]
+    loop = host in ("localhost", "[::1]") or host.startswith("127.")
+    return f"tcp/{'127.0.0.1' if loop else '0.0.0.0'}:0"
+
+
+def peer_config(endpoint: str, listen: str = "") -> zenoh.Config:
+    """Peer-mode config: connect to the router at ``endpoint`` and listen on ``listen`` (default
+    :func:`default_peer_listen`; port 0 = any free port) for direct links from the other peers.
+
+    With $HIRIL_ZENOH_CONFIG (TLS, passwords, ACL) a peer would accept links outside the
+    router's access control, so ``listen`` must then be given (e.g. a ``tls/...`` endpoint
+    with the listen certificate in that file)."""
+    if os.environ.get(CONFIG_ENV) and not listen:
+        raise ValueError(f"peer mode with ${CONFIG_ENV} needs an explicit --zenoh-listen (a peer listens for "
+                         "direct links, which the router's TLS/ACL does not guard); use --zenoh-mode client, "
+                         "or give e.g. --zenoh-listen tls/HOST:0 with a listen certificate in the config file")
+    cfg = _base_config("peer")
+    cfg.insert_json5("connect/endpoints", json.dumps([check_endpoint(endpoint)]))
+    cfg.insert_json5("listen/endpoints", json.dumps([_check_listen(listen or default_peer_listen(endpoint))]))
+    return cfg
+
+
+def _check_listen(endpoint: str) -> str:
+    m = _ENDPOINT_RE.match(endpoint) if isinstance(endpoint, str) else None
+    if not m or not 0 <= int(m.group(3)) < 65536:  # port 0: the OS picks one
+        raise ValueError(f"listen endpoint {endpoint!r} is not PROTO/HOST:PORT; use e.g. 'tcp/0.0.0.0:0' "
+                         "(port 0 = any free port)")
+    return endpoint
+
+
+def session_config(endpoint: str, mode: str = "client", listen: str = "") -> zenoh.Config:
+    """The config of a service session in ``mode`` (see :data:`MODES`)."""
+    if mode == "client":
+        if listen:
+            raise ValueError("--zenoh-listen is for --zenoh-mode peer; a client does not listen")
+        return client_config(endpoint)
+    if mode == "peer":
+        return peer_config(endpoint, listen)
+    raise ValueError(f"zenoh mode must be one of {', '.join(MODES)}, got {mode!r}")
 
 
 def router_config(listen: list[str] | str) -> zenoh.Config:
@@ -86,18 +139,24 @@ def router_config(listen: list[str] | str) -> zenoh.Config:
     return cfg
 
 
-def open_client(endpoint: str, timeout_s: float = 10.0, retry_s: float = 0.1) -> zenoh.Session:
-    """Open a client session to the router at ``endpoint``, retrying for up to ``timeout_s``.
+def open_client(endpoint: str, timeout_s: float = 10.0, retry_s: float = 0.1, mode: str = "client",
+                listen: str = "") -> zenoh.Session:
+    """Open a session (``mode`` client or peer) to the router at ``endpoint``, retrying for up to ``timeout_s``.
 
     Raises ConnectionError naming the endpoint when no router answered in time."""
     cfg_endpoint = check_endpoint(endpoint)
     if timeout_s <= 0 or retry_s <= 0:
         raise ValueError("timeout_s and retry_s must be > 0")
+    session_config(cfg_endpoint, mode, listen)  # a bad mode / listen fails now, not after the timeout
     deadline = time.monotonic() + timeout_s
     last: Exception | None = None
     while True:
         try:
-            return zenoh.open(client_config(cfg_endpoint))
+            session = zenoh.open(session_config(cfg_endpoint, mode, listen))
+            if mode == "peer" and not _router_reached(session, deadline):
+                session.close()  # a peer opens without any router: wait for one, as a client does
+                raise zenoh.ZError(f"no router at {endpoint}")
+            return session
         except zenoh.ZError as exc:
             last = exc
         if time.monotonic() + retry_s > deadline:
@@ -106,6 +165,17 @@ def open_client(endpoint: str, timeout_s: float = 10.0, retry_s: float = 0.1) ->
                 f"`python -m hiril.router --listen {endpoint}` or fix --zenoh ({last})"
             )
         time.sleep(retry_s)
+
+
+def _router_reached(session: zenoh.Session, deadline: float) -> bool:
+    """Whether the peer ``session`` got its link to the router (waits a little, up to ``deadline``)."""
+    until = min(deadline, time.monotonic() + 1.0)
+    while True:
+        if list(session.info.routers_zid()):
+            return True
+        if time.monotonic() >= until:
+            return False
+        time.sleep(0.01)
 
 
 @dataclass(frozen=True)
@@ -187,10 +257,11 @@ class Node:
         self._closed = False
 
     @classmethod
-    def connect(cls, endpoint: str, keys: Keys, role: str, ident: str, timeout_s: float = 10.0) -> Node:
-        """Open a client session to ``endpoint`` and wrap it."""
+    def connect(cls, endpoint: str, keys: Keys, role: str, ident: str, timeout_s: float = 10.0,
+                mode: str = "client", listen: str = "") -> Node:
+        """Open a session (``mode`` client or peer, see :func:`session_config`) to ``endpoint`` and wrap it."""
         keys.alive(role, ident)
-        return cls(open_client(endpoint, timeout_s), keys, role, ident)
+        return cls(open_client(endpoint, timeout_s, mode=mode, listen=listen), keys, role, ident)
 
     def _track(self, entity: Any) -> Any:
         self._declared.append(entity)

@@ -146,7 +146,8 @@ def test_policy_state_lets_an_actor_side_copy_act_and_score_the_same(name):
     np.testing.assert_array_equal(actor_side.act(obs, False), learner.act(obs, False))
     if name in ("hiril", "hula"):
         a = learner.act(obs, False)
-        actor_side.gen_act.set_state(learner.gen_act.get_state())
+        actor_side.gen_act.set_state(learner.gen_act.get_state())  # the torch path's draws
+        actor_side.rng_fast.bit_generator.state = learner.rng_fast.bit_generator.state  # the NumPy path's
         np.testing.assert_array_equal(actor_side.risk(obs, a), learner.risk(obs, a))
         with pytest.raises(ValueError, match="lacks the critic"):
             actor_side.load_policy_state({k: v for k, v in ps.items() if k != "critic"})

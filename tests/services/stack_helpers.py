@@ -80,16 +80,21 @@ class Watcher:
 
 
 class Stack:
-    """router + learner + gate + ``sims`` workers + ``stations`` expert stations + a test client."""
+    """router + learner + gate + ``sims`` workers + ``stations`` expert stations + a test client.
+
+    ``mode``: the services' Zenoh session mode (client: all through the router; peer: they also
+    link to each other directly)."""
 
     def __init__(self, run_dir: Path, sims: int = 2, stations: int = 2, tau: float = TAU,
-                 time_limit_s: float = 6.0, learner_args: tuple[str, ...] = ()) -> None:
+                 time_limit_s: float = 6.0, learner_args: tuple[str, ...] = (), mode: str = "client") -> None:
         self.time_limit_s = time_limit_s
         self.endpoint = f"tcp/127.0.0.1:{free_port()}"
         self.run_dir = run_dir
         self.router = start_router(self.endpoint, timeout_s=30)
         self.procs: dict[str, procs.ServiceProcess] = {}
-        self.common = ["--zenoh", self.endpoint, "--run", RUN, "--metrics-every-s", "0.1", "--log-level", "WARNING"]
+        self.mode = mode  # the services' --zenoh-mode (the test's own node stays a client)
+        self.common = ["--zenoh", self.endpoint, "--zenoh-mode", mode, "--run", RUN, "--metrics-every-s", "0.1",
+                       "--log-level", "WARNING"]
         self.learner_args = ["--run-dir", str(run_dir), "--learning-starts", "32", "--publish-every", "20",
                              "--checkpoint-every-s", "5", *learner_args]
         self.start("learner", "hiril.learner", self.learner_args)

@@ -30,6 +30,10 @@ from hiril.up import UpConfig, child_args
     (lambda: LearnerConfig(publish_every=0), "--publish-every"),
     (lambda: LearnerConfig(log_level="LOUD"), "log_level"),
     (lambda: UpConfig(workers=0), "--workers"),
+    (lambda: SimConfig(zenoh_mode="router"), "--zenoh-mode must be one of client, peer"),
+    (lambda: GateConfig(zenoh_listen="tcp/127.0.0.1:0"), "for --zenoh-mode peer"),
+    (lambda: GateConfig(zenoh_mode="peer", zenoh_listen="127.0.0.1:0"), "listen endpoint"),
+    (lambda: UpConfig(zenoh_mode="mesh"), "--zenoh-mode"),
 ])
 def test_bad_config_values_are_refused_with_a_fix(make, match: str) -> None:
     with pytest.raises(ValueError, match=match):
@@ -53,6 +57,7 @@ def test_up_starts_one_learner_one_gate_and_the_requested_workers_and_stations()
     mods = [m for m, _ in args]
     assert mods == ["hiril.learner", "hiril.gate"] + ["hiril.sim"] * 3 + ["hiril.operator"] * 2
     assert all(a[a.index("--zenoh") + 1] == "tcp/127.0.0.1:9999" for _, a in args)
+    assert all(a[a.index("--zenoh-mode") + 1] == "peer" for _, a in args)  # one machine: direct links
     assert len({a[a.index("--worker-id") + 1] for m, a in args if m == "hiril.sim"}) == 3
 
 

@@ -26,7 +26,7 @@ pytestmark = pytest.mark.timeout(240)
 @pytest.fixture(scope="module")
 def stack(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Stack]:
     s = Stack(tmp_path_factory.mktemp("late") / "run", sims=1, stations=0, tau=0.0, time_limit_s=60.0,
-              learner_args=("--no-train",))
+              learner_args=("--no-train",), mode="peer")  # peer mode: the services link directly
     try:
         yield s
     finally:

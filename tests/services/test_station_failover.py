@@ -24,7 +24,7 @@ REVOKES = ("human/revoked/liveliness", "human/revoked/silence")
 @pytest.fixture(scope="module")
 def one_worker(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Stack]:
     s = Stack(tmp_path_factory.mktemp("failover") / "run", sims=2, stations=1, tau=0.0, time_limit_s=20.0,
-              learner_args=("--no-train",))
+              learner_args=("--no-train",), mode="peer")  # peer mode: the services link directly
     try:
         yield s
     finally:

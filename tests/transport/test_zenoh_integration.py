@@ -213,3 +213,55 @@ def test_queryable_served_from_a_polling_thread_answers_get(router: RouterProces
         finally:
             stop.set()
             t.join(5)
+
+
+def test_peers_link_directly_and_get_every_sample_once(router: RouterProcess) -> None:
+    """Peer mode: two peers of a run, told of each other by the router's gossip, open a direct
+    link (the step loop skips the router) and still see each sample exactly once, in order; a
+    client on the same key gets them once too (through the router)."""
+    keys = Keys("peer")
+    with Node.connect(router.endpoint, keys, "sim", "w0", mode="peer") as a, \
+            Node.connect(router.endpoint, keys, "gate", "g0", mode="peer") as b, \
+            Node.connect(router.endpoint, keys, "station", "s0") as c:
+        zid_b = str(b.session.info.zid())
+        deadline = time.monotonic() + WAIT
+        while zid_b not in {str(z) for z in a.session.info.peers_zid()}:
+            assert time.monotonic() < deadline, "the peers never linked directly"
+            time.sleep(0.02)
+        at_b, at_c = b.subscribe(keys.obs("w0"), capacity=4096), c.subscribe(keys.obs("w0"), capacity=4096)
+        probe_c = c.subscribe(keys.obs("w0") + "/probe")
+        _settle(c, keys.obs("w0") + "/probe", probe_c, a)
+        _settle(b, keys.obs("w0"), at_b, a)
+        at_c.drain()
+        for i in range(300):
+            a.publish(keys.obs("w0"), i.to_bytes(4, "big"))
+        for q in (at_b, at_c):
+            got: list[int] = []
+            deadline = time.monotonic() + WAIT
+            while len(got) < 300 and time.monotonic() < deadline:
+                it = q.get(timeout=0.2)
+                if it is not None:
+                    got.append(int.from_bytes(it.payload, "big"))
+            time.sleep(0.3)  # a duplicate would land by now
+            got += [int.from_bytes(it.payload, "big") for it in q.drain()]
+            assert got == list(range(300))
+
+
+def test_peer_mode_refuses_a_secured_config_without_a_listen_endpoint(tmp_path, monkeypatch) -> None:
+    from hiril.transport.session import peer_config, session_config
+
+    cfg = tmp_path / "client.json5"
+    cfg.write_text("{}")
+    monkeypatch.setenv("HIRIL_ZENOH_CONFIG", str(cfg))
+    with pytest.raises(ValueError, match="--zenoh-listen"):
+        peer_config("tls/127.0.0.1:7447")
+    peer_config("tls/127.0.0.1:7447", "tls/127.0.0.1:0")  # told where: allowed
+    with pytest.raises(ValueError, match="one of client, peer"):
+        session_config("tcp/127.0.0.1:7447", "router")
+
+
+def test_peer_without_a_router_fails_with_a_clear_error_in_bounded_time(free_endpoint: str) -> None:
+    t0 = time.monotonic()
+    with pytest.raises(ConnectionError, match="no Zenoh router answered"):
+        open_client(free_endpoint, timeout_s=1.0, mode="peer")
+    assert time.monotonic() - t0 < 5.0
