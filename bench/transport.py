@@ -1,6 +1,6 @@
 """End-to-end numbers of the distributed stack on loopback (issue 5), measured side by side.
 
-    python bench/transport.py [--seconds 10] [--out bench/results/transport.json]
+    python bench/transport.py [--seconds 10] [--rounds 3] [--zenoh-mode peer|client] [--out bench/results/transport.json]
 
 Phases (one router; every service a real process, learner with --no-train):
   embedded  hiril.train.Trainer's episode loop in this process, no learning, no takeovers
@@ -10,6 +10,9 @@ Phases (one router; every service a real process, learner with --no-train):
   2 workers same gate + 2 sims: summed env steps/s
   handoff   gate (tau ~ median DU) + 1 sim + 1 expert station: the gate's takeover decision
             (LeaseGrant) -> the station's action goes out to the worker (gate's clock)
+The embedded / 1 worker / 2 workers phases repeat in --rounds interleaved rounds (the sims
+restart each round; the gate and learner stay) and every figure is the median over the rounds,
+the ratios of each round's back-to-back pair: this shared machine drifts by 1.5x within minutes.
 The services run in --zenoh-mode peer (as hiril.up and compose.yaml start them) unless told
 --zenoh-mode client. Ends with one JSON line.
 """
@@ -19,6 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import socket
+import statistics
 import sys
 import tempfile
 import time
@@ -96,6 +100,8 @@ class Metered:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seconds", type=float, default=10.0, help="measurement window per phase (s)")
+    ap.add_argument("--rounds", type=int, default=3,
+                    help="interleaved rounds of embedded / 1 worker / 2 workers; figures are medians over them")
     ap.add_argument("--warmup", type=float, default=3.0, help="skipped at the start of each phase (s)")
     ap.add_argument("--out", type=Path, default=Path("bench/results/transport.json"))
     ap.add_argument("--scene-every", type=int, default=0, help="hiril.sim --scene-every (0: scene on demand)")
@@ -106,7 +112,6 @@ def main() -> int:
     sim_args = ["--scene-every", str(a.scene_every)]
     gate_args = ["--batch-window-ms", str(a.batch_window_ms)]
 
-    emb = embedded_rate(a.seconds)
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     router = start_router(endpoint, timeout_s=30)
     tmp = Path(tempfile.mkdtemp(prefix="hiril-bench-"))
@@ -123,26 +128,46 @@ def main() -> int:
         p.stop()
         running.remove(p)
 
+    def nan(d: dict[str, float], k: str) -> float:
+        return d.get(k, float("nan"))
+
     obs = Metered(endpoint)
+    rounds: list[dict[str, float]] = []
     try:
         start("hiril.learner", "--run-dir", str(tmp / "run"), "--no-train")
         gate = start("hiril.gate", "--tau-risk", "1e9", *gate_args)
-        s0 = start("hiril.sim", "--worker-id", "w0", "--seed", "0", *sim_args)
-        one = obs.rate(["w0"], a.seconds, a.warmup)
-        v = obs.latest("w0")
-        rtt50, rtt99 = v.get("transport/step_rtt_p50_ms", float("nan")), v.get("transport/step_rtt_p99_ms", float("nan"))
-        g = obs.latest("gate-0")
-        dec50, dec99 = g.get("gate/decide_ms_p50", float("nan")), g.get("gate/decide_ms_p99", float("nan"))
-        turn50, turn99 = g.get("gate/turnaround_ms_p50", float("nan")), g.get("gate/turnaround_ms_p99", float("nan"))
-        s1 = start("hiril.sim", "--worker-id", "w1", "--seed", "1", *sim_args)
-        two = obs.rate(["w0", "w1"], a.seconds, a.warmup)
-        g2 = obs.latest("gate-0")
-        rows_per_batch = g2.get("gate/batched_rows", 0) / max(g2.get("gate/batches", 1), 1)
-        stop(s1)
+        for r in range(a.rounds):  # interleaved, so that the machine's drift hits every phase alike
+            row = {"embedded": embedded_rate(a.seconds)}  # no sim runs meanwhile: the services are idle
+            s0 = start("hiril.sim", "--worker-id", "w0", "--seed", str(2 * r), *sim_args)
+            row["one"] = obs.rate(["w0"], a.seconds, a.warmup)
+            v, g = obs.latest("w0"), obs.latest("gate-0")
+            row.update(rtt50=nan(v, "transport/step_rtt_p50_ms"), rtt99=nan(v, "transport/step_rtt_p99_ms"),
+                       dec50=nan(g, "gate/decide_ms_p50"), dec99=nan(g, "gate/decide_ms_p99"),
+                       turn50=nan(g, "gate/turnaround_ms_p50"), turn99=nan(g, "gate/turnaround_ms_p99"))
+            b0 = (g.get("gate/batches", 0), g.get("gate/batched_rows", 0))
+            s1 = start("hiril.sim", "--worker-id", "w1", "--seed", str(2 * r + 1), *sim_args)
+            row["two"] = obs.rate(["w0", "w1"], a.seconds, a.warmup)
+            g2 = obs.latest("gate-0")
+            row["rows"] = (g2.get("gate/batched_rows", 0) - b0[1]) / max(g2.get("gate/batches", 0) - b0[0], 1)
+            stop(s1)
+            stop(s0)
+            rounds.append(row)
+            print(f"round {r + 1}/{a.rounds}: embedded {row['embedded']:.0f}, 1 worker {row['one']:.0f}, "
+                  f"2 workers {row['two']:.0f} steps/s; step RTT p50 {row['rtt50']:.2f} p99 {row['rtt99']:.2f} ms",
+                  flush=True)
+
+        def med(f) -> float:  # median over the rounds
+            return float(statistics.median(f(x) for x in rounds))
+
+        emb, one, two = med(lambda x: x["embedded"]), med(lambda x: x["one"]), med(lambda x: x["two"])
+        rtt50, rtt99 = med(lambda x: x["rtt50"]), med(lambda x: x["rtt99"])
+        dec50, dec99 = med(lambda x: x["dec50"]), med(lambda x: x["dec99"])
+        turn50, turn99 = med(lambda x: x["turn50"]), med(lambda x: x["turn99"])
+        rows_per_batch = med(lambda x: x["rows"])
+        dist_vs_emb = med(lambda x: x["one"] / x["embedded"])  # each round's pair was measured back to back
+        scaling = med(lambda x: x["two"] / x["one"])
         stop(gate)
         start("hiril.gate", "--tau-risk", "0.00503", *gate_args)
-        s0.stop()
-        running.remove(s0)
         start("hiril.sim", "--worker-id", "w0", "--seed", "0", *sim_args)
         start("hiril.operator", "--station-id", "op-0", "--model", "expert")
         time.sleep(a.warmup + a.seconds)
@@ -160,9 +185,9 @@ def main() -> int:
            "gate_decide_p50_ms": round(dec50, 3), "gate_decide_p99_ms": round(dec99, 3),
            "gate_turnaround_p50_ms": round(turn50, 3), "gate_turnaround_p99_ms": round(turn99, 3),
            "embedded_steps_per_s": round(emb, 1), "distributed_1w_steps_per_s": round(one, 1),
-           "distributed_2w_steps_per_s": round(two, 1), "distributed_vs_embedded": round(one / emb, 3),
-           "two_worker_scaling": round(two / one, 3), "rows_per_gate_batch_2w": round(rows_per_batch, 2),
-           "seconds": a.seconds, "scene_every": a.scene_every, "batch_window_ms": a.batch_window_ms,
+           "distributed_2w_steps_per_s": round(two, 1), "distributed_vs_embedded": round(dist_vs_emb, 3),
+           "two_worker_scaling": round(scaling, 3), "rows_per_gate_batch_2w": round(rows_per_batch, 2),
+           "rounds": a.rounds, "seconds": a.seconds, "scene_every": a.scene_every, "batch_window_ms": a.batch_window_ms,
            "zenoh_mode": a.zenoh_mode}
     print(f"{'':28s}{'measured':>12s}{'target':>10s}")
     for k, t in [("step_rtt_p50_ms", ""), ("step_rtt_p99_ms", "<= 2"), ("gate_decide_p99_ms", ""),

@@ -1,7 +1,8 @@
 """Zenoh loopback round trip (issue 5 transport layer). Run: python bench/transport_rtt.py
 
 Client A (this process) puts a message -> the router (``python -m hiril.router``
-subprocess) -> client B (a spawned process) -> B replies -> router -> A. Three
+subprocess) -> client B (a spawned process) -> B replies -> router -> A (``--mode peer``:
+A and B are peers and the messages take their direct link). Three
 variants, interleaved in blocks so background load hits all alike:
 
   raw     A sends the encoded StepObs bytes, B echoes the bytes unchanged;
@@ -66,6 +67,9 @@ class BenchConfig:
     """Timed takeover handoffs."""
     scene: str = "env"
     """'env': obs and Scene.to_dict() from a real DriveEnv("s0") (libsumo); 'synthetic': built here."""
+    mode: str = "client"
+    """Zenoh mode of A and B: client (through the router) or peer (a direct link; the router only
+    introduces them)."""
     out: Path = Path("bench/results/transport_rtt.json")
     """Where the final JSON line is also written."""
 
@@ -129,9 +133,9 @@ def make_obs(cfg: BenchConfig, rng: np.random.Generator, road: bool) -> StepObs:
                    scene=make_scene(cfg, rng, road), info={"distance": 6.0}, action_seq=11)
 
 
-def echo_server(endpoint: str, ready: Any, stop: Any) -> None:
+def echo_server(endpoint: str, ready: Any, stop: Any, mode: str = "client") -> None:
     """Client B: reply to every ping (raw: same bytes; typed: decode StepObs, answer an ActionCmd)."""
-    node = Node.connect(endpoint, KEYS, "gate", "echo")
+    node = Node.connect(endpoint, KEYS, "gate", "echo", mode=mode)
     inbox = node.subscribe(f"{KEYS.root}/bench/ping/*", capacity=64)
     dec = Decoder(StepObs)
     node.publish(f"{KEYS.root}/bench/pong", b"hello")  # declare the publisher before timing
@@ -229,9 +233,9 @@ def main(cfg: BenchConfig) -> dict[str, Any]:
     router = start_router(f"tcp/127.0.0.1:{port}")
     ctx = mp.get_context("spawn")
     ready, stop = ctx.Event(), ctx.Event()
-    proc = ctx.Process(target=echo_server, args=(router.endpoint, ready, stop), daemon=True)
+    proc = ctx.Process(target=echo_server, args=(router.endpoint, ready, stop, cfg.mode), daemon=True)
     proc.start()
-    node = Node.connect(router.endpoint, KEYS, "sim", "w0")
+    node = Node.connect(router.endpoint, KEYS, "sim", "w0", mode=cfg.mode)
     cmd_dec = Decoder(ActionCmd)
     rtt: dict[str, list[float]] = {k: [] for k in msgs}
     try:
@@ -250,6 +254,10 @@ def main(cfg: BenchConfig) -> dict[str, Any]:
             return (time.perf_counter() - t0) * 1e3
 
         deadline = time.monotonic() + 30
+        while cfg.mode == "peer" and not list(node.session.info.peers_zid()):  # until A and B linked directly
+            if time.monotonic() > deadline:
+                raise RuntimeError("the peers never linked directly")
+            time.sleep(0.02)
         while pong.get(timeout=0.05) is None:  # until B's subscription is routed
             if time.monotonic() > deadline:
                 raise RuntimeError("echo never answered")
@@ -276,7 +284,8 @@ def main(cfg: BenchConfig) -> dict[str, Any]:
         router.stop()
 
     codec = {k: codec_us(m) for k, m in msgs.items() if k != "raw"}
-    print(f"loopback round trip A -> router -> B -> router -> A, {len(rtt['raw'])} rounds per variant:")
+    path = "A -> router -> B -> router -> A" if cfg.mode == "client" else "A -> B -> A (peers, direct link)"
+    print(f"loopback round trip {path}, {len(rtt['raw'])} rounds per variant:")
     print(f"  {'variant':8s} {'bytes':>7s} {'p50 ms':>8s} {'p99 ms':>8s} {'mean ms':>8s} {'codec us':>9s}")
     for k in msgs:
         us = f"{codec[k]:9.1f}" if k in codec else f"{'-':>9s}"

@@ -83,6 +83,14 @@ def load_policy(run: Path, checkpoint: str, obs_shape: tuple[int, ...], act_dim:
     return agent_from_state(state["agent"], obs_shape, act_dim)
 
 
+def env_for_run(run_cfg: dict, scenario: str):
+    """A DriveEnv on ``scenario`` with the observation the run trained on (its config.json): a
+    config from before ``obs_gaps`` existed means centre offsets, the observation of those runs."""
+    from hiril.env import DriveEnv, EnvConfig
+
+    return DriveEnv(scenario, obs=run_cfg.get("obs", "kinematic"), config=EnvConfig(obs_gaps=run_cfg.get("obs_gaps", False)))
+
+
 def greedy_episodes(env, agent, seeds: Iterable[int]) -> list[EpisodeMetrics]:
     """Run the agent's greedy actor (no exploration, no human) for one episode per seed."""
     eps = []
@@ -110,7 +118,7 @@ def summary_row(eps: list[EpisodeMetrics]) -> dict[str, float]:
 def evaluate(config: EvalConfig) -> dict:
     from tqdm.auto import tqdm
 
-    from hiril.env import ControlNoise, DriveEnv
+    from hiril.env import ControlNoise
 
     run_cfg = RunDir(config.run).config()
     results: dict[str, dict] = {}
@@ -119,7 +127,7 @@ def evaluate(config: EvalConfig) -> dict:
     scenarios = parse_scenarios(config.scenarios)
     bar = tqdm(total=len(scenarios) * config.episodes, disable=not config.progress, unit="ep")
     for scen in scenarios:
-        env = DriveEnv(scen, obs=run_cfg.get("obs", "kinematic"))
+        env = env_for_run(run_cfg, scen)
         if config.control_noise > 0:
             env = ControlNoise(env, config.control_noise)
         try:

@@ -1,7 +1,8 @@
 """``python -m hiril.router --listen tcp/127.0.0.1:7447``: the run's Zenoh router.
 
-The only process of the stack that opens a port; every other process connects to
-it as a client (``--zenoh tcp/HOST:7447``). ``zenohd`` can replace it.
+The only process of the stack that other machines must reach; every other process
+connects to it (``--zenoh tcp/HOST:7447``), as a client, or as a peer that also links
+directly to the run's other peers (``--zenoh-mode peer``). ``zenohd`` can replace it.
 
 Readiness: once listening it logs and prints one line to stdout,
 ``hiril.router READY <endpoint>``, and flushes. :func:`start_router` starts it as a

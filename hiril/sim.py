@@ -59,6 +59,9 @@ class SimConfig(ServiceConfig):
     """Seeds the resets: episode e uses seed * 100_003 + e."""
     obs: str = "kinematic"
     """Observation: kinematic or bev (the gate and learner take the shape from the messages)."""
+    obs_gaps: bool = True
+    """Kinematic obs: vehicles as bumper-to-bumper gaps (--no-obs-gaps: centre offsets, as before
+    2026-12-12); every worker of a run must agree."""
     time_limit_s: float | None = None
     """Override the scenario's episode time limit (s)."""
     scene_every: int = 0
@@ -264,9 +267,9 @@ def main(argv: list[str] | None = None) -> int:
     cfg = parse_cli(SimConfig, argv, __doc__)
     setup_logging(cfg.log_level)
     stop = stop_on_signals()
-    from hiril.env import DriveEnv  # libsumo: imported here, not at module import
+    from hiril.env import DriveEnv, EnvConfig  # libsumo: imported here, not at module import
 
-    env = DriveEnv(cfg.scenario, obs=cfg.obs, time_limit_s=cfg.time_limit_s)
+    env = DriveEnv(cfg.scenario, obs=cfg.obs, time_limit_s=cfg.time_limit_s, config=EnvConfig(obs_gaps=cfg.obs_gaps))
     ident = cfg.worker_id or default_id("sim")
     node = connect(cfg, "sim", ident)
     try:

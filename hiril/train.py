@@ -77,9 +77,10 @@ class TrainConfig:
     """HiRIL risk: dual, epistemic or aleatoric (Fig. 6 ablation)."""
     bc: bool = True
     """Behaviour cloning on human samples (hiril, iarl); --no-bc is the ablation."""
-    bc_weight: float = 5.0
+    bc_weight: float = 20.0
     """lambda of Eq. (32). The paper gives none; with the Q term normalised (~1), lambda = 1 let
-    the greedy S0 policy fall from 100% to 0% in a short run (docs/results/s0-short-runs.md)."""
+    the greedy S0 policy fall from 100% to 0% in a short run (docs/results/s0-short-runs.md), and
+    lambda = 20 transferred from S0 to S2, S4 and S5 where 5 did not (docs/hiril.md)."""
     kappa: float | None = None
     """hiril, hula: Huber threshold kappa of the quantile loss (Eq. 13); None = BIQNConfig's."""
     kl_weight: float | None = None
@@ -95,11 +96,23 @@ class TrainConfig:
     rd_scale: float | None = 1.0
     """hiril: the Eq. (28) risk difference made scale-free and bounded, kappa (DU_RL - DU_H) /
     (|DU_RL| + |DU_H|) with kappa = rd_scale; None = exp(DU_RL - DU_H) as printed (docs/hiril.md)."""
+    obs_gaps: bool = True
+    """Kinematic obs: other vehicles as bumper-to-bumper gaps (EnvConfig.obs_gaps); --no-obs-gaps =
+    centre offsets, the observation of runs made before 2026-12-12 (hiril.evaluate reads it from
+    config.json, a run without the key used centre offsets)."""
     obs_noise: float = 0.0
     """Std of Gaussian noise added to every observation the agent sees while training (then
     clipped to the observation space): a robustness regulariser against over-fitting S0's
     fixed layout. The operator (it reads the scene), the periodic eval and hiril.evaluate see
     clean observations. 0 = off, as in the paper."""
+    sensor_range: tuple[float, float] | None = (0.0, 60.0)
+    """Each training episode draws a sensing range R ~ U[lo, hi] m and hides the vehicles whose gap
+    to the ego exceeds R from the agent (their slots read as absent, as the env encodes missing
+    vehicles), so that it also learns from views with fewer vehicles than S0's seven: without it
+    a policy trained on S0, which always shows six, stopped on S1's empty road. The nearest
+    vehicles, the dangerous ones, stay visible; the operator and every evaluation see
+    everything. Kinematic obs only (ignored with --obs bev). --sensor-range None = off, as in
+    the paper."""
     learning_starts: int = 256
     """Env steps collected before the first update."""
     updates_per_step: int = 1
@@ -143,6 +156,11 @@ class TrainConfig:
             raise ValueError(f"episodes must be >= 1, got {self.episodes}")
         if not self.obs_noise >= 0:
             raise ValueError(f"obs_noise must be >= 0 (a std; 0 = off), got {self.obs_noise}")
+        if self.sensor_range is not None:
+            lo, hi = self.sensor_range
+            if not 0 <= lo <= hi:
+                raise ValueError(f"sensor_range must be (lo, hi) metres with 0 <= lo <= hi, got {self.sensor_range}")
+
         if self.eval_every < 0 or self.eval_episodes < 1:
             raise ValueError(f"eval_every must be >= 0 (0 = off) and eval_episodes >= 1, got {self.eval_every}, "
                              f"{self.eval_episodes}")
@@ -177,12 +195,12 @@ class Trainer:
     """Runs :class:`TrainConfig`; ``run()`` returns the per-episode metrics."""
 
     def __init__(self, config: TrainConfig) -> None:
-        from hiril.env import DriveEnv  # libsumo is imported here, not at module import
+        from hiril.env import DriveEnv, EnvConfig  # libsumo is imported here, not at module import
         from hiril.operators.models import DangerMonitor, make_operator
 
         self.config = c = config
         torch.set_num_threads(c.threads)
-        self.env = DriveEnv(c.scenario, obs=c.obs, time_limit_s=c.time_limit_s)
+        self.env = DriveEnv(c.scenario, obs=c.obs, time_limit_s=c.time_limit_s, config=EnvConfig(obs_gaps=c.obs_gaps))
         obs_shape = self.env.observation_space.shape
         act_dim = int(self.env.action_space.shape[0])
         self.agent: BaseAgent = make_agent(c.algo, obs_shape, act_dim, c.agent_config())
@@ -192,7 +210,11 @@ class Trainer:
         self.monitor = DangerMonitor()
         self.gate = Gate(self.agent, c.intervention(), has_operator=self.operator is not None)
         self.interventions = EpisodeInterventions(c.intervention())
-        self.obs_rng = np.random.default_rng([c.seed, 0x0B5])  # --obs-noise only (default runs draw nothing)
+        self.obs_rng = np.random.default_rng([c.seed, 0x0B5])  # --obs-noise / --sensor-range only (default: unused)
+        self._range = float("inf")  # this episode's sensing range (--sensor-range)
+        self._sensing = c.sensor_range is not None and c.obs == "kinematic"
+        if c.sensor_range is not None and not self._sensing:
+            log.info("--sensor-range applies to the kinematic observation only; not used with --obs %s", c.obs)
         self.episode = 0
         self.total_steps = 0
         self.history: list[EpisodeMetrics] = []
@@ -243,6 +265,8 @@ class Trainer:
         c = self.config
         seed = c.seed * 100_003 + self.episode
         obs, _ = self.env.reset(seed=seed)
+        if self._sensing:
+            self._range = float(self.obs_rng.uniform(*c.sensor_range))
         obs = self._perceive(obs)
         if self.operator is not None:
             self.operator.reset(seed=seed)
@@ -286,7 +310,15 @@ class Trainer:
         return rec.finish(seed=seed, du_rl_last=float(d.risk_rl[0]), human_at_end=delta)
 
     def _perceive(self, obs: np.ndarray) -> np.ndarray:
-        """The observation as the agent sees it in training (``obs_noise``: plus Gaussian noise)."""
+        """The observation as the agent sees it in training: vehicles beyond this episode's
+        ``sensor_range`` hidden, then ``obs_noise`` added."""
+        from hiril.env.observation import EGO_FEATURES, VEHICLE_FEATURES
+
+        if self._sensing:
+            obs = obs.copy()
+            slots = obs[EGO_FEATURES:].reshape(-1, VEHICLE_FEATURES)  # [present, gx/30, gy/30, ...], nearest first
+            far = np.hypot(slots[:, 1], slots[:, 2]) * 30.0 > self._range
+            slots[far & (slots[:, 0] > 0.5)] = 0.0  # absent, exactly as the env writes a missing vehicle
         sigma = self.config.obs_noise
         if sigma <= 0:
             return obs

@@ -47,6 +47,9 @@ class EnvConfig:
     """Simulation step (s)."""
     k_nearest: int = 6
     """Vehicles in the kinematic observation, nearest first."""
+    obs_gaps: bool = True
+    """Kinematic observation: other vehicles' positions as bumper-to-bumper gaps (default), or as
+    centre offsets (False: the observation of runs made before 2026-12-12; hiril.env.observation)."""
     context_range_m: float = 100.0
     """Radius of SUMO's context subscription around the ego (m): the vehicles the env sees."""
     bev_size: int = 64
@@ -318,7 +321,8 @@ class DriveEnv(gym.Env):
         ego = EgoFrame(self._x, self._y, self._psi, self._v, self._steer, self._accel_cmd, self._s, self._d,
                        self._lane_offset(), self._heading_error(), self._goal_s)
         return kinematic_obs(ego, self._traffic, self.road, self.cfg.k_nearest, self.model.max_speed,
-                             self.model.max_steer, self.spec_.goal_distance_m)
+                             self.model.max_steer, self.spec_.goal_distance_m, self.cfg.obs_gaps,
+                             self.model.length, self.model.width)
 
     # ------------------------------------------------------------------ scene / render / close
     def scene(self) -> Scene:

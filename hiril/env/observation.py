@@ -9,8 +9,13 @@ Kinematic vector (float32, length 12 + 9 K, values clipped to [-5, 5]):
     [9]  distance of the ego centre to the left road edge / half road width
     [10] same for the right edge      [11] last accel command
     then K blocks (nearest first, zeros when absent) of
-    [present, dx/30, dy/30, dvx/10, dvy/10, cos dpsi, sin dpsi, length/10, width/3]
-    in the ego frame (x forward, y left).
+    [present, gx/30, gy/30, dvx/10, dvy/10, cos dpsi, sin dpsi, length/10, width/3]
+    in the ego frame (x forward, y left). (gx, gy) is the bumper-to-bumper gap: the centre
+    offset (dx, dy) shortened by half of both bodies' lengths (widths), keeping its sign, 0
+    where the bodies overlap along that axis; "nearest" is the smallest gap. With
+    ``gaps=False`` (EnvConfig.obs_gaps) they are the centre offsets (dx, dy) themselves, the
+    observation of runs before 2026-12-12: a bus's centre 12 m ahead leaves 3.75 m to its
+    rear bumper, a sedan's 7.5 m, which centre offsets hide from a policy trained on sedans.
 
 BEV (float32, (4, H, W), ego-centred, heading up, the ego at row ``ego_row``):
 channel 0 drivable road, 1 lane lines and road edges, 2 drivable area beyond the
@@ -94,7 +99,8 @@ def kinematic_size(k_nearest: int) -> int:
 
 
 def kinematic_obs(ego: EgoFrame, traffic: Traffic, road: Road, k_nearest: int, max_speed: float,
-                  max_steer: float, goal_distance: float) -> np.ndarray:
+                  max_steer: float, goal_distance: float, gaps: bool = False, ego_length: float = 4.5,
+                  ego_width: float = 1.8) -> np.ndarray:
     """The kinematic observation vector (see the module docstring), float32 (12 + 9 K,)."""
     out = np.zeros(kinematic_size(k_nearest), np.float32)
     hw = road.half_width
@@ -112,14 +118,19 @@ def kinematic_obs(ego: EgoFrame, traffic: Traffic, road: Road, k_nearest: int, m
     if k:
         c, s, ex, ey, eh, ev = math.cos(ego.heading), math.sin(ego.heading), ego.x, ego.y, ego.heading, ego.speed
         xs, ys = traffic.x, traffic.y
-        d2 = [(xs[i] - ex) ** 2 + (ys[i] - ey) ** 2 for i in range(len(xs))]
+        fwd = [c * (xs[i] - ex) + s * (ys[i] - ey) for i in range(len(xs))]  # ego frame: x forward
+        left = [c * (ys[i] - ey) - s * (xs[i] - ex) for i in range(len(xs))]  # y left
+        if gaps:  # bumper to bumper, per axis (the sign says ahead/behind, left/right)
+            hl, hw = 0.5 * ego_length, 0.5 * ego_width
+            fwd = [math.copysign(max(abs(f) - hl - 0.5 * traffic.length[i], 0.0), f) for i, f in enumerate(fwd)]
+            left = [math.copysign(max(abs(y) - hw - 0.5 * traffic.width[i], 0.0), y) for i, y in enumerate(left)]
+        d2 = [fwd[i] ** 2 + left[i] ** 2 for i in range(len(xs))]
         vals: list[float] = []
         for i in sorted(range(len(d2)), key=d2.__getitem__)[:k]:
-            dx, dy = xs[i] - ex, ys[i] - ey
             dpsi = traffic.heading[i] - eh
             cd, sd, v = math.cos(dpsi), math.sin(dpsi), traffic.speed[i]
-            vals += (1.0, (c * dx + s * dy) / 30.0, (c * dy - s * dx) / 30.0, (v * cd - ev) / 10.0, v * sd / 10.0,
-                     cd, sd, traffic.length[i] / 10.0, traffic.width[i] / 3.0)  # ego frame: x forward, y left
+            vals += (1.0, fwd[i] / 30.0, left[i] / 30.0, (v * cd - ev) / 10.0, v * sd / 10.0,
+                     cd, sd, traffic.length[i] / 10.0, traffic.width[i] / 3.0)
         out[EGO_FEATURES:EGO_FEATURES + len(vals)] = vals
     np.minimum(out, OBS_CLIP, out=out)  # np.clip's Python wrapper costs ~5 us at this size
     np.maximum(out, -OBS_CLIP, out=out)

@@ -85,3 +85,12 @@ def test_console_role_gets_endpoint_run_and_a_console_id(tmp_path: Path) -> None
     assert rc == 0 and cmd.startswith("python -m hiril.console ")
     assert flag(cmd, "--zenoh") == "tcp/10.0.0.5:7447" and flag(cmd, "--run") == "default"
     assert flag(cmd, "--console-id") == "console-4f3c2b1a0e9d" and flag(cmd, "--port") == "8090"
+
+
+def test_zenoh_mode_comes_from_hiril_zenoh_mode_unless_given(tmp_path: Path) -> None:
+    rc, cmd, _ = dry_run(tmp_path, "gate", HIRIL_ZENOH_MODE="peer")
+    assert rc == 0 and flag(cmd, "--zenoh-mode") == "peer"
+    rc, cmd, _ = dry_run(tmp_path, "sim", "--zenoh-mode", "client", HIRIL_ZENOH_MODE="peer")
+    assert rc == 0 and cmd.count("--zenoh-mode") == 1 and flag(cmd, "--zenoh-mode") == "client"
+    rc, cmd, _ = dry_run(tmp_path, "router", HIRIL_ZENOH_MODE="peer")
+    assert rc == 0 and "--zenoh-mode" not in cmd  # the router is a router

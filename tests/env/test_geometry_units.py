@@ -107,3 +107,41 @@ def test_kinematic_obs_ego_frame(road):
     np.testing.assert_allclose(first[:5], [1.0, 0.2, 3.2 / 30, 0.0, 0.0], atol=1e-6)
     assert obs[EGO_FEATURES + VEHICLE_FEATURES + 1] == pytest.approx(1.0)  # a: 30 m ahead
     assert not obs[EGO_FEATURES + 2 * VEHICLE_FEATURES:].any()  # third slot empty
+
+
+def test_kinematic_obs_gaps_are_bumper_to_bumper_and_order_by_gap(road):
+    ego = EgoFrame(x=20.0, y=0.0, heading=0.0, speed=5.0, steer=0.0, accel_cmd=0.0, s=20.0, d=0.0,
+                   lane_offset=0.0, heading_error=0.0, goal_s=120.0)
+    # a truck 6 m ahead and 3.2 m left; a bus 12 m ahead in the ego's lane; a sedan 9 m behind
+    tr = Traffic(["t", "b", "s"], [26.0, 32.0, 11.0], [3.2, 0.0, 0.0], [0.0] * 3, [5.0, 4.0, 4.0],
+                 [7.1, 12.0, 4.5], [2.4, 2.5, 1.8], [2, 1, 1], ["truck", "bus", "passenger"])
+    obs = kinematic_obs(ego, tr, road, k_nearest=3, max_speed=10.0, max_steer=0.5, goal_distance=100.0, gaps=True)
+    blocks = obs[EGO_FEATURES:].reshape(3, VEHICLE_FEATURES)
+    # truck: 6 - 4.5/2 - 7.1/2 = 0.2 m ahead, 3.2 - 1.8/2 - 2.4/2 = 1.1 m left; bus: 12 - 2.25 - 6 = 3.75 m
+    # ahead, laterally overlapping (0); sedan: 9 - 4.5 = 4.5 m behind. Nearest = smallest gap.
+    np.testing.assert_allclose(blocks[:, 1] * 30, [0.2, 3.75, -4.5], atol=1e-5)
+    np.testing.assert_allclose(blocks[:, 2] * 30, [1.1, 0.0, 0.0], atol=1e-5)
+    np.testing.assert_allclose(blocks[:, 7] * 10, [7.1, 12.0, 4.5], atol=1e-5)
+    centre = kinematic_obs(ego, tr, road, k_nearest=3, max_speed=10.0, max_steer=0.5, goal_distance=100.0)
+    np.testing.assert_allclose(centre[EGO_FEATURES:].reshape(3, VEHICLE_FEATURES)[:, 1] * 30, [6.0, -9.0, 12.0],
+                               atol=1e-5)  # centre offsets (gaps=False): the sedan before the bus
+
+
+def test_env_default_obs_uses_gaps_and_the_switch_restores_centre_offsets():
+    from hiril.env import DriveEnv, EnvConfig
+
+    for gaps in (True, False):
+        env = DriveEnv("s0", config=EnvConfig(obs_gaps=gaps))
+        try:
+            obs, _ = env.reset(seed=0)
+            sc = env.scene()
+        finally:
+            env.close()
+        nearest = obs[EGO_FEATURES:EGO_FEATURES + VEHICLE_FEATURES]
+        ego = sc.ego
+        dists = sorted(math.hypot(v.x - ego.x, v.y - ego.y) for v in sc.others)
+        if gaps:
+            assert math.hypot(nearest[1], nearest[2]) * 30 < dists[0] - 2.0  # at least the two half-lengths shorter
+        else:
+            assert math.hypot(nearest[1], nearest[2]) * 30 == pytest.approx(dists[0], abs=1e-3)
+    assert EnvConfig().obs_gaps

@@ -40,3 +40,49 @@ def test_obs_noise_perturbs_what_the_agent_sees_by_the_given_std(tmp_path: Path)
 def test_negative_obs_noise_is_refused() -> None:
     with pytest.raises(ValueError, match="obs_noise must be >= 0"):
         TrainConfig(obs_noise=-0.1)
+
+
+def test_sensor_range_hides_only_the_vehicles_beyond_the_episode_range(tmp_path: Path) -> None:
+    from hiril.env.observation import EGO_FEATURES, VEHICLE_FEATURES
+
+    cfg = TrainConfig(algo="hiril", seed=2, episodes=1, max_steps=60, learning_starts=10**6, sensor_range=(12.0, 12.0),
+                      eval_every=0, threads=1, progress=False, run_dir=tmp_path / "r")
+    tr = Trainer(cfg)
+    try:
+        obs, _ = tr.env.reset(seed=5)
+        tr._range = 12.0
+        seen = tr._perceive(obs)
+        slots, kept = obs[EGO_FEATURES:].reshape(-1, VEHICLE_FEATURES), seen[EGO_FEATURES:].reshape(-1, VEHICLE_FEATURES)
+        dist = np.hypot(slots[:, 1], slots[:, 2]) * 30.0
+        near = (slots[:, 0] > 0.5) & (dist <= 12.0)
+        assert near.any() and (~near & (slots[:, 0] > 0.5)).any(), "S0 at reset has vehicles on both sides of 12 m"
+        np.testing.assert_array_equal(kept[near], slots[near])  # the near ones untouched
+        assert (kept[~near] == 0).all()  # the far ones read as absent slots
+        np.testing.assert_array_equal(seen[:EGO_FEATURES], obs[:EGO_FEATURES])  # the ego's own features untouched
+    finally:
+        tr.close()
+
+
+def test_bad_sensor_range_is_refused_and_bev_runs_without_it(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="0 <= lo <= hi"):
+        TrainConfig(sensor_range=(30.0, 10.0))
+    assert TrainConfig().sensor_range == (0.0, 60.0)  # the default
+    tr = Trainer(TrainConfig(obs="bev", episodes=1, eval_every=0, threads=1, progress=False, run_dir=tmp_path / "bev"))
+    try:
+        obs, _ = tr.env.reset(seed=1)
+        np.testing.assert_array_equal(tr._perceive(obs), obs)  # the raster has no vehicle slots to hide
+    finally:
+        tr.close()
+
+
+def test_evaluation_uses_the_observation_the_run_trained_on() -> None:
+    from hiril.evaluate import env_for_run
+
+    for cfg, gaps in (({"obs": "kinematic", "obs_gaps": True}, True), ({"obs": "kinematic", "obs_gaps": False}, False),
+                      ({"obs": "kinematic"}, False)):  # a run from before the switch: centre offsets
+        env = env_for_run(cfg, "s0")
+        try:
+            assert env.cfg.obs_gaps is gaps
+        finally:
+            env.close()
+    assert TrainConfig().obs_gaps  # new runs: gaps
