@@ -109,6 +109,8 @@ def main() -> int:
     ap.add_argument("--zenoh-mode", choices=["peer", "client"], default="peer",
                     help="the services' --zenoh-mode (peer: direct links, as hiril.up and compose.yaml run them)")
     a = ap.parse_args()
+    if a.rounds < 1 or a.seconds <= 0:
+        ap.error("--rounds must be >= 1 and --seconds > 0")
     sim_args = ["--scene-every", str(a.scene_every)]
     gate_args = ["--batch-window-ms", str(a.batch_window_ms)]
 

@@ -66,7 +66,7 @@ class AgentConfig:
     """Torch device of the networks."""
     fast_inference: bool = True
     """Act (and score DU) on batches of up to hiril.nets.fast.MAX_ROWS flat observations with the
-    NumPy mirror of the nets (hiril.nets.fast: same formulas, ~3-4x less time per gate step);
+    NumPy mirror of the nets (hiril.nets.fast: same formulas, about half the time per gate step);
     False = always torch. The random draws differ from torch's, the distributions do not."""
 
     def __post_init__(self) -> None:

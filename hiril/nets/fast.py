@@ -2,13 +2,15 @@
 
 The gate (embedded and distributed) calls pi(s) and DU(s, a) on one to a few states per
 step. At that size torch spends its time in dispatch and nn.Module plumbing, not in
-arithmetic: bench/biqn.py and bench/transport.py measured the same pass about 4x faster in
-NumPy when warm, and about 3x faster when it runs right after the process slept (the gate's
-case: it waits for the next StepObs between calls, and a cold torch call was 0.7-0.9 ms).
+arithmetic: `python bench/biqn.py --obs-dim 66` measured DU of one state-action at p50
+0.16 ms here against 0.31 ms in torch, and the gate's whole a_RL + DU decision took about half
+as long, also right after the process slept (its case: it waits for the next StepObs between
+calls; 0.47 against 0.95 ms p50, docs/biqn.md).
 
 :class:`FastPolicy` holds *views* of the torch parameters (``Tensor.numpy()`` shares their
 memory), so optimizer steps and ``load_state_dict`` (both in place) are seen without a copy;
-it checks each call that no parameter was replaced (``.to()``, a new module) and refuses then.
+:meth:`FastPolicy.valid` tells when a parameter was replaced or moved (``.to()``, a new
+Parameter), and the agents then build a new mirror.
 Only flat (kinematic) observations on the CPU are supported (:func:`supports`); everything
 else keeps the torch path. The formulas are those of hiril.nets.actor / critic / bayes /
 embedding, line for line; tests/nets/test_fast.py checks both give the same numbers for the

@@ -1,5 +1,7 @@
-"""--obs-noise: the agent trains on noisy observations of the given std; the operator and
-the periodic evaluation see the clean ones; a bad value is refused."""
+"""What the agent sees in training: --obs-noise (noisy observations of the given std),
+--sensor-range (vehicles beyond a per-episode range hidden); the operator and the periodic
+evaluation see the clean observation; hiril.evaluate uses the run's own (gaps or centre
+offsets); bad values are refused."""
 
 from __future__ import annotations
 
