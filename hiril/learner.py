@@ -215,7 +215,7 @@ class LearnerService:
         values = self.values()
         if rec:
             self.state.rundir.append("train_stats.jsonl", {**rec, **values, "t": time.time()})
-        self.metrics.publish({**values, **{f"train/{k}": x for k, x in rec.items()}}, int(values["learner/received"]))
+        self.metrics.publish({**values, **rec}, int(values["learner/received"]))  # rec keys are train/... already
 
     def close(self) -> None:
         self._flush()

@@ -81,6 +81,9 @@ def test_two_workers_reach_learner_labelled_and_weights_flow_back(stack: Stack) 
         else:
             assert t.source == "fallback" and t.delta == 0 and t.action == t.action_h
     assert {t.station for t in trs if t.source == "human"} == {"op-0", "op-1"}
+    learner = w.latest("learner-0")  # its update stats use the embedded trainer's names (train/...)
+    assert learner.get("train/n_updates", 0) > 0 and "train/critic_loss" in learner
+    assert not any(k.startswith("train/train/") for k in learner)
     for wid in ("sim-0", "sim-1"):  # weights flow back: versions rise, never fall, per worker
         vs = [t.weight_version for t in trs if t.worker == wid]
         assert vs == sorted(vs) and vs[-1] >= 1
