@@ -206,17 +206,14 @@ class BaseAgent:
         c = self.config
         return exploration_std(self.env_steps, c.expl_start, c.expl_end, c.expl_decay_steps)
 
-    def _obs_tensor(self, obs: np.ndarray) -> Tensor:
-        o = np.asarray(obs, dtype=np.float32)
-        if o.shape[1:] != self.obs_shape or o.ndim != len(self.obs_shape) + 1:
-            raise ValueError(f"obs must be [B, {', '.join(map(str, self.obs_shape))}], got {o.shape}")
-        return torch.as_tensor(o, device=self.device)
-
     def _check_obs(self, obs: np.ndarray) -> np.ndarray:
         o = np.asarray(obs, dtype=np.float32)
         if o.shape[1:] != self.obs_shape or o.ndim != len(self.obs_shape) + 1:
             raise ValueError(f"obs must be [B, {', '.join(map(str, self.obs_shape))}], got {o.shape}")
         return o
+
+    def _obs_tensor(self, obs: np.ndarray) -> Tensor:
+        return torch.as_tensor(self._check_obs(obs), device=self.device)
 
     def _fast_critic(self) -> nn.Module | None:
         """The critic the NumPy path mirrors for risk scoring (None: actor only)."""
@@ -234,11 +231,14 @@ class BaseAgent:
             self._fast = fast.FastPolicy(self.actor, critic) if fast.supports(self.actor, critic) else False
         return self._fast or None
 
-    def _act_tensor(self, act: np.ndarray, b: int) -> Tensor:
+    def _check_act(self, act: np.ndarray, b: int) -> np.ndarray:
         a = np.asarray(act, dtype=np.float32)
         if a.shape != (b, self.act_dim):
             raise ValueError(f"act must be [{b}, {self.act_dim}], got {a.shape}")
-        return torch.as_tensor(a, device=self.device)
+        return a
+
+    def _act_tensor(self, act: np.ndarray, b: int) -> Tensor:
+        return torch.as_tensor(self._check_act(act, b), device=self.device)
 
     @torch.inference_mode()
     def act(self, obs: np.ndarray, explore: bool) -> np.ndarray:
@@ -248,7 +248,7 @@ class BaseAgent:
         """
         o = self._check_obs(obs)
         fast = self.fast_policy(o.shape[0])
-        a = fast.actor(o) if fast is not None else self.actor(self._obs_tensor(o)).cpu().numpy()  # [B, A]
+        a = fast.actor(o) if fast is not None else self.actor(torch.as_tensor(o, device=self.device)).cpu().numpy()
         if explore:
             std = self.exploration_std()
             a = np.clip(a + std * self.rng_act.standard_normal(a.shape), -1.0, 1.0)

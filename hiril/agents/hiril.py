@@ -94,9 +94,7 @@ class HiRILAgent(DistributionalAgent):
         fast = self.fast_policy(len(obs))
         if fast is not None and fast.has_critic:  # the gate's per-step case: the NumPy mirror
             o = self._check_obs(obs)
-            a = np.asarray(act, dtype=np.float32)
-            if a.shape != (o.shape[0], self.act_dim):
-                raise ValueError(f"act must be [{o.shape[0]}, {self.act_dim}], got {a.shape}")
+            a = self._check_act(act, o.shape[0])
             taus = self.rng_fast.random(cfg.k_tau, dtype=np.float32)  # one set shared by the batch (shared_taus)
             z = fast.critic_z(o, a, taus, fast.bayes_samples(cfg.k_theta, self.rng_fast))  # [B, K_theta, K_tau]
             return du_numpy(z.astype(np.float64), DUMode(self.config.du_mode), float(cfg.sigma_z))  # Eq. (16)-(20)

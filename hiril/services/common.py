@@ -20,7 +20,7 @@ from typing import TypeVar
 
 from hiril.transport.keys import Keys, check_id
 from hiril.transport.messages import Metrics
-from hiril.transport.session import MODES, Node, check_endpoint, session_config
+from hiril.transport.session import Node, check_endpoint, session_config
 
 log = logging.getLogger(__name__)
 
@@ -53,9 +53,7 @@ class ServiceConfig:
 
     def __post_init__(self) -> None:
         check_endpoint(self.zenoh)
-        if self.zenoh_mode not in MODES:
-            raise ValueError(f"--zenoh-mode must be one of {', '.join(MODES)}, got {self.zenoh_mode!r}")
-        session_config(self.zenoh, self.zenoh_mode, self.zenoh_listen)  # a bad --zenoh-listen fails here
+        session_config(self.zenoh, self.zenoh_mode, self.zenoh_listen)  # a bad --zenoh-mode / -listen fails here
         Keys(self.run)
         if self.connect_timeout_s <= 0 or self.metrics_every_s <= 0:
             raise ValueError("connect_timeout_s and metrics_every_s must be > 0 (seconds)")

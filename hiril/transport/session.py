@@ -126,7 +126,7 @@ def session_config(endpoint: str, mode: str = "client", listen: str = "") -> zen
         return client_config(endpoint)
     if mode == "peer":
         return peer_config(endpoint, listen)
-    raise ValueError(f"zenoh mode must be one of {', '.join(MODES)}, got {mode!r}")
+    raise ValueError(f"--zenoh-mode must be one of {', '.join(MODES)}, got {mode!r}")
 
 
 def router_config(listen: list[str] | str) -> zenoh.Config:

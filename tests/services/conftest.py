@@ -10,10 +10,7 @@ from stack_helpers import Stack
 
 @pytest.fixture(scope="module")
 def stack(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Stack]:
-    s = Stack(tmp_path_factory.mktemp("stack") / "run")
-    try:
+    with Stack(tmp_path_factory.mktemp("stack") / "run") as s:
         yield s
-    finally:
-        s.close()
 
 

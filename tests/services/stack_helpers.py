@@ -115,6 +115,12 @@ class Stack:
         return self.start(wid, "hiril.sim", ["--worker-id", wid, "--scenario", "0", "--seed", wid[-1],
                                              "--time-limit-s", str(self.time_limit_s)])
 
+    def __enter__(self) -> Stack:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.close()
+
     def close(self) -> dict[str, int]:
         self.watch.close()
         self.node.close()

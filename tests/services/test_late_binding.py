@@ -25,12 +25,9 @@ pytestmark = pytest.mark.timeout(240)
 
 @pytest.fixture(scope="module")
 def stack(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Stack]:
-    s = Stack(tmp_path_factory.mktemp("late") / "run", sims=1, stations=0, tau=0.0, time_limit_s=60.0,
-              learner_args=("--no-train",), mode="peer")  # peer mode: the services link directly
-    try:
+    with Stack(tmp_path_factory.mktemp("late") / "run", sims=1, stations=0, tau=0.0, time_limit_s=60.0,
+               learner_args=("--no-train",), mode="peer") as s:  # peer mode: the services link directly
         yield s
-    finally:
-        s.close()
 
 
 def test_person_inputs_apply_within_the_step_and_label_the_transition(stack: Stack) -> None:

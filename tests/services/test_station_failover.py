@@ -23,12 +23,9 @@ REVOKES = ("human/revoked/liveliness", "human/revoked/silence")
 
 @pytest.fixture(scope="module")
 def one_worker(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Stack]:
-    s = Stack(tmp_path_factory.mktemp("failover") / "run", sims=2, stations=1, tau=0.0, time_limit_s=20.0,
-              learner_args=("--no-train",), mode="peer")  # peer mode: the services link directly
-    try:
+    with Stack(tmp_path_factory.mktemp("failover") / "run", sims=2, stations=1, tau=0.0, time_limit_s=20.0,
+               learner_args=("--no-train",), mode="peer") as s:  # peer mode: the services link directly
         yield s
-    finally:
-        s.close()
 
 
 def test_a_worker_waiting_for_a_station_does_not_stall_the_others(one_worker: Stack) -> None:

@@ -21,6 +21,7 @@ from hiril.transport.messages import (
     SCHEMA_VERSION, OperatorInput, StationMessage, StepObs, obs_from_bytes, obs_to_bytes,
 )
 from hiril.transport.session import Node, QueueSubscriber, open_client
+from waiting import wait_until
 
 WAIT = 10.0  # s, upper bound of every wait on the network
 
@@ -224,10 +225,8 @@ def test_peers_link_directly_and_get_every_sample_once(router: RouterProcess) ->
             Node.connect(router.endpoint, keys, "gate", "g0", mode="peer") as b, \
             Node.connect(router.endpoint, keys, "station", "s0") as c:
         zid_b = str(b.session.info.zid())
-        deadline = time.monotonic() + WAIT
-        while zid_b not in {str(z) for z in a.session.info.peers_zid()}:
-            assert time.monotonic() < deadline, "the peers never linked directly"
-            time.sleep(0.02)
+        wait_until(lambda: zid_b in {str(z) for z in a.session.info.peers_zid()}, WAIT, "a direct link between the peers",
+                   poll_s=0.02)
         at_b, at_c = b.subscribe(keys.obs("w0"), capacity=4096), c.subscribe(keys.obs("w0"), capacity=4096)
         probe_c = c.subscribe(keys.obs("w0") + "/probe")
         _settle(c, keys.obs("w0") + "/probe", probe_c, a)
