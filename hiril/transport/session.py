@@ -147,11 +147,10 @@ def open_client(endpoint: str, timeout_s: float = 10.0, retry_s: float = 0.1, mo
     cfg_endpoint = check_endpoint(endpoint)
     if timeout_s <= 0 or retry_s <= 0:
         raise ValueError("timeout_s and retry_s must be > 0")
-    session_config(cfg_endpoint, mode, listen)  # a bad mode / listen fails now, not after the timeout
     deadline = time.monotonic() + timeout_s
     last: Exception | None = None
     while True:
-        try:
+        try:  # a bad mode / listen raises ValueError on the first pass, not after the timeout
             session = zenoh.open(session_config(cfg_endpoint, mode, listen))
             if mode == "peer" and not _router_reached(session, deadline):
                 session.close()  # a peer opens without any router: wait for one, as a client does
