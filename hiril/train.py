@@ -160,7 +160,6 @@ class TrainConfig:
             lo, hi = self.sensor_range
             if not 0 <= lo <= hi:
                 raise ValueError(f"sensor_range must be (lo, hi) metres with 0 <= lo <= hi, got {self.sensor_range}")
-
         if self.eval_every < 0 or self.eval_episodes < 1:
             raise ValueError(f"eval_every must be >= 0 (0 = off) and eval_episodes >= 1, got {self.eval_every}, "
                              f"{self.eval_episodes}")
@@ -210,7 +209,7 @@ class Trainer:
         self.monitor = DangerMonitor()
         self.gate = Gate(self.agent, c.intervention(), has_operator=self.operator is not None)
         self.interventions = EpisodeInterventions(c.intervention())
-        self.obs_rng = np.random.default_rng([c.seed, 0x0B5])  # --obs-noise / --sensor-range only (default: unused)
+        self.obs_rng = np.random.default_rng([c.seed, 0x0B5])  # --sensor-range and --obs-noise draws, apart from the rest
         self._range = float("inf")  # this episode's sensing range (--sensor-range)
         self._sensing = c.sensor_range is not None and c.obs == "kinematic"
         if c.sensor_range is not None and not self._sensing:
