@@ -115,6 +115,15 @@ class Stack:
         return self.start(wid, "hiril.sim", ["--worker-id", wid, "--scenario", "0", "--seed", wid[-1],
                                              "--time-limit-s", str(self.time_limit_s)])
 
+    def log_tails(self, lines: int = 40) -> dict[str, str]:
+        """The last ``lines`` lines of each service's log (for failure reports)."""
+        out = {}
+        for name in self.procs:
+            path = self.run_dir.parent / f"{name}.log"
+            if path.exists():
+                out[name] = "\n".join(path.read_text(errors="replace").splitlines()[-lines:])
+        return out
+
     def __enter__(self) -> Stack:
         return self
 

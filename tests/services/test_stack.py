@@ -126,24 +126,37 @@ def test_episode_metrics_match_embedded_definitions_and_sim_view(stack: Stack) -
 
 def test_killing_and_restarting_a_sim_worker(stack: Stack) -> None:
     w = stack.watch
+
+    def mid_episode() -> bool:  # kill well inside an episode, so that it has steps to end
+        mine = [t for t in transitions(stack) if t.worker == "sim-1"]
+        return bool(mine) and 3 <= mine[-1].step <= 30 and not (mine[-1].terminated or mine[-1].truncated)
+    wait_until(mid_episode, 30, "sim-1 to be a few steps into an episode", poll_s=0.01)
     stack.procs["sim-1"].kill()
     t_kill = time.time()
+    wait_until(lambda: w.latest("gate-0").get("gate/workers") == 1 and w.history("gate-0")[-1].t_ns > t_kill * 1e9,
+               20, "the gate to drop sim-1")
 
-    def aborted() -> list[EpisodeAbort]:
-        return [m for m in decode_log(stack.run_dir / "transitions.log") if isinstance(m, EpisodeAbort)
-                and m.worker == "sim-1"]
-    ab = wait_until(aborted, 20, "the gate to end sim-1's episode")[-1]
-    row = wait_until(lambda: [e for e in episodes(stack) if e["worker"] == "sim-1" and e["episode"] == ab.episode],
-                     20, "the learner to record the aborted episode")[0]
-    assert row["extra"]["truncated"] is True and row["extra"]["end"] == "worker_lost" and row["steps"] == ab.steps
-    n0 = w.latest("learner-0").get("learner/from/sim-0/rl", 0) + w.latest("learner-0").get("learner/from/sim-0/human", 0)
+    def closed() -> list:  # sim-1's last record once its episode is closed: a terminal step or an abort
+        recs = [m for m in decode_log(stack.run_dir / "transitions.log") if m.worker == "sim-1"]
+        last = recs[-1]
+        return [last] if isinstance(last, EpisodeAbort) or last.terminated or last.truncated else []
+    last = wait_until(closed, 20, "sim-1's open episode to be closed in the learner's log")[0]
+    if isinstance(last, EpisodeAbort):  # the usual case: killed mid-episode
+        ab = last
+        steps = [t.step for t in transitions(stack) if t.worker == "sim-1" and t.episode == ab.episode]
+        assert ab.steps == len(steps) and steps == list(range(ab.steps))
+        row = wait_until(lambda: [e for e in episodes(stack) if e["worker"] == "sim-1" and e["episode"] == ab.episode],
+                         20, "the learner to record the aborted episode")[0]
+        assert row["extra"]["truncated"] is True and row["extra"]["end"] == "worker_lost" and row["steps"] == ab.steps
+    # else the episode ended on its own in the milliseconds before the kill: nothing was left open.
+    n0 = sum(v for k, v in w.latest("learner-0").items() if k.startswith("learner/from/sim-0/"))
     wait_until(lambda: sum(v for k, v in w.latest("learner-0").items() if k.startswith("learner/from/sim-0/")) > n0 + 20,
                60, "sim-0 to go on alone")
     stack.start_sim("sim-1")  # rejoin with the same id
-    wait_until(lambda: [t for t in transitions(stack) if t.worker == "sim-1" and t.episode > ab.episode
+    wait_until(lambda: [t for t in transitions(stack) if t.worker == "sim-1" and t.episode > last.episode
                         and t.t_ns > t_kill * 1e9], 60, "sim-1 to rejoin and deliver transitions")
     later = sorted({t.episode for t in transitions(stack) if t.worker == "sim-1" and t.t_ns > t_kill * 1e9})
-    assert later[0] == ab.episode + 1  # the episode count carries on
+    assert later[0] == last.episode + 1  # the episode count carries on
 
 
 def test_killed_gate_restarts_and_the_workers_go_on(stack: Stack) -> None:
