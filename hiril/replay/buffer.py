@@ -3,6 +3,12 @@
 Fixed-size ring of numpy arrays; sampling is delegated to a sampler
 (prioritized by default, Table A2). ``terminated`` and ``truncated`` are kept
 apart: bootstrapping uses (1 - terminated) only.
+
+With ``ReplayConfig.human_capacity`` > 0 the storage holds two rings: slots
+[0, capacity) for every transition the agent drove and [capacity, capacity +
+human_capacity) for the human-driven (D2) ones, so that demonstrations are not
+pushed out by the RL data recorded after them (not in the paper; see the field).
+One sampler (one sum tree) spans both rings, so Eq. (26)-(28) are unchanged.
 """
 
 from __future__ import annotations
@@ -73,12 +79,20 @@ class ReplayConfig:
     weight_norm: Literal["batch", "buffer"] = "batch"
     """IS weights divided by their max over the batch ("batch", Dopamine) or over the
     whole buffer ("buffer", OpenAI baselines); see PrioritizedSampler."""
+    human_capacity: int = 0
+    """Extra slots kept for human-driven (D2) transitions, in a ring of their own: with > 0
+    they are never overwritten by later RL transitions, only by newer human ones (DQfD,
+    Hester et al. 2018, keeps its demonstrations for good). 0 = one ring for both, the
+    paper's Table A1. Not in the paper: in S0 the expert's braking behind a slow leader
+    happens in the first ~150 episodes, which a 38,400 ring has overwritten by episode 400."""
 
     def __post_init__(self) -> None:
         if self.weight_norm not in ("batch", "buffer"):
             raise ValueError(f"replay weight_norm must be 'batch' or 'buffer', got {self.weight_norm!r}")
         if not isinstance(self.capacity, int) or self.capacity < 1:
             raise ValueError(f"replay capacity must be a positive int, got {self.capacity!r}")
+        if not isinstance(self.human_capacity, int) or self.human_capacity < 0:
+            raise ValueError(f"replay human_capacity must be an int >= 0 (0 = one ring), got {self.human_capacity!r}")
         if self.alpha < 0:
             raise ValueError(f"replay alpha must be >= 0, got {self.alpha}")
         if self.beta < 0:
@@ -92,7 +106,10 @@ _ACTIONS = ("action", "a_rl", "a_h")
 
 
 class ReplayBuffer:
-    """Ring buffer of transitions with an injected sampler (prioritized by default)."""
+    """Ring buffer of transitions with an injected sampler (prioritized by default).
+
+    ``pos`` / ``size`` are the main ring's; ``h_pos`` / ``h_size`` the human ring's
+    (always 0 with ``human_capacity`` = 0). ``len(buffer)`` counts both."""
 
     def __init__(
         self,
@@ -107,7 +124,7 @@ class ReplayBuffer:
         self.obs_shape = tuple(int(d) for d in obs_shape)
         self.act_dim = int(act_dim)
         self.config = config
-        cap = config.capacity
+        cap = config.capacity + config.human_capacity  # slots in all
         self.sampler: Sampler = sampler if sampler is not None else (
             PrioritizedSampler(cap, config.alpha, config.beta, config.eps, config.weight_norm) if config.prioritized else UniformSampler()
         )
@@ -117,17 +134,35 @@ class ReplayBuffer:
             **{k: np.zeros((cap, self.act_dim), dtype=np.float32) for k in _ACTIONS},
             **{k: np.zeros(cap, dtype=t) for k, t in _SCALARS.items()},
         }
-        self.pos = 0  # next slot to write
-        self.size = 0  # number of valid slots
+        self.pos = 0  # next slot of the main ring to write
+        self.size = 0  # valid slots of the main ring: [0, size)
+        self.h_pos = 0  # next slot of the human ring, relative to its start (capacity)
+        self.h_size = 0  # valid slots of the human ring: [capacity, capacity + h_size)
         self.n_added = 0  # total transitions ever added
 
     def __len__(self) -> int:
-        return self.size
+        return self.size + self.h_size
 
     @property
     def n_human(self) -> int:
         """Number of stored D2 (human) transitions."""
-        return int(self._data["delta"][: self.size].sum())
+        return int(self._data["delta"][: self.size].sum()) + self.h_size
+
+    def _ring_write(self, n: int, human: bool) -> np.ndarray:
+        """Slots for ``n`` new rows of one ring (advancing it)."""
+        if human:
+            cap = self.config.human_capacity
+            idx = self.config.capacity + (self.h_pos + np.arange(n)) % cap
+            self.h_pos, self.h_size = int((self.h_pos + n) % cap), min(self.h_size + n, cap)
+        else:
+            cap = self.config.capacity
+            idx = (self.pos + np.arange(n)) % cap
+            self.pos, self.size = int((self.pos + n) % cap), min(self.size + n, cap)
+        return idx.astype(np.int64)
+
+    def _slots_of_rank(self, rank: np.ndarray) -> np.ndarray:
+        """The rank-th valid slot (main ring first), for samplers that draw ranks."""
+        return np.where(rank < self.size, rank, rank - self.size + self.config.capacity)
 
     def add(self, t: Transition) -> np.ndarray:
         """Store one transition or a batch (leading B axis). Returns the slots written, int64 [B]."""
@@ -151,13 +186,17 @@ class ReplayBuffer:
         for k in ("reward", "du_rl", "du_h"):
             if not np.all(np.isfinite(fields[k])):
                 raise ValueError(f"Transition.{k} contains NaN/inf")
-        if b > self.config.capacity:
-            raise ValueError(f"cannot add {b} transitions at once to a buffer of capacity {self.config.capacity}")
-        idx = (self.pos + np.arange(b)) % self.config.capacity  # [B]
+        human = fields["delta"].astype(bool) if self.config.human_capacity > 0 else np.zeros(b, dtype=bool)
+        n_h = int(human.sum())
+        if b - n_h > self.config.capacity or n_h > self.config.human_capacity:
+            raise ValueError(f"cannot add {b} transitions ({n_h} human) at once to a buffer of capacity "
+                             f"{self.config.capacity} (+ {self.config.human_capacity} human slots)")
+        idx = np.empty(b, dtype=np.int64)  # [B], in the order given
+        idx[~human] = self._ring_write(b - n_h, human=False)
+        if n_h:
+            idx[human] = self._ring_write(n_h, human=True)
         for k, v in fields.items():
             self._data[k][idx] = v
-        self.pos = int((self.pos + b) % self.config.capacity)
-        self.size = min(self.size + b, self.config.capacity)
         self.n_added += b
         self.sampler.on_add(idx)
         return idx
@@ -165,17 +204,21 @@ class ReplayBuffer:
     def get(self, indices: np.ndarray) -> Transition:
         """The stored transitions at ``indices`` (int [B]) as a batched Transition (copies)."""
         idx = np.asarray(indices, dtype=np.int64)
-        if np.any(idx < 0) or np.any(idx >= self.size):
-            raise IndexError(f"replay index out of range [0, {self.size})")
+        c = self.config.capacity
+        if np.any(idx < 0) or np.any((idx >= self.size) & ((idx < c) | (idx >= c + self.h_size))):
+            extra = f" or [{c}, {c + self.h_size})" if self.config.human_capacity else ""
+            raise IndexError(f"replay index out of range [0, {self.size}){extra}")
         return Transition(**{k: self._data[k][idx] for k in Transition._fields})
 
     def sample(self, batch_size: int, rng: np.random.Generator) -> ReplayBatch:
         """Draw batch_size transitions (with replacement) via the sampler."""
         if batch_size < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
-        if self.size == 0:
+        if len(self) == 0:
             raise ValueError("cannot sample from an empty replay buffer; add transitions first")
-        idx, w = self.sampler.sample(self.size, batch_size, rng)
+        idx, w = self.sampler.sample(len(self), batch_size, rng)
+        if getattr(self.sampler, "draws_ranks", False):
+            idx = self._slots_of_rank(idx)
         t = self.get(idx)
         return ReplayBatch(*t, indices=idx, weights=w.astype(np.float32))
 
@@ -189,10 +232,14 @@ class ReplayBuffer:
         Arrays are returned as torch tensors (copies), so the dict is safe for
         torch.save / torch.load(weights_only=True).
         """
+        c = self.config.capacity
         return _tensors({
             "data": {k: v[: self.size].copy() for k, v in self._data.items()},
             "pos": self.pos,
             "size": self.size,
+            "human_data": {k: v[c: c + self.h_size].copy() for k, v in self._data.items()},
+            "h_pos": self.h_pos,
+            "h_size": self.h_size,
             "n_added": self.n_added,
             "sampler": self.sampler.state_dict(),
         })
@@ -200,13 +247,20 @@ class ReplayBuffer:
     def load_state_dict(self, state: dict) -> None:
         state = _arrays(state)
         size = int(state["size"])
+        h_size = int(state.get("h_size", 0))  # checkpoints from before human_capacity have none
         if size > self.config.capacity:
             raise ValueError(f"checkpoint holds {size} transitions, more than this buffer's capacity {self.config.capacity}")
-        for k, v in state["data"].items():
-            if v.shape[1:] != self._data[k].shape[1:]:
-                raise ValueError(f"replay field {k} shape {v.shape[1:]} does not match buffer {self._data[k].shape[1:]}")
-            self._data[k][:size] = v
+        if h_size > self.config.human_capacity:
+            raise ValueError(f"checkpoint holds {h_size} human transitions in their own ring; this buffer has "
+                             f"human_capacity {self.config.human_capacity}: set --replay.human-capacity to at least that")
+        c = self.config.capacity
+        for part, start, n in (("data", 0, size), ("human_data", c, h_size)):
+            for k, v in state.get(part, {}).items():
+                if v.shape[1:] != self._data[k].shape[1:]:
+                    raise ValueError(f"replay field {k} shape {v.shape[1:]} does not match buffer {self._data[k].shape[1:]}")
+                self._data[k][start: start + n] = v
         self.pos, self.size, self.n_added = int(state["pos"]), size, int(state["n_added"])
+        self.h_pos, self.h_size = int(state.get("h_pos", 0)), h_size
         self.sampler.load_state_dict(state["sampler"])
 
 

@@ -25,7 +25,11 @@ class Sampler(Protocol):
 
 
 class UniformSampler:
-    """Uniform sampling with replacement; weights are all 1, priorities are ignored."""
+    """Uniform sampling with replacement; weights are all 1, priorities are ignored.
+
+    Draws ranks 0..n_stored-1 (``draws_ranks``); the buffer maps them onto its slots."""
+
+    draws_ranks = True
 
     def on_add(self, indices: np.ndarray) -> None:
         return None
@@ -56,6 +60,8 @@ class PrioritizedSampler:
     every weight (measured: mean weight ~0.007 after 20 updates), hence "batch".
     """
 
+    draws_ranks = False  # indices are slots (empty slots have zero mass)
+
     def __init__(self, capacity: int, alpha: float, beta: float, eps: float, weight_norm: str = "batch") -> None:
         if weight_norm not in ("batch", "buffer"):
             raise ValueError(f"weight_norm must be 'batch' or 'buffer', got {weight_norm!r}")
@@ -79,12 +85,12 @@ class PrioritizedSampler:
         u = rng.random(batch_size)  # [B]
         values = (np.arange(batch_size) + u) * (total / batch_size)  # [B]
         idx = self.tree.find(values)  # [B]
-        idx = np.minimum(idx, n_stored - 1)  # guard: padding leaves have zero mass anyway
+        # find() never lands on a zero-mass leaf (empty or padding slots), so every index is a stored slot.
         prob = self.tree.get(idx) / total  # [B]
         if self.weight_norm == "batch":
             min_prob = float(prob.min())
         else:
-            stored = self.tree.nodes[self.tree.n_leaves : self.tree.n_leaves + n_stored]
+            stored = self.tree.nodes[self.tree.n_leaves : self.tree.n_leaves + self.tree.capacity]
             min_prob = float(stored[stored > 0].min()) / total
         weights = importance_weights(prob, n_stored, self.beta, min_prob)  # [B]
         return idx, weights

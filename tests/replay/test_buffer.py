@@ -141,3 +141,55 @@ def test_prioritized_sampler_rejects_bad_priorities():
     s = PrioritizedSampler(4, 1.0, 1.0, 1e-3)
     with pytest.raises(ValueError, match="finite and > 0"):
         s.update(np.array([0]), np.array([0.0]))
+
+
+def test_human_ring_keeps_demonstrations_past_the_rl_ring():
+    cfg = ReplayConfig(capacity=4, human_capacity=3)
+    buf = ReplayBuffer((3,), 2, cfg)
+    idx = buf.add(_batch(4, human_every=2))  # rows 0, 2 human
+    assert idx.tolist() == [4, 0, 5, 1]  # human rows go to slots capacity.., RL rows to 0..
+    for start in (10, 20, 30):  # 12 more RL rows: the RL ring turns over three times
+        buf.add(_batch(4, start=start))
+    assert len(buf) == 6 and buf.n_human == 2 and buf.size == 4 and buf.h_size == 2
+    np.testing.assert_array_equal(buf.get(np.array([4, 5])).reward, [0, 2])  # the demonstrations survive
+    assert buf.get(np.array([4, 5])).delta.all()
+    with pytest.raises(IndexError, match=r"\[4, 6\)"):
+        buf.get(np.array([6]))  # an empty human slot
+    with pytest.raises(ValueError, match=r"4 human\) at once"):
+        buf.add(_batch(4, start=40, human_every=1))  # more than the human ring holds
+    buf.add(_batch(3, start=40, human_every=1))
+    buf.add(_batch(1, start=43, human_every=1))  # the 3-slot human ring overwrites its oldest
+    assert buf.h_size == 3 and buf.n_human == 3
+    np.testing.assert_array_equal(np.sort(buf.get(np.arange(4, 7)).reward), [41, 42, 43])
+    with pytest.raises(ValueError, match="human_capacity must be an int >= 0"):
+        ReplayConfig(human_capacity=-1)
+
+
+@pytest.mark.parametrize("prioritized", [True, False])
+def test_sampling_spans_both_rings_and_only_stored_slots(prioritized):
+    buf = ReplayBuffer((3,), 2, ReplayConfig(capacity=8, human_capacity=8, prioritized=prioritized))
+    buf.add(_batch(6, human_every=3))  # 2 human (slots 8, 9), 4 RL (slots 0-3); 10 slots empty
+    b = buf.sample(4000, np.random.default_rng(0))
+    stored = {0, 1, 2, 3, 8, 9}
+    assert set(b.indices.tolist()) == stored  # every stored slot drawn, no empty one
+    counts = np.bincount(b.indices, minlength=16)[sorted(stored)]
+    assert counts.min() > 4000 / 6 * 0.8  # equal priorities (new slots): about uniform
+    assert b.delta[np.isin(b.indices, [8, 9])].all() and not b.delta[b.indices < 8].any()
+
+
+def test_human_ring_round_trips_and_refuses_a_smaller_buffer():
+    buf = ReplayBuffer((3,), 2, ReplayConfig(capacity=4, human_capacity=4))
+    buf.add(_batch(7, human_every=2))
+    buf.update_priorities(np.array([0, 4]), np.array([2.0, 0.5]))
+    other = ReplayBuffer((3,), 2, ReplayConfig(capacity=4, human_capacity=4))
+    blob = io.BytesIO()
+    torch.save(buf.state_dict(), blob)
+    blob.seek(0)
+    state = torch.load(blob, weights_only=True)
+    other.load_state_dict(state)
+    assert (other.size, other.h_size, other.h_pos, other.n_human) == (buf.size, buf.h_size, buf.h_pos, buf.n_human) == (3, 4, 0, 4)
+    a, b = buf.sample(16, np.random.default_rng(1)), other.sample(16, np.random.default_rng(1))
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x, y)
+    with pytest.raises(ValueError, match="human-capacity to at least"):
+        ReplayBuffer((3,), 2, ReplayConfig(capacity=4, human_capacity=0)).load_state_dict(state)
