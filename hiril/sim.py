@@ -33,6 +33,7 @@ from typing import Any
 import msgspec
 import numpy as np
 
+from hiril.env.training_view import TrainingView, check_view_options
 from hiril.services.common import (
     MetricsTicker, ServiceConfig, announce_ready, connect, default_id, parse_cli, setup_logging, stop_on_signals,
 )
@@ -62,6 +63,12 @@ class SimConfig(ServiceConfig):
     obs_gaps: bool = True
     """Kinematic obs: vehicles as bumper-to-bumper gaps (--no-obs-gaps: centre offsets, as before
     2026-12-12); every worker of a run must agree."""
+    sensor_range: tuple[float, float] | None = (0.0, 60.0)
+    """Training view (as hiril.train's --sensor-range): each episode hides the vehicles whose gap
+    is beyond R ~ U[lo, hi] m from the observation the gate and learner get (the stations drive
+    on the full scene); None = off. Every worker of a run should agree."""
+    obs_noise: float = 0.0
+    """Training view (as hiril.train's --obs-noise): Gaussian noise std on the observation; 0 = off."""
     time_limit_s: float | None = None
     """Override the scenario's episode time limit (s)."""
     scene_every: int = 0
@@ -77,6 +84,7 @@ class SimConfig(ServiceConfig):
             check_id(self.worker_id, "--worker-id")
         if self.obs not in ("kinematic", "bev"):
             raise ValueError(f"--obs must be kinematic or bev, got {self.obs!r}")
+        check_view_options(self.sensor_range, self.obs_noise)
         if self.scene_every < 0:
             raise ValueError(f"--scene-every must be >= 0 (0 = on demand only), got {self.scene_every}")
         if self.republish_s <= 0:
@@ -119,6 +127,9 @@ class SimWorker:
         self._stash: deque[ActionCmd] = deque()  # commands met while holding a paced step
         self.inputs_late = 0  # ActionCmd updates applied within a paced step
         self._road: dict[str, Any] = {}
+        space = env.observation_space
+        self.view = TrainingView(cfg.sensor_range, cfg.obs_noise, cfg.seed, space.low, space.high,
+                                 kinematic=cfg.obs == "kinematic")
 
     # -- env side -------------------------------------------------------------------
     def _publish(self, obs: np.ndarray, reward: float, terminated: bool, truncated: bool,
@@ -147,9 +158,11 @@ class SimWorker:
 
     def reset(self, episode: int) -> None:
         self.episode, self.step, self.done, self.ep_reward = episode, 0, False, 0.0
-        obs, info = self.env.reset(seed=episode_seed(self.cfg.seed, episode))
+        seed = episode_seed(self.cfg.seed, episode)
+        obs, info = self.env.reset(seed=seed)
+        self.view.reset(seed)  # per episode: a restarted worker sees an episode as it did before
         self.last_step_t = time.monotonic()
-        self._publish(obs, 0.0, False, False, info, -1)
+        self._publish(self.view(obs), 0.0, False, False, info, -1)
 
     def _hold(self, cmd: ActionCmd) -> list[tuple[float, list[float]]]:
         """Paced step: wait out this step's wall-clock interval, taking the person's fresher
@@ -193,7 +206,7 @@ class SimWorker:
         self.steps_total += 1
         self.ep_reward += float(reward)
         self.done = bool(terminated or truncated)
-        self._publish(obs, reward, terminated, truncated, info, cmd.seq, cmd.scene, info.get("applied_action"))
+        self._publish(self.view(obs), reward, terminated, truncated, info, cmd.seq, cmd.scene, info.get("applied_action"))
         if self.done:
             self.episodes_done += 1
             log.info("episode %d ended after %d steps: reward %.2f, distance %.1f m%s", self.episode, self.step,

@@ -23,6 +23,7 @@ from hiril.agents import CONFIGS, BaseAgent, make_agent
 from hiril.experiments.plots import plot_eval_curves, plot_training_curves
 from hiril.experiments.rundir import RunDir, run_name
 from hiril.gating import Gate
+from hiril.env.training_view import TrainingView, check_view_options
 from hiril.intervention import EpisodeInterventions, InterventionConfig, blend
 from hiril.metrics import EpisodeMetrics, EpisodeRecorder, RollingSummary
 from hiril.replay.buffer import ReplayBuffer, ReplayConfig, Transition
@@ -154,12 +155,7 @@ class TrainConfig:
             raise ValueError(f"operator must be expert, erroneous, novice or none, got {self.operator!r}")
         if self.episodes < 1:
             raise ValueError(f"episodes must be >= 1, got {self.episodes}")
-        if not self.obs_noise >= 0:
-            raise ValueError(f"obs_noise must be >= 0 (a std; 0 = off), got {self.obs_noise}")
-        if self.sensor_range is not None:
-            lo, hi = self.sensor_range
-            if not 0 <= lo <= hi:
-                raise ValueError(f"sensor_range must be (lo, hi) metres with 0 <= lo <= hi, got {self.sensor_range}")
+        check_view_options(self.sensor_range, self.obs_noise)
         if self.eval_every < 0 or self.eval_episodes < 1:
             raise ValueError(f"eval_every must be >= 0 (0 = off) and eval_episodes >= 1, got {self.eval_every}, "
                              f"{self.eval_episodes}")
@@ -209,10 +205,10 @@ class Trainer:
         self.monitor = DangerMonitor()
         self.gate = Gate(self.agent, c.intervention(), has_operator=self.operator is not None)
         self.interventions = EpisodeInterventions(c.intervention())
-        self.obs_rng = np.random.default_rng([c.seed, 0x0B5])  # --sensor-range and --obs-noise draws, apart from the rest
-        self._range = float("inf")  # this episode's sensing range (--sensor-range)
-        self._sensing = c.sensor_range is not None and c.obs == "kinematic"
-        if c.sensor_range is not None and not self._sensing:
+        space = self.env.observation_space
+        # --sensor-range and --obs-noise: their draws come from a generator of their own (view.rng).
+        self.view = TrainingView(c.sensor_range, c.obs_noise, c.seed, space.low, space.high, kinematic=c.obs == "kinematic")
+        if c.sensor_range is not None and c.obs != "kinematic":
             log.info("--sensor-range applies to the kinematic observation only; not used with --obs %s", c.obs)
         self.episode = 0
         self.total_steps = 0
@@ -264,9 +260,8 @@ class Trainer:
         c = self.config
         seed = c.seed * 100_003 + self.episode
         obs, _ = self.env.reset(seed=seed)
-        if self._sensing:
-            self._range = float(self.obs_rng.uniform(*c.sensor_range))
-        obs = self._perceive(obs)
+        self.view.reset()
+        obs = self.view(obs)
         if self.operator is not None:
             self.operator.reset(seed=seed)
         self.monitor.reset()
@@ -292,7 +287,7 @@ class Trainer:
             action = blend(a_rl[None], a_h[None], np.array([delta]))[0]  # Eq. (22)
             self.gate.observe(np.array([delta]))
             next_obs, reward, terminated, truncated, info = self.env.step(action)
-            next_obs = self._perceive(next_obs)
+            next_obs = self.view(next_obs)
             step = self.interventions.record(delta, float(reward))  # Eq. (25)
             self.replay.add(Transition(obs, action, step.reward_shaped, next_obs, terminated, truncated,
                                        delta, a_rl, a_h, float(d.risk_rl[0]), du_h))
@@ -307,23 +302,6 @@ class Trainer:
                 break
         self.episode += 1
         return rec.finish(seed=seed, du_rl_last=float(d.risk_rl[0]), human_at_end=delta)
-
-    def _perceive(self, obs: np.ndarray) -> np.ndarray:
-        """The observation as the agent sees it in training: vehicles beyond this episode's
-        ``sensor_range`` hidden, then ``obs_noise`` added."""
-        from hiril.env.observation import EGO_FEATURES, VEHICLE_FEATURES
-
-        if self._sensing:
-            obs = obs.copy()
-            slots = obs[EGO_FEATURES:].reshape(-1, VEHICLE_FEATURES)  # [present, gx/30, gy/30, ...], nearest first
-            far = np.hypot(slots[:, 1], slots[:, 2]) * 30.0 > self._range
-            slots[far & (slots[:, 0] > 0.5)] = 0.0  # absent, exactly as the env writes a missing vehicle
-        sigma = self.config.obs_noise
-        if sigma <= 0:
-            return obs
-        space = self.env.observation_space
-        noisy = obs + self.obs_rng.normal(0.0, sigma, obs.shape)
-        return np.clip(noisy, space.low, space.high).astype(obs.dtype)
 
     def _accumulate(self, stats: dict[str, float]) -> None:
         for k, v in stats.items():
@@ -368,7 +346,7 @@ class Trainer:
             "episode": self.episode,
             "total_steps": self.total_steps,
             "operator_rng": self._operator_rng_state(),
-            "obs_rng": self.obs_rng.bit_generator.state,
+            "obs_rng": self.view.rng.bit_generator.state,
             "threshold": self.gate.threshold.state_dict(),
             "best": self.best,
             "config": dataclasses.asdict(self.config),
@@ -411,7 +389,7 @@ class Trainer:
         if state.get("operator_rng") and hasattr(self.operator, "rng"):
             self.operator.rng.bit_generator.state = state["operator_rng"]
         if state.get("obs_rng"):
-            self.obs_rng.bit_generator.state = state["obs_rng"]
+            self.view.rng.bit_generator.state = state["obs_rng"]
         self.history = [EpisodeMetrics(**{k: v for k, v in r.items() if k in EpisodeMetrics.__dataclass_fields__})
                         for r in self.rundir.read("episodes.jsonl")][: self.episode]
 

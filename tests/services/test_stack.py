@@ -8,6 +8,7 @@ import json
 import math
 import time
 
+import numpy as np
 import pytest
 
 from hiril.metrics import EpisodeRecorder
@@ -93,6 +94,25 @@ def test_two_workers_reach_learner_labelled_and_weights_flow_back(stack: Stack) 
         by_ep.setdefault((t.worker, t.episode), []).append(t.step)
     for k, steps in by_ep.items():
         assert steps == list(range(len(steps))), k
+
+
+def test_sim_workers_send_the_training_view(stack: Stack) -> None:
+    """Each episode's observations hide the vehicles beyond its sensing range (hiril.sim's default
+    --sensor-range 0 60, the trainer's), drawn from the worker's episode seed."""
+    from hiril.env.observation import EGO_FEATURES, VEHICLE_FEATURES
+    from hiril.env.training_view import TrainingView
+    from hiril.sim import episode_seed
+
+    trs = transitions(stack)
+    fewer_at_reset = 0
+    for t in trs:
+        view = TrainingView((0.0, 60.0), 0.0, 0)
+        r = view.reset(episode_seed(int(t.worker[-1]), t.episode))
+        slots = np.frombuffer(t.obs, dtype="<f4")[EGO_FEATURES:].reshape(-1, VEHICLE_FEATURES)
+        present = slots[:, 0] > 0.5
+        assert (np.hypot(slots[present, 1], slots[present, 2]) * 30.0 <= r + 1e-4).all(), (t.worker, t.episode, r)
+        fewer_at_reset += t.step == 0 and present.sum() < 6  # S0 fills all six slots at reset
+    assert fewer_at_reset > 0
 
 
 def test_episode_metrics_match_embedded_definitions_and_sim_view(stack: Stack) -> None:

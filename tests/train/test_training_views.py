@@ -52,8 +52,8 @@ def test_sensor_range_hides_only_the_vehicles_beyond_the_episode_range(tmp_path:
     tr = Trainer(cfg)
     try:
         obs, _ = tr.env.reset(seed=5)
-        tr._range = 12.0
-        seen = tr._perceive(obs)
+        assert tr.view.reset() == 12.0
+        seen = tr.view(obs)
         slots, kept = obs[EGO_FEATURES:].reshape(-1, VEHICLE_FEATURES), seen[EGO_FEATURES:].reshape(-1, VEHICLE_FEATURES)
         dist = np.hypot(slots[:, 1], slots[:, 2]) * 30.0
         near = (slots[:, 0] > 0.5) & (dist <= 12.0)
@@ -72,7 +72,8 @@ def test_bad_sensor_range_is_refused_and_bev_runs_without_it(tmp_path: Path) -> 
     tr = Trainer(TrainConfig(obs="bev", episodes=1, eval_every=0, threads=1, progress=False, run_dir=tmp_path / "bev"))
     try:
         obs, _ = tr.env.reset(seed=1)
-        np.testing.assert_array_equal(tr._perceive(obs), obs)  # the raster has no vehicle slots to hide
+        tr.view.reset()
+        np.testing.assert_array_equal(tr.view(obs), obs)  # the raster has no vehicle slots to hide
     finally:
         tr.close()
 
@@ -88,3 +89,34 @@ def test_evaluation_uses_the_observation_the_run_trained_on() -> None:
         finally:
             env.close()
     assert TrainConfig().obs_gaps  # new runs: gaps
+
+
+def test_sim_worker_publishes_the_training_view_per_episode_reproducibly() -> None:
+    """hiril.sim applies the same view as the trainer, re-seeded per episode; off with None."""
+    from hiril.env import DriveEnv
+    from hiril.env.observation import EGO_FEATURES, VEHICLE_FEATURES
+    from hiril.env.training_view import TrainingView
+    from hiril.sim import SimConfig, episode_seed
+
+    assert SimConfig(zenoh="tcp/127.0.0.1:7447").sensor_range == TrainConfig().sensor_range  # same default
+    with pytest.raises(ValueError, match="0 <= lo <= hi"):
+        SimConfig(zenoh="tcp/127.0.0.1:7447", sensor_range=(5.0, 1.0))
+    env = DriveEnv("s0")
+    try:
+        obs, _ = env.reset(seed=episode_seed(0, 3))
+        space = env.observation_space
+        a, b = (TrainingView((0.0, 60.0), 0.0, 0, space.low, space.high) for _ in range(2))
+        ranges = [a.reset(episode_seed(0, e)) for e in range(20)]
+        assert len(set(ranges)) == 20 and all(0.0 <= r <= 60.0 for r in ranges)
+        assert b.reset(episode_seed(0, 3)) == ranges[3]  # a restarted worker: episode 3 as before
+        a.reset(episode_seed(0, 3))
+        np.testing.assert_array_equal(a(obs), b(obs))
+        hidden = a(obs)[EGO_FEATURES:].reshape(-1, VEHICLE_FEATURES)[:, 0] < 0.5
+        shown = obs[EGO_FEATURES:].reshape(-1, VEHICLE_FEATURES)[:, 0] > 0.5
+        far = np.hypot(*obs[EGO_FEATURES:].reshape(-1, VEHICLE_FEATURES)[:, 1:3].T) * 30.0 > ranges[3]
+        np.testing.assert_array_equal(hidden & shown, far & shown)
+        off = TrainingView(None, 0.0, 0, space.low, space.high)
+        off.reset(1)
+        assert not off.active and off(obs) is obs
+    finally:
+        env.close()
