@@ -52,6 +52,14 @@ class GateConfig(ServiceConfig):
     computed in one batched call (0 = never wait)."""
     roster_every_s: float = 0.5
     """Publish the Roster this often (s)."""
+    hold_mb: float = 256.0
+    """While no learner is alive, keep the finished transitions (and episode aborts) in memory,
+    up to this many MB, and send them once one is (the oldest beyond are dropped and counted in
+    gate/held_dropped); a learner restart loses nothing but the transitions sent between its
+    death and the gate seeing its liveliness token go (milliseconds). 0 = send regardless."""
+    hold_grace_s: float = 0.5
+    """Send held transitions this long after a learner's token appears (its own discovery of the
+    gate's token, which makes it accept the gate's messages, takes a few ms)."""
     threads: int = 1
     """torch CPU threads."""
 
@@ -60,6 +68,8 @@ class GateConfig(ServiceConfig):
         check_id(self.gate_id, "--gate-id")
         if self.batch_window_ms < 0:
             raise ValueError(f"--batch-window-ms must be >= 0, got {self.batch_window_ms}")
+        if not self.hold_mb >= 0 or not self.hold_grace_s >= 0:
+            raise ValueError(f"--hold-mb and --hold-grace-s must be >= 0, got {self.hold_mb}, {self.hold_grace_s}")
         if self.roster_every_s <= 0 or self.threads < 1:
             raise ValueError("--roster-every-s must be > 0 and --threads >= 1")
         self.train_config()  # validates algo, tau_risk, r_p, du_mode

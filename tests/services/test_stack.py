@@ -200,6 +200,7 @@ def test_killed_gate_restarts_and_the_workers_go_on(stack: Stack) -> None:
 def test_killed_learner_restarts_from_checkpoint_and_log(stack: Stack) -> None:
     w = stack.watch
     wait_until(lambda: (stack.run_dir / "checkpoints" / "last.pt").exists(), 30, "a first checkpoint")
+    t_kill = time.time_ns()
     stack.procs["learner"].kill()
     logged = [m for m in decode_log(stack.run_dir / "transitions.log") if isinstance(m, Transition)]
     version_before = w.latest("gate-0")["weights/version"]
@@ -214,6 +215,26 @@ def test_killed_learner_restarts_from_checkpoint_and_log(stack: Stack) -> None:
     assert first["learner/received"] >= len(logged)
     # The new learner publishes past every version the gate used, and the gate follows.
     wait_until(lambda: w.latest("gate-0")["weights/version"] > version_before, 60, "new weights at the gate")
+    # What the gate finished while no learner was alive was held and reaches the new one.
+    assert max(v.get("gate/held", 0) for m in w.history("gate-0") if m.t_ns > t_kill for v in [m.values]) > 0
+    wait_until(lambda: w.latest("gate-0").get("gate/held", 1) == 0 and w.history("gate-0")[-1].t_ns > t_restart,
+               30, "the gate to send every held transition")
+    t_back = time.time_ns()
+    wait_until(lambda: any(t.t_ns > t_back for t in transitions(stack)), 30, "transitions after the catch-up")
+    trs = [t for t in transitions(stack) if t.t_ns > t_kill - 2_000_000_000]
+    held = [t for t in trs if t_kill < t.t_ns < t_restart + 2_000_000_000]
+    assert len(held) >= 10, len(held)
+    assert w.latest("gate-0").get("gate/held_dropped", 0) == 0
+    for wid in ("sim-0", "sim-1"):  # around the learner's restart each episode's steps run on, no gap ...
+        by_ep: dict[int, list[int]] = {}
+        for t in trs:
+            if t.worker == wid:
+                by_ep.setdefault(t.episode, []).append(t.step)
+        # ... but for what was in flight the moment it died (sent before the gate saw its token go).
+        missing = sum(max(steps) - min(steps) + 1 - len(set(steps)) for steps in by_ep.values())
+        assert missing <= 2, (wid, missing)
+        for steps in by_ep.values():
+            assert len(steps) == len(set(steps)) and steps == sorted(steps)  # nothing twice, in order
 
 
 def test_services_exit_zero_on_sigterm(stack: Stack) -> None:
