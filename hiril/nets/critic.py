@@ -56,9 +56,14 @@ class BIQNConfig:
     """Std of the zero-mean Gaussian weight prior p(theta)."""
     init_sigma: float = 0.05
     """Initial posterior std of every Bayesian weight."""
-    kl_weight: float = 1e-2
+    kl_weight: float = 1 / 38_400
     """Multiplier of KL(q||p) (summed over Bayesian params) added to the batch-mean BIQN loss.
-    Eq. (10)-(11) drop it; without it the posterior std collapses (docs/biqn.md)."""
+    Eq. (5)/(10): the ELBO sums the log-likelihood over the data and subtracts the KL once, so a
+    per-transition (batch-mean) loss carries KL / N; N = 38,400, the replay capacity of Table A1
+    (Blundell et al. 2015 weigh minibatches the same way). Eq. (11) drops the KL term. The
+    earlier default 1e-2 (384x more), chosen on a one-step toy task, pulled the output layer's
+    weight means to 0 and its std to the prior on the driving task, after which the last hidden
+    layer's ReLUs died within ~4,000 steps and Z(s, a) was the same for every state (docs/biqn.md)."""
     conv_channels: tuple[int, ...] = (6, 16)
     """Channels of the BEV conv trunk (Table A1), used when obs_shape is (C, H, W)."""
     sigma_z: float = 0.0

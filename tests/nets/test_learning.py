@@ -98,13 +98,26 @@ def _mean_sigma(critic: BIQNCritic) -> float:
 
 
 @pytest.mark.slow
-def test_epistemic_is_higher_off_the_training_slice_and_does_not_decay():
+def test_epistemic_is_higher_off_the_training_slice():
     g = torch.Generator().manual_seed(1)
-    critic = BIQNCritic((OBS_DIM,), 1, BIQNConfig(), generator=g)  # default kl_weight
+    critic = BIQNCritic((OBS_DIM,), 1, BIQNConfig(), generator=g)  # default kl_weight (1 / 38,400, the ELBO's)
     opt = _train(critic, _linear_reward, 400, g)
     ep_in, ep_out = _epistemic_in_out(critic, g)
     assert ep_out >= 3 * ep_in, (ep_in, ep_out)
     _train(critic, _linear_reward, 1200, g, opt=opt)  # 4x the training on the same data
+    ep_in2, ep_out2 = _epistemic_in_out(critic, g)
+    assert ep_out2 >= 3 * ep_in2, (ep_in2, ep_out2)
+
+
+@pytest.mark.slow
+def test_a_strong_kl_keeps_the_off_slice_epistemic_from_decaying():
+    """kl_weight 1e-2 (the former default, docs/biqn.md): the posterior stays near the prior, so
+    more training on the same slice does not shrink the off-slice epistemic term."""
+    g = torch.Generator().manual_seed(1)
+    critic = BIQNCritic((OBS_DIM,), 1, BIQNConfig(kl_weight=1e-2), generator=g)
+    opt = _train(critic, _linear_reward, 400, g)
+    ep_in, ep_out = _epistemic_in_out(critic, g)
+    _train(critic, _linear_reward, 1200, g, opt=opt)
     ep_in2, ep_out2 = _epistemic_in_out(critic, g)
     assert ep_out2 >= 3 * ep_in2, (ep_in2, ep_out2)
     assert ep_out2 >= 0.7 * ep_out, (ep_out, ep_out2)
