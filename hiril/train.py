@@ -78,10 +78,11 @@ class TrainConfig:
     """HiRIL risk: dual, epistemic or aleatoric (Fig. 6 ablation)."""
     bc: bool = True
     """Behaviour cloning on human samples (hiril, iarl); --no-bc is the ablation."""
-    bc_weight: float = 20.0
+    bc_weight: float = 50.0
     """lambda of Eq. (32). The paper gives none; with the Q term normalised (~1), lambda = 1 let
-    the greedy S0 policy fall from 100% to 0% in a short run (docs/results/s0-short-runs.md), and
-    lambda = 20 transferred from S0 to S2, S4 and S5 where 5 did not (docs/hiril.md)."""
+    the greedy S0 policy fall from 100% to 0% in a short run (docs/results/s0-short-runs.md).
+    With the critic alive (BIQN kl_weight 1/38,400), lambda = 50 against 20 (2 seeds x 400
+    episodes) kept S1 at 100% (20: 50%) and S5 at 87% (20: 65%); docs/results/s0-live-critic."""
     kappa: float | None = None
     """hiril, hula: Huber threshold kappa of the quantile loss (Eq. 13); None = BIQNConfig's."""
     kl_weight: float | None = None

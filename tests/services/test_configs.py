@@ -67,3 +67,11 @@ def test_cli_rejects_a_bad_endpoint_with_exit_2() -> None:
     p = subprocess.run([sys.executable, "-m", "hiril.sim", "--zenoh", "localhost:7447"], capture_output=True,
                        text=True, timeout=60)
     assert p.returncode == 2 and "PROTO/HOST:PORT" in p.stdout + p.stderr
+
+
+def test_learner_trains_with_the_embedded_trainers_defaults() -> None:
+    from hiril.train import TrainConfig
+
+    lc, tc = LearnerConfig(zenoh="tcp/127.0.0.1:7447"), TrainConfig()
+    assert lc.bc_weight == tc.bc_weight == 50.0
+    assert lc.train_config().agent_config() == tc.agent_config()  # same HiRIL config (kl_weight, lambda, ...)
