@@ -20,10 +20,10 @@ import numpy as np
 import torch
 
 from hiril.agents import CONFIGS, BaseAgent, make_agent
+from hiril.env.training_view import TrainingView, check_view_options
 from hiril.experiments.plots import plot_eval_curves, plot_training_curves
 from hiril.experiments.rundir import RunDir, run_name
 from hiril.gating import Gate
-from hiril.env.training_view import TrainingView, check_view_options
 from hiril.intervention import EpisodeInterventions, InterventionConfig, blend
 from hiril.metrics import EpisodeMetrics, EpisodeRecorder, RollingSummary
 from hiril.replay.buffer import ReplayBuffer, ReplayConfig, Transition
