@@ -79,7 +79,7 @@ class GateService:
         self._next_roster = 0.0
         self.counts = {"transitions": 0, "human": 0, "fallback": 0, "rl": 0, "aborts": 0, "batches": 0,
                        "batched_rows": 0, "weight_loads": 0, "input_updates": 0, "held_dropped": 0,
-                       "held_sent": 0}
+                       "held_sent": 0, "resent": 0}
         self.decide_ms: deque[float] = deque(maxlen=2000)  # the latest samples, for percentiles
         self.handoff_ms: deque[float] = deque(maxlen=2000)
         self.turnaround_ms: deque[float] = deque(maxlen=2000)  # StepObs received -> its ActionCmd out
@@ -89,6 +89,7 @@ class GateService:
         self.held: deque[tuple[str, Any, int]] = deque()  # (key, message, bytes) kept while no learner is alive
         self._held_bytes = 0
         self._next_drain = 0.0
+        self.recent: deque[tuple[float, str, Any, int]] = deque()  # (monotonic sent, key, msg, bytes), last resend_s
         self._learner_since: float | None = None  # monotonic time a learner was first seen alive (None: none is)
 
     # -- agent ---------------------------------------------------------------------------
@@ -321,17 +322,43 @@ class GateService:
     def _learner_ready(self) -> bool:
         return self._learner_since is not None and time.monotonic() - self._learner_since >= self.cfg.hold_grace_s
 
+    @staticmethod
+    def _size(msg: Any) -> int:
+        return 256 + len(getattr(msg, "obs", b"")) + len(getattr(msg, "next_obs", b""))
+
+    def _send_tr(self, key: str, msg: Any, n: int | None = None) -> None:
+        """Publish one transition/abort and remember it for cfg.resend_s."""
+        self.node.publish(key, msg)
+        if self.cfg.resend_s > 0 and self.cfg.hold_mb > 0:
+            now = time.monotonic()
+            self.recent.append((now, key, msg, self._size(msg) if n is None else n))
+            while self.recent and self.recent[0][0] < now - self.cfg.resend_s:
+                self.recent.popleft()
+
+    def _learner_back(self) -> None:
+        """A learner appeared after none was alive: what went out in the last resend_s goes again,
+        ahead of what was held meanwhile (the learner drops what it has logged)."""
+        if not self.recent:
+            return
+        log.info("learner back: re-sending the %d transitions of the last %.1f s before the old one left",
+                 len(self.recent), self.cfg.resend_s)
+        again = [(key, msg, n) for _, key, msg, n in self.recent]
+        self.recent.clear()
+        self.held.extendleft(reversed(again))
+        self._held_bytes += sum(n for *_, n in again)
+        self.counts["resent"] += len(again)
+
     def _deliver(self, out: list[tuple[str, Any]]) -> None:
         """Publish ``out`` when a learner is alive and nothing is held; else hold it (behind what is)."""
         if self.cfg.hold_mb <= 0 or (not self.held and self._learner_ready()):
             for key, msg in out:
-                self.node.publish(key, msg)
+                self._send_tr(key, msg)
             return
         if out and not self.held:
             log.warning("no learner alive: holding transitions (up to %.0f MB)", self.cfg.hold_mb)
         limit = self.cfg.hold_mb * 1e6
         for key, msg in out:
-            n = 256 + len(getattr(msg, "obs", b"")) + len(getattr(msg, "next_obs", b""))
+            n = self._size(msg)
             self.held.append((key, msg, n))
             self._held_bytes += n
             while self._held_bytes > limit and self.held:
@@ -348,7 +375,7 @@ class GateService:
         for _ in range(min(HELD_PER_10MS, len(self.held))):
             key, msg, n = self.held.popleft()
             self._held_bytes -= n
-            self.node.publish(key, msg)
+            self._send_tr(key, msg, n)
             self.counts["held_sent"] += 1
         if not self.held:
             log.info("learner alive: every held transition sent (%d so far)", self.counts["held_sent"])
@@ -372,6 +399,7 @@ class GateService:
                         self._learner_since = None
                     elif self._learner_since is None:
                         self._learner_since = time.monotonic()
+                        self._learner_back()
                 if role == "sim" and item.kind == "delete":
                     self._worker_gone(ident)
 

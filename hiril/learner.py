@@ -154,6 +154,9 @@ class LearnerService:
                                       f"worker {msg.worker!r} on the key of {self.keys.chunk(key, 1)!r}",
                                       key, msg.sender))
             return 0
+        if self.state.is_duplicate(msg):  # a gate re-sent it after this learner restarted: logged already
+            self.state.duplicates += 1
+            return 0
         self.state.log.append(payload)  # durable before it counts as delivered (ARCHITECTURE §7)
         if isinstance(msg, EpisodeAbort):
             self.state.abort(msg)
@@ -202,7 +205,7 @@ class LearnerService:
     def values(self) -> dict[str, float]:
         st = self.state
         v = {"learner/received": st.received, "learner/episodes": st.episodes_done, "learner/aborts": st.aborts,
-             "learner/log_records": st.log.records, "weights/version": st.weight_version,
+             "learner/duplicates": st.duplicates, "learner/log_records": st.log.records, "weights/version": st.weight_version,
              "train/updates": st.agent.n_updates if st.agent is not None else 0,
              "replay/size": len(st.replay) if st.replay is not None else 0,
              "replay/human": st.replay.n_human if st.replay is not None else 0, **self.counter.as_metrics()}

@@ -57,6 +57,10 @@ class GateConfig(ServiceConfig):
     up to this many MB, and send them once one is (the oldest beyond are dropped and counted in
     gate/held_dropped); a learner restart loses nothing but the transitions sent between its
     death and the gate seeing its liveliness token go (milliseconds). 0 = send regardless."""
+    resend_s: float = 5.0
+    """When a learner comes back after none was alive, send again what went out in the last this
+    many seconds before the old one left: a killed learner loses what sat in its queue unlogged
+    (the learner drops what it had logged: learner/duplicates). 0 = no re-send."""
     hold_grace_s: float = 0.5
     """Send held transitions this long after a learner's token appears (its own discovery of the
     gate's token, which makes it accept the gate's messages, takes a few ms)."""
@@ -68,8 +72,9 @@ class GateConfig(ServiceConfig):
         check_id(self.gate_id, "--gate-id")
         if self.batch_window_ms < 0:
             raise ValueError(f"--batch-window-ms must be >= 0, got {self.batch_window_ms}")
-        if not self.hold_mb >= 0 or not self.hold_grace_s >= 0:
-            raise ValueError(f"--hold-mb and --hold-grace-s must be >= 0, got {self.hold_mb}, {self.hold_grace_s}")
+        if not self.hold_mb >= 0 or not self.hold_grace_s >= 0 or not self.resend_s >= 0:
+            raise ValueError(f"--hold-mb, --hold-grace-s and --resend-s must be >= 0, got {self.hold_mb}, "
+                             f"{self.hold_grace_s}, {self.resend_s}")
         if self.roster_every_s <= 0 or self.threads < 1:
             raise ValueError("--roster-every-s must be > 0 and --threads >= 1")
         self.train_config()  # validates algo, tau_risk, r_p, du_mode

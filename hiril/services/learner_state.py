@@ -24,6 +24,8 @@ from hiril.transport.messages import EpisodeAbort, Transition, TransitionMessage
 log = logging.getLogger(__name__)
 
 LOG_NAME = "transitions.log"
+SEEN_EPISODES = 64  # episodes per worker remembered for duplicate checks
+ABORTED = 1 << 30  # the "last step" of an aborted episode: nothing of it may follow
 
 
 def to_replay(msg: Transition) -> ReplayTransition:
@@ -53,6 +55,10 @@ class LearnerState:
         self.label_counts: dict[str, int] = {}
         self.recorders: dict[tuple[str, int], EpisodeRecorder] = {}
         self._written: set[tuple[str, int]] = set()  # episodes already in episodes.jsonl (rebuild only)
+        # worker -> {episode: last logged step, ABORTED after its abort}, the latest SEEN_EPISODES
+        # episodes per worker: a gate re-sends what a killed learner may have lost (duplicates()).
+        self.seen: dict[str, dict[int, int]] = {}
+        self.duplicates = 0
         ckpt = self.rundir.checkpoints / "last.pt"
         offset = 0
         if ckpt.exists():
@@ -72,8 +78,22 @@ class LearnerState:
             self.agent = make_agent(self.algo, tuple(obs_shape), 2, self.agent_config)
             self.replay = ReplayBuffer(tuple(obs_shape), 2, self.replay_config)
 
+    def is_duplicate(self, msg: Transition | EpisodeAbort) -> bool:
+        """True when ``msg`` is already logged (a gate's re-send after this learner restarted)."""
+        last = self.seen.get(msg.worker, {}).get(msg.episode)
+        if last is None:
+            return False
+        return last == ABORTED or (isinstance(msg, Transition) and msg.step <= last)
+
+    def _mark(self, worker: str, episode: int, step: int) -> None:
+        eps = self.seen.setdefault(worker, {})
+        eps[episode] = max(step, eps.get(episode, -1))
+        while len(eps) > SEEN_EPISODES:
+            del eps[min(eps)]
+
     def add(self, msg: Transition) -> None:
         """One delivered transition: replay row, episode metrics, label counts."""
+        self._mark(msg.worker, msg.episode, msg.step)
         self._ensure(msg.obs_shape)
         assert self.replay is not None
         self.replay.add(to_replay(msg))
@@ -89,6 +109,7 @@ class LearnerState:
 
     def abort(self, msg: EpisodeAbort) -> None:
         """The worker vanished: its open episode ends as truncated."""
+        self._mark(msg.worker, msg.episode, ABORTED)
         self.aborts += 1
         self._finish(msg.worker, msg.episode, truncated=True, end=msg.reason)
 
@@ -113,6 +134,7 @@ class LearnerState:
             "label_counts": dict(self.label_counts),
             "recorders": {f"{w}|{e}": dict(vars(r)) for (w, e), r in self.recorders.items()},
             "log_offset": self.log.offset,
+            "seen": {w: dict(eps) for w, eps in self.seen.items()},
         }
         self.rundir.checkpoints.mkdir(parents=True, exist_ok=True)
         tmp = self.rundir.checkpoints / "last.pt.tmp"
@@ -138,6 +160,7 @@ class LearnerState:
             rec = EpisodeRecorder.__new__(EpisodeRecorder)
             rec.__dict__.update(d)
             self.recorders[(w, int(e))] = rec
+        self.seen = {w: {int(e): int(n) for e, n in eps.items()} for w, eps in state.get("seen", {}).items()}
         log.info("checkpoint %s: %d transitions, weights v%d", path, self.received, self.weight_version)
         return int(state["log_offset"])
 

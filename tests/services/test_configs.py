@@ -23,7 +23,7 @@ from hiril.up import UpConfig, child_args
     (lambda: GateConfig(algo="ppo"), "algo must be one of"),
     (lambda: GateConfig(r_p=1.0), "r_p"),
     (lambda: GateConfig(max_wait_s=-1.0), "max_wait_s"),
-    (lambda: GateConfig(hold_mb=-1.0), "--hold-mb and --hold-grace-s must be >= 0"),
+    (lambda: GateConfig(hold_mb=-1.0), "--hold-mb, --hold-grace-s and --resend-s must be >= 0"),
     (lambda: SimConfig(obs_noise=-0.5), "obs_noise must be >= 0"),
     (lambda: SimConfig(worker_id="sim 0"), "--worker-id"),
     (lambda: SimConfig(obs="rgb"), "--obs"),

@@ -85,3 +85,22 @@ def test_checkpoint_holds_agent_and_replay(tmp_path: Path) -> None:
     r = make(tmp_path / "run")
     assert (r.agent.n_updates, r.weight_version, len(r.replay)) == (42, 5, 3)
     r.close()
+
+
+def test_logged_transitions_are_known_as_duplicates_across_a_restart(tmp_path: Path) -> None:
+    """A gate re-sends its last seconds after a learner restart; what is logged already is a duplicate."""
+    run = tmp_path / "run"
+    s = make(run)
+    feed(s, [tr("a", 0, 0), tr("a", 0, 1)])
+    s.save()
+    ab = EpisodeAbort(sender="gate-0", worker="b", episode=3, steps=1)
+    feed(s, [tr("a", 0, 2), tr("b", 3, 0), ab])  # after the checkpoint: only in the log
+    s.close()
+    s2 = make(run)  # restart: checkpoint + log
+    try:
+        for m in (tr("a", 0, 0), tr("a", 0, 2), tr("b", 3, 0), ab):
+            assert s2.is_duplicate(m), m
+        for m in (tr("a", 0, 3), tr("a", 1, 0), tr("b", 4, 0), tr("c", 0, 0)):
+            assert not s2.is_duplicate(m), m
+    finally:
+        s2.close()

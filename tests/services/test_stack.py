@@ -225,16 +225,19 @@ def test_killed_learner_restarts_from_checkpoint_and_log(stack: Stack) -> None:
     held = [t for t in trs if t_kill < t.t_ns < t_restart + 2_000_000_000]
     assert len(held) >= 10, len(held)
     assert w.latest("gate-0").get("gate/held_dropped", 0) == 0
-    for wid in ("sim-0", "sim-1"):  # around the learner's restart each episode's steps run on, no gap ...
+    # What the old learner had queued but not logged when it died comes again from the gate's
+    # re-send window; the new learner drops what it had logged.
+    assert w.latest("gate-0").get("gate/resent", 0) > 0
+    wait_until(lambda: w.latest("learner-0").get("learner/duplicates", 0) > 0, 20, "the learner to drop re-sent duplicates")
+    for wid in ("sim-0", "sim-1"):  # around the learner's restart each episode's steps run on: no gap, nothing twice
         by_ep: dict[int, list[int]] = {}
         for t in trs:
             if t.worker == wid:
                 by_ep.setdefault(t.episode, []).append(t.step)
-        # ... but for what was in flight the moment it died (sent before the gate saw its token go).
         missing = sum(max(steps) - min(steps) + 1 - len(set(steps)) for steps in by_ep.values())
-        assert missing <= 2, (wid, missing)
+        assert missing == 0, (wid, missing)
         for steps in by_ep.values():
-            assert len(steps) == len(set(steps)) and steps == sorted(steps)  # nothing twice, in order
+            assert len(steps) == len(set(steps)) and steps == sorted(steps)
 
 
 def test_services_exit_zero_on_sigterm(stack: Stack) -> None:
