@@ -89,7 +89,7 @@ class GateService:
         self.held: deque[tuple[str, Any, int]] = deque()  # (key, message, bytes) kept while no learner is alive
         self._held_bytes = 0
         self._next_drain = 0.0
-        self.recent: deque[tuple[float, str, Any, int]] = deque()  # (monotonic sent, key, msg, bytes), last resend_s
+        self.recent: deque[tuple[float, str, Any]] = deque()  # (monotonic sent, key, msg) of the last resend_s
         self._learner_since: float | None = None  # monotonic time a learner was first seen alive (None: none is)
 
     # -- agent ---------------------------------------------------------------------------
@@ -326,12 +326,12 @@ class GateService:
     def _size(msg: Any) -> int:
         return 256 + len(getattr(msg, "obs", b"")) + len(getattr(msg, "next_obs", b""))
 
-    def _send_tr(self, key: str, msg: Any, n: int | None = None) -> None:
+    def _send_tr(self, key: str, msg: Any) -> None:
         """Publish one transition/abort and remember it for cfg.resend_s."""
         self.node.publish(key, msg)
         if self.cfg.resend_s > 0 and self.cfg.hold_mb > 0:
             now = time.monotonic()
-            self.recent.append((now, key, msg, self._size(msg) if n is None else n))
+            self.recent.append((now, key, msg))
             while self.recent and self.recent[0][0] < now - self.cfg.resend_s:
                 self.recent.popleft()
 
@@ -342,7 +342,7 @@ class GateService:
             return
         log.info("learner back: re-sending the %d transitions of the last %.1f s before the old one left",
                  len(self.recent), self.cfg.resend_s)
-        again = [(key, msg, n) for _, key, msg, n in self.recent]
+        again = [(key, msg, self._size(msg)) for _, key, msg in self.recent]
         self.recent.clear()
         self.held.extendleft(reversed(again))
         self._held_bytes += sum(n for *_, n in again)
@@ -375,7 +375,7 @@ class GateService:
         for _ in range(min(HELD_PER_10MS, len(self.held))):
             key, msg, n = self.held.popleft()
             self._held_bytes -= n
-            self._send_tr(key, msg, n)
+            self._send_tr(key, msg)
             self.counts["held_sent"] += 1
         if not self.held:
             log.info("learner alive: every held transition sent (%d so far)", self.counts["held_sent"])

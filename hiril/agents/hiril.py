@@ -100,7 +100,6 @@ class HiRILAgent(DistributionalAgent):
             return du_numpy(z.astype(np.float64), DUMode(self.config.du_mode), float(cfg.sigma_z))  # Eq. (16)-(20)
         o = self._obs_tensor(obs)
         a = self._act_tensor(act, o.shape[0])
-        cfg = self.config.biqn
         du = dual_uncertainty(self.critic, o, a, cfg.k_theta, cfg.k_tau, self.config.du_mode, self.gen_act)
         return du.cpu().numpy().astype(np.float64)
 

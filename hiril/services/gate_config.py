@@ -55,8 +55,7 @@ class GateConfig(ServiceConfig):
     hold_mb: float = 256.0
     """While no learner is alive, keep the finished transitions (and episode aborts) in memory,
     up to this many MB, and send them once one is (the oldest beyond are dropped and counted in
-    gate/held_dropped); a learner restart loses nothing but the transitions sent between its
-    death and the gate seeing its liveliness token go (milliseconds). 0 = send regardless."""
+    gate/held_dropped), after the --resend-s re-send. 0 = send regardless (no holding, no re-send)."""
     resend_s: float = 5.0
     """When a learner comes back after none was alive, send again what went out in the last this
     many seconds before the old one left: a killed learner loses what sat in its queue unlogged

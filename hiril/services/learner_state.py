@@ -56,7 +56,7 @@ class LearnerState:
         self.recorders: dict[tuple[str, int], EpisodeRecorder] = {}
         self._written: set[tuple[str, int]] = set()  # episodes already in episodes.jsonl (rebuild only)
         # worker -> {episode: last logged step, ABORTED after its abort}, the latest SEEN_EPISODES
-        # episodes per worker: a gate re-sends what a killed learner may have lost (duplicates()).
+        # episodes per worker: a gate re-sends what a killed learner may have lost (is_duplicate()).
         self.seen: dict[str, dict[int, int]] = {}
         self.duplicates = 0
         ckpt = self.rundir.checkpoints / "last.pt"

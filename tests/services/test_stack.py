@@ -105,9 +105,11 @@ def test_sim_workers_send_the_training_view(stack: Stack) -> None:
 
     trs = transitions(stack)
     fewer_at_reset = 0
+    ranges: dict[tuple[str, int], float] = {}  # (worker, episode) -> its sensing range
     for t in trs:
-        view = TrainingView((0.0, 60.0), 0.0, 0)
-        r = view.reset(episode_seed(int(t.worker[-1]), t.episode))
+        if (t.worker, t.episode) not in ranges:
+            ranges[t.worker, t.episode] = TrainingView((0.0, 60.0), 0.0, 0).reset(episode_seed(int(t.worker[-1]), t.episode))
+        r = ranges[t.worker, t.episode]
         slots = np.frombuffer(t.obs, dtype="<f4")[EGO_FEATURES:].reshape(-1, VEHICLE_FEATURES)
         present = slots[:, 0] > 0.5
         assert (np.hypot(slots[present, 1], slots[present, 2]) * 30.0 <= r + 1e-4).all(), (t.worker, t.episode, r)
