@@ -1,20 +1,26 @@
 """End-to-end numbers of the distributed stack on loopback (issue 5), measured side by side.
 
-    python bench/transport.py [--seconds 10] [--rounds 3] [--zenoh-mode peer|client] [--out bench/results/transport.json]
+    python bench/transport.py [--seconds 10] [--rounds 3] [--spin-us 2000] [--zenoh-mode peer|client]
+                              [--out bench/results/transport.json]
 
-Phases (one router; every service a real process, learner with --no-train):
-  embedded  hiril.train.Trainer's episode loop in this process, no learning, no takeovers
-  1 worker  gate (tau huge: no takeovers) + 1 sim: env steps/s, step RTT (sim -> gate -> sim,
-            measured by the sim from publishing s_t to receiving its ActionCmd), and the gate's
-            share of it (turnaround: StepObs received -> its ActionCmd published)
-  2 workers same gate + 2 sims: summed env steps/s
-  handoff   gate (tau ~ median DU) + 1 sim + 1 expert station: the gate's takeover decision
-            (LeaseGrant) -> the station's action goes out to the worker (gate's clock)
-The embedded / 1 worker / 2 workers phases repeat in --rounds interleaved rounds (the sims
-restart each round; the gate and learner stay) and every figure is the median over the rounds,
-the ratios of each round's back-to-back pair: this shared machine drifts by 1.5x within minutes.
+Phases (one router; every service a real process), each in two settings: "sleep" (the
+services' default: a process waiting for its answer sleeps) and "spin" (gate and sims with
+--spin-us: they poll while an answer is due):
+  embedded     hiril.train.Trainer's episode loop in this process, no learning, no takeovers
+  1 worker     gate (tau huge: no takeovers) + 1 sim + a learner with --no-train taking every
+               transition: env steps/s (distributed_vs_embedded), step RTT (sim -> gate -> sim,
+               measured by the sim from publishing s_t to receiving its ActionCmd), and the gate's
+               share of it (turnaround: StepObs received -> its ActionCmd published)
+  learner off  gate (--hold-mb 0) + 1 sim, then + 2 sims, no learner (the issue's definition of
+               two_worker_scaling): summed env steps/s
+  handoff      gate (tau ~ median DU) + 1 sim + 1 expert station: the gate's takeover decision
+               (LeaseGrant) -> the station's action goes out to the worker (gate's clock)
+Every phase but handoff repeats in --rounds interleaved rounds (the sims restart each phase; the
+gates and learners stay, one run per setting) and every figure is the median over the rounds, the
+ratios of each round's back-to-back pair: this shared machine drifts by 1.5x within minutes.
 The services run in --zenoh-mode peer (as hiril.up and compose.yaml start them) unless told
---zenoh-mode client. Ends with one JSON line.
+--zenoh-mode client. Ends with one JSON line: the sleep figures under the issue's keys, the
+spin figures under the same keys + "_spin".
 """
 
 from __future__ import annotations
@@ -67,8 +73,8 @@ def embedded_rate(seconds: float, scenario: str = "0") -> float:
 class Metered:
     """Collects every Metrics message of the run."""
 
-    def __init__(self, endpoint: str) -> None:
-        self.node = Node.connect(endpoint, Keys(RUN), "station", "bench-observer")
+    def __init__(self, endpoint: str, run: str = RUN) -> None:
+        self.node = Node.connect(endpoint, Keys(run), "station", "bench-observer")
         self.q = self.node.subscribe(self.node.keys.metrics_all, capacity=65536)
         self.dec = Decoder(Metrics)
         self.msgs: list[Metrics] = []
@@ -101,27 +107,30 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seconds", type=float, default=10.0, help="measurement window per phase (s)")
     ap.add_argument("--rounds", type=int, default=3,
-                    help="interleaved rounds of embedded / 1 worker / 2 workers; figures are medians over them")
+                    help="interleaved rounds of all phases; figures are medians over them")
     ap.add_argument("--warmup", type=float, default=3.0, help="skipped at the start of each phase (s)")
     ap.add_argument("--out", type=Path, default=Path("bench/results/transport.json"))
     ap.add_argument("--scene-every", type=int, default=0, help="hiril.sim --scene-every (0: scene on demand)")
     ap.add_argument("--batch-window-ms", type=float, default=1.0, help="hiril.gate --batch-window-ms")
+    ap.add_argument("--spin-us", type=float, default=2000.0,
+                    help="the gate's and sims' --spin-us in the *_spin phases (the default phases sleep)")
     ap.add_argument("--zenoh-mode", choices=["peer", "client"], default="peer",
                     help="the services' --zenoh-mode (peer: direct links, as hiril.up and compose.yaml run them)")
     a = ap.parse_args()
-    if a.rounds < 1 or a.seconds <= 0:
-        ap.error("--rounds must be >= 1 and --seconds > 0")
+    if a.rounds < 1 or a.seconds <= 0 or a.warmup < 0 or not a.spin_us > 0:
+        ap.error("--rounds must be >= 1, --seconds > 0, --warmup >= 0 and --spin-us > 0")
     sim_args = ["--scene-every", str(a.scene_every)]
     gate_args = ["--batch-window-ms", str(a.batch_window_ms)]
+    spin = {"sleep": [], "spin": ["--spin-us", str(a.spin_us)]}
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     router = start_router(endpoint, timeout_s=30)
     tmp = Path(tempfile.mkdtemp(prefix="hiril-bench-"))
-    common = ["--zenoh", endpoint, "--zenoh-mode", a.zenoh_mode, "--run", RUN, "--metrics-every-s", "0.2",
-              "--log-level", "WARNING"]
     running: list[procs.ServiceProcess] = []
 
-    def start(module: str, *args: str) -> procs.ServiceProcess:
+    def start(run: str, module: str, *args: str) -> procs.ServiceProcess:
+        common = ["--zenoh", endpoint, "--zenoh-mode", a.zenoh_mode, "--run", run, "--metrics-every-s", "0.2",
+                  "--log-level", "WARNING"]
         p = procs.start(module, common + list(args), timeout_s=120)
         running.append(p)
         return p
@@ -133,71 +142,98 @@ def main() -> int:
     def nan(d: dict[str, float], k: str) -> float:
         return d.get(k, float("nan"))
 
-    obs = Metered(endpoint)
+    # One run per (setting, learner): its gate (and learner) stay up; idle, they cost ~nothing.
+    # "ingest": a learner with --no-train takes every transition (as in training, minus the updates);
+    # "off": no learner (the gate sends to nobody, --hold-mb 0), the issue's two-worker scaling.
+    runs = {(st, ln): f"{RUN}-{st}-{ln}" for st in spin for ln in ("ingest", "off")}
+    obs = {run: Metered(endpoint, run) for run in runs.values()}
     rounds: list[dict[str, float]] = []
     try:
-        start("hiril.learner", "--run-dir", str(tmp / "run"), "--no-train")
-        gate = start("hiril.gate", "--tau-risk", "1e9", *gate_args)
+        for (st, ln), run in runs.items():
+            if ln == "ingest":
+                start(run, "hiril.learner", "--run-dir", str(tmp / run), "--no-train")
+            start(run, "hiril.gate", "--tau-risk", "1e9", *gate_args, *spin[st], *(["--hold-mb", "0"] if ln == "off" else []))
         for r in range(a.rounds):  # interleaved, so that the machine's drift hits every phase alike
             row = {"embedded": embedded_rate(a.seconds)}  # no sim runs meanwhile: the services are idle
-            s0 = start("hiril.sim", "--worker-id", "w0", "--seed", str(2 * r), *sim_args)
-            row["one"] = obs.rate(["w0"], a.seconds, a.warmup)
-            v, g = obs.latest("w0"), obs.latest("gate-0")
-            row.update(rtt50=nan(v, "transport/step_rtt_p50_ms"), rtt99=nan(v, "transport/step_rtt_p99_ms"),
-                       dec50=nan(g, "gate/decide_ms_p50"), dec99=nan(g, "gate/decide_ms_p99"),
-                       turn50=nan(g, "gate/turnaround_ms_p50"), turn99=nan(g, "gate/turnaround_ms_p99"))
-            b0 = (g.get("gate/batches", 0), g.get("gate/batched_rows", 0))
-            s1 = start("hiril.sim", "--worker-id", "w1", "--seed", str(2 * r + 1), *sim_args)
-            row["two"] = obs.rate(["w0", "w1"], a.seconds, a.warmup)
-            g2 = obs.latest("gate-0")
-            row["rows"] = (g2.get("gate/batched_rows", 0) - b0[1]) / max(g2.get("gate/batches", 0) - b0[0], 1)
-            stop(s1)
-            stop(s0)
+            for st in spin:
+                run, m = runs[st, "ingest"], obs[runs[st, "ingest"]]
+                s0 = start(run, "hiril.sim", "--worker-id", "w0", "--seed", str(2 * r), *sim_args, *spin[st])
+                row[f"one_{st}"] = m.rate(["w0"], a.seconds, a.warmup)
+                v, g = m.latest("w0"), m.latest("gate-0")
+                row.update({f"rtt50_{st}": nan(v, "transport/step_rtt_p50_ms"),
+                            f"rtt99_{st}": nan(v, "transport/step_rtt_p99_ms"),
+                            f"dec50_{st}": nan(g, "gate/decide_ms_p50"), f"dec99_{st}": nan(g, "gate/decide_ms_p99"),
+                            f"turn50_{st}": nan(g, "gate/turnaround_ms_p50"),
+                            f"turn99_{st}": nan(g, "gate/turnaround_ms_p99")})
+                stop(s0)
+                run, m = runs[st, "off"], obs[runs[st, "off"]]
+                s0 = start(run, "hiril.sim", "--worker-id", "w0", "--seed", str(2 * r), *sim_args, *spin[st])
+                row[f"one_off_{st}"] = m.rate(["w0"], a.seconds, a.warmup)
+                g = m.latest("gate-0")
+                b0 = (g.get("gate/batches", 0), g.get("gate/batched_rows", 0))
+                s1 = start(run, "hiril.sim", "--worker-id", "w1", "--seed", str(2 * r + 1), *sim_args, *spin[st])
+                row[f"two_off_{st}"] = m.rate(["w0", "w1"], a.seconds, a.warmup)
+                g2 = m.latest("gate-0")
+                row[f"rows_{st}"] = (g2.get("gate/batched_rows", 0) - b0[1]) / max(g2.get("gate/batches", 0) - b0[0], 1)
+                stop(s1)
+                stop(s0)
             rounds.append(row)
-            print(f"round {r + 1}/{a.rounds}: embedded {row['embedded']:.0f}, 1 worker {row['one']:.0f}, "
-                  f"2 workers {row['two']:.0f} steps/s; step RTT p50 {row['rtt50']:.2f} p99 {row['rtt99']:.2f} ms",
+            print(f"round {r + 1}/{a.rounds}: embedded {row['embedded']:.0f} steps/s; 1 worker (learner ingesting) "
+                  f"{row['one_sleep']:.0f} / spinning {row['one_spin']:.0f}; learner off: 1 worker "
+                  f"{row['one_off_sleep']:.0f} / {row['one_off_spin']:.0f}, 2 workers {row['two_off_sleep']:.0f} / "
+                  f"{row['two_off_spin']:.0f}; step RTT p99 {row['rtt99_sleep']:.2f} / {row['rtt99_spin']:.2f} ms",
                   flush=True)
 
         def med(f) -> float:  # median over the rounds
             return float(statistics.median(f(x) for x in rounds))
 
-        emb, one, two = med(lambda x: x["embedded"]), med(lambda x: x["one"]), med(lambda x: x["two"])
-        rtt50, rtt99 = med(lambda x: x["rtt50"]), med(lambda x: x["rtt99"])
-        dec50, dec99 = med(lambda x: x["dec50"]), med(lambda x: x["dec99"])
-        turn50, turn99 = med(lambda x: x["turn50"]), med(lambda x: x["turn99"])
-        rows_per_batch = med(lambda x: x["rows"])
-        dist_vs_emb = med(lambda x: x["one"] / x["embedded"])  # each round's pair was measured back to back
-        scaling = med(lambda x: x["two"] / x["one"])
-        stop(gate)
-        start("hiril.gate", "--tau-risk", "0.00503", *gate_args)
-        start("hiril.sim", "--worker-id", "w0", "--seed", "0", *sim_args)
-        start("hiril.operator", "--station-id", "op-0", "--model", "expert")
+        res: dict[str, object] = {}
+        for st in spin:
+            sfx = "" if st == "sleep" else "_spin"
+            res.update({
+                f"step_rtt_p50_ms{sfx}": round(med(lambda x, st=st: x[f"rtt50_{st}"]), 3),
+                f"step_rtt_p99_ms{sfx}": round(med(lambda x, st=st: x[f"rtt99_{st}"]), 3),
+                f"gate_decide_p50_ms{sfx}": round(med(lambda x, st=st: x[f"dec50_{st}"]), 3),
+                f"gate_decide_p99_ms{sfx}": round(med(lambda x, st=st: x[f"dec99_{st}"]), 3),
+                f"gate_turnaround_p50_ms{sfx}": round(med(lambda x, st=st: x[f"turn50_{st}"]), 3),
+                f"gate_turnaround_p99_ms{sfx}": round(med(lambda x, st=st: x[f"turn99_{st}"]), 3),
+                f"distributed_1w_steps_per_s{sfx}": round(med(lambda x, st=st: x[f"one_{st}"]), 1),
+                f"distributed_1w_learner_off_steps_per_s{sfx}": round(med(lambda x, st=st: x[f"one_off_{st}"]), 1),
+                f"distributed_2w_learner_off_steps_per_s{sfx}": round(med(lambda x, st=st: x[f"two_off_{st}"]), 1),
+                # Each round's pair was measured back to back; the median of the per-round ratios.
+                f"distributed_vs_embedded{sfx}": round(med(lambda x, st=st: x[f"one_{st}"] / x["embedded"]), 3),
+                f"two_worker_scaling{sfx}": round(med(lambda x, st=st: x[f"two_off_{st}"] / x[f"one_off_{st}"]), 3),
+                f"rows_per_gate_batch_2w{sfx}": round(med(lambda x, st=st: x[f"rows_{st}"]), 2),
+            })
+        res["embedded_steps_per_s"] = round(med(lambda x: x["embedded"]), 1)
+        hrun = runs["sleep", "ingest"]
+        stop(next(p for p in running if p.module == "hiril.gate" and hrun in p.args))
+        start(hrun, "hiril.gate", "--tau-risk", "0.00503", *gate_args)
+        start(hrun, "hiril.sim", "--worker-id", "w0", "--seed", "0", *sim_args)
+        start(hrun, "hiril.operator", "--station-id", "op-0", "--model", "expert")
         time.sleep(a.warmup + a.seconds)
-        h = obs.latest("gate-0")
-        ho50, ho99, ho_n = (h.get("gate/handoff_ms_p50", float("nan")), h.get("gate/handoff_ms_p99", float("nan")),
-                            h.get("gate/handoff_n", 0))
+        h = obs[hrun].latest("gate-0")
+        res.update(handoff_p50_ms=round(h.get("gate/handoff_ms_p50", float("nan")), 3),
+                   handoff_p99_ms=round(h.get("gate/handoff_ms_p99", float("nan")), 3),
+                   handoff_samples=int(h.get("gate/handoff_n", 0)))
     finally:
-        obs.close()
+        for m in obs.values():
+            m.close()
         for p in reversed(list(running)):
             p.stop()
         router.stop()
 
-    res = {"step_rtt_p50_ms": round(rtt50, 3), "step_rtt_p99_ms": round(rtt99, 3),
-           "handoff_p50_ms": round(ho50, 3), "handoff_p99_ms": round(ho99, 3), "handoff_samples": int(ho_n),
-           "gate_decide_p50_ms": round(dec50, 3), "gate_decide_p99_ms": round(dec99, 3),
-           "gate_turnaround_p50_ms": round(turn50, 3), "gate_turnaround_p99_ms": round(turn99, 3),
-           "embedded_steps_per_s": round(emb, 1), "distributed_1w_steps_per_s": round(one, 1),
-           "distributed_2w_steps_per_s": round(two, 1), "distributed_vs_embedded": round(dist_vs_emb, 3),
-           "two_worker_scaling": round(scaling, 3), "rows_per_gate_batch_2w": round(rows_per_batch, 2),
-           "rounds": a.rounds, "seconds": a.seconds, "scene_every": a.scene_every, "batch_window_ms": a.batch_window_ms,
-           "zenoh_mode": a.zenoh_mode}
-    print(f"{'':28s}{'measured':>12s}{'target':>10s}")
+    res.update(rounds=a.rounds, seconds=a.seconds, scene_every=a.scene_every, batch_window_ms=a.batch_window_ms,
+               spin_us=a.spin_us, zenoh_mode=a.zenoh_mode)
+    print(f"{'':40s}{'sleep':>10s}{'spin':>10s}{'target':>10s}")
     for k, t in [("step_rtt_p50_ms", ""), ("step_rtt_p99_ms", "<= 2"), ("gate_decide_p99_ms", ""),
                  ("gate_turnaround_p50_ms", ""), ("gate_turnaround_p99_ms", ""),
-                 ("handoff_p99_ms", "<= 20"), ("embedded_steps_per_s", ""), ("distributed_1w_steps_per_s", ""),
-                 ("distributed_2w_steps_per_s", ""), ("distributed_vs_embedded", ">= 0.8"),
-                 ("two_worker_scaling", ">= 1.6")]:
-        print(f"{k:28s}{res[k]:>12}{t:>10s}")
+                 ("distributed_1w_steps_per_s", ""), ("distributed_1w_learner_off_steps_per_s", ""),
+                 ("distributed_2w_learner_off_steps_per_s", ""), ("distributed_vs_embedded", ">= 0.8"),
+                 ("two_worker_scaling", ">= 1.6"), ("rows_per_gate_batch_2w", "")]:
+        print(f"{k:40s}{res[k]!s:>10s}{res[k + '_spin']!s:>10s}{t:>10s}")
+    print(f"{'embedded_steps_per_s':40s}{res['embedded_steps_per_s']!s:>10s}")
+    print(f"{'handoff_p99_ms':40s}{res['handoff_p99_ms']!s:>10s}{'':>10s}{'<= 20':>10s}")
     a.out.parent.mkdir(parents=True, exist_ok=True)
     a.out.write_text(json.dumps(res, indent=1) + "\n")
     print(json.dumps(res))

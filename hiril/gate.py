@@ -214,7 +214,7 @@ class GateService:
                    and now - b.inflight.sent < window]
             if not due or now >= deadline:
                 return
-            item = self.obs_q.get(timeout=deadline - now)
+            item = self.obs_q.get(timeout=deadline - now, spin_s=deadline - now if self.cfg.spin_us else 0.0)
             if item is None:
                 return
             self._take_obs([item] + self.obs_q.drain())
@@ -403,6 +403,16 @@ class GateService:
                 if role == "sim" and item.kind == "delete":
                     self._worker_gone(ident)
 
+    def _spin_budget(self) -> float:
+        """How long to poll for StepObs (cfg.spin_us after the latest command or reset whose answer is
+        due; 0 when none is, or while a person paces the worker)."""
+        if not self.cfg.spin_us:
+            return 0.0
+        since = [b.inflight.sent for b in self.books.values()
+                 if b.state == "inflight" and b.inflight is not None and not b.inflight.paced]
+        since += [b.reset_sent for b in self.books.values() if b.state == "resetting"]
+        return max(0.0, max(since) + self.cfg.spin_us / 1e6 - time.monotonic()) if since else 0.0
+
     def run_once(self) -> None:
         self._presence()
         self._note(self.desk.poll())
@@ -410,7 +420,7 @@ class GateService:
         waiting = any(b.state == "decide" for b in self.books.values())
         # While a person drives, look at their input every millisecond (late binding, _forward_inputs).
         paced = any(b.state == "inflight" and b.inflight is not None and b.inflight.paced for b in self.books.values())
-        first = self.obs_q.get(timeout=0.001 if paced else 0.002 if waiting else 0.01)
+        first = self.obs_q.get(timeout=0.001 if paced else 0.002 if waiting else 0.01, spin_s=self._spin_budget())
         self._take_obs(([first] if first else []) + self.obs_q.drain())
         self._gather()
         self._load_weights()

@@ -77,6 +77,10 @@ class SimConfig(ServiceConfig):
     """Re-publish an unanswered StepObs this often (s)."""
     max_episodes: int | None = None
     """Exit 0 after this many finished episodes (benchmarks); None = run until SIGTERM."""
+    spin_us: float = 0.0
+    """Poll instead of sleeping for up to this many microseconds after publishing a StepObs, while
+    its ActionCmd is due: the step goes on sooner (see hiril.gate --spin-us) at the price of a busy
+    core while waiting. 0 = sleep (default)."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -89,6 +93,8 @@ class SimConfig(ServiceConfig):
             raise ValueError(f"--scene-every must be >= 0 (0 = on demand only), got {self.scene_every}")
         if self.republish_s <= 0:
             raise ValueError(f"--republish-s must be > 0, got {self.republish_s}")
+        if not 0 <= self.spin_us < float("inf"):
+            raise ValueError(f"--spin-us must be >= 0 (microseconds; 0 = sleep while waiting), got {self.spin_us}")
         if self.max_episodes is not None and self.max_episodes < 1:
             raise ValueError(f"--max-episodes must be >= 1 or omitted, got {self.max_episodes}")
 
@@ -256,7 +262,8 @@ class SimWorker:
             if self._stash:
                 cmd = self._stash.popleft()
             else:
-                item = self.cmds.get(timeout=0.001)  # short: scene gets are served between waits
+                spin = max(0.0, self.last_pub + self.cfg.spin_us / 1e6 - time.monotonic()) if self.cfg.spin_us else 0.0
+                item = self.cmds.get(timeout=0.001, spin_s=spin)  # short: scene gets are served between waits
                 if item is None:
                     if time.monotonic() - self.last_pub > self.cfg.republish_s:
                         self._send()

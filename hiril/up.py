@@ -68,6 +68,9 @@ class UpConfig:
     """Run name (key prefix hiril/<run>/v1)."""
     run_dir: Path = Path("runs/up")
     """The learner's run directory (logs of every process under <run-dir>/logs)."""
+    spin_us: float = 0.0
+    """The gate's and workers' --spin-us: poll instead of sleeping for this long while an answer is
+    due (faster steps, a busy core while waiting; for machines with a core per process). 0 = sleep."""
     start_timeout_s: float = 120.0
     """Wait at most this long for each child's READY line (s)."""
     log_level: str = "INFO"
@@ -84,6 +87,8 @@ class UpConfig:
                              f"{self.console_port}")
         if self.seconds is not None and self.seconds <= 0:
             raise ValueError(f"--seconds must be > 0, got {self.seconds}")
+        if not 0 <= self.spin_us < float("inf"):
+            raise ValueError(f"--spin-us must be >= 0 (microseconds; 0 = sleep while waiting), got {self.spin_us}")
         if self.model not in ("expert", "erroneous", "novice"):
             raise ValueError(f"--model must be expert, erroneous or novice, got {self.model!r}")
 
@@ -92,11 +97,12 @@ def child_args(cfg: UpConfig) -> list[tuple[str, list[str]]]:
     """(module, argv) of every child, in start order."""
     common = ["--zenoh", cfg.listen, "--zenoh-mode", cfg.zenoh_mode, "--run", cfg.run, "--log-level", cfg.log_level]
     limit = ["--time-limit-s", str(cfg.time_limit_s)] if cfg.time_limit_s is not None else []
+    spin = ["--spin-us", str(cfg.spin_us)] if cfg.spin_us else []
     out = [("hiril.learner", common + ["--algo", cfg.algo, "--seed", str(cfg.seed), "--run-dir", str(cfg.run_dir),
                                        "--learning-starts", str(cfg.learning_starts)]),
-           ("hiril.gate", common + ["--algo", cfg.algo, "--seed", str(cfg.seed), "--tau-risk", str(cfg.tau_risk)])]
+           ("hiril.gate", common + ["--algo", cfg.algo, "--seed", str(cfg.seed), "--tau-risk", str(cfg.tau_risk)] + spin)]
     out += [("hiril.sim", common + ["--worker-id", f"sim-{i}", "--scenario", cfg.scenario, "--seed", str(cfg.seed + i)]
-             + limit) for i in range(cfg.workers)]
+             + limit + spin) for i in range(cfg.workers)]
     out += [("hiril.operator", common + ["--station-id", f"op-{j}", "--model", cfg.model, "--seed", str(cfg.seed + j)])
             for j in range(cfg.operators)]
     out += [("hiril.console", common + ["--console-id", f"con-{k}", "--host", "127.0.0.1",

@@ -217,7 +217,7 @@ class ReplayBuffer:
         if len(self) == 0:
             raise ValueError("cannot sample from an empty replay buffer; add transitions first")
         idx, w = self.sampler.sample(len(self), batch_size, rng)
-        if getattr(self.sampler, "draws_ranks", False):
+        if self.sampler.draws_ranks:
             idx = self._slots_of_rank(idx)
         t = self.get(idx)
         return ReplayBatch(*t, indices=idx, weights=w.astype(np.float32))

@@ -17,6 +17,12 @@ __all__ = ["Sampler", "PrioritizedSampler", "UniformSampler"]
 
 
 class Sampler(Protocol):
+    """What a replay buffer needs from its sampler."""
+
+    draws_ranks: bool
+    """True: ``sample`` returns ranks 0..n_stored-1 that the buffer maps onto its slots
+    (samplers without per-slot state); False: it returns slots (a sum tree's leaves)."""
+
     def on_add(self, indices: np.ndarray) -> None: ...
     def sample(self, n_stored: int, batch_size: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]: ...
     def update(self, indices: np.ndarray, priorities: np.ndarray) -> None: ...

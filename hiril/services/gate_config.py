@@ -65,6 +65,12 @@ class GateConfig(ServiceConfig):
     gate's token, which makes it accept the gate's messages, takes a few ms)."""
     threads: int = 1
     """torch CPU threads."""
+    spin_us: float = 0.0
+    """Poll instead of sleeping for up to this many microseconds after a command goes out, while
+    its worker's next StepObs is due (and in the batching window): the answer is handled sooner
+    (bench/transport.py: step round trip p99 2.4 -> 1.8 ms, 1.3x steps/s with 2000 on the sim too)
+    at the price of a busy core while waiting; worth it where every process has a core of its own.
+    0 = sleep (default)."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -74,6 +80,8 @@ class GateConfig(ServiceConfig):
         if not self.hold_mb >= 0 or not self.hold_grace_s >= 0 or not self.resend_s >= 0:
             raise ValueError(f"--hold-mb, --hold-grace-s and --resend-s must be >= 0, got {self.hold_mb}, "
                              f"{self.hold_grace_s}, {self.resend_s}")
+        if not 0 <= self.spin_us < float("inf"):
+            raise ValueError(f"--spin-us must be >= 0 (microseconds; 0 = sleep while waiting), got {self.spin_us}")
         if self.roster_every_s <= 0 or self.threads < 1:
             raise ValueError("--roster-every-s must be > 0 and --threads >= 1")
         self.train_config()  # validates algo, tau_risk, r_p, du_mode

@@ -13,7 +13,7 @@
   undeclares all of it (reverse order) before closing the session.
 - :class:`QueueSubscriber`: the subscriber callback only copies the payload into a
   bounded deque and notifies; it never blocks and never calls zenoh. Consumers
-  ``get(timeout)`` / ``drain()`` on their own thread.
+  ``get(timeout, spin_s)`` / ``drain()`` on their own thread.
 
 Processes that hold a session must be started with the ``spawn`` start method.
 """
@@ -217,8 +217,24 @@ class QueueSubscriber:
             self.received += 1
             self._cond.notify_all()
 
-    def get(self, timeout: float | None = None) -> Received | None:
-        """Oldest queued sample; waits up to ``timeout`` s (None: forever); None on timeout."""
+    def get(self, timeout: float | None = None, spin_s: float = 0.0) -> Received | None:
+        """Oldest queued sample; waits up to ``timeout`` s (None: forever); None on timeout.
+
+        ``spin_s`` > 0: poll for the first ``spin_s`` of the wait (at most ``timeout``) instead
+        of sleeping, releasing the GIL between polls so the subscriber callback can run. A
+        sleeping process wakes 2-3x slower on its next step (cold caches, and a VM's idle vCPU
+        is handed back to the host), so a lockstep loop that expects its answer within a
+        millisecond or two gets it sooner by spinning, at the price of a core while it waits
+        (bench/transport.py)."""
+        if spin_s < 0:
+            raise ValueError(f"spin_s must be >= 0, got {spin_s}")
+        if spin_s > 0 and not self._q:
+            t0 = time.perf_counter()
+            end = t0 + (spin_s if timeout is None else min(spin_s, timeout))
+            while not self._q and time.perf_counter() < end:
+                time.sleep(0)  # releases the GIL: the zenoh thread's callback may append meanwhile
+            if timeout is not None:
+                timeout = max(0.0, timeout - (time.perf_counter() - t0))
         with self._cond:
             if not self._q and not self._cond.wait_for(lambda: bool(self._q), timeout=timeout):
                 return None

@@ -36,6 +36,9 @@ from hiril.up import UpConfig, child_args
     (lambda: GateConfig(zenoh_listen="tcp/127.0.0.1:0"), "for --zenoh-mode peer"),
     (lambda: GateConfig(zenoh_mode="peer", zenoh_listen="127.0.0.1:0"), "listen endpoint"),
     (lambda: UpConfig(zenoh_mode="mesh"), "--zenoh-mode"),
+    (lambda: GateConfig(spin_us=-1.0), "--spin-us must be >= 0"),
+    (lambda: SimConfig(spin_us=float("nan")), "--spin-us must be >= 0"),
+    (lambda: UpConfig(spin_us=float("inf")), "--spin-us must be >= 0"),
 ])
 def test_bad_config_values_are_refused_with_a_fix(make, match: str) -> None:
     with pytest.raises(ValueError, match=match):
@@ -61,6 +64,14 @@ def test_up_starts_one_learner_one_gate_and_the_requested_workers_and_stations()
     assert all(a[a.index("--zenoh") + 1] == "tcp/127.0.0.1:9999" for _, a in args)
     assert all(a[a.index("--zenoh-mode") + 1] == "peer" for _, a in args)  # one machine: direct links
     assert len({a[a.index("--worker-id") + 1] for m, a in args if m == "hiril.sim"}) == 3
+
+
+def test_up_passes_spin_to_the_gate_and_the_workers_only() -> None:
+    off = child_args(UpConfig(workers=2, operators=1))
+    assert not any("--spin-us" in a for _, a in off)  # default: every service sleeps while it waits
+    on = child_args(UpConfig(workers=2, operators=1, spin_us=1500.0))
+    assert {m for m, a in on if "--spin-us" in a} == {"hiril.gate", "hiril.sim"}
+    assert all(a[a.index("--spin-us") + 1] == "1500.0" for _, a in on if "--spin-us" in a)
 
 
 def test_cli_rejects_a_bad_endpoint_with_exit_2() -> None:

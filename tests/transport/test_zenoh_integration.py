@@ -165,6 +165,28 @@ def test_bounded_queue_drops_oldest_and_counts(router: RouterProcess) -> None:
         assert probe.dropped - dropped0 == 46
 
 
+def test_a_spinning_get_takes_a_sample_published_meanwhile_and_keeps_to_its_timeout(router: RouterProcess) -> None:
+    keys = Keys("spin")
+    with Node.connect(router.endpoint, keys, "sim", "w0") as a, Node.connect(router.endpoint, keys, "gate", "g0") as b:
+        q = b.subscribe(keys.obs("w0"))
+        _settle(b, keys.obs("w0"), q, a)
+        timer = threading.Timer(0.05, a.publish, (keys.obs("w0"), b"late"))
+        timer.start()
+        t0 = time.perf_counter()
+        got = q.get(timeout=WAIT, spin_s=WAIT)  # the whole wait spins: the callback must still run
+        took = time.perf_counter() - t0
+        timer.join()
+        assert got is not None and got.payload == b"late" and 0.04 <= took < WAIT / 2
+        t0 = time.perf_counter()
+        assert q.get(timeout=0.08, spin_s=0.03) is None  # spin, then sleep the rest of the timeout
+        assert 0.075 <= time.perf_counter() - t0 < 2.0
+        t0 = time.perf_counter()
+        assert q.get(timeout=0.03, spin_s=5.0) is None  # the spin never outlasts the timeout
+        assert time.perf_counter() - t0 < 1.0
+        with pytest.raises(ValueError, match="spin_s must be >= 0"):
+            q.get(timeout=0.01, spin_s=-1.0)
+
+
 def test_open_client_without_router_fails_with_a_clear_error_in_bounded_time(free_endpoint: str) -> None:
     endpoint = free_endpoint
     t0 = time.monotonic()

@@ -1,0 +1,35 @@
+"""bench/transport.py runs end to end on a tiny budget (real router, gates, learners, sims,
+a station) and ends with one JSON line holding the issue's figures for both wait settings."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.mark.slow
+def test_transport_bench_measures_both_wait_settings(tmp_path: Path) -> None:
+    out = tmp_path / "transport.json"
+    proc = subprocess.run(
+        [sys.executable, "bench/transport.py", "--rounds", "1", "--seconds", "1.5", "--warmup", "1",
+         "--spin-us", "1500", "--out", str(out)],
+        cwd=ROOT, capture_output=True, text=True, timeout=280,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    last = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert last == json.loads(out.read_text())
+    assert last["spin_us"] == 1500 and last["rounds"] == 1
+    for sfx in ("", "_spin"):  # every phase moved steps and answered them
+        for key in ("step_rtt_p50_ms", "step_rtt_p99_ms", "distributed_1w_steps_per_s",
+                    "distributed_1w_learner_off_steps_per_s", "distributed_2w_learner_off_steps_per_s",
+                    "distributed_vs_embedded", "two_worker_scaling"):
+            assert last[key + sfx] > 0, key + sfx
+        assert last["step_rtt_p50_ms" + sfx] <= last["step_rtt_p99_ms" + sfx]
+        assert last["rows_per_gate_batch_2w" + sfx] >= 1.0
+    assert last["embedded_steps_per_s"] > 0 and last["handoff_samples"] > 0
