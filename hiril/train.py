@@ -381,7 +381,22 @@ class Trainer:
         if not path.exists():
             raise FileNotFoundError(f"no checkpoint at {path}; --resume needs a run directory with checkpoints/last.pt")
         state = torch.load(path, weights_only=False)
-        self.agent.load_state_dict(state["agent"])
+        from hiril.agents.base import _plain
+
+        diff = config_diff(state["agent"].get("config") or {}, _plain(dataclasses.asdict(self.agent.config)))
+        if diff:
+            # The options match config.json (checked above), so these are library defaults that
+            # changed since the run was made (e.g. BIQN kl_weight on 2026-12-12). A resumed run goes
+            # on as it was: with the checkpoint's own agent config.
+            log.warning("--resume %s: the run was made with agent settings that today's defaults change (%s); "
+                        "it goes on with its own", self.config.resume,
+                        ", ".join(f"{k}: run {a!r}, default now {b!r}" for k, a, b in diff))
+            from hiril.agents import agent_from_state
+
+            self.agent = agent_from_state(state["agent"], self.agent.obs_shape, self.agent.act_dim)
+            self.gate = Gate(self.agent, self.config.intervention(), has_operator=self.operator is not None)
+        else:
+            self.agent.load_state_dict(state["agent"])
         self.replay.load_state_dict(state["replay"])
         self.episode, self.total_steps = int(state["episode"]), int(state["total_steps"])
         self.best = tuple(state["best"]) if state.get("best") is not None else None
@@ -404,6 +419,19 @@ class Trainer:
 
     def close(self) -> None:
         self.env.close()
+
+
+def config_diff(saved: dict[str, Any], now: dict[str, Any], prefix: str = "") -> list[tuple[str, Any, Any]]:
+    """(dotted key, saved, now) for every value of two plain config dicts that differs; keys only
+    one side has (fields added or removed since) are not compared."""
+    out: list[tuple[str, Any, Any]] = []
+    for k in sorted(saved.keys() & now.keys()):
+        a, b = saved[k], now[k]
+        if isinstance(a, dict) and isinstance(b, dict):
+            out += config_diff(a, b, f"{prefix}{k}.")
+        elif (list(a) if isinstance(a, (list, tuple)) else a) != (list(b) if isinstance(b, (list, tuple)) else b):
+            out.append((prefix + k, a, b))
+    return out
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -221,11 +221,11 @@ class QueueSubscriber:
         """Oldest queued sample; waits up to ``timeout`` s (None: forever); None on timeout.
 
         ``spin_s`` > 0: poll for the first ``spin_s`` of the wait (at most ``timeout``) instead
-        of sleeping, releasing the GIL between polls so the subscriber callback can run. A
-        sleeping process wakes 2-3x slower on its next step (cold caches, and a VM's idle vCPU
-        is handed back to the host), so a lockstep loop that expects its answer within a
-        millisecond or two gets it sooner by spinning, at the price of a core while it waits
-        (bench/transport.py)."""
+        of sleeping, releasing the GIL between polls so the subscriber callback can run. Work
+        done right after a sleep runs 2-3x slower than in a hot loop (the gate's decide call:
+        0.16 ms hot, 0.47 ms after a 1.5 ms sleep), so a lockstep loop that expects its answer
+        within a millisecond or two goes on sooner by spinning, at the price of a core while it
+        waits (bench/transport.py)."""
         if spin_s < 0:
             raise ValueError(f"spin_s must be >= 0, got {spin_s}")
         if spin_s > 0 and not self._q:

@@ -27,9 +27,12 @@ def new_page(browser: Any) -> Any:
 
 
 def wait_leased(page: Any, timeout_s: float = 30.0) -> dict:
-    page.wait_for_function("window.hiril.state === 'leased' && window.hiril.lease !== null",
-                           timeout=timeout_s * 1000)
-    return dict(page.evaluate("window.hiril.lease"))
+    # One evaluation reads the state and the lease: an idle console's lease ends after the 1 s
+    # dead-man grace, and a second page.evaluate could land just after that revoke.
+    handle = page.wait_for_function(
+        "(window.hiril.state === 'leased' && window.hiril.lease) ? {...window.hiril.lease} : null",
+        timeout=timeout_s * 1000)
+    return dict(handle.json_value())
 
 
 def ego_steers(stack: ConsoleStack, since: float) -> list[float]:

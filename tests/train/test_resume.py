@@ -48,3 +48,21 @@ def test_resume_without_checkpoint_says_what_is_missing(tmp_path: Path) -> None:
     out = subprocess.run([sys.executable, "-m", "hiril.train", "--resume", str(tmp_path / "empty"), "--no-progress"],
                          capture_output=True, text=True, timeout=120)
     assert out.returncode != 0 and "run directory" in out.stderr
+
+
+def test_resume_keeps_the_runs_agent_settings_when_library_defaults_changed(tmp_path: Path) -> None:
+    import torch
+
+    run = tmp_path / "old"
+    # A run made when kl_weight 1e-2 was the default: its config.json says null (= the default
+    # of the day), its checkpoint holds the value that was used.
+    _train("--episodes", "1", "--kl-weight", "0.01", "--run-dir", str(run))
+    cfg = json.loads((run / "config.json").read_text())
+    cfg["kl_weight"] = None
+    (run / "config.json").write_text(json.dumps(cfg))
+    out = subprocess.run([sys.executable, "-m", "hiril.train", *COMMON, "--episodes", "2", "--resume", str(run)],
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "biqn.kl_weight: run 0.01" in out.stderr  # says what differs, and that the run keeps its own
+    state = torch.load(run / "checkpoints" / "last.pt", weights_only=False)
+    assert state["agent"]["config"]["biqn"]["kl_weight"] == 0.01 and state["episode"] == 2
