@@ -13,7 +13,8 @@ import pytest
 
 from hiril.metrics import EpisodeRecorder
 from hiril.transport.keys import Keys
-from hiril.transport.messages import SCHEMA_VERSION, EpisodeAbort, OperatorInput, StationStatus, Transition
+from hiril.transport.codec import Decoder, Rejected
+from hiril.transport.messages import SCHEMA_VERSION, EpisodeAbort, OperatorInput, Roster, StationStatus, Transition
 from hiril.transport.session import Node
 
 from stack_helpers import RUN, TAU, Stack, decode_log, wait_until
@@ -35,9 +36,17 @@ def test_rejected_messages_are_counted_in_gate_metrics(stack: Stack) -> None:
     wait_until(lambda: w.latest("gate-0").get("gate/transitions", 0) > 0, what="the gate to run")
     keys, node = Keys(RUN), stack.node
     node.announce()  # "intruder" is a known station ...
-    node.publish(keys.station_status("intruder"), StationStatus(sender="intruder", operator="x", kind="expert",
-                                                               ready=False))  # ... that takes no takeovers
-    time.sleep(0.5)  # the gate has seen the token and the status
+    roster = node.subscribe(keys.roster, capacity=64)
+    status = StationStatus(sender="intruder", operator="x", kind="expert", ready=False)  # ... that takes no takeovers
+
+    def registered() -> bool:
+        # The status may reach the gate before the token does (then it is rejected as from an unknown
+        # sender): re-send it, as a station does, until the gate's roster lists the intruder.
+        node.publish(keys.station_status("intruder"), status)
+        rosters = [Decoder(Roster).decode(it.payload) for it in roster.drain()]
+        return any(s.station == "intruder" for r in rosters if not isinstance(r, Rejected) for s in r.stations)
+
+    wait_until(registered, 10, "the gate to list the intruder station", poll_s=0.2)
     before = w.latest("gate-0")
     key = keys.station_input("intruder")
     node.publish(key, OperatorInput(sender="intruder", worker="sim-0", epoch=1, seq=1, action=[0.0, 0.0],
