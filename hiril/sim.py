@@ -35,7 +35,7 @@ import numpy as np
 
 from hiril.env.training_view import TrainingView, check_view_options
 from hiril.services.common import (
-    MetricsTicker, ServiceConfig, announce_ready, connect, default_id, parse_cli, setup_logging, stop_on_signals,
+    MetricsTicker, ServiceConfig, announce_ready, check_spin_us, connect, default_id, parse_cli, setup_logging, stop_on_signals,
 )
 from hiril.transport.codec import Decoder, Rejected
 from hiril.transport.keys import check_id
@@ -93,8 +93,7 @@ class SimConfig(ServiceConfig):
             raise ValueError(f"--scene-every must be >= 0 (0 = on demand only), got {self.scene_every}")
         if self.republish_s <= 0:
             raise ValueError(f"--republish-s must be > 0, got {self.republish_s}")
-        if not 0 <= self.spin_us < float("inf"):
-            raise ValueError(f"--spin-us must be >= 0 (microseconds; 0 = sleep while waiting), got {self.spin_us}")
+        check_spin_us(self.spin_us)
         if self.max_episodes is not None and self.max_episodes < 1:
             raise ValueError(f"--max-episodes must be >= 1 or omitted, got {self.max_episodes}")
 

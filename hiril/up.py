@@ -23,7 +23,7 @@ from pathlib import Path
 import zenoh
 
 from hiril.metrics import EpisodeMetrics, summarize
-from hiril.services.common import parse_cli, setup_logging, stop_on_signals
+from hiril.services.common import check_spin_us, parse_cli, setup_logging, stop_on_signals
 from hiril.services.procs import ServiceProcess, start
 from hiril.transport.keys import Keys
 from hiril.transport.session import MODES, check_endpoint, router_config
@@ -87,8 +87,7 @@ class UpConfig:
                              f"{self.console_port}")
         if self.seconds is not None and self.seconds <= 0:
             raise ValueError(f"--seconds must be > 0, got {self.seconds}")
-        if not 0 <= self.spin_us < float("inf"):
-            raise ValueError(f"--spin-us must be >= 0 (microseconds; 0 = sleep while waiting), got {self.spin_us}")
+        check_spin_us(self.spin_us)
         if self.model not in ("expert", "erroneous", "novice"):
             raise ValueError(f"--model must be expert, erroneous or novice, got {self.model!r}")
 

@@ -61,6 +61,12 @@ class ServiceConfig:
             raise ValueError(f"log_level {self.log_level!r} is not a logging level; use DEBUG, INFO, WARNING or ERROR")
 
 
+def check_spin_us(spin_us: float) -> None:
+    """ValueError unless ``spin_us`` (--spin-us of gate, sim and up) is a finite value >= 0."""
+    if not 0 <= spin_us < float("inf"):
+        raise ValueError(f"--spin-us must be >= 0 (microseconds; 0 = sleep while waiting), got {spin_us}")
+
+
 def connect(cfg: ServiceConfig, role: str, ident: str) -> Node:
     """The service's node: ``cfg.zenoh`` in ``cfg.zenoh_mode``, waiting up to ``cfg.connect_timeout_s``."""
     return Node.connect(cfg.zenoh, Keys(cfg.run), role, ident, cfg.connect_timeout_s, cfg.zenoh_mode,

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from hiril.arbitration import ArbitrationConfig
-from hiril.services.common import ServiceConfig
+from hiril.services.common import ServiceConfig, check_spin_us
 from hiril.transport.keys import check_id
 
 
@@ -80,8 +80,7 @@ class GateConfig(ServiceConfig):
         if not self.hold_mb >= 0 or not self.hold_grace_s >= 0 or not self.resend_s >= 0:
             raise ValueError(f"--hold-mb, --hold-grace-s and --resend-s must be >= 0, got {self.hold_mb}, "
                              f"{self.hold_grace_s}, {self.resend_s}")
-        if not 0 <= self.spin_us < float("inf"):
-            raise ValueError(f"--spin-us must be >= 0 (microseconds; 0 = sleep while waiting), got {self.spin_us}")
+        check_spin_us(self.spin_us)
         if self.roster_every_s <= 0 or self.threads < 1:
             raise ValueError("--roster-every-s must be > 0 and --threads >= 1")
         self.train_config()  # validates algo, tau_risk, r_p, du_mode
