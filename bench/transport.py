@@ -90,13 +90,28 @@ class Metered:
         ms = [m for m in self.msgs if m.sender == sender]
         return dict(ms[-1].values) if ms else {}
 
-    def rate(self, senders: list[str], seconds: float, warmup: float) -> float:
-        """Summed rollout/env_steps per second of ``senders`` over ``seconds`` after ``warmup``."""
+    def wait_stepping(self, senders: list[str], timeout_s: float) -> None:
+        """Until every sender's metrics report env steps: a process is READY once its session is
+        open, but its first step waits for the gate to see it (on a loaded machine, seconds)."""
+        deadline = time.monotonic() + timeout_s
+        while not all(self.latest(s).get("rollout/env_steps", 0) > 0 for s in senders):
+            if time.monotonic() > deadline:
+                seen = {s: self.latest(s).get("rollout/env_steps") for s in senders}
+                raise RuntimeError(f"no env steps reported within {timeout_s:.0f} s by {seen} "
+                                   "(None: no metrics at all); is the gate of this run up?")
+            time.sleep(0.05)
+
+    def rate(self, senders: list[str], seconds: float, warmup: float, start_timeout_s: float = 60.0) -> float:
+        """Summed rollout/env_steps per second of ``senders`` over ``seconds``, counted from
+        ``warmup`` after every sender has stepped (so that slow start-ups are not measured)."""
+        self.wait_stepping(senders, start_timeout_s)
         time.sleep(warmup)
-        self.pump()
         t0, s0 = time.time_ns(), sum(self.latest(s).get("rollout/env_steps", 0) for s in senders)
         time.sleep(seconds)
         t1, s1 = time.time_ns(), sum(self.latest(s).get("rollout/env_steps", 0) for s in senders)
+        if s1 <= s0:
+            raise RuntimeError(f"{senders} reported no new env steps in {seconds} s ({s0} -> {s1}): "
+                               "the workers stalled; see the services' warnings above")
         return (s1 - s0) / ((t1 - t0) / 1e9)
 
     def close(self) -> None:
@@ -211,6 +226,7 @@ def main() -> int:
         start(hrun, "hiril.gate", "--tau-risk", "0.00503", *gate_args)
         start(hrun, "hiril.sim", "--worker-id", "w0", "--seed", "0", *sim_args)
         start(hrun, "hiril.operator", "--station-id", "op-0", "--model", "expert")
+        obs[hrun].wait_stepping(["w0"], 60.0)
         time.sleep(a.warmup + a.seconds)
         h = obs[hrun].latest("gate-0")
         res.update(handoff_p50_ms=round(h.get("gate/handoff_ms_p50", float("nan")), 3),

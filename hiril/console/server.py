@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 from urllib.parse import urlparse
 
-from aiohttp import WSMsgType, web
+from aiohttp import WSCloseCode, WSMsgType, web
 
 from hiril.console.bridge import PageStation
 from hiril.console.config import ConsoleConfig, check_operator_name, token_ok
@@ -43,6 +43,7 @@ class ConsoleServer:
     def __init__(self, cfg: ConsoleConfig, console_id: str) -> None:
         self.cfg, self.console_id = cfg, console_id
         self.pages: dict[str, PageStation] = {}
+        self.sockets: set[web.WebSocketResponse] = set()
         self._n = itertools.count()
         self.app = web.Application()
         self.app.add_routes([web.get("/", self._index), web.get("/config.json", self._config),
@@ -114,6 +115,7 @@ class ConsoleServer:
             await self._refuse(ws, 1011, str(exc))
             return ws
         self.pages[station_id] = station
+        self.sockets.add(ws)
         log.info("page connected: operator %s is station %s", operator, station_id)
         sender = asyncio.create_task(self._send(ws, outbox))
         await ws.send_str(json.dumps({"t": "welcome", "station": station_id, "operator": operator}))
@@ -130,6 +132,7 @@ class ConsoleServer:
                     put({"t": "error", "fatal": False, "message": str(exc)})
         finally:
             sender.cancel()
+            self.sockets.discard(ws)
             self.pages.pop(station_id, None)
             await loop.run_in_executor(None, station.close)
             log.info("page closed: station %s ended", station_id)
@@ -145,7 +148,12 @@ class ConsoleServer:
                 return
 
     async def close(self) -> None:
+        """End every page's station (its lease handed back), then close the pages' sockets with
+        1001 "going away": aiohttp's cleanup would otherwise wait for open pages to leave."""
         loop = asyncio.get_running_loop()
         for station in list(self.pages.values()):
             await loop.run_in_executor(None, station.close)
         self.pages.clear()
+        for ws in list(self.sockets):
+            await ws.close(code=WSCloseCode.GOING_AWAY, message=b"the console is shutting down")
+        self.sockets.clear()

@@ -12,14 +12,14 @@ from agent_helpers import ACT_DIM, OBS_DIM, small_config
 
 
 def test_pool_d1_d2_eq29_means_each_set_on_its_own():
-    l = torch.tensor([1.0, 2.0, 3.0, 4.0])
+    loss = torch.tensor([1.0, 2.0, 3.0, 4.0])
     human = torch.tensor([False, False, True, False])
     w = torch.tensor([1.0, 0.5, 1.0, 1.0])
     # D1 = rows 0, 1, 3: (1 + 0.5 * 2 + 4) / 3 = 2; D2 = row 2: 3.
-    assert float(pool_d1_d2(l, human, w)) == pytest.approx(5.0)
-    assert float(pool_batch(l, human, w)) == pytest.approx((1 + 1 + 3 + 4) / 4)
-    assert float(pool_d1_d2(l, torch.zeros(4, dtype=torch.bool), w)) == pytest.approx(float(pool_batch(l, human, w)))
-    assert float(pool_d1_d2(l, torch.ones(4, dtype=torch.bool), w)) == pytest.approx(9 / 4)
+    assert float(pool_d1_d2(loss, human, w)) == pytest.approx(5.0)
+    assert float(pool_batch(loss, human, w)) == pytest.approx((1 + 1 + 3 + 4) / 4)
+    assert float(pool_d1_d2(loss, torch.zeros(4, dtype=torch.bool), w)) == pytest.approx(float(pool_batch(loss, human, w)))
+    assert float(pool_d1_d2(loss, torch.ones(4, dtype=torch.bool), w)) == pytest.approx(9 / 4)
 
 
 def test_twin_q_target_bootstraps_on_truncated_but_not_on_terminated():
@@ -123,13 +123,13 @@ def test_hiril_critic_loss_eq29_hand_checked(pooling):
                                 agent.config.gamma, k.k_theta, k.k_tau, g)
         taus = agent.critic.sample_taus(3, k.k_tau, g)
         z = agent.critic(b["obs"], b["action"], taus, k.k_theta, g)
-        _, l = quantile_huber_loss(z, target, taus, k.kappa)
+        _, per_row = quantile_huber_loss(z, target, taus, k.kappa)
         kl = float(agent.critic.kl())
     w = b["weights"]
     if pooling == "per_set":
-        data = float((w[:2] * l[:2]).mean() + w[2] * l[2])  # E_D1 + E_D2
+        data = float((w[:2] * per_row[:2]).mean() + w[2] * per_row[2])  # E_D1 + E_D2
     else:
-        data = float((w * l).mean())
+        data = float((w * per_row).mean())
     g.set_state(state)
     step = agent._critic_step(b, next_act)
     assert float(step.loss.detach()) == pytest.approx(data + k.kl_weight * kl, rel=1e-5)

@@ -124,6 +124,21 @@ class ConsoleStack:
         self.procs[name] = p
         return p
 
+    def story(self, since: float) -> str:
+        """What a failing wait needs to be diagnosed: the lease notices and human commands seen
+        since ``since`` and the tails of the gate's and the console's logs."""
+        w = self.watch
+        lines = [f"+{s.t - since:.2f}s {s.msg!r}" for s in w.get("lease", since)]
+        cmds: dict[str, int] = {}
+        for c in w.get("cmd", since):
+            cmds[f"{c.msg.source}:{c.msg.station}"] = cmds.get(f"{c.msg.source}:{c.msg.station}", 0) + 1
+        lines.append(f"commands since: {cmds}")
+        for name in ("gate", "console"):
+            f = self.logs / f"{name}.log"
+            if f.exists():
+                lines += [f"--- {name}.log (tail)"] + f.read_text(errors="replace").splitlines()[-15:]
+        return "\n".join(lines)
+
     def close(self) -> dict[str, int]:
         if hasattr(self, "watch"):
             self.watch.close()

@@ -123,7 +123,13 @@ def test_two_consoles_only_the_holder_moves_the_ego(browser: Any, stack: Console
         assert "sim-0" in other.inner_text("#state")
         assert other.get_attribute(f"#roster tr[data-station='{holder.station}']", "data-worker") == "sim-0"
         t1 = time.monotonic()
-        wait_until(lambda: len(w.human_cmds(holder.station, t1)) >= 8, 15, "the holder's commands")
+        # Both keep their keys down: the lease may change hands (a new epoch) after this point, e.g.
+        # when the holder misses its input window on a loaded machine, so count either station's.
+        try:
+            wait_until(lambda: sum(len(w.human_cmds(p.station, t1)) for p in (alice, bob)) >= 8, 15,
+                       "8 human commands from the consoles")
+        except AssertionError as e:
+            raise AssertionError(f"{e}\n{stack.story(t0)}") from None
         bob.keyboard.up("ArrowRight")
         alice.keyboard.up("ArrowLeft")
         grants = {(s.msg.station, s.msg.epoch) for s in w.get("lease") if isinstance(s.msg, LeaseGrant)}
@@ -133,7 +139,8 @@ def test_two_consoles_only_the_holder_moves_the_ego(browser: Any, stack: Console
             assert (c.station, c.epoch) in grants, (c.station, c.epoch, grants)
             assert c.action[0] == steer[c.station], (c.station, c.action)
         during = [c.msg for c in w.get("cmd", t1) if c.msg.source == "human"]
-        assert during and during[0].station == holder.station  # while the other watched, only the holder drives
+        assert during  # while the other watched, only the holder drives (until a revoke of its lease)
+        assert during[0].station == holder.station or w.revokes(holder.station, t1), (during[0].station, stack.story(t0))
         for prev, c in zip(during, during[1:]):  # control changes hands only through a new lease epoch
             # (on a loaded machine the holder can miss its 200 ms input window and lose the lease)
             assert c.station == prev.station or c.epoch > prev.epoch, (prev.station, prev.epoch, c.station, c.epoch)
@@ -164,8 +171,9 @@ def test_gamepad_and_keyboard_mapping(browser: Any, stack: ConsoleStack) -> None
         page.goto(stack.url)
         ev = lambda expr: page.evaluate(expr)  # noqa: E731
         pad = "({connected: true, id: 'fake', axes: %s, buttons: %s})"
-        b = lambda *v: "[" + ",".join("{pressed: %s, value: %s}" % ("true" if x > 0.5 else "false", x)
-                                      for x in v) + "]"  # noqa: E731
+        def b(*v: float) -> str:
+            return "[" + ",".join("{pressed: %s, value: %s}" % ("true" if x > 0.5 else "false", x) for x in v) + "]"
+
         idle = b(0, 0, 0, 0, 0, 0, 0, 0)
         # stick hard left, no button: steer +1 but the dead-man is open
         assert ev(f"hirilInput.gamepadToAction({pad % ('[-1, 0]', idle)})") == {"steer": 1, "accel": 0,

@@ -148,3 +148,46 @@ def test_up_starts_consoles_on_loopback_ports() -> None:
         assert a[a.index("--console-id") + 1] == f"con-{k}" and a[a.index("--zenoh") + 1] == "tcp/127.0.0.1:9999"
     with pytest.raises(ValueError, match="--consoles"):
         UpConfig(consoles=-1)
+
+
+async def _open_page_then_terminate(url: str, p: procs.ServiceProcess) -> tuple[dict, int | None, float]:
+    """Log in a page, SIGTERM the console while it is open; (welcome, close code, seconds to close)."""
+    import time
+
+    async with aiohttp.ClientSession() as http, http.ws_connect(url) as ws:
+        await ws.send_str(json.dumps({"t": "hello", "operator": "alice", "token": ""}))
+        welcome: dict = {}
+        while welcome.get("t") != "welcome":
+            welcome = json.loads((await ws.receive(timeout=30)).data)
+        t0 = time.monotonic()
+        p.proc.terminate()
+        while (await ws.receive(timeout=20)).type == aiohttp.WSMsgType.TEXT:
+            pass  # lease notices and scene frames until the close
+        return welcome, ws.close_code, time.monotonic() - t0
+
+
+def test_sigterm_with_a_page_open_closes_the_page_and_exits_at_once(tmp_path) -> None:
+    from hiril.router import start_router
+
+    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    router = start_router(endpoint, timeout_s=30)
+    p = procs.start("hiril.console", ["--zenoh", endpoint, "--port", "0", "--log-level", "WARNING"],
+                    timeout_s=60, log_path=tmp_path / "console.log")
+    try:
+        url = next(x for x in p.lines if " READY " in x).split()[-1]
+        welcome, code, took = asyncio.run(_open_page_then_terminate(url.replace("http://", "ws://") + "ws", p))
+        assert welcome["station"].endswith("-alice-0")
+        assert code == 1001  # going away: the page says the console ended, not that the network broke
+        assert p.proc.wait(timeout=10) == 0
+        assert took < 5.0, f"the page was closed {took:.1f} s after SIGTERM"  # not aiohttp's 60 s shutdown wait
+    finally:
+        p.stop()
+        router.stop()
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
