@@ -273,7 +273,9 @@ class DriveEnv(gym.Env):
         ctx.pop(EGO_ID, None)
         ids = list(ctx)
         if ids != self._static_ids:  # per-vehicle static data, rebuilt only when the set changes
-            types = [self.vtypes[v[0x4F]] for v in ctx.values()]
+            # A vehicle given its own desired speed (setMaxSpeed) runs on SUMO's copy of its
+            # type, named "<type>@<vehicle>": the sizes are the type's.
+            types = [self.vtypes[v[0x4F].split("@", 1)[0]] for v in ctx.values()]
             self._static_ids = ids
             self._static = ([vt.length for vt in types], [vt.width for vt in types], [vt.vclass for vt in types])
         length, width, vclass = self._static

@@ -20,8 +20,13 @@ the traffic.  Example (``sumo_scenarios/s0.json``)::
 ``s`` is the vehicle centre's distance along the route (m), ``lane`` is SUMO's lane
 index (0 = rightmost).  ``s`` and ``speed`` take a number (fixed) or ``[lo, hi]``
 (drawn uniformly per episode from the env's seeded generator).  ``random_traffic``
-is optional.  Names "s0".."s5", "0".."5", "S0" resolve to ``sumo_scenarios/`` found
-by walking up from this package, or to ``$HIRIL_SCENARIO_DIR`` when set.
+is optional.  So is ``max_speed_factor`` (``[lo, hi]``, > 0): each traffic vehicle's IDM
+desired speed becomes its vType's maxSpeed times a factor drawn per vehicle and episode,
+so that drivers differ as in SUMO's speedFactor (which scales the lane's limit, not the
+vType's, and is therefore not used); without it every vehicle of a type wants the same speed.
+Names "s0".."s5", "0".."5", "S0" resolve to ``sumo_scenarios/`` found by walking up from
+this package, or to ``$HIRIL_SCENARIO_DIR`` when set; so does the stem of any other spec
+there (``s0_mixed`` -> ``sumo_scenarios/s0_mixed.json``).
 """
 
 from __future__ import annotations
@@ -101,6 +106,8 @@ class ScenarioSpec:
     """Episode time limit (s); reaching it truncates the episode."""
     traffic: tuple[VehicleSpec, ...]
     random_traffic: RandomTrafficSpec | None
+    max_speed_factor: Range | None = None
+    """Per traffic vehicle and episode, its desired speed = vType maxSpeed x U[lo, hi]; None: 1."""
 
 
 def scenario_dir() -> Path:
@@ -132,7 +139,12 @@ def resolve_scenario(scenario: str | os.PathLike[str] | int) -> Path:
         return path
     path = Path(text).expanduser()
     if not path.is_file():
-        raise FileNotFoundError(f"scenario spec {path} does not exist; pass s0..s5 or a path to a JSON spec")
+        if re.fullmatch(r"[A-Za-z0-9_-]+", text.strip()):  # a bundled spec by its stem, e.g. s0_mixed
+            bundled = scenario_dir() / f"{text.strip()}.json"
+            if bundled.is_file():
+                return bundled
+        raise FileNotFoundError(f"scenario spec {path} does not exist; pass s0..s5, the stem of a spec in "
+                                f"sumo_scenarios/ or a path to a JSON spec")
     return path
 
 
@@ -152,7 +164,7 @@ def parse_scenario(raw: Any, path: Path) -> ScenarioSpec:
     if not isinstance(raw, dict):
         raise ScenarioError(f"{path}: the spec must be a JSON object")
     known = {"name", "description", "network", "additional", "route", "ego", "goal_distance_m",
-             "time_limit_s", "traffic", "random_traffic"}
+             "time_limit_s", "traffic", "random_traffic", "max_speed_factor"}
     unknown = sorted(set(raw) - known)
     if unknown:
         raise ScenarioError(f"{path}: unknown field(s) {unknown}; allowed: {sorted(known)}")
@@ -176,6 +188,7 @@ def parse_scenario(raw: Any, path: Path) -> ScenarioSpec:
         time_limit_s=p.num(raw, "time_limit_s", "time_limit_s", lo=0.1),
         traffic=traffic,
         random_traffic=None if rnd is None else p.random_traffic(rnd),
+        max_speed_factor=None if "max_speed_factor" not in raw else p.factor(raw, "max_speed_factor"),
     )
     return spec
 
@@ -233,6 +246,12 @@ class _Parser:
             raise self.fail(field, f"must be a number or [lo, hi], got {value!r}")
         if not (lo <= pair[0] <= pair[1]):
             raise self.fail(field, f"needs {lo} <= lo <= hi, got {list(pair)}")
+        return pair
+
+    def factor(self, obj: dict[str, Any], key: str) -> Range:
+        pair = self.span(obj, key, key)
+        if not 0.0 < pair[0]:
+            raise self.fail(key, f"must be > 0 (a factor on the vType's maxSpeed), got {list(pair)}")
         return pair
 
     def file(self, obj: dict[str, Any], key: str) -> Path:

@@ -77,6 +77,9 @@ class SumoSim:
         if missing:
             raise RuntimeError(f"{self.spec.path}: SUMO refused to insert {missing} (overlap or unsafe gap); "
                                "space the traffic further apart in the spec")
+        for p in others:
+            if p.max_speed is not None:
+                ls.vehicle.setMaxSpeed(p.id, p.max_speed)  # this driver's IDM desired speed
         for p in [ego, *others]:
             # Inserted at rest (always accepted when not overlapping), then given its initial speed
             # as if it had driven it last step, so IDM continues from there.
@@ -118,7 +121,8 @@ class SumoSim:
     def all_vehicles(self) -> dict[str, tuple[tuple[float, float], float, float, int, str]]:
         """Every vehicle: id -> (front position, angle deg, speed, lane index, type). Slow path for scenes."""
         v = self._ls.vehicle
-        return {vid: (v.getPosition(vid), v.getAngle(vid), v.getSpeed(vid), v.getLaneIndex(vid), v.getTypeID(vid))
+        return {vid: (v.getPosition(vid), v.getAngle(vid), v.getSpeed(vid), v.getLaneIndex(vid),
+                     v.getTypeID(vid).split("@", 1)[0])  # "<type>@<vehicle>": a per-vehicle desired speed
                 for vid in v.getIDList()}
 
     def ego_collision_partners(self) -> list[str]:

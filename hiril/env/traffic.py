@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -23,6 +23,8 @@ class Placement:
     s: float
     """Centre distance along the route (m)."""
     speed: float
+    max_speed: float | None = None
+    """IDM desired speed when the spec's max_speed_factor sets one (m/s); None: the vType's."""
 
 
 def _draw(rng: np.random.Generator, r: Range) -> float:
@@ -41,7 +43,7 @@ def sample_placements(spec: ScenarioSpec, vtypes: dict[str, VehicleType], num_la
                       rng: np.random.Generator) -> tuple[Placement, list[Placement]]:
     """Ego and traffic placements for one episode.
 
-    Initial speeds are capped at the vType's maxSpeed.  Fixed vehicles keep their spec position (drawn if given as a range); random traffic
+    Initial speeds are capped at the vType's maxSpeed (and at the drawn desired speed).  Fixed vehicles keep their spec position (drawn if given as a range); random traffic
     is rejection-sampled so that vehicles in one lane keep ``min_gap_m`` bumper to bumper.
     """
     ego = Placement("ego", "ego", spec.ego.lane, _draw(rng, spec.ego.s), _draw(rng, spec.ego.speed))
@@ -69,6 +71,13 @@ def sample_placements(spec: ScenarioSpec, vtypes: dict[str, VehicleType], num_la
                     f"{rnd.min_gap_m} in s={list(rnd.s)}; widen 's' or lower 'count'/'min_gap_m'")
             speed = min(_draw(rng, rnd.speed), vtypes[vtype].max_speed)
             placed.append(Placement(f"{vtype}_r{j}", vtype, lane, s, speed))
+    if spec.max_speed_factor is not None:
+        # Drawn after every placement, so a spec with the factor places its vehicles exactly as
+        # the same spec without it does (same seed): only the drivers' desired speeds differ.
+        for i in range(1, len(placed)):
+            q = placed[i]
+            vmax = vtypes[q.type].max_speed * _draw(rng, spec.max_speed_factor)
+            placed[i] = replace(q, max_speed=vmax, speed=min(q.speed, vmax))
     for p in placed:
         if p.lane >= num_lanes:
             raise ScenarioError(f"{spec.path}: vehicle {p.id} has lane {p.lane} but the road has {num_lanes} lanes")

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
+
 import pytest
 
 from hiril.env.scenario import SCENARIO_DIR_ENV, ScenarioError, load_scenario, resolve_scenario, scenario_dir
@@ -86,3 +88,48 @@ def test_unplaceable_random_traffic_names_field(write_spec, make_env, base_spec)
     env = make_env(str(write_spec(base_spec(random_traffic=rnd))))
     with pytest.raises(ScenarioError, match="'random_traffic'"):
         env.reset(seed=0)
+
+
+def test_a_bundled_spec_resolves_by_its_stem():
+    assert resolve_scenario("s0_mixed") == scenario_dir() / "s0_mixed.json"
+    with pytest.raises(FileNotFoundError, match="stem of a spec"):
+        resolve_scenario("s0_nosuch")
+
+
+@pytest.mark.parametrize("bad", [0.0, [0.0, 1.2], [1.2, 0.8], "fast", [1, 2, 3]])
+def test_max_speed_factor_is_validated(write_spec, base_spec, bad):
+    path = write_spec(base_spec(max_speed_factor=bad))
+    with pytest.raises(ScenarioError) as err:
+        load_scenario(path)
+    assert str(path) in str(err.value) and "'max_speed_factor'" in str(err.value)
+
+
+def test_max_speed_factor_changes_desired_speeds_not_placements():
+    from hiril.env.road import load_additional
+    from hiril.env.traffic import sample_placements
+
+    plain, mixed = load_scenario("s0"), load_scenario("s0_mixed")
+    assert mixed.max_speed_factor == (0.8, 1.2) and plain.max_speed_factor is None
+    vtypes = load_additional(plain.additional)[0]
+    for seed in range(20):
+        e0, p0 = sample_placements(plain, vtypes, 3, np.random.default_rng(seed))
+        e1, p1 = sample_placements(mixed, vtypes, 3, np.random.default_rng(seed))
+        assert e0 == e1 and [(p.id, p.lane, p.s) for p in p0] == [(p.id, p.lane, p.s) for p in p1]
+        assert all(p.max_speed is None for p in p0)
+        assert all(4.8 <= p.max_speed <= 7.2 and p.speed <= p.max_speed for p in p1)
+        assert all(q.speed == min(p.speed, q.max_speed) for p, q in zip(p0, p1))
+
+
+def test_sumo_drives_each_vehicle_at_its_drawn_desired_speed(make_env):
+    """In S0 no sedan exceeds the type's 6 m/s; with the factor, free drivers settle above and below."""
+    finals = {}
+    for name in ("s0", "s0_mixed"):
+        env = make_env(name)
+        env.reset(seed=3)
+        for _ in range(60):  # 6 s: the free sedans reach their desired speeds (accel 1.5 m/s^2)
+            _, _, terminated, truncated, _ = env.step(np.array([0.0, -1.0], dtype=np.float32))  # the ego stops
+            assert not (terminated or truncated)
+        finals[name] = [v.speed for v in env.scene().others]
+        env.close()
+    assert max(finals["s0"]) <= 6.0 + 1e-6
+    assert max(finals["s0_mixed"]) > 6.1 and max(finals["s0_mixed"]) <= 7.2 + 1e-6
