@@ -232,7 +232,8 @@ def main(cfg: BenchConfig) -> dict[str, float]:
     du16, du16_cpu = time_du(hiril.critic, cfg, 16, g)
     fast1, fast16 = time_du_fast(hiril.critic, cfg, 1, cfg.seed), time_du_fast(hiril.critic, cfg, 16, cfg.seed)
     print(f"load average (1 min) at start: {load:.2f} on {os.cpu_count()} CPUs")
-    print(f"DU (K_theta=K_tau=8, {cfg.threads} threads)  wall: batch 1 p50 {pct(du1, .5):.3f} p99 {pct(du1, .99):.3f} ms"
+    print(f"DU (K_theta=K_tau=8, {cfg.threads} threads)  wall: batch 1 p50 {pct(du1, .5):.3f} "
+          f"p99 {pct(du1, .99):.3f} ms"
           f" | batch 16 p50 {pct(du16, .5):.3f} p99 {pct(du16, .99):.3f} ms")
     print(f"                              thread CPU: batch 1 p50 {pct(du1_cpu, .5):.3f} p99 "
           f"{pct(du1_cpu, .99):.3f} ms | batch 16 p50 {pct(du16_cpu, .5):.3f} p99 {pct(du16_cpu, .99):.3f} ms")
@@ -263,7 +264,8 @@ def main(cfg: BenchConfig) -> dict[str, float]:
         "du_batch16_cpu_p50_ms": round(pct(du16_cpu, .5), 4),
         "du_fast_p50_ms": round(pct(fast1, .5), 4), "du_fast_p99_ms": round(pct(fast1, .99), 4),
         "du_fast_batch16_p50_ms": round(pct(fast16, .5), 4),
-        "du_torch_over_fast_p50": round(pct(du1, .5) / pct(fast1, .5), 3), "load_avg_1min": round(load, 2), "biqn_update_ms": round(main_ms, 4),
+        "du_torch_over_fast_p50": round(pct(du1, .5) / pct(fast1, .5), 3), "load_avg_1min": round(load, 2),
+        "biqn_update_ms": round(main_ms, 4),
         "td3_update_ms": round(td3_ms, 4), "update_cost_ratio": round(main_ms / td3_ms, 4),
         "bayesian_layers": cfg.bayesian_layers, "head_layers": cfg.head_layers,
         "shared_taus": cfg.shared_taus, "threads": cfg.threads, "batch": cfg.batch,

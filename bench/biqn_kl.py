@@ -92,7 +92,8 @@ def main(cfg: KLConfig) -> list[dict[str, float]]:
                    "kl_weight": kw, **{f"{k}@1": round(v, 5) for k, v in m1.items()},
                    **{f"{k}@4": round(v, 5) for k, v in m2.items()}, "s": round(time.perf_counter() - t0, 1)}
             rows.append(row)
-            print(f"B{bl}H{cfg.head_layers}{'s' if cfg.shared_taus else 'p'} kl={kw:<7g} | sigma {m1['sigma_mean']:.4f} -> {m2['sigma_mean']:.4f} | ep_in "
+            print(f"B{bl}H{cfg.head_layers}{'s' if cfg.shared_taus else 'p'} kl={kw:<7g} | "
+                  f"sigma {m1['sigma_mean']:.4f} -> {m2['sigma_mean']:.4f} | ep_in "
                   f"{m1['ep_in']:.2e} -> {m2['ep_in']:.2e} | ep_out {m1['ep_out']:.2e} -> {m2['ep_out']:.2e} | "
                   f"ratio {m1['ratio']:.1f} -> {m2['ratio']:.1f} | aleatoric {m1['aleatoric']:.3f} -> "
                   f"{m2['aleatoric']:.3f} (true 0.26)", flush=True)

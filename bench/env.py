@@ -92,8 +92,8 @@ def bench_raw(spec, steps: int, poses: list[tuple]) -> dict[str, float]:
         ls.close()
     raw_ego = bench_sim_floor(spec, road, ego, others, vtypes, steps, poses, "moveToXY")
     raw_moveto = bench_sim_floor(spec, road, ego, others, vtypes, steps, poses, "moveTo")
-    return {"raw_steps_per_s": raw, "raw_ego_steps_per_s": raw_ego, "raw_ego_moveto_steps_per_s": raw_moveto, "reset_readd_ms": readd_ms,
-            "reset_loadstate_ms": load_state_ms, "reset_load_ms": load_ms}
+    return {"raw_steps_per_s": raw, "raw_ego_steps_per_s": raw_ego, "raw_ego_moveto_steps_per_s": raw_moveto,
+            "reset_readd_ms": readd_ms, "reset_loadstate_ms": load_state_ms, "reset_load_ms": load_ms}
 
 
 def spec_edge(spec) -> str:
@@ -199,15 +199,16 @@ def main() -> int:
         ("DriveEnv.reset kinematic (target <= 20)", reset_kin, "ms"),
         ("DriveEnv.reset bev", reset_bev, "ms"),
     ]
-    print(f"medians of {args.repeats} interleaved rounds; scenario {args.scenario}, {args.steps} steps each, episode of {len(actions)} expert actions, "
-          f"{os.cpu_count()} CPUs")
+    print(f"medians of {args.repeats} interleaved rounds; scenario {args.scenario}, {args.steps} steps each, "
+          f"episode of {len(actions)} expert actions, {os.cpu_count()} CPUs")
     for name, value, unit in rows:
         print(f"  {name:<48s} {value:10.1f} {unit}")
     print(f"  default (moveToXY) / raw+moveToXY floor: kinematic {kin / raw['raw_ego_steps_per_s']:.2f}, "
           f"bev {bev / raw['raw_ego_steps_per_s']:.2f}")
     print(f"  moveTo variants / raw+moveTo floor: kinematic {kin_mt / raw['raw_ego_moveto_steps_per_s']:.2f}, "
           f"bev {bev_mt / raw['raw_ego_moveto_steps_per_s']:.2f}")
-    result = {"scenario": args.scenario, "steps": args.steps, "repeats": args.repeats, **{k: round(v, 3) for k, v in raw.items()},
+    result = {"scenario": args.scenario, "steps": args.steps, "repeats": args.repeats,
+              **{k: round(v, 3) for k, v in raw.items()},
               "kinematic_steps_per_s": round(kin, 1), "bev_steps_per_s": round(bev, 1),
               "kinematic_moveto_steps_per_s": round(kin_mt, 1), "bev_moveto_steps_per_s": round(bev_mt, 1),
               "reset_ms": round(reset_kin, 3), "reset_bev_ms": round(reset_bev, 3)}

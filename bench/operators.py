@@ -66,7 +66,8 @@ def to_markdown(results: list[dict], seconds: float) -> str:
              f"EnvConfig; {seconds:.0f} s wall). Each model drives whole episodes alone.", ""]
     for model in dict.fromkeys(r["model"] for r in results):
         lines += [f"## {model}", "",
-                  "| scenario | success | collision | off-road | timeout | mean distance (m) | mean return (± std) | mean length (s) |",
+                  "| scenario | success | collision | off-road | timeout | mean distance (m) | mean return (± std) "
+                  "| mean length (s) |",
                   "|---|---|---|---|---|---|---|---|"]
         for r in (r for r in results if r["model"] == model):
             lines.append(
@@ -78,7 +79,8 @@ def to_markdown(results: list[dict], seconds: float) -> str:
     if expert:
         ok = all(r["success_rate"] >= 0.95 for r in expert) and all(
             r["collision_rate"] == 0.0 for r in expert if r["scenario"] in ("s0", "s1"))
-        lines += [f"Expert bar (success >= 95% on every scenario, no collision in S0/S1): **{'met' if ok else 'NOT met'}**.", ""]
+        lines += ["Expert bar (success >= 95% on every scenario, no collision in S0/S1): "
+                  f"**{'met' if ok else 'NOT met'}**.", ""]
     return "\n".join(lines)
 
 

@@ -18,7 +18,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from hiril.train import Trainer, TrainConfig
+from hiril.train import TrainConfig, Trainer
 
 
 def measure(algo: str, args, root: Path) -> dict[str, float]:
@@ -53,7 +53,8 @@ def main() -> int:
     for algo, r in res.items():
         print(f"{algo:6s} {r['steps_per_s']:8.1f} steps/s  ({r['steps']} steps in {r['seconds']:.1f} s, "
               f"human fraction {r['human_fraction']:.2f})")
-    out = {"hiril_steps_per_s": round(res["hiril"]["steps_per_s"], 1), "td3_steps_per_s": round(res["td3"]["steps_per_s"], 1),
+    out = {"hiril_steps_per_s": round(res["hiril"]["steps_per_s"], 1),
+           "td3_steps_per_s": round(res["td3"]["steps_per_s"], 1),
            "cost_ratio": round(res["td3"]["steps_per_s"] / res["hiril"]["steps_per_s"], 3), "threads": args.threads}
     print(json.dumps(out))
     return 0

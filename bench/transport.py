@@ -34,7 +34,6 @@ import tempfile
 import time
 from pathlib import Path
 
-
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from hiril.router import start_router  # noqa: E402
@@ -58,8 +57,8 @@ def embedded_rate(seconds: float, scenario: str = "0") -> float:
     env step, Eq. (25), replay add, metrics) with no learning and no takeovers (tau huge)."""
     from hiril.train import TrainConfig, Trainer
 
-    cfg = TrainConfig(scenario=scenario, threshold="fixed", tau_risk=1e9, learning_starts=10**9, episodes=10**6, threads=1,
-                      progress=False, run_dir=Path(tempfile.mkdtemp(prefix="hiril-bench-emb-")) / "run")
+    cfg = TrainConfig(scenario=scenario, threshold="fixed", tau_risk=1e9, learning_starts=10**9, episodes=10**6,
+                      threads=1, progress=False, run_dir=Path(tempfile.mkdtemp(prefix="hiril-bench-emb-")) / "run")
     trainer = Trainer(cfg)
     try:
         t0 = time.perf_counter()
@@ -167,7 +166,8 @@ def main() -> int:
         for (st, ln), run in runs.items():
             if ln == "ingest":
                 start(run, "hiril.learner", "--run-dir", str(tmp / run), "--no-train")
-            start(run, "hiril.gate", "--tau-risk", "1e9", *gate_args, *spin[st], *(["--hold-mb", "0"] if ln == "off" else []))
+            start(run, "hiril.gate", "--tau-risk", "1e9", *gate_args, *spin[st],
+                  *(["--hold-mb", "0"] if ln == "off" else []))
         for r in range(a.rounds):  # interleaved, so that the machine's drift hits every phase alike
             row = {"embedded": embedded_rate(a.seconds)}  # no sim runs meanwhile: the services are idle
             for st in spin:

@@ -38,9 +38,9 @@ import tyro
 from hiril.arbitration import Arbiter, ArbitrationConfig, Source
 from hiril.router import start_router
 from hiril.transport.codec import Decoder, Rejected, encode
+from hiril.transport.desk import StationDesk
 from hiril.transport.keys import Keys
 from hiril.transport.messages import ActionCmd, StepObs, obs_to_bytes
-from hiril.transport.desk import StationDesk
 from hiril.transport.session import Node
 from hiril.transport.station import StationClient
 
@@ -99,7 +99,8 @@ def make_scene(cfg: BenchConfig, rng: np.random.Generator, road: bool) -> dict[s
         line = lambda off: [[float(x), float(off + 0.01 * x)] for x in np.linspace(0, 120, cfg.road_points)]  # noqa: E731
         scene["road"] = {
             "num_lanes": cfg.lanes, "lane_width": 3.5, "lane_widths": [3.5] * cfg.lanes,
-            "lane_centres": [line(3.5 * i) for i in range(cfg.lanes)], "lane_offsets": [3.5 * i for i in range(cfg.lanes)],
+            "lane_centres": [line(3.5 * i) for i in range(cfg.lanes)],
+            "lane_offsets": [3.5 * i for i in range(cfg.lanes)],
             "left_edge": line(3.5 * cfg.lanes), "right_edge": line(-1.75), "centre": line(1.75),
             "centre_spacing": 2.0, "goal_line": [[100.0, -1.75], [100.0, 8.75]], "goal_s": 100.0, "start_s": 4.0,
         }
@@ -297,11 +298,13 @@ def main(cfg: BenchConfig) -> dict[str, Any]:
         "rtt_p50_ms": round(pct(rtt["typed"], .5), 4), "rtt_p99_ms": round(pct(rtt["typed"], .99), 4),
         "payload_bytes": len(payloads["typed"]),
         "raw_rtt_p50_ms": round(pct(rtt["raw"], .5), 4), "raw_rtt_p99_ms": round(pct(rtt["raw"], .99), 4),
-        "full_scene_rtt_p50_ms": round(pct(rtt["full"], .5), 4), "full_scene_rtt_p99_ms": round(pct(rtt["full"], .99), 4),
+        "full_scene_rtt_p50_ms": round(pct(rtt["full"], .5), 4),
+        "full_scene_rtt_p99_ms": round(pct(rtt["full"], .99), 4),
         "full_scene_payload_bytes": len(payloads["full"]),
         "handoff_p50_ms": round(pct(handoff, .5), 4), "handoff_p99_ms": round(pct(handoff, .99), 4),
         "codec_us": round(codec["typed"], 2), "full_scene_codec_us": round(codec["full"], 2),
-        "rounds": len(rtt["typed"]), "config": {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(cfg).items()},
+        "rounds": len(rtt["typed"]),
+        "config": {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(cfg).items()},
     }
     line = json.dumps(result)
     cfg.out.parent.mkdir(parents=True, exist_ok=True)

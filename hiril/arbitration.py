@@ -242,7 +242,8 @@ class Arbiter:
             events.append(self._end_lease(st.worker, "liveliness", requeue=True))
         return events + self._assign()
 
-    def on_input(self, station: str, worker: str, epoch: int, action: Sequence[float], active: bool = True) -> Reject | None:
+    def on_input(self, station: str, worker: str, epoch: int, action: Sequence[float],
+                 active: bool = True) -> Reject | None:
         """Apply an OperatorInput; None when accepted, else why it was dropped."""
         bad = self._check_holder(station, worker, epoch)
         if bad is not None:

@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import json
 import logging
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable
 
 import numpy as np
 import torch
@@ -88,7 +88,8 @@ def env_for_run(run_cfg: dict, scenario: str):
     config from before ``obs_gaps`` existed means centre offsets, the observation of those runs."""
     from hiril.env import DriveEnv, EnvConfig
 
-    return DriveEnv(scenario, obs=run_cfg.get("obs", "kinematic"), config=EnvConfig(obs_gaps=run_cfg.get("obs_gaps", False)))
+    return DriveEnv(scenario, obs=run_cfg.get("obs", "kinematic"),
+                    config=EnvConfig(obs_gaps=run_cfg.get("obs_gaps", False)))
 
 
 def greedy_episodes(env, agent, seeds: Iterable[int]) -> list[EpisodeMetrics]:
@@ -145,7 +146,8 @@ def evaluate(config: EvalConfig) -> dict:
     out = {"run": str(config.run), "checkpoint": config.checkpoint, "checkpoint_episode": ck_info.get("episode", -1),
            "control_noise": config.control_noise,
            "episodes_per_scenario": config.episodes, "first_seed": config.seed, "scenarios": results}
-    path = config.out or Path(config.run) / (f"eval_noise{config.control_noise:g}.json" if config.control_noise else "eval.json")
+    path = config.out or Path(config.run) / (f"eval_noise{config.control_noise:g}.json" if config.control_noise
+                                             else "eval.json")
     path.write_text(json.dumps(out, indent=2))
     path.with_suffix(".md").write_text(format_table(out))
     return out

@@ -30,10 +30,17 @@ import numpy as np
 
 from hiril.arbitration import Arbiter, Granted, Source
 from hiril.services.common import (
-    MetricsTicker, announce_ready, connect, default_id, parse_cli, setup_logging, stop_on_signals,
+    MetricsTicker,
+    announce_ready,
+    connect,
+    default_id,
+    parse_cli,
+    setup_logging,
+    stop_on_signals,
 )
-from hiril.services.gate_config import GateConfig
 from hiril.services.gate_book import InFlight, Proposal, WorkerBook, make_transition
+from hiril.services.gate_config import GateConfig
+from hiril.services.shipper import TransitionShipper
 from hiril.services.weights import WeightFetcher
 from hiril.transport.codec import Decoder, Reject, Rejected, RejectionCounter
 from hiril.transport.desk import StationDesk
@@ -41,9 +48,6 @@ from hiril.transport.messages import ActionCmd, EpisodeAbort, StepObs, WeightsMe
 from hiril.transport.session import Node
 
 log = logging.getLogger("hiril.gate")
-
-HELD_PER_10MS = 200  # held transitions sent per 10 ms once a learner is back (20,000/s)
-
 
 class GateService:
     """The gate's state and loop on an open node (role "gate"); :meth:`run_once` is one pass."""
@@ -78,19 +82,14 @@ class GateService:
         self._asked_version = 0
         self._next_roster = 0.0
         self.counts = {"transitions": 0, "human": 0, "fallback": 0, "rl": 0, "aborts": 0, "batches": 0,
-                       "batched_rows": 0, "weight_loads": 0, "input_updates": 0, "held_dropped": 0,
-                       "held_sent": 0, "resent": 0}
+                       "batched_rows": 0, "weight_loads": 0, "input_updates": 0}
         self.decide_ms: deque[float] = deque(maxlen=2000)  # the latest samples, for percentiles
         self.handoff_ms: deque[float] = deque(maxlen=2000)
         self.turnaround_ms: deque[float] = deque(maxlen=2000)  # StepObs received -> its ActionCmd out
         self._recv_at: dict[str, float] = {}  # worker -> monotonic receipt time of the StepObs it waits on
         self._granted_at: dict[str, float] = {}  # worker -> perf_counter() of its LeaseGrant
         self._outbox: list[tuple[str, Any]] = []  # transitions completed this pass, in order
-        self.held: deque[tuple[str, Any, int]] = deque()  # (key, message, bytes) kept while no learner is alive
-        self._held_bytes = 0
-        self._next_drain = 0.0
-        self.recent: deque[tuple[float, str, Any]] = deque()  # (monotonic sent, key, msg) of the last resend_s
-        self._learner_since: float | None = None  # monotonic time a learner was first seen alive (None: none is)
+        self.shipper = TransitionShipper(node.publish, cfg.hold_mb, cfg.hold_grace_s, cfg.resend_s)
 
     # -- agent ---------------------------------------------------------------------------
     def _ensure_agent(self, obs_shape: tuple[int, ...]) -> None:
@@ -187,7 +186,7 @@ class GateService:
             return
         self._flush()  # this worker's finished transitions go out before its abort
         if book.delivered > 0:  # no transition of this episode went out: nothing to end, the number is reused
-            self._deliver([(self.keys.transitions(w), EpisodeAbort(
+            self.shipper.deliver([(self.keys.transitions(w), EpisodeAbort(
                 sender=self.node.ident, worker=w, episode=book.episode, steps=book.delivered, t_ns=time.time_ns()))])
             self.next_episode[w] = book.episode + 1
             self.counts["aborts"] += 1
@@ -317,68 +316,8 @@ class GateService:
     def _flush(self) -> None:
         """Publish the transitions completed so far (after the commands that were due)."""
         out, self._outbox = self._outbox, []
-        self._deliver(out)
+        self.shipper.deliver(out)
 
-    def _learner_ready(self) -> bool:
-        return self._learner_since is not None and time.monotonic() - self._learner_since >= self.cfg.hold_grace_s
-
-    @staticmethod
-    def _size(msg: Any) -> int:
-        return 256 + len(getattr(msg, "obs", b"")) + len(getattr(msg, "next_obs", b""))
-
-    def _send_tr(self, key: str, msg: Any) -> None:
-        """Publish one transition/abort and remember it for cfg.resend_s."""
-        self.node.publish(key, msg)
-        if self.cfg.resend_s > 0 and self.cfg.hold_mb > 0:
-            now = time.monotonic()
-            self.recent.append((now, key, msg))
-            while self.recent and self.recent[0][0] < now - self.cfg.resend_s:
-                self.recent.popleft()
-
-    def _learner_back(self) -> None:
-        """A learner appeared after none was alive: what went out in the last resend_s goes again,
-        ahead of what was held meanwhile (the learner drops what it has logged)."""
-        if not self.recent:
-            return
-        log.info("learner back: re-sending the %d transitions of the last %.1f s before the old one left",
-                 len(self.recent), self.cfg.resend_s)
-        again = [(key, msg, self._size(msg)) for _, key, msg in self.recent]
-        self.recent.clear()
-        self.held.extendleft(reversed(again))
-        self._held_bytes += sum(n for *_, n in again)
-        self.counts["resent"] += len(again)
-
-    def _deliver(self, out: list[tuple[str, Any]]) -> None:
-        """Publish ``out`` when a learner is alive and nothing is held; else hold it (behind what is)."""
-        if self.cfg.hold_mb <= 0 or (not self.held and self._learner_ready()):
-            for key, msg in out:
-                self._send_tr(key, msg)
-            return
-        if out and not self.held:
-            log.warning("no learner alive: holding transitions (up to %.0f MB)", self.cfg.hold_mb)
-        limit = self.cfg.hold_mb * 1e6
-        for key, msg in out:
-            n = self._size(msg)
-            self.held.append((key, msg, n))
-            self._held_bytes += n
-            while self._held_bytes > limit and self.held:
-                self._held_bytes -= self.held.popleft()[2]
-                self.counts["held_dropped"] += 1
-
-    def _drain_held(self) -> None:
-        """Send held transitions, oldest first, at most HELD_PER_10MS every 10 ms (a learner's
-        subscriber queue holds 65,536; a burst larger than that would overflow it)."""
-        now = time.monotonic()
-        if not self.held or not self._learner_ready() or now < self._next_drain:
-            return
-        self._next_drain = now + 0.01
-        for _ in range(min(HELD_PER_10MS, len(self.held))):
-            key, msg, n = self.held.popleft()
-            self._held_bytes -= n
-            self._send_tr(key, msg)
-            self.counts["held_sent"] += 1
-        if not self.held:
-            log.info("learner alive: every held transition sent (%d so far)", self.counts["held_sent"])
 
     def _note(self, events: list[Any]) -> None:
         for e in events:
@@ -395,11 +334,7 @@ class GateService:
             if role in self.alive:
                 (self.alive[role].add if item.kind == "put" else self.alive[role].discard)(ident)
                 if role == "learner":
-                    if not self.alive["learner"]:
-                        self._learner_since = None
-                    elif self._learner_since is None:
-                        self._learner_since = time.monotonic()
-                        self._learner_back()
+                    self.shipper.learner_alive(bool(self.alive["learner"]))
                 if role == "sim" and item.kind == "delete":
                     self._worker_gone(ident)
 
@@ -431,7 +366,7 @@ class GateService:
             if book.state == "decide" and book.proposal is not None:
                 self._act(book)
         self._flush()
-        self._drain_held()
+        self.shipper.drain()
         now = time.monotonic()
         if now >= self._next_roster:
             self._next_roster = now + self.cfg.roster_every_s
@@ -440,8 +375,9 @@ class GateService:
             self.metrics.publish(self.values(), self.counts["transitions"])
 
     def values(self) -> dict[str, float]:
-        v: dict[str, float] = {**self.desk.metrics(), "weights/version": self.weight_version, "gate/held": len(self.held),
-                               "gate/workers": len(self.books), **{f"gate/{k}": n for k, n in self.counts.items()}}
+        v: dict[str, float] = {**self.desk.metrics(), "weights/version": self.weight_version,
+                               "gate/held": len(self.shipper.held), "gate/workers": len(self.books),
+                               **{f"gate/{k}": n for k, n in (self.counts | self.shipper.counts).items()}}
         for name, xs in (("decide", self.decide_ms), ("handoff", self.handoff_ms), ("turnaround", self.turnaround_ms)):
             if xs:
                 arr = np.asarray(xs)
@@ -451,8 +387,9 @@ class GateService:
 
     def close(self) -> None:
         self._flush()
-        if self.held:
-            log.warning("exiting with %d transitions held for a learner that never came: they are lost", len(self.held))
+        if self.shipper.held:
+            log.warning("exiting with %d transitions held for a learner that never came: they are lost",
+                        len(self.shipper.held))
         self.fetcher.close()
 
 

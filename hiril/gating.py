@@ -16,8 +16,8 @@ Per algorithm (paper §6.1):
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 

@@ -22,13 +22,14 @@ One step, as the trainer and the gate do it::
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 import math
+from dataclasses import dataclass
 from typing import Any, Literal, NamedTuple
 
 import numpy as np
 
-__all__ = ["InterventionConfig", "RiskThreshold", "decide", "takeover", "blend", "onset", "shaped_reward", "StepRecord", "EpisodeInterventions"]
+__all__ = ["InterventionConfig", "RiskThreshold", "decide", "takeover", "blend", "onset", "shaped_reward", "StepRecord",
+           "EpisodeInterventions"]
 
 
 @dataclass(frozen=True)
@@ -72,7 +73,8 @@ class InterventionConfig:
             raise ValueError(f"threshold must be 'fixed' (Eq. 23) or 'budget', got {self.threshold!r}")
         if self.threshold == "budget":
             if not self.tau_risk > 0:
-                raise ValueError(f"the budget threshold adapts log(tau_risk): tau_risk must be > 0, got {self.tau_risk}")
+                raise ValueError("the budget threshold adapts log(tau_risk): tau_risk must be > 0, "
+                                 f"got {self.tau_risk}")
             for name in ("budget_start", "budget_end"):
                 v = getattr(self, name)
                 if not 0.0 <= v <= 1.0:
@@ -86,7 +88,8 @@ class InterventionConfig:
         if self.r_p > 0:
             raise ValueError(f"r_p is added at takeover onset and must be <= 0 (a penalty), got {self.r_p}")
         if not isinstance(self.min_hold_steps, int) or self.min_hold_steps < 1:
-            raise ValueError(f"min_hold_steps must be an int >= 1 (1 = the paper's per-step rule), got {self.min_hold_steps!r}")
+            raise ValueError("min_hold_steps must be an int >= 1 (1 = the paper's per-step rule), "
+                             f"got {self.min_hold_steps!r}")
 
 
 class RiskThreshold:

@@ -28,7 +28,13 @@ import numpy as np
 
 from hiril.replay.buffer import ReplayConfig
 from hiril.services.common import (
-    MetricsTicker, ServiceConfig, announce_ready, connect, parse_cli, setup_logging, stop_on_signals,
+    MetricsTicker,
+    ServiceConfig,
+    announce_ready,
+    connect,
+    parse_cli,
+    setup_logging,
+    stop_on_signals,
 )
 from hiril.services.learner_state import LearnerState
 from hiril.services.weights import encode_policy, sha256
@@ -90,7 +96,7 @@ class LearnerConfig(ServiceConfig):
         self.train_config()
 
     def train_config(self) -> Any:
-        from hiril.train import TrainConfig
+        from hiril.train_config import TrainConfig
 
         return TrainConfig(algo=self.algo, seed=self.seed, du_mode=self.du_mode, bc=self.bc,  # type: ignore[arg-type]
                            bc_weight=self.bc_weight, risk_difference=self.risk_difference,
@@ -205,7 +211,8 @@ class LearnerService:
     def values(self) -> dict[str, float]:
         st = self.state
         v = {"learner/received": st.received, "learner/episodes": st.episodes_done, "learner/aborts": st.aborts,
-             "learner/duplicates": st.duplicates, "learner/log_records": st.log.records, "weights/version": st.weight_version,
+             "learner/episodes_cut": st.cut_episodes, "learner/duplicates": st.duplicates,
+             "learner/log_records": st.log.records, "weights/version": st.weight_version,
              "train/updates": st.agent.n_updates if st.agent is not None else 0,
              "replay/size": len(st.replay) if st.replay is not None else 0,
              "replay/human": st.replay.n_human if st.replay is not None else 0, **self.counter.as_metrics()}

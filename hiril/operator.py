@@ -21,7 +21,14 @@ from typing import Any
 import msgspec
 
 from hiril.services.common import (
-    MetricsTicker, ServiceConfig, announce_ready, connect, default_id, parse_cli, setup_logging, stop_on_signals,
+    MetricsTicker,
+    ServiceConfig,
+    announce_ready,
+    connect,
+    default_id,
+    parse_cli,
+    setup_logging,
+    stop_on_signals,
 )
 from hiril.transport.codec import Decoder, Rejected
 from hiril.transport.keys import check_id

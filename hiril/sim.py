@@ -35,7 +35,15 @@ import numpy as np
 
 from hiril.env.training_view import TrainingView, check_view_options
 from hiril.services.common import (
-    MetricsTicker, ServiceConfig, announce_ready, check_spin_us, connect, default_id, parse_cli, setup_logging, stop_on_signals,
+    MetricsTicker,
+    ServiceConfig,
+    announce_ready,
+    check_spin_us,
+    connect,
+    default_id,
+    parse_cli,
+    setup_logging,
+    stop_on_signals,
 )
 from hiril.transport.codec import Decoder, Rejected
 from hiril.transport.keys import check_id
@@ -211,7 +219,8 @@ class SimWorker:
         self.steps_total += 1
         self.ep_reward += float(reward)
         self.done = bool(terminated or truncated)
-        self._publish(self.view(obs), reward, terminated, truncated, info, cmd.seq, cmd.scene, info.get("applied_action"))
+        self._publish(self.view(obs), reward, terminated, truncated, info, cmd.seq, cmd.scene,
+                      info.get("applied_action"))
         if self.done:
             self.episodes_done += 1
             log.info("episode %d ended after %d steps: reward %.2f, distance %.1f m%s", self.episode, self.step,

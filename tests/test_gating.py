@@ -60,4 +60,5 @@ def test_human_action_is_scored_for_the_risk_difference() -> None:
     gate = Gate(agent, InterventionConfig(), has_operator=True)
     du_h = gate.score_human(_obs(5), np.zeros((5, 2), np.float32))
     assert du_h.shape == (5,) and np.all(du_h >= 0) and np.any(du_h > 0)
-    assert np.all(Gate(make_agent("hula", OBS, 2), InterventionConfig(), True).score_human(_obs(5), np.zeros((5, 2), np.float32)) == 0)
+    assert np.all(Gate(make_agent("hula", OBS, 2), InterventionConfig(), True).score_human(
+        _obs(5), np.zeros((5, 2), np.float32)) == 0)

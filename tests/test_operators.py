@@ -77,7 +77,8 @@ def test_danger_monitor_grabs_the_wheel_before_a_crash(env_s3: DriveEnv) -> None
         if term or trunc:
             break
     assert info["collision"] or info["off_road"], "the straight-line full-throttle drive must fail"
-    assert first_alarm is not None and step - first_alarm >= 3, "a watching operator intervenes >= 0.3 s before the failure"
+    assert first_alarm is not None and step - first_alarm >= 3, (
+        "a watching operator intervenes >= 0.3 s before the failure")
 
 
 def test_unknown_operator_name_lists_the_choices() -> None:

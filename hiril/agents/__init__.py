@@ -5,13 +5,12 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
-from hiril.nets.critic import BIQNConfig
-
 from hiril.agents.base import Agent, AgentConfig, BaseAgent, UpdateStats, soft_update
 from hiril.agents.hiril import HiRILAgent, HiRILConfig
 from hiril.agents.hula import HULAAgent, HULAConfig
 from hiril.agents.iarl import IARLAgent, IARLConfig
 from hiril.agents.td3 import TD3Agent, TD3Config
+from hiril.nets.critic import BIQNConfig
 
 __all__ = [
     "Agent", "AgentConfig", "BaseAgent", "UpdateStats", "soft_update",

@@ -43,7 +43,8 @@ class DistributionalConfig(AgentConfig):
         if not isinstance(self.biqn, BIQNConfig):
             raise TypeError(f"biqn must be a BIQNConfig, got {type(self.biqn).__name__}")
         if not isinstance(self.target_drop, int) or not 0 <= self.target_drop < self.biqn.k_tau:
-            raise ValueError(f"target_drop must be an int in [0, biqn.k_tau={self.biqn.k_tau}), got {self.target_drop!r}")
+            raise ValueError(f"target_drop must be an int in [0, biqn.k_tau={self.biqn.k_tau}), "
+                             f"got {self.target_drop!r}")
 
 
 class DistributionalAgent(BaseAgent):

@@ -44,7 +44,8 @@ def smoothed_target_action(
     """TD3 target policy smoothing: clip(pi'(s') + clip(N(0, std^2), -c, c), -1, 1), [B, A]."""
     if noise_std <= 0:
         return target_action
-    noise = torch.randn(target_action.shape, generator=generator, device=target_action.device, dtype=target_action.dtype)
+    noise = torch.randn(target_action.shape, generator=generator, device=target_action.device,
+                        dtype=target_action.dtype)
     noise = (noise * noise_std).clamp(-noise_clip, noise_clip)
     return (target_action + noise).clamp(-1.0, 1.0)
 

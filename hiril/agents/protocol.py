@@ -38,7 +38,8 @@ class UpdateStats:
 
     def to_dict(self, prefix: str = "train/") -> dict[str, float]:
         """Namespaced scalars for logging; None fields are left out."""
-        return {prefix + f.name: float(getattr(self, f.name)) for f in fields(self) if getattr(self, f.name) is not None}
+        return {prefix + f.name: float(getattr(self, f.name))
+                for f in fields(self) if getattr(self, f.name) is not None}
 
 
 @runtime_checkable

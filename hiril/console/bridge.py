@@ -31,7 +31,14 @@ from hiril.console.progress import OperatorStats, RunProgress
 from hiril.services.common import connect
 from hiril.transport.codec import Decoder, Rejected
 from hiril.transport.messages import (
-    EpisodeAbort, LeaseGrant, LeaseRevoke, Preemption, Roster, StepObs, TakeoverRequest, Transition,
+    EpisodeAbort,
+    LeaseGrant,
+    LeaseRevoke,
+    Preemption,
+    Roster,
+    StepObs,
+    TakeoverRequest,
+    Transition,
     TransitionMessage,
 )
 from hiril.transport.session import Node
@@ -235,7 +242,8 @@ class PageStation:
             if r.tau >= 0:
                 self._tau = r.tau
             self.emit({"t": "roster", "me": self.id, "workers": r.workers, "pending": r.pending,
-                       "fallback": r.fallback, "tau": self._tau, "stations": [msgspec.structs.asdict(s) for s in r.stations]})
+                       "fallback": r.fallback, "tau": self._tau,
+                       "stations": [msgspec.structs.asdict(s) for s in r.stations]})
         for it in self._req_q.drain():
             q = self._dec_req.decode(it.payload, key=it.key)
             if not isinstance(q, Rejected):

@@ -3,8 +3,8 @@
 Action Box([-1, 1]^2) = (steer, accel), see hiril.env.kinematics.  Each step: clip the
 action (NaN/inf -> ValueError), integrate the bicycle model in Python, place the ego
 in SUMO (EnvConfig.ego_placement: moveTo by lane and distance, or moveToXY(keepRoute=2))
-+ setSpeed (speed mode 32, lane-change mode 0) so the IDM traffic reacts to it, step SUMO, read the traffic through one context
-subscription, then check termination:
++ setSpeed (speed mode 32, lane-change mode 0) so the IDM traffic reacts to it, step SUMO, read the traffic
+through one context subscription, then check termination:
 
 * collision: SUMO reports one with the ego, or the ego's box overlaps another's;
 * off_road: the ego's centre is farther than half the road width from the centre line,
@@ -146,7 +146,8 @@ class DriveEnv(gym.Env):
             fields += [("random_traffic.lanes", max(spec.random_traffic.lanes))]
         for name, lane in fields:
             if lane >= n:
-                raise ScenarioError(f"{spec.path}: field '{name}' is lane {lane} but the road has {n} lanes (0..{n - 1})")
+                raise ScenarioError(f"{spec.path}: field '{name}' is lane {lane} "
+                                    f"but the road has {n} lanes (0..{n - 1})")
 
     # ------------------------------------------------------------------ episode
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:

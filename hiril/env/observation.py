@@ -58,7 +58,7 @@ class Traffic:
     def __len__(self) -> int:
         return len(self.ids)
 
-    def arrays(self) -> "TrafficArrays":
+    def arrays(self) -> TrafficArrays:
         if self._arrays is None:
             self._arrays = TrafficArrays(*(np.array(v, dtype=np.float64) for v in (
                 self.x, self.y, self.heading, self.speed, self.length, self.width)))

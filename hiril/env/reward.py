@@ -48,7 +48,8 @@ class RewardConfig:
                      "collision_penalty", "off_road_penalty"):
             value = getattr(self, name)
             if not (value >= 0.0):
-                raise ValueError(f"RewardConfig.{name} must be >= 0 (penalties are given as positive numbers), got {value}")
+                raise ValueError(f"RewardConfig.{name} must be >= 0 (penalties are given as positive numbers), "
+                                 f"got {value}")
 
 
 def reward_terms(

@@ -127,13 +127,14 @@ class Scene:
         }
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "Scene":
+    def from_dict(cls, d: dict[str, Any]) -> Scene:
         """Inverse of :meth:`to_dict`."""
         try:
             return cls(
                 t=float(d["t"]), step=int(d["step"]), scenario=str(d["scenario"]),
                 ego=EgoState(**d["ego"]), others=[VehicleState(**o) for o in d["others"]],
-                road=RoadInfo(**{f.name: d["road"][f.name] for f in fields(RoadInfo)}), goal_distance=float(d["goal_distance"]),
+                road=RoadInfo(**{f.name: d["road"][f.name] for f in fields(RoadInfo)}),
+                goal_distance=float(d["goal_distance"]),
                 distance_travelled=float(d["distance_travelled"]), dt=float(d.get("dt", 0.1)),
                 extra=dict(d.get("extra", {})),
             )

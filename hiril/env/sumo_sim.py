@@ -21,7 +21,7 @@ from hiril.env.traffic import Placement
 log = logging.getLogger(__name__)
 
 EGO_ID = "ego"
-_LIVE: "SumoSim | None" = None
+_LIVE: SumoSim | None = None
 
 # libsumo constants (libsumo.constants), inlined so that importing this module stays cheap.
 VAR_SPEED, VAR_POSITION, VAR_ANGLE, VAR_TYPE, VAR_LANE_INDEX = 0x40, 0x42, 0x43, 0x4F, 0x52

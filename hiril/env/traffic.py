@@ -43,8 +43,9 @@ def sample_placements(spec: ScenarioSpec, vtypes: dict[str, VehicleType], num_la
                       rng: np.random.Generator) -> tuple[Placement, list[Placement]]:
     """Ego and traffic placements for one episode.
 
-    Initial speeds are capped at the vType's maxSpeed (and at the drawn desired speed).  Fixed vehicles keep their spec position (drawn if given as a range); random traffic
-    is rejection-sampled so that vehicles in one lane keep ``min_gap_m`` bumper to bumper.
+    Initial speeds are capped at the vType's maxSpeed (and at the drawn desired speed).  Fixed vehicles keep
+    their spec position (drawn if given as a range); random traffic is rejection-sampled so that vehicles in
+    one lane keep ``min_gap_m`` bumper to bumper.
     """
     ego = Placement("ego", "ego", spec.ego.lane, _draw(rng, spec.ego.s), _draw(rng, spec.ego.speed))
     placed: list[Placement] = [ego]

@@ -116,12 +116,14 @@ def summarise(c: CompareConfig) -> dict:
             "distance_m": _mean_std([np.mean([e["distance_m"] for e in s]) for s in per_seed]),
             "collision_rate": _mean_std([np.mean([e["collision"] for e in s]) for s in per_seed]),
             "success_rate": _mean_std([np.mean([e["success"] for e in s]) for s in per_seed]),
-            "step_intervention_rate": _mean_std([sum(e["human_steps"] for e in s) / sum(e["steps"] for e in s) for s in per_seed]),
+            "step_intervention_rate": _mean_std([sum(e["human_steps"] for e in s) / sum(e["steps"] for e in s)
+                                                 for s in per_seed]),
             "episode_intervention_rate": _mean_std([np.mean([e["takeovers"] > 0 for e in s]) for s in per_seed]),
         }
         scen = {}
         for name in evals[0]:
-            scen[name] = {k: _mean_std([ev[name][k] for ev in evals]) for k in ("success_rate", "collision_rate", "mean_distance_m")}
+            scen[name] = {k: _mean_std([ev[name][k] for ev in evals])
+                          for k in ("success_rate", "collision_rate", "mean_distance_m")}
         out["algos"][algo] = {"train": train, "eval": scen}
         if len(best) == len(c.seeds):  # checkpoints/best.pt: chosen on S0 validation seeds during training
             out["algos"][algo]["eval_best"] = {
@@ -162,16 +164,20 @@ def _plot_eval(summary: dict, path: Path) -> None:
 
 
 def to_markdown(s: dict, c: CompareConfig) -> str:
-    f = lambda ms, pct=False: (f"{100 * ms[0]:.1f} ± {100 * ms[1]:.1f}%" if pct else f"{ms[0]:.2f} ± {ms[1]:.2f}")  # noqa: E731
-    lines = [f"# S{c.scenario}: {' vs '.join(c.algos)}, seeds {', '.join(map(str, c.seeds))}, {c.episodes} episodes", "",
+    f = lambda ms, pct=False: (f"{100 * ms[0]:.1f} ± {100 * ms[1]:.1f}%" if pct  # noqa: E731
+                               else f"{ms[0]:.2f} ± {ms[1]:.2f}")
+    lines = [f"# S{c.scenario}: {' vs '.join(c.algos)}, seeds {', '.join(map(str, c.seeds))}, "
+             f"{c.episodes} episodes", "",
              "Commands: see commands.txt. Mean ± std over seeds.", "",
              "## Training (all episodes)", "",
-             "| algo | reward (no shaping) | surviving distance (m) | success | collision | step interv. | episode interv. |",
+             "| algo | reward (no shaping) | surviving distance (m) | success | collision | step interv. "
+             "| episode interv. |",
              "|---|---|---|---|---|---|---|"]
     for a, r in s["algos"].items():
         t = r["train"]
         lines.append(f"| {a} | {f(t['reward'])} | {f(t['distance_m'])} | {f(t['success_rate'], True)} | "
-                     f"{f(t['collision_rate'], True)} | {f(t['step_intervention_rate'], True)} | {f(t['episode_intervention_rate'], True)} |")
+                     f"{f(t['collision_rate'], True)} | {f(t['step_intervention_rate'], True)} | "
+                     f"{f(t['episode_intervention_rate'], True)} |")
     lines += ["", f"## Greedy policy alone, {c.eval_episodes} episodes per scenario", "",
               "| algo | " + " | ".join(f"S{k} success" for k in s["algos"][c.algos[0]]["eval"]) + " |",
               "|---|" + "---|" * len(s["algos"][c.algos[0]]["eval"])]
@@ -184,7 +190,8 @@ def to_markdown(s: dict, c: CompareConfig) -> str:
                   "|---|" + "---|" * len(s["algos"][c.algos[0]]["eval"])]
         for a, r in s["algos"].items():
             if "eval_best" in r:
-                lines.append(f"| {a} | " + " | ".join(f(v["success_rate"], True) for v in r["eval_best"].values()) + " |")
+                lines.append(f"| {a} | " + " | ".join(f(v["success_rate"], True) for v in r["eval_best"].values())
+                             + " |")
     lines += ["", "![training](training.png)", "", "![eval](eval_success.png)", ""]
     if (c.out / "validation.png").exists():
         lines += ["![validation](validation.png)", ""]

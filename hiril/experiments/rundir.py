@@ -15,8 +15,9 @@ import dataclasses
 import enum
 import json
 import time
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 
 def _jsonable(obj: Any) -> Any:
@@ -50,7 +51,7 @@ class RunDir:
         self.checkpoints = self.path / "checkpoints"
         self.plots = self.path / "plots"
 
-    def create(self, config: Any, exist_ok: bool = False) -> "RunDir":
+    def create(self, config: Any, exist_ok: bool = False) -> RunDir:
         if self.path.exists() and any(self.path.iterdir()) and not exist_ok:
             raise FileExistsError(
                 f"run directory {self.path} already exists and is not empty; "

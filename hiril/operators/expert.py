@@ -125,7 +125,8 @@ def idm_accel(v: float, gap: float | None, v_leader: float, cfg: LongitudinalCon
     free = 1.0 - (v / cfg.desired_speed) ** cfg.delta
     if gap is None:
         return cfg.max_accel * free
-    s_star = cfg.min_gap + max(0.0, v * cfg.time_headway + v * (v - v_leader) / (2 * math.sqrt(cfg.max_accel * cfg.comfort_decel)))
+    s_star = cfg.min_gap + max(0.0, v * cfg.time_headway
+                               + v * (v - v_leader) / (2 * math.sqrt(cfg.max_accel * cfg.comfort_decel)))
     return cfg.max_accel * (free - (s_star / max(gap, 0.1)) ** 2)
 
 
@@ -134,7 +135,8 @@ def in_lane(o: VehicleState, lane_d: float, lane_width: float) -> bool:
     return abs(o.d - lane_d) < 0.5 * lane_width + 0.5 * o.width - 0.2
 
 
-def neighbours(scene: Scene, lane_d: float) -> tuple[tuple[float, VehicleState] | None, tuple[float, VehicleState] | None]:
+def neighbours(scene: Scene,
+               lane_d: float) -> tuple[tuple[float, VehicleState] | None, tuple[float, VehicleState] | None]:
     """(gap, vehicle) of the nearest leader and follower in a lane (bumper-to-bumper gaps, m)."""
     ego: EgoState = scene.ego
     lead = follow = None

@@ -151,7 +151,8 @@ class NoviceOperator:
         a = self.expert.act(self._seen[0])  # perception delay
         if scene.t - self._onset_t < c.reaction_s:
             return np.zeros(2, dtype=np.float32)  # still reacting: hands off, feet off
-        self._noise = c.noise_corr * self._noise + math.sqrt(1 - c.noise_corr**2) * c.steer_noise * self.rng.standard_normal()
+        self._noise = (c.noise_corr * self._noise
+                       + math.sqrt(1 - c.noise_corr**2) * c.steer_noise * self.rng.standard_normal())
         steer = a[0] * c.steer_gain + self._noise
         return np.array([np.clip(steer, -1.0, 1.0), a[1]], dtype=np.float32)
 

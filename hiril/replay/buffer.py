@@ -101,7 +101,8 @@ class ReplayConfig:
             raise ValueError(f"replay eps must be > 0 (it keeps priorities positive), got {self.eps}")
 
 
-_SCALARS = {"reward": np.float32, "terminated": np.bool_, "truncated": np.bool_, "delta": np.bool_, "du_rl": np.float32, "du_h": np.float32}
+_SCALARS = {"reward": np.float32, "terminated": np.bool_, "truncated": np.bool_, "delta": np.bool_, "du_rl": np.float32,
+            "du_h": np.float32}
 _ACTIONS = ("action", "a_rl", "a_h")
 
 
@@ -126,7 +127,8 @@ class ReplayBuffer:
         self.config = config
         cap = config.capacity + config.human_capacity  # slots in all
         self.sampler: Sampler = sampler if sampler is not None else (
-            PrioritizedSampler(cap, config.alpha, config.beta, config.eps, config.weight_norm) if config.prioritized else UniformSampler()
+            PrioritizedSampler(cap, config.alpha, config.beta, config.eps, config.weight_norm) if config.prioritized
+            else UniformSampler()
         )
         self._data: dict[str, np.ndarray] = {
             "obs": np.zeros((cap, *self.obs_shape), dtype=obs_dtype),
@@ -249,15 +251,18 @@ class ReplayBuffer:
         size = int(state["size"])
         h_size = int(state.get("h_size", 0))  # checkpoints from before human_capacity have none
         if size > self.config.capacity:
-            raise ValueError(f"checkpoint holds {size} transitions, more than this buffer's capacity {self.config.capacity}")
+            raise ValueError(f"checkpoint holds {size} transitions, "
+                             f"more than this buffer's capacity {self.config.capacity}")
         if h_size > self.config.human_capacity:
             raise ValueError(f"checkpoint holds {h_size} human transitions in their own ring; this buffer has "
-                             f"human_capacity {self.config.human_capacity}: set --replay.human-capacity to at least that")
+                             f"human_capacity {self.config.human_capacity}: "
+                             "set --replay.human-capacity to at least that")
         c = self.config.capacity
         for part, start, n in (("data", 0, size), ("human_data", c, h_size)):
             for k, v in state.get(part, {}).items():
                 if v.shape[1:] != self._data[k].shape[1:]:
-                    raise ValueError(f"replay field {k} shape {v.shape[1:]} does not match buffer {self._data[k].shape[1:]}")
+                    raise ValueError(f"replay field {k} shape {v.shape[1:]} "
+                                     f"does not match buffer {self._data[k].shape[1:]}")
                 self._data[k][start: start + n] = v
         self.pos, self.size, self.n_added = int(state["pos"]), size, int(state["n_added"])
         self.h_pos, self.h_size = int(state.get("h_pos", 0)), h_size

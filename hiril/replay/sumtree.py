@@ -114,5 +114,6 @@ class SumTree:
         if not np.issubdtype(idx.dtype, np.integer):
             raise TypeError(f"sum-tree indices must be integers, got dtype {idx.dtype}")
         if np.any(idx < 0) or np.any(idx >= self.capacity):
-            raise IndexError(f"sum-tree index out of range [0, {self.capacity}): {idx[(idx < 0) | (idx >= self.capacity)][:4]}")
+            raise IndexError(f"sum-tree index out of range [0, {self.capacity}): "
+                             f"{idx[(idx < 0) | (idx >= self.capacity)][:4]}")
         return idx.astype(np.int64)

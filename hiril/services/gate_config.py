@@ -87,7 +87,7 @@ class GateConfig(ServiceConfig):
         self.arbitration()
 
     def train_config(self) -> Any:
-        from hiril.train import TrainConfig
+        from hiril.train_config import TrainConfig
 
         return TrainConfig(algo=self.algo, seed=self.seed, tau_risk=self.tau_risk,  # type: ignore[arg-type]
                            r_p=self.r_p, shaping=self.shaping, du_mode=self.du_mode,  # type: ignore[arg-type]

@@ -51,6 +51,7 @@ class LearnerState:
         self.agent: Any = None
         self.replay: ReplayBuffer | None = None
         self.received = self.episodes_done = self.aborts = self.weight_version = 0
+        self.cut_episodes = 0  # open episodes ended because the worker's next one began (a gate was lost)
         self.max_version_seen = 0
         self.label_counts: dict[str, int] = {}
         self.recorders: dict[tuple[str, int], EpisodeRecorder] = {}
@@ -93,6 +94,8 @@ class LearnerState:
 
     def add(self, msg: Transition) -> None:
         """One delivered transition: replay row, episode metrics, label counts."""
+        for w, e in [k for k in self.recorders if k[0] == msg.worker and k[1] < msg.episode]:
+            self._cut(w, e)
         self._mark(msg.worker, msg.episode, msg.step)
         self._ensure(msg.obs_shape)
         assert self.replay is not None
@@ -113,6 +116,15 @@ class LearnerState:
         self.aborts += 1
         self._finish(msg.worker, msg.episode, truncated=True, end=msg.reason)
 
+    def _cut(self, worker: str, episode: int) -> None:
+        """A gate delivers a worker's steps in order, so a row of a later episode means this open
+        one will get no more: its gate died mid-episode (no EpisodeAbort) and the next gate
+        started the worker at the next episode number. It ends truncated, as a lost worker's does."""
+        log.warning("episode %d of %s ended without its last step (its gate was lost): truncated", episode, worker)
+        self._mark(worker, episode, ABORTED)
+        self.cut_episodes += 1
+        self._finish(worker, episode, truncated=True, end="gate_lost")
+
     def _finish(self, worker: str, episode: int, **extra: Any) -> None:
         rec = self.recorders.pop((worker, episode), None)
         if rec is None:
@@ -130,6 +142,7 @@ class LearnerState:
             "obs_shape": list(self.agent.obs_shape) if self.agent is not None else None,
             "replay": self.replay.state_dict() if self.replay is not None else None,
             "counters": {"received": self.received, "episodes_done": self.episodes_done, "aborts": self.aborts,
+                         "cut_episodes": self.cut_episodes,
                          "weight_version": self.weight_version, "max_version_seen": self.max_version_seen},
             "label_counts": dict(self.label_counts),
             "recorders": {f"{w}|{e}": dict(vars(r)) for (w, e), r in self.recorders.items()},
@@ -153,6 +166,7 @@ class LearnerState:
             self.replay.load_state_dict(state["replay"])
         c = state["counters"]
         self.received, self.episodes_done, self.aborts = c["received"], c["episodes_done"], c["aborts"]
+        self.cut_episodes = c.get("cut_episodes", 0)  # checkpoints before 2026-12-12 lack it
         self.weight_version, self.max_version_seen = c["weight_version"], c["max_version_seen"]
         self.label_counts = dict(state["label_counts"])
         for k, d in state["recorders"].items():

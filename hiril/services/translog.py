@@ -64,7 +64,7 @@ class TransitionLog:
         self.fsync_every = fsync_every
         end = len(MAGIC)
         if self.path.exists() and self.path.stat().st_size > 0:
-            for end, _ in read_records(self.path):
+            for end, _ in read_records(self.path):  # noqa: B007 - end (of the last record) is read after the loop
                 pass
             if end != self.path.stat().st_size:
                 log.warning("%s: truncating a torn tail of %d bytes", self.path, self.path.stat().st_size - end)

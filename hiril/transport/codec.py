@@ -23,11 +23,11 @@ from hiril.transport.messages import (
     ACTION_DIM,
     SCHEMA_VERSION,
     ActionCmd,
+    LeaseGrant,
     Message,
     OperatorInput,
     StepObs,
     TakeoverRequest,
-    LeaseGrant,
     Transition,
 )
 
@@ -258,7 +258,8 @@ class Decoder(Generic[T]):
         sender = sender if isinstance(sender, str) else ""
         schema = loose.get("schema", SCHEMA_VERSION)
         if schema != SCHEMA_VERSION:
-            return Rejected(Reject.SCHEMA_VERSION, f"schema {schema!r}, this build speaks {SCHEMA_VERSION}", key, sender)
+            return Rejected(Reject.SCHEMA_VERSION, f"schema {schema!r}, this build speaks {SCHEMA_VERSION}", key,
+                            sender)
         tag = loose.get("t")
         if isinstance(tag, str) and tag not in self._names:
             return Rejected(Reject.WRONG_TYPE, f"type {tag!r} on a key that carries {self._names}", key, sender)

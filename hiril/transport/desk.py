@@ -16,8 +16,17 @@ import time
 from hiril.arbitration import Arbiter, Control, Event, FallbackEngaged, Granted, Preempted, Queued, Revoked
 from hiril.transport.codec import Decoder, Reject, Rejected, RejectionCounter
 from hiril.transport.messages import (
-    Handback, LeaseGrant, LeaseRevoke, OperatorInput, Preemption, PreemptRequest, Roster, StationEntry,
-    StationMessage, StationStatus, TakeoverRequest,
+    Handback,
+    LeaseGrant,
+    LeaseRevoke,
+    OperatorInput,
+    Preemption,
+    PreemptRequest,
+    Roster,
+    StationEntry,
+    StationMessage,
+    StationStatus,
+    TakeoverRequest,
 )
 from hiril.transport.session import Node
 
@@ -109,7 +118,8 @@ class StationDesk:
                 reason, more = self.arbiter.on_preempt(msg.sender, msg.worker)
                 events += more
             if reason is not None:
-                self.counter.add(Rejected(reason, f"{type(msg).__name__} for worker {msg.worker!r}", item.key, msg.sender))
+                self.counter.add(Rejected(reason, f"{type(msg).__name__} for worker {msg.worker!r}", item.key,
+                                          msg.sender))
         events += self.arbiter.tick()
         self._publish(events)
         return events

@@ -13,7 +13,7 @@ little-endian float32 bytes plus their shape.
 
 from __future__ import annotations
 
-from typing import Any, Literal, Union
+from typing import Any, Literal
 
 import msgspec
 import numpy as np
@@ -168,7 +168,7 @@ class Preemption(Message, tag="preemption"):
     t_ns: int = 0
 
 
-LeaseNotice = Union[LeaseGrant, LeaseRevoke, Preemption]
+LeaseNotice = LeaseGrant | LeaseRevoke | Preemption
 """What arrives on station/<station>/lease."""
 
 
@@ -211,7 +211,7 @@ class PreemptRequest(Message, tag="preempt_request"):
     t_ns: int = 0
 
 
-StationMessage = Union[OperatorInput, Handback, PreemptRequest]
+StationMessage = OperatorInput | Handback | PreemptRequest
 """What arrives on station/<station>/input."""
 
 
@@ -287,7 +287,7 @@ class EpisodeAbort(Message, tag="episode_abort"):
     t_ns: int = 0
 
 
-TransitionMessage = Union[Transition, EpisodeAbort]
+TransitionMessage = Transition | EpisodeAbort
 """What arrives on transitions/<worker>."""
 
 
@@ -339,11 +339,11 @@ class Roster(Message, tag="roster"):
     t_ns: int = 0
 
 
-ANY_MESSAGE = Union[
-    StepObs, ActionCmd, TakeoverRequest, LeaseGrant, LeaseRevoke, Preemption,
-    OperatorInput, Handback, PreemptRequest, StationStatus, Transition, EpisodeAbort,
-    WeightsMeta, Metrics, Roster,
-]
+ANY_MESSAGE = (
+    StepObs | ActionCmd | TakeoverRequest | LeaseGrant | LeaseRevoke | Preemption
+    | OperatorInput | Handback | PreemptRequest | StationStatus | Transition | EpisodeAbort
+    | WeightsMeta | Metrics | Roster
+)
 """Union of every message type (decoding an unknown key)."""
 
 

@@ -22,7 +22,14 @@ from dataclasses import dataclass
 
 from hiril.transport.codec import Decoder, Rejected, RejectionCounter, check_action
 from hiril.transport.messages import (
-    Handback, LeaseGrant, LeaseNotice, LeaseRevoke, OperatorInput, Preemption, PreemptRequest, StationStatus,
+    Handback,
+    LeaseGrant,
+    LeaseNotice,
+    LeaseRevoke,
+    OperatorInput,
+    Preemption,
+    PreemptRequest,
+    StationStatus,
 )
 from hiril.transport.session import Node
 

@@ -4,12 +4,11 @@ Random policy: about -6.6 per episode; the scripted expert: about -1.1. Each run
 few thousand env steps with small nets (a few seconds on one core).
 """
 
+import agents_toy as toy
 import pytest
 
 from hiril.agents import HiRILConfig, HULAConfig, IARLConfig, TD3Config, make_agent
 from hiril.nets.critic import BIQNConfig
-
-import agents_toy as toy
 
 STEPS = 3000
 _COMMON = dict(hidden=(64, 64), expl_decay_steps=STEPS // 2, batch_size=64, actor_lr=1e-3, critic_lr=1e-3,

@@ -6,12 +6,11 @@ import io
 import numpy as np
 import pytest
 import torch
+from agent_helpers import ACT_DIM, OBS_DIM, filled_replay, small_config
 
 from hiril.agents import AGENTS, Agent, HiRILConfig, HULAConfig, agent_from_state, make_agent
 from hiril.replay import ReplayConfig, td_priority, tdrd_priority
 from hiril.risk import DUMode
-
-from agent_helpers import ACT_DIM, OBS_DIM, filled_replay, small_config
 
 NAMES = ["hiril", "td3", "iarl", "hula"]
 

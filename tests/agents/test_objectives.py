@@ -3,12 +3,11 @@
 import numpy as np
 import pytest
 import torch
+from agent_helpers import ACT_DIM, OBS_DIM, small_config
 
 from hiril.agents import make_agent
 from hiril.agents.objectives import exploration_std, pool_batch, pool_d1_d2, smoothed_target_action, twin_q_target
 from hiril.nets.losses import biqn_td_target, quantile_huber_loss
-
-from agent_helpers import ACT_DIM, OBS_DIM, small_config
 
 
 def test_pool_d1_d2_eq29_means_each_set_on_its_own():
@@ -18,7 +17,8 @@ def test_pool_d1_d2_eq29_means_each_set_on_its_own():
     # D1 = rows 0, 1, 3: (1 + 0.5 * 2 + 4) / 3 = 2; D2 = row 2: 3.
     assert float(pool_d1_d2(loss, human, w)) == pytest.approx(5.0)
     assert float(pool_batch(loss, human, w)) == pytest.approx((1 + 1 + 3 + 4) / 4)
-    assert float(pool_d1_d2(loss, torch.zeros(4, dtype=torch.bool), w)) == pytest.approx(float(pool_batch(loss, human, w)))
+    assert float(pool_d1_d2(loss, torch.zeros(4, dtype=torch.bool), w)) == pytest.approx(
+        float(pool_batch(loss, human, w)))
     assert float(pool_d1_d2(loss, torch.ones(4, dtype=torch.bool), w)) == pytest.approx(9 / 4)
 
 

@@ -12,15 +12,21 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from waiting import wait_until as _wait_until
+
 from hiril.router import start_router
 from hiril.services import procs
 from hiril.transport.codec import Decoder, Rejected
 from hiril.transport.keys import Keys
 from hiril.transport.messages import (
-    ActionCmd, LeaseNotice, LeaseRevoke, StepObs, Transition, TransitionMessage,
+    ActionCmd,
+    LeaseNotice,
+    LeaseRevoke,
+    StepObs,
+    Transition,
+    TransitionMessage,
 )
 from hiril.transport.session import Node
-from waiting import wait_until as _wait_until
 
 RUN = "console"
 CHROMIUM = "/usr/bin/chromium"

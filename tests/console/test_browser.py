@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import os
 import time
-from pathlib import Path
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -140,7 +140,8 @@ def test_two_consoles_only_the_holder_moves_the_ego(browser: Any, stack: Console
             assert c.action[0] == steer[c.station], (c.station, c.action)
         during = [c.msg for c in w.get("cmd", t1) if c.msg.source == "human"]
         assert during  # while the other watched, only the holder drives (until a revoke of its lease)
-        assert during[0].station == holder.station or w.revokes(holder.station, t1), (during[0].station, stack.story(t0))
+        assert during[0].station == holder.station or w.revokes(holder.station, t1), (
+            during[0].station, stack.story(t0))
         for prev, c in zip(during, during[1:]):  # control changes hands only through a new lease epoch
             # (on a loaded machine the holder can miss its 200 ms input window and lose the lease)
             assert c.station == prev.station or c.epoch > prev.epoch, (prev.station, prev.epoch, c.station, c.epoch)
@@ -172,7 +173,7 @@ def test_gamepad_and_keyboard_mapping(browser: Any, stack: ConsoleStack) -> None
         ev = lambda expr: page.evaluate(expr)  # noqa: E731
         pad = "({connected: true, id: 'fake', axes: %s, buttons: %s})"
         def b(*v: float) -> str:
-            return "[" + ",".join("{pressed: %s, value: %s}" % ("true" if x > 0.5 else "false", x) for x in v) + "]"
+            return "[" + ",".join(f"{{pressed: {'true' if x > 0.5 else 'false'}, value: {x}}}" for x in v) + "]"
 
         idle = b(0, 0, 0, 0, 0, 0, 0, 0)
         # stick hard left, no button: steer +1 but the dead-man is open

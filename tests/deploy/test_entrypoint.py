@@ -8,7 +8,6 @@ import subprocess
 from pathlib import Path
 
 import pytest
-
 from deploy_helpers import SERVICES
 
 ENTRYPOINT = SERVICES / "entrypoint.sh"

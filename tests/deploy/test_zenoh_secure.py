@@ -25,7 +25,8 @@ ROUTER_CONFIG = SERVICES / "zenoh" / "router-secure.json5"
 def secrets(tmp_path_factory: pytest.TempPathFactory) -> Path:
     d = tmp_path_factory.mktemp("zenoh-secrets")
     out = subprocess.run(["bash", str(SERVICES / "zenoh" / "make-secrets.sh"), str(d)],
-                         capture_output=True, text=True, timeout=60, env={"PATH": "/usr/bin:/bin", "HIRIL_SECRETS_UID": "0"})
+                         capture_output=True, text=True, timeout=60,
+                         env={"PATH": "/usr/bin:/bin", "HIRIL_SECRETS_UID": "0"})
     assert out.returncode == 0, out.stderr
     return d
 
@@ -94,7 +95,8 @@ def test_make_secrets_writes_a_cert_for_the_router_names_and_a_client_config_per
     assert users["op-0"] in (secrets / "client-op-0.json5").read_text()
 
 
-def test_acl_stations_publish_only_their_own_input_and_only_the_gate_commands(secrets: Path, secure_router: str) -> None:
+def test_acl_stations_publish_only_their_own_input_and_only_the_gate_commands(secrets: Path,
+                                                                                secure_router: str) -> None:
     gate, op0, sim = (client(secrets, secure_router, u) for u in ("gate", "op-0", "sim"))
     try:
         to_gate, to_sim = Inbox(), Inbox()

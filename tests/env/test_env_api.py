@@ -119,7 +119,7 @@ def test_info_keys_and_reward_is_sum_of_terms(make_env):
 def test_time_limit_truncates(make_env):
     env = make_env("s1", time_limit_s=1.0)
     env.reset(seed=0)
-    for k in range(1, 11):
+    for k in range(1, 11):  # noqa: B007 - k is checked after the loop (it ran all 10 steps)
         _, _, term, trunc, info = env.step(np.array([0.0, -1.0]))
     assert (k, term, trunc, info["timeout"], info["success"]) == (10, False, True, True, False)
 

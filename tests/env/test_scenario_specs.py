@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 
 import numpy as np
-
 import pytest
 
 from hiril.env.scenario import SCENARIO_DIR_ENV, ScenarioError, load_scenario, resolve_scenario, scenario_dir

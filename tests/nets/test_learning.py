@@ -46,7 +46,8 @@ def _mixture_quantile(tau: float, spread: float, noise: float) -> float:
     normal = torch.distributions.Normal(0.0, 1.0)
 
     def cdf(q: float) -> float:
-        return 0.5 * float(normal.cdf(torch.tensor((q + spread) / noise)) + normal.cdf(torch.tensor((q - spread) / noise)))
+        return 0.5 * float(normal.cdf(torch.tensor((q + spread) / noise))
+                           + normal.cdf(torch.tensor((q - spread) / noise)))
 
     lo, hi = -spread - 10 * noise, spread + 10 * noise
     for _ in range(60):

@@ -187,7 +187,8 @@ def test_human_ring_round_trips_and_refuses_a_smaller_buffer():
     blob.seek(0)
     state = torch.load(blob, weights_only=True)
     other.load_state_dict(state)
-    assert (other.size, other.h_size, other.h_pos, other.n_human) == (buf.size, buf.h_size, buf.h_pos, buf.n_human) == (3, 4, 0, 4)
+    assert ((other.size, other.h_size, other.h_pos, other.n_human) == (buf.size, buf.h_size, buf.h_pos, buf.n_human)
+            == (3, 4, 0, 4))
     a, b = buf.sample(16, np.random.default_rng(1)), other.sample(16, np.random.default_rng(1))
     for x, y in zip(a, b):
         np.testing.assert_array_equal(x, y)

@@ -5,7 +5,15 @@ import math
 import numpy as np
 import pytest
 
-from hiril.replay.priorities import MAX_RD_EXPONENT, RD_SCALE, importance_weights, is_human, sampling_probabilities, td_priority, tdrd_priority
+from hiril.replay.priorities import (
+    MAX_RD_EXPONENT,
+    RD_SCALE,
+    importance_weights,
+    is_human,
+    sampling_probabilities,
+    td_priority,
+    tdrd_priority,
+)
 
 
 def test_td_priority_eq27():
@@ -42,7 +50,8 @@ def test_tdrd_default_risk_difference_is_scale_free_and_bounded():
 
 def test_tdrd_without_risk_difference_is_eq27():
     td = np.array([0.5, -1.0])
-    k = tdrd_priority(td, np.array([True, True]), np.array([5.0, 5.0]), np.array([0.0, 0.0]), 1e-3, risk_difference=False)
+    k = tdrd_priority(td, np.array([True, True]), np.array([5.0, 5.0]), np.array([0.0, 0.0]), 1e-3,
+                      risk_difference=False)
     np.testing.assert_allclose(k, td_priority(td, 1e-3))
 
 

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 import msgspec
+from waiting import WAIT, wait_until  # noqa: F401 - re-exported for the service tests
 
 from hiril.router import start_router
 from hiril.services import procs
@@ -19,7 +20,6 @@ from hiril.transport.codec import Decoder, Rejected
 from hiril.transport.keys import Keys
 from hiril.transport.messages import ActionCmd, Metrics
 from hiril.transport.session import Node
-from waiting import WAIT, wait_until  # noqa: F401 - re-exported for the service tests
 
 RUN = "svc"
 TAU = 0.00503  # about the median DU(s, a_RL) of the seed-0 initial networks: takeovers come and go

@@ -48,7 +48,8 @@ def test_bad_config_values_are_refused_with_a_fix(make, match: str) -> None:
 def test_default_ids_are_valid_key_chunks_unique_per_process() -> None:
     ident = default_id("sim")
     assert re.fullmatch(r"sim-[A-Za-z0-9_.\-]+-\d+", ident) and ident.endswith(f"-{os.getpid()}")
-    other = subprocess.run([sys.executable, "-c", "from hiril.services.common import default_id; print(default_id('sim'))"],
+    other = subprocess.run([sys.executable, "-c",
+                            "from hiril.services.common import default_id; print(default_id('sim'))"],
                            capture_output=True, text=True, timeout=60, check=True).stdout.strip()
     assert other != ident
 

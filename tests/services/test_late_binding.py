@@ -12,13 +12,12 @@ import time
 from collections.abc import Iterator
 
 import pytest
+from stack_helpers import RUN, Stack, decode_log, wait_until
 
 from hiril.transport.keys import Keys
 from hiril.transport.messages import Transition
 from hiril.transport.session import Node
 from hiril.transport.station import StationClient
-
-from stack_helpers import RUN, Stack, decode_log, wait_until
 
 pytestmark = pytest.mark.timeout(240)
 

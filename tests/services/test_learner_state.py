@@ -104,3 +104,24 @@ def test_logged_transitions_are_known_as_duplicates_across_a_restart(tmp_path: P
             assert not s2.is_duplicate(m), m
     finally:
         s2.close()
+
+
+def test_an_episode_cut_off_by_a_lost_gate_ends_truncated_when_the_next_one_starts(tmp_path: Path) -> None:
+    """A gate killed mid-episode sends no EpisodeAbort; its successor starts the worker at the
+    next episode number. The learner then ends the open episode as truncated ("gate_lost")
+    instead of leaving it open for ever, and a late row of it counts as a duplicate."""
+    run = tmp_path / "run"
+    s = make(run)
+    feed(s, [tr("a", 3, 0), tr("a", 3, 1, "human"), tr("a", 3, 2), tr("b", 0, 0)])
+    assert not (run / "episodes.jsonl").exists() or not (run / "episodes.jsonl").read_text().strip()
+    feed(s, [tr("a", 4, 0)])  # the new gate's first row for worker a
+    rows = [json.loads(x) for x in (run / "episodes.jsonl").read_text().splitlines()]
+    assert len(rows) == 1 and rows[0]["worker"] == "a" and rows[0]["episode"] == 3
+    assert rows[0]["steps"] == 3 and rows[0]["human_steps"] == 1
+    assert rows[0]["extra"] == {"truncated": True, "end": "gate_lost"}
+    assert s.is_duplicate(tr("a", 3, 5)) and not s.is_duplicate(tr("b", 0, 1))  # b's episode is untouched
+    assert s.cut_episodes == 1 and s.episodes_done == 1
+    s.close()
+    r = make(run)  # rebuilt from the log: the cut is not written twice
+    assert len((run / "episodes.jsonl").read_text().splitlines()) == 1 and r.cut_episodes == 1
+    r.close()

@@ -10,14 +10,13 @@ import time
 
 import numpy as np
 import pytest
+from stack_helpers import RUN, TAU, Stack, decode_log, wait_until
 
 from hiril.metrics import EpisodeRecorder
-from hiril.transport.keys import Keys
 from hiril.transport.codec import Decoder, Rejected
+from hiril.transport.keys import Keys
 from hiril.transport.messages import SCHEMA_VERSION, EpisodeAbort, OperatorInput, Roster, StationStatus, Transition
 from hiril.transport.session import Node
-
-from stack_helpers import RUN, TAU, Stack, decode_log, wait_until
 
 pytestmark = pytest.mark.timeout(400)
 
@@ -117,7 +116,8 @@ def test_sim_workers_send_the_training_view(stack: Stack) -> None:
     ranges: dict[tuple[str, int], float] = {}  # (worker, episode) -> its sensing range
     for t in trs:
         if (t.worker, t.episode) not in ranges:
-            ranges[t.worker, t.episode] = TrainingView((0.0, 60.0), 0.0, 0).reset(episode_seed(int(t.worker[-1]), t.episode))
+            ranges[t.worker, t.episode] = TrainingView((0.0, 60.0), 0.0, 0).reset(
+                episode_seed(int(t.worker[-1]), t.episode))
         r = ranges[t.worker, t.episode]
         slots = np.frombuffer(t.obs, dtype="<f4")[EGO_FEATURES:].reshape(-1, VEHICLE_FEATURES)
         present = slots[:, 0] > 0.5
@@ -181,7 +181,8 @@ def test_killing_and_restarting_a_sim_worker(stack: Stack) -> None:
         assert row["extra"]["truncated"] is True and row["extra"]["end"] == "worker_lost" and row["steps"] == ab.steps
     # else the episode ended on its own in the milliseconds before the kill: nothing was left open.
     n0 = sum(v for k, v in w.latest("learner-0").items() if k.startswith("learner/from/sim-0/"))
-    wait_until(lambda: sum(v for k, v in w.latest("learner-0").items() if k.startswith("learner/from/sim-0/")) > n0 + 20,
+    wait_until(lambda: sum(v for k, v in w.latest("learner-0").items()
+                           if k.startswith("learner/from/sim-0/")) > n0 + 20,
                60, "sim-0 to go on alone")
     stack.start_sim("sim-1")  # rejoin with the same id
     wait_until(lambda: [t for t in transitions(stack) if t.worker == "sim-1" and t.episode > last.episode
@@ -206,6 +207,20 @@ def test_killed_gate_restarts_and_the_workers_go_on(stack: Stack) -> None:
         mine = [t for t in new if t.worker == wid]
         assert min(t.episode for t in mine) > last_ep[wid]  # no episode number is reused
         assert mine[0].step == 0
+    # No episode is left open at the learner: the ones the kill cut off (the old gate sent no
+    # EpisodeAbort) end truncated, "gate_lost", once the worker's next episode arrives.
+    old = [t for t in transitions(stack) if t.t_ns <= t_kill]
+    last = {(t.worker, t.episode): t for t in old}  # the log is in delivery order
+    rows = {(r["worker"], r["episode"]): r for r in episodes(stack)}
+    assert set(last) <= set(rows), sorted(set(last) - set(rows))
+    latest = [max(k for k in last if k[0] == wid) for wid in ("sim-0", "sim-1")]  # what the kill met
+    cut = [k for k in latest if not (last[k].terminated or last[k].truncated)]
+    assert cut, "the kill cut off no episode"  # both workers between two episodes: a reset is one step
+    for k in cut:
+        assert rows[k]["extra"] == {"truncated": True, "end": "gate_lost"}, rows[k]
+        assert rows[k]["steps"] == sum(1 for t in old if (t.worker, t.episode) == k)
+    wait_until(lambda: stack.watch.latest("learner-0").get("learner/episodes_cut", 0) >= len(cut), 10,
+               "the learner's metrics to count the cut episodes")
 
 
 def test_killed_learner_restarts_from_checkpoint_and_log(stack: Stack) -> None:
@@ -239,7 +254,8 @@ def test_killed_learner_restarts_from_checkpoint_and_log(stack: Stack) -> None:
     # What the old learner had queued but not logged when it died comes again from the gate's
     # re-send window; the new learner drops what it had logged.
     assert w.latest("gate-0").get("gate/resent", 0) > 0
-    wait_until(lambda: w.latest("learner-0").get("learner/duplicates", 0) > 0, 20, "the learner to drop re-sent duplicates")
+    wait_until(lambda: w.latest("learner-0").get("learner/duplicates", 0) > 0, 20,
+               "the learner to drop re-sent duplicates")
     for wid in ("sim-0", "sim-1"):  # around the learner's restart each episode's steps run on: no gap, nothing twice
         by_ep: dict[int, list[int]] = {}
         for t in trs:

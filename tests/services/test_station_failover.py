@@ -11,10 +11,9 @@ import time
 from collections.abc import Iterator
 
 import pytest
+from stack_helpers import Stack, decode_log, wait_until
 
 from hiril.transport.messages import Transition
-
-from stack_helpers import Stack, decode_log, wait_until
 
 pytestmark = pytest.mark.timeout(300)
 

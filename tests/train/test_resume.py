@@ -14,7 +14,8 @@ COMMON = ["--algo", "hiril", "--seed", "5", "--time-limit-s", "5", "--learning-s
 
 
 def _train(*args: str) -> None:
-    out = subprocess.run([sys.executable, "-m", "hiril.train", *COMMON, *args], capture_output=True, text=True, timeout=600)
+    out = subprocess.run([sys.executable, "-m", "hiril.train", *COMMON, *args], capture_output=True, text=True,
+                         timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]
 
 

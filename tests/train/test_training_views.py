@@ -54,7 +54,8 @@ def test_sensor_range_hides_only_the_vehicles_beyond_the_episode_range(tmp_path:
         obs, _ = tr.env.reset(seed=5)
         assert tr.view.reset() == 12.0
         seen = tr.view(obs)
-        slots, kept = obs[EGO_FEATURES:].reshape(-1, VEHICLE_FEATURES), seen[EGO_FEATURES:].reshape(-1, VEHICLE_FEATURES)
+        slots, kept = (obs[EGO_FEATURES:].reshape(-1, VEHICLE_FEATURES),
+                       seen[EGO_FEATURES:].reshape(-1, VEHICLE_FEATURES))
         dist = np.hypot(slots[:, 1], slots[:, 2]) * 30.0
         near = (slots[:, 0] > 0.5) & (dist <= 12.0)
         assert near.any() and (~near & (slots[:, 0] > 0.5)).any(), "S0 at reset has vehicles on both sides of 12 m"

@@ -8,8 +8,15 @@ import sys
 import pytest
 
 from hiril.arbitration import (
-    SAFE_FALLBACK_ACTION, Arbiter, ArbitrationConfig, FallbackEngaged, Granted, Preempted, Queued,
-    Revoked, Source,
+    SAFE_FALLBACK_ACTION,
+    Arbiter,
+    ArbitrationConfig,
+    FallbackEngaged,
+    Granted,
+    Preempted,
+    Queued,
+    Revoked,
+    Source,
 )
 from hiril.transport.codec import Reject
 

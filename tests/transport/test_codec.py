@@ -10,8 +10,16 @@ import pytest
 
 from hiril.transport.codec import Decoder, Reject, Rejected, RejectionCounter, encode
 from hiril.transport.messages import (
-    SCHEMA_VERSION, ActionCmd, Handback, Metrics, OperatorInput, StationMessage, StepObs, Transition,
-    obs_from_bytes, obs_to_bytes,
+    SCHEMA_VERSION,
+    ActionCmd,
+    Handback,
+    Metrics,
+    OperatorInput,
+    StationMessage,
+    StepObs,
+    Transition,
+    obs_from_bytes,
+    obs_to_bytes,
 )
 
 

@@ -14,7 +14,8 @@ def test_valid_endpoints_pass(ok: str) -> None:
     assert check_endpoint(ok) == ok
 
 
-@pytest.mark.parametrize("bad", ["127.0.0.1:7447", "tcp/127.0.0.1", "tcp/host:0", "tcp/host:70000", "http/h:1", "tcp/a b:1"])
+@pytest.mark.parametrize("bad", ["127.0.0.1:7447", "tcp/127.0.0.1", "tcp/host:0", "tcp/host:70000", "http/h:1",
+                                 "tcp/a b:1"])
 def test_bad_endpoints_say_the_expected_form(bad: str) -> None:
     with pytest.raises(ValueError, match="PROTO/HOST:PORT"):
         check_endpoint(bad)

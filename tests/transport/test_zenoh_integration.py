@@ -13,15 +13,20 @@ import time
 import msgspec
 import numpy as np
 import pytest
+from waiting import wait_until
 
 from hiril.router import RouterProcess, start_router
 from hiril.transport.codec import Decoder, Reject, Rejected, RejectionCounter, encode
 from hiril.transport.keys import Keys
 from hiril.transport.messages import (
-    SCHEMA_VERSION, OperatorInput, StationMessage, StepObs, obs_from_bytes, obs_to_bytes,
+    SCHEMA_VERSION,
+    OperatorInput,
+    StationMessage,
+    StepObs,
+    obs_from_bytes,
+    obs_to_bytes,
 )
 from hiril.transport.session import Node, QueueSubscriber, open_client
-from waiting import wait_until
 
 WAIT = 10.0  # s, upper bound of every wait on the network
 
@@ -118,12 +123,15 @@ def test_each_bad_message_case_is_rejected_and_counted_over_the_wire(router: Rou
          Reject.SCHEMA_VERSION),
         (b"\xc1not msgpack", Reject.UNDECODABLE),
         (msgspec.msgpack.encode({"t": "operator_input", "schema": SCHEMA_VERSION, "sender": "s1"}), Reject.UNDECODABLE),
-        (encode(OperatorInput(sender="s1", worker="w0", epoch=1, seq=2, action=[float("nan"), 0.0])), Reject.NON_FINITE),
-        (encode(OperatorInput(sender="s1", worker="w0", epoch=1, seq=3, action=[0.0, float("inf")])), Reject.NON_FINITE),
+        (encode(OperatorInput(sender="s1", worker="w0", epoch=1, seq=2, action=[float("nan"), 0.0])),
+         Reject.NON_FINITE),
+        (encode(OperatorInput(sender="s1", worker="w0", epoch=1, seq=3, action=[0.0, float("inf")])),
+         Reject.NON_FINITE),
         (encode(OperatorInput(sender="s1", worker="w0", epoch=1, seq=4, action=[1.5, 0.0])), Reject.OUT_OF_RANGE),
         (encode(OperatorInput(sender="s9", worker="w0", epoch=1, seq=5, action=[0.0, 0.0])), Reject.SENDER_MISMATCH),
     ]
-    with Node.connect(router.endpoint, keys, "station", "s1") as st, Node.connect(router.endpoint, keys, "gate", "g0") as gate:
+    with Node.connect(router.endpoint, keys, "station", "s1") as st, \
+            Node.connect(router.endpoint, keys, "gate", "g0") as gate:
         inbox = gate.subscribe(keys.station_input_all)
         _settle(gate, keys.station_input("s1"), inbox, st)
         for payload, _ in cases:
@@ -195,7 +203,8 @@ def test_open_client_without_router_fails_with_a_clear_error_in_bounded_time(fre
     assert time.monotonic() - t0 < WAIT
 
 
-def test_router_cli_exits_cleanly_on_sigterm_and_refuses_a_taken_port(router: RouterProcess, free_endpoint: str) -> None:
+def test_router_cli_exits_cleanly_on_sigterm_and_refuses_a_taken_port(router: RouterProcess,
+                                                                        free_endpoint: str) -> None:
     busy = subprocess.run(
         [sys.executable, "-m", "hiril.router", "--listen", router.endpoint],
         capture_output=True, text=True, timeout=60,
@@ -247,8 +256,8 @@ def test_peers_link_directly_and_get_every_sample_once(router: RouterProcess) ->
             Node.connect(router.endpoint, keys, "gate", "g0", mode="peer") as b, \
             Node.connect(router.endpoint, keys, "station", "s0") as c:
         zid_b = str(b.session.info.zid())
-        wait_until(lambda: zid_b in {str(z) for z in a.session.info.peers_zid()}, WAIT, "a direct link between the peers",
-                   poll_s=0.02)
+        wait_until(lambda: zid_b in {str(z) for z in a.session.info.peers_zid()}, WAIT,
+                   "a direct link between the peers", poll_s=0.02)
         at_b, at_c = b.subscribe(keys.obs("w0"), capacity=4096), c.subscribe(keys.obs("w0"), capacity=4096)
         probe_c = c.subscribe(keys.obs("w0") + "/probe")
         _settle(c, keys.obs("w0") + "/probe", probe_c, a)

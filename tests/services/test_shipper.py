@@ -1,0 +1,114 @@
+"""hiril.services.shipper.TransitionShipper on a fake clock: hold while no learner, drain in
+order at a bounded rate, drop the oldest beyond hold_mb, re-send the last resend_s when a
+learner comes back. (The stack tests exercise the same paths through real processes.)"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from hiril.services.shipper import HELD_PER_10MS, TransitionShipper, approx_size
+
+
+@dataclass
+class Msg:
+    n: int
+    obs: bytes = b"x" * 744  # approx_size = 1,000 bytes
+
+
+class Clock:
+    def __init__(self) -> None:
+        self.t = 100.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+def make(hold_mb: float = 1.0, grace: float = 0.5, resend: float = 2.0):
+    sent: list[int] = []
+    clock = Clock()
+    sh = TransitionShipper(lambda key, m: sent.append(m.n), hold_mb, grace, resend, clock=clock)
+    return sh, sent, clock
+
+
+def batch(a: int, b: int) -> list[tuple[str, Msg]]:
+    return [("k", Msg(i)) for i in range(a, b)]
+
+
+def test_holds_until_a_learner_has_been_alive_for_the_grace_then_drains_in_order() -> None:
+    sh, sent, clock = make()
+    assert approx_size(Msg(0)) == 1000
+    sh.deliver(batch(0, 3))
+    assert sent == [] and len(sh.held) == 3
+    sh.learner_alive(True)
+    sh.drain()
+    assert sent == []  # within the grace: its subscriptions may not be up yet
+    clock.t += 0.5
+    sh.deliver(batch(3, 5))  # behind what is held, never ahead of it
+    assert sent == [] and len(sh.held) == 5
+    sh.drain()
+    assert sent == [0, 1, 2, 3, 4] and sh.held_bytes == 0 and sh.counts["held_sent"] == 5
+    sh.deliver(batch(5, 6))  # nothing held, learner ready: at once
+    assert sent[-1] == 5
+
+
+def test_drain_sends_at_most_the_rate_per_10_ms() -> None:
+    sh, sent, clock = make(hold_mb=10.0)
+    sh.deliver(batch(0, 2 * HELD_PER_10MS + 7))
+    sh.learner_alive(True)
+    clock.t += 1.0
+    sh.drain()
+    sh.drain()  # same instant: nothing more
+    assert sent == list(range(HELD_PER_10MS))
+    clock.t += 0.01
+    sh.drain()
+    clock.t += 0.01
+    sh.drain()
+    assert sent == list(range(2 * HELD_PER_10MS + 7)) and not sh.held
+
+
+def test_beyond_hold_mb_the_oldest_are_dropped_and_counted() -> None:
+    sh, sent, clock = make(hold_mb=0.005)  # room for 5 messages of 1,000 bytes
+    sh.deliver(batch(0, 8))
+    assert [m.n for _, m, _ in sh.held] == [3, 4, 5, 6, 7] and sh.counts["held_dropped"] == 3
+    assert sh.held_bytes == 5000
+
+
+def test_a_returning_learner_gets_the_last_resend_s_again_ahead_of_the_held() -> None:
+    sh, sent, clock = make(resend=2.0)
+    sh.learner_alive(True)
+    clock.t += 1.0
+    sh.deliver(batch(0, 2))
+    clock.t += 1.5
+    sh.deliver(batch(2, 4))  # 0, 1 sent 1.5 s ago, 2, 3 now
+    clock.t += 1.0  # now 0, 1 are 2.5 s old, 2, 3 are 1 s old
+    sh.deliver([])
+    sh.learner_alive(False)
+    sh.deliver(batch(4, 6))  # no learner: held
+    assert sent == [0, 1, 2, 3] and len(sh.held) == 2
+    sh.learner_alive(True)
+    # The window is pruned when something goes out: at the last send (2, 3), 0 and 1 were 1.5 s
+    # old, inside resend_s, so all four go again, ahead of the two held ones.
+    assert sh.counts["resent"] == 4 and [m.n for _, m, _ in sh.held] == [0, 1, 2, 3, 4, 5]
+    clock.t += 0.5
+    sh.drain()
+    assert sent == [0, 1, 2, 3, 0, 1, 2, 3, 4, 5]
+
+
+def test_resend_window_forgets_what_is_older_than_resend_s() -> None:
+    sh, sent, clock = make(resend=1.0)
+    sh.learner_alive(True)
+    clock.t += 1.0
+    sh.deliver(batch(0, 2))
+    clock.t += 1.5
+    sh.deliver(batch(2, 3))  # 0, 1 are 1.5 s old now: pruned
+    sh.learner_alive(False)
+    sh.learner_alive(True)
+    assert [m.n for _, m, _ in sh.held] == [2] and sh.counts["resent"] == 1
+
+
+def test_hold_mb_zero_sends_regardless_and_remembers_nothing() -> None:
+    sh, sent, clock = make(hold_mb=0.0)
+    sh.deliver(batch(0, 3))
+    assert sent == [0, 1, 2] and not sh.held and not sh.recent
+    sh.learner_alive(True)
+    assert not sh.held and sh.counts["resent"] == 0
