@@ -66,7 +66,8 @@ services:
 
   gate:
     <<: *hiril
-    command: ["gate", "--algo", "${HIRIL_ALGO:-hiril}", "--tau-risk", "${HIRIL_TAU_RISK:-1.0}"]
+    command: ["gate", "--algo", "${HIRIL_ALGO:-hiril}", "--tau-risk", "${HIRIL_TAU_RISK:-1.0}",
+              "--hold-dir", "/app/runs/gate"]  # what it holds for an absent learner survives a gate restart
     depends_on: *depends-router
     healthcheck:
       test: ["CMD", "python", "/app/services/healthcheck.py", "gate"]

@@ -89,7 +89,10 @@ class GateService:
         self._recv_at: dict[str, float] = {}  # worker -> monotonic receipt time of the StepObs it waits on
         self._granted_at: dict[str, float] = {}  # worker -> perf_counter() of its LeaseGrant
         self._outbox: list[tuple[str, Any]] = []  # transitions completed this pass, in order
-        self.shipper = TransitionShipper(node.publish, cfg.hold_mb, cfg.hold_grace_s, cfg.resend_s)
+        self.shipper = TransitionShipper(
+            node.publish, cfg.hold_mb, cfg.hold_grace_s, cfg.resend_s,
+            spool=cfg.hold_dir / f"held-{cfg.run}.log" if cfg.hold_dir is not None else None,
+            key_of=lambda msg: self.keys.transitions(msg.worker))
 
     # -- agent ---------------------------------------------------------------------------
     def _ensure_agent(self, obs_shape: tuple[int, ...]) -> None:
@@ -388,8 +391,13 @@ class GateService:
     def close(self) -> None:
         self._flush()
         if self.shipper.held:
-            log.warning("exiting with %d transitions held for a learner that never came: they are lost",
-                        len(self.shipper.held))
+            if self.shipper.spool_path is not None:
+                log.warning("exiting with %d transitions held for a learner that never came: they stay in %s "
+                            "for the next gate", len(self.shipper.held), self.shipper.spool_path)
+            else:
+                log.warning("exiting with %d transitions held for a learner that never came: they are lost "
+                            "(--hold-dir keeps them)", len(self.shipper.held))
+        self.shipper.close()
         self.fetcher.close()
 
 
@@ -400,7 +408,11 @@ def main(argv: list[str] | None = None) -> int:
     node = connect(cfg, "gate", cfg.gate_id or default_id("gate"))
     service = None
     try:
-        service = GateService(cfg, node)
+        try:
+            service = GateService(cfg, node)
+        except RuntimeError as exc:  # e.g. another gate holds the --hold-dir spool
+            log.error("%s", exc)
+            return 2
         node.announce()
         announce_ready("gate", node.ident, cfg.zenoh)
         while not stop.is_set():

@@ -44,6 +44,7 @@ from hiril.transport.messages import EpisodeAbort, TransitionMessage, WeightsMet
 from hiril.transport.session import Node
 
 log = logging.getLogger("hiril.learner")
+DRAIN_QUIET_S = 0.1  # at shutdown, a transition queue quiet this long is taken to be empty (s)
 
 
 @dataclass(frozen=True)
@@ -227,7 +228,17 @@ class LearnerService:
             self.state.rundir.append("train_stats.jsonl", {**rec, **values, "t": time.time()})
         self.metrics.publish({**values, **rec}, int(values["learner/received"]))  # rec keys are train/... already
 
-    def close(self) -> None:
+    def close(self, drain_s: float = 2.0) -> None:
+        """Leave, take what is still on its way, then checkpoint. The token goes first: from then
+        on the gate holds what it finishes (for the next learner) instead of sending it here, and
+        what it had sent before is taken and logged until DRAIN_QUIET_S pass without any
+        (at most ``drain_s``). Without this a stopped learner lost what arrived while it saved its
+        checkpoint, which a gate that dies too can no longer re-send."""
+        self.node.withdraw()
+        deadline = time.monotonic() + drain_s
+        while time.monotonic() < deadline and (item := self.tq.get(timeout=DRAIN_QUIET_S)) is not None:
+            for it in [item, *self.tq.drain()]:
+                self._take(it.payload, it.key)
         self._flush()
         self.state.save()
         self.state.close()

@@ -99,8 +99,8 @@ def child_args(cfg: UpConfig) -> list[tuple[str, list[str]]]:
     spin = ["--spin-us", str(cfg.spin_us)] if cfg.spin_us else []
     out = [("hiril.learner", common + ["--algo", cfg.algo, "--seed", str(cfg.seed), "--run-dir", str(cfg.run_dir),
                                        "--learning-starts", str(cfg.learning_starts)]),
-           ("hiril.gate", common + ["--algo", cfg.algo, "--seed", str(cfg.seed), "--tau-risk", str(cfg.tau_risk)]
-            + spin)]
+           ("hiril.gate", common + ["--algo", cfg.algo, "--seed", str(cfg.seed), "--tau-risk", str(cfg.tau_risk),
+                                    "--hold-dir", str(cfg.run_dir / "gate")] + spin)]
     out += [("hiril.sim", common + ["--worker-id", f"sim-{i}", "--scenario", cfg.scenario, "--seed", str(cfg.seed + i)]
              + limit + spin) for i in range(cfg.workers)]
     out += [("hiril.operator", common + ["--station-id", f"op-{j}", "--model", cfg.model, "--seed", str(cfg.seed + j)])

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from hiril.arbitration import ArbitrationConfig
@@ -56,6 +57,10 @@ class GateConfig(ServiceConfig):
     """While no learner is alive, keep the finished transitions (and episode aborts) in memory,
     up to this many MB, and send them once one is (the oldest beyond are dropped and counted in
     gate/held_dropped), after the --resend-s re-send. 0 = send regardless (no holding, no re-send)."""
+    hold_dir: Path | None = None
+    """Also write what is held to <hold-dir>/held-<run>.log, so that a gate killed while no
+    learner is alive loses none of it: the next gate of the run (same --hold-dir) sends it first.
+    None = memory only. hiril.up and compose.yaml set it to the run's directory."""
     resend_s: float = 5.0
     """When a learner comes back after none was alive, send again what went out in the last this
     many seconds before the old one left: a killed learner loses what sat in its queue unlogged
@@ -81,6 +86,9 @@ class GateConfig(ServiceConfig):
             raise ValueError(f"--hold-mb, --hold-grace-s and --resend-s must be >= 0, got {self.hold_mb}, "
                              f"{self.hold_grace_s}, {self.resend_s}")
         check_spin_us(self.spin_us)
+        if self.hold_dir is not None and not self.hold_mb > 0:
+            raise ValueError("--hold-dir spools what the gate holds, and --hold-mb 0 holds nothing: "
+                             "give --hold-mb > 0 or drop --hold-dir")
         if self.roster_every_s <= 0 or self.threads < 1:
             raise ValueError("--roster-every-s must be > 0 and --threads >= 1")
         self.train_config()  # validates algo, tau_risk, r_p, du_mode

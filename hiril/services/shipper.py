@@ -9,14 +9,25 @@ memory while none is, re-sent when one comes back (hiril.gate, docs/distributed.
   (which the old learner may not have logged) ahead of the held ones: the learner drops
   what it already has.
 ``hold_mb`` 0 sends regardless: nothing is held or re-sent.
+
+With a ``spool`` file (``hiril.gate --hold-dir``) what is held is also appended there
+(hiril.services.translog's record format, each message as it goes on the wire), so a gate
+killed while it holds loses nothing: the next gate of the run loads the spool at start and
+sends it first (the learner drops what it already has: learner/duplicates). The spool is
+emptied whenever the backlog is. The re-send of the last resend_s is memory only: it repeats
+what went out, which the learner has in all but the rarest case. One gate per spool: a second
+one is refused (an exclusive lock on ``<spool>.lock``).
 """
 
 from __future__ import annotations
 
+import fcntl
 import logging
+import os
 import time
 from collections import deque
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 log = logging.getLogger("hiril.gate")
@@ -33,15 +44,86 @@ class TransitionShipper:
     """Delivery of (key, message) pairs to the learner through ``publish``."""
 
     def __init__(self, publish: Callable[[str, Any], None], hold_mb: float, hold_grace_s: float, resend_s: float,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] = time.monotonic, spool: Path | None = None,
+                 key_of: Callable[[Any], str] | None = None) -> None:
+        """``key_of``: the key a message recovered from the spool goes out on (needed with ``spool``)."""
         self.publish, self.clock = publish, clock
         self.hold_mb, self.hold_grace_s, self.resend_s = hold_mb, hold_grace_s, resend_s
         self.held: deque[tuple[str, Any, int]] = deque()  # (key, message, bytes) kept while no learner is alive
         self.held_bytes = 0
-        self.counts = {"held_dropped": 0, "held_sent": 0, "resent": 0}
+        self.counts = {"held_dropped": 0, "held_sent": 0, "resent": 0, "spool_recovered": 0}
         self.recent: deque[tuple[float, str, Any]] = deque()  # (sent at, key, msg) of the last resend_s
         self._next_drain = 0.0
         self._learner_since: float | None = None  # when a learner was first seen alive (None: none is)
+        self.spool_path = spool
+        self._spool: Any = None  # hiril.services.translog.TransitionLog while spooling
+        self._lock: Any = None
+        if spool is not None:
+            if key_of is None:
+                raise ValueError("a spool needs key_of (the key of a recovered message)")
+            self._open_spool(spool, key_of)
+
+    # -- spool ---------------------------------------------------------------------------
+    def _open_spool(self, path: Path, key_of: Callable[[Any], str]) -> None:
+        from hiril.services.translog import TransitionLog, read_records
+        from hiril.transport.codec import Decoder, Rejected
+        from hiril.transport.messages import TransitionMessage
+
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self._lock = open(path.with_name(path.name + ".lock"), "w")  # noqa: SIM115 - held for the gate's life
+        try:
+            fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            self._lock.close()
+            raise RuntimeError(f"another gate holds {path}: one gate per run and --hold-dir "
+                               "(stop it, or give this gate another --hold-dir)") from None
+        if path.exists() and path.stat().st_size > 0:
+            dec, bad = Decoder(TransitionMessage), 0
+            for _, payload in read_records(path):
+                msg = dec.decode(payload)
+                if isinstance(msg, Rejected):
+                    bad += 1
+                    continue
+                self._hold_one(key_of(msg), msg)
+            self.counts["spool_recovered"] = len(self.held)
+            if self.held or bad:
+                log.warning("recovered %d held transitions from %s (a gate before this one held them; %d "
+                            "unreadable records skipped): they go to the learner first", len(self.held), path, bad)
+        self._spool = TransitionLog(path)
+
+    def _rewrite_spool(self) -> None:
+        """Make the spool hold exactly what is held now (written aside, then renamed over it):
+        empty once everything went out, or compacted when what was dropped beyond hold_mb
+        makes it twice as large as that."""
+        from hiril.services.translog import TransitionLog
+        from hiril.transport.codec import encode
+
+        path = self._spool.path
+        tmp = path.with_name(path.name + ".tmp")
+        fresh = TransitionLog(tmp, fsync_every=1 << 30)
+        for _, msg, _ in self.held:
+            fresh.append(encode(msg))
+        fresh.close()  # fsynced
+        self._spool.close()
+        os.replace(tmp, path)
+        self._spool = TransitionLog(path)
+
+    def close(self) -> None:
+        """Sync and close the spool (what is still held stays in it for the next gate)."""
+        if self._spool is not None:
+            self._spool.close()
+            self._spool = None
+        if self._lock is not None:
+            self._lock.close()  # releases the flock
+            self._lock = None
+
+    def _hold_one(self, key: str, msg: Any) -> None:
+        n = approx_size(msg)
+        self.held.append((key, msg, n))
+        self.held_bytes += n
+        while self.held_bytes > self.hold_mb * 1e6 and self.held:
+            self.held_bytes -= self.held.popleft()[2]
+            self.counts["held_dropped"] += 1
 
     def ready(self) -> bool:
         """A learner has been alive for hold_grace_s (its subscriptions are up by then)."""
@@ -82,15 +164,17 @@ class TransitionShipper:
                 self._send(key, msg)
             return
         if out and not self.held:
-            log.warning("no learner alive: holding transitions (up to %.0f MB)", self.hold_mb)
-        limit = self.hold_mb * 1e6
+            log.warning("no learner alive: holding transitions (up to %.0f MB%s)", self.hold_mb,
+                        f", spooled to {self.spool_path}" if self._spool is not None else ", in memory only")
+        if self._spool is not None and out:
+            from hiril.transport.codec import encode
+
+            for _, msg in out:
+                self._spool.append(encode(msg))
         for key, msg in out:
-            n = approx_size(msg)
-            self.held.append((key, msg, n))
-            self.held_bytes += n
-            while self.held_bytes > limit and self.held:
-                self.held_bytes -= self.held.popleft()[2]
-                self.counts["held_dropped"] += 1
+            self._hold_one(key, msg)
+        if self._spool is not None and self._spool.offset > 2 * self.hold_mb * 1e6 + 4096:
+            self._rewrite_spool()  # the oldest were dropped beyond hold_mb: the disk keeps what memory does
 
     def drain(self) -> None:
         """Send held transitions, oldest first, at most HELD_PER_10MS every 10 ms (a learner's
@@ -106,3 +190,5 @@ class TransitionShipper:
             self.counts["held_sent"] += 1
         if not self.held:
             log.info("learner alive: every held transition sent (%d so far)", self.counts["held_sent"])
+            if self._spool is not None:
+                self._rewrite_spool()

@@ -269,6 +269,7 @@ class Node:
         keys.alive(role, ident)  # validates role and id
         self._declared: list[Any] = []
         self._publishers: dict[str, zenoh.Publisher] = {}
+        self._token: Any = None  # the liveliness token, once announced
         self._closed = False
 
     @classmethod
@@ -284,7 +285,21 @@ class Node:
 
     def announce(self) -> zenoh.LivelinessToken:
         """Declare this process's liveliness token ``alive/<role>/<id>``."""
-        return self._track(self.session.liveliness().declare_token(self.keys.alive(self.role, self.ident)))
+        self._token = self._track(self.session.liveliness().declare_token(self.keys.alive(self.role, self.ident)))
+        return self._token
+
+    def withdraw(self) -> None:
+        """Undeclare the liveliness token (others see this process leave) but keep the session, so
+        what is already on its way can still be taken. Idempotent; close() does it anyway."""
+        token = self._token
+        if token is None or self._closed:
+            return
+        self._token = None
+        self._declared.remove(token)
+        try:
+            token.undeclare()
+        except zenoh.ZError as exc:
+            log.debug("undeclaring the liveliness token failed: %s", exc)
 
     def subscribe(self, key_expr: str, capacity: int = 1024) -> QueueSubscriber:
         """Subscribe ``key_expr`` into a bounded queue."""

@@ -48,6 +48,15 @@ def alice(browser: Any, stack: ConsoleStack) -> Iterator[Any]:
         page.context.close()
 
 
+@pytest.fixture(autouse=True)
+def _keys_released(alice: Any) -> Iterator[None]:
+    """A failed test leaves no key of alice's held for the next one (the page lives on)."""
+    yield
+    if not alice.is_closed():
+        for key in ("ArrowLeft", "ArrowRight", "ArrowUp", "ArrowDown", "KeyA", "KeyD", "KeyW", "KeyS"):
+            alice.keyboard.up(key)
+
+
 def test_takeover_alert_keys_drive_the_ego_labelled_human_and_release_hands_back(stack: ConsoleStack,
                                                                                   alice: Any) -> None:
     sid, w = alice.station, stack.watch

@@ -6,6 +6,7 @@ import os
 import re
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -23,6 +24,7 @@ from hiril.up import UpConfig, child_args
     (lambda: GateConfig(algo="ppo"), "algo must be one of"),
     (lambda: GateConfig(r_p=1.0), "r_p"),
     (lambda: GateConfig(max_wait_s=-1.0), "max_wait_s"),
+    (lambda: GateConfig(hold_mb=0.0, hold_dir=Path("/tmp/h")), "--hold-dir spools what the gate holds"),
     (lambda: GateConfig(hold_mb=-1.0), "--hold-mb, --hold-grace-s and --resend-s must be >= 0"),
     (lambda: SimConfig(obs_noise=-0.5), "obs_noise must be >= 0"),
     (lambda: SimConfig(worker_id="sim 0"), "--worker-id"),
@@ -65,6 +67,8 @@ def test_up_starts_one_learner_one_gate_and_the_requested_workers_and_stations()
     assert all(a[a.index("--zenoh") + 1] == "tcp/127.0.0.1:9999" for _, a in args)
     assert all(a[a.index("--zenoh-mode") + 1] == "peer" for _, a in args)  # one machine: direct links
     assert len({a[a.index("--worker-id") + 1] for m, a in args if m == "hiril.sim"}) == 3
+    gate = dict(args)["hiril.gate"]  # what the gate holds for an absent learner is spooled in the run dir
+    assert Path(gate[gate.index("--hold-dir") + 1]) == UpConfig().run_dir / "gate"
 
 
 def test_up_passes_spin_to_the_gate_and_the_workers_only() -> None:

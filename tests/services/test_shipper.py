@@ -6,7 +6,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+import pytest
+
 from hiril.services.shipper import HELD_PER_10MS, TransitionShipper, approx_size
+from hiril.services.translog import read_records
+from hiril.transport.messages import Transition, obs_to_bytes
 
 
 @dataclass
@@ -112,3 +117,72 @@ def test_hold_mb_zero_sends_regardless_and_remembers_nothing() -> None:
     assert sent == [0, 1, 2] and not sh.held and not sh.recent
     sh.learner_alive(True)
     assert not sh.held and sh.counts["resent"] == 0
+
+
+# -- spool (hiril.gate --hold-dir) ------------------------------------------------------------
+
+def wire(episode: int, step: int) -> Transition:
+    o, shape = obs_to_bytes(np.zeros(66, np.float32))
+    return Transition(sender="gate-0", worker="w0", episode=episode, step=step, obs=o, next_obs=o, obs_shape=shape,
+                      action=[0.0, 0.0], action_rl=[0.0, 0.0], action_h=None, reward=0.0, reward_shaped=0.0,
+                      terminated=False, truncated=False, du_rl=0.1, du_h=None, delta=0, source="rl", station="",
+                      weight_version=0)
+
+
+def spooled(path, clock=None, hold_mb: float = 1.0):
+    sent: list[tuple[str, Transition]] = []
+    sh = TransitionShipper(lambda key, m: sent.append((key, m)), hold_mb, 0.5, 2.0, clock=clock or Clock(),
+                           spool=path, key_of=lambda m: f"transitions/{m.worker}")
+    return sh, sent
+
+
+def test_a_spool_hands_what_was_held_to_the_next_shipper_in_order(tmp_path) -> None:
+    path = tmp_path / "hold" / "held-run.log"
+    a, sent_a = spooled(path)
+    a.deliver([("transitions/w0", wire(3, i)) for i in range(5)])  # no learner: held and spooled
+    assert sent_a == [] and len(list(read_records(path))) == 5
+    a.close()  # (a kill -9 leaves the same file: every record is flushed when written)
+    clock = Clock()
+    b, sent_b = spooled(path, clock)
+    assert [(m.episode, m.step) for _, m, _ in b.held] == [(3, i) for i in range(5)]
+    assert b.counts["spool_recovered"] == 5
+    b.deliver([("transitions/w0", wire(4, 0))])  # behind the recovered ones
+    b.learner_alive(True)
+    clock.t += 0.5
+    b.drain()
+    assert [(k, m.episode, m.step) for k, m in sent_b] == [("transitions/w0", 3, i) for i in range(5)] + [
+        ("transitions/w0", 4, 0)]
+    assert list(read_records(path)) == []  # emptied once everything went out
+    b.close()
+    c, _ = spooled(path)
+    assert not c.held and c.counts["spool_recovered"] == 0
+    c.close()
+
+
+def test_a_second_shipper_on_a_spool_in_use_is_refused(tmp_path) -> None:
+    path = tmp_path / "held-run.log"
+    a, _ = spooled(path)
+    with pytest.raises(RuntimeError, match="another gate holds"):
+        spooled(path)
+    a.close()
+    b, _ = spooled(path)  # the lock went with the first
+    b.close()
+
+
+def test_the_spool_is_compacted_to_what_memory_keeps(tmp_path) -> None:
+    path = tmp_path / "held-run.log"
+    one = approx_size(wire(0, 0))
+    a, _ = spooled(path, hold_mb=20 * one / 1e6)  # room for 20
+    for i in range(100):
+        a.deliver([("transitions/w0", wire(0, i))])
+    assert len(a.held) == 20 and a.counts["held_dropped"] == 80
+    assert path.stat().st_size <= 2 * 20 * one + 4096 + one  # bounded, not 100 records
+    a.close()
+    b, _ = spooled(path, hold_mb=20 * one / 1e6)
+    assert [m.step for _, m, _ in b.held] == list(range(80, 100))  # the newest 20, as memory had them
+    b.close()
+
+
+def test_a_spool_needs_the_key_of_its_messages(tmp_path) -> None:
+    with pytest.raises(ValueError, match="key_of"):
+        TransitionShipper(lambda k, m: None, 1.0, 0.5, 2.0, spool=tmp_path / "s.log")
