@@ -26,7 +26,7 @@ from hiril.gating import Gate
 from hiril.intervention import EpisodeInterventions, blend
 from hiril.metrics import EpisodeMetrics, EpisodeRecorder, RollingSummary
 from hiril.replay.buffer import ReplayBuffer, Transition
-from hiril.train_config import TrainConfig
+from hiril.train_config import TrainConfig, config_from_json
 
 log = logging.getLogger(__name__)
 
@@ -286,6 +286,11 @@ def main(argv: list[str] | None = None) -> None:
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     config = tyro.cli(TrainConfig, args=argv, description=__doc__)
+    if config.resume is not None and (Path(config.resume) / "config.json").exists():
+        # --resume DIR: every option not given on the command line is the run's own (config.json),
+        # not today's default; one given that differs is refused by the Trainer (unless resumable).
+        base = dataclasses.replace(config_from_json(RunDir(config.resume).config()), resume=config.resume)
+        config = tyro.cli(TrainConfig, args=argv, description=__doc__, default=base)
     trainer = Trainer(config)
     try:
         trainer.run()

@@ -9,7 +9,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 from hiril.agents import CONFIGS
 from hiril.env.training_view import check_view_options
@@ -172,3 +172,22 @@ class TrainConfig:
                                   min_hold_steps=self.min_hold_steps, threshold=self.threshold,
                                   budget_start=self.budget_start, budget_end=self.budget_end,
                                   budget_decay_steps=self.budget_decay_steps, threshold_lr=self.threshold_lr)
+
+
+def config_from_json(saved: dict[str, Any]) -> TrainConfig:
+    """The TrainConfig a run's config.json describes. Fields added since take their defaults;
+    fields since removed are ignored (their effect, if any, is in the checkpoint)."""
+    names = {f.name for f in dataclasses.fields(TrainConfig)}
+    kw: dict[str, Any] = {}
+    for k, v in saved.items():
+        if k not in names:
+            continue
+        if k == "replay" and isinstance(v, dict):
+            known = {f.name for f in dataclasses.fields(ReplayConfig)}
+            v = ReplayConfig(**{a: b for a, b in v.items() if a in known})
+        elif k in ("run_dir", "runs_root", "resume") and v is not None:
+            v = Path(v)
+        elif isinstance(v, list):
+            v = tuple(v)
+        kw[k] = v
+    return TrainConfig(**kw)

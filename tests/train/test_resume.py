@@ -67,3 +67,22 @@ def test_resume_keeps_the_runs_agent_settings_when_library_defaults_changed(tmp_
     assert "biqn.kl_weight: run 0.01" in out.stderr  # says what differs, and that the run keeps its own
     state = torch.load(run / "checkpoints" / "last.pt", weights_only=False)
     assert state["agent"]["config"]["biqn"]["kl_weight"] == 0.01 and state["episode"] == 2
+
+
+def test_resume_takes_the_runs_own_options_and_refuses_a_changed_one(tmp_path: Path) -> None:
+    import torch
+
+    run = tmp_path / "lam20"
+    _train("--episodes", "1", "--bc-weight", "20", "--run-dir", str(run))  # not today's default (50)
+    saved = (run / "config.json").read_text()
+    # Only --resume and what may change: every other option is the run's own, not today's default.
+    out = subprocess.run([sys.executable, "-m", "hiril.train", "--resume", str(run), "--episodes", "2",
+                          "--no-progress"], capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-3000:]
+    state = torch.load(run / "checkpoints" / "last.pt", weights_only=False)
+    assert state["episode"] == 2 and state["agent"]["config"]["bc_weight"] == 20.0
+    assert state["agent"]["config"]["seed"] == 5
+    assert (run / "config.json").read_text() == saved
+    out = subprocess.run([sys.executable, "-m", "hiril.train", "--resume", str(run), "--episodes", "3",
+                          "--bc-weight", "30", "--no-progress"], capture_output=True, text=True, timeout=300)
+    assert out.returncode != 0 and "bc_weight (run: 20.0, now: 30.0)" in out.stderr
