@@ -32,7 +32,7 @@ from hiril.env.reward import TERMS, RewardConfig, reward_terms
 from hiril.env.road import load_additional, load_road
 from hiril.env.scenario import ScenarioError, load_scenario
 from hiril.env.scene import EgoState, RoadInfo, Scene, VehicleState
-from hiril.env.sumo_sim import EGO_ID, SumoSim
+from hiril.env.sumo_sim import EGO_ID, SumoSim, base_type
 from hiril.env.traffic import sample_placements
 
 log = logging.getLogger(__name__)
@@ -274,9 +274,7 @@ class DriveEnv(gym.Env):
         ctx.pop(EGO_ID, None)
         ids = list(ctx)
         if ids != self._static_ids:  # per-vehicle static data, rebuilt only when the set changes
-            # A vehicle given its own desired speed (setMaxSpeed) runs on SUMO's copy of its
-            # type, named "<type>@<vehicle>": the sizes are the type's.
-            types = [self.vtypes[v[0x4F].split("@", 1)[0]] for v in ctx.values()]
+            types = [self.vtypes[base_type(v[0x4F])] for v in ctx.values()]  # sizes are the type's
             self._static_ids = ids
             self._static = ([vt.length for vt in types], [vt.width for vt in types], [vt.vclass for vt in types])
         length, width, vclass = self._static

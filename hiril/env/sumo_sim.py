@@ -29,6 +29,12 @@ CMD_GET_VEHICLE_VARIABLE = 0xA4
 CONTEXT_VARS = [VAR_POSITION, VAR_ANGLE, VAR_SPEED, VAR_LANE_INDEX, VAR_TYPE]
 
 
+def base_type(type_id: str) -> str:
+    """The vType of a vehicle SUMO reports as ``type_id``: a vehicle given its own desired speed
+    (setMaxSpeed) runs on SUMO's copy of its type, named "<type>@<vehicle>"."""
+    return type_id.split("@", 1)[0]
+
+
 def sumo_command(spec: ScenarioSpec, step_length: float) -> list[str]:
     """SUMO options: collisions warn (episode logic is ours), no gaps, no teleports."""
     return [
@@ -122,7 +128,7 @@ class SumoSim:
         """Every vehicle: id -> (front position, angle deg, speed, lane index, type). Slow path for scenes."""
         v = self._ls.vehicle
         return {vid: (v.getPosition(vid), v.getAngle(vid), v.getSpeed(vid), v.getLaneIndex(vid),
-                     v.getTypeID(vid).split("@", 1)[0])  # "<type>@<vehicle>": a per-vehicle desired speed
+                     base_type(v.getTypeID(vid)))
                 for vid in v.getIDList()}
 
     def ego_collision_partners(self) -> list[str]:

@@ -30,6 +30,10 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from hiril.services.translog import TransitionLog, read_records
+from hiril.transport.codec import Decoder, Rejected, encode
+from hiril.transport.messages import TransitionMessage
+
 log = logging.getLogger("hiril.gate")
 
 HELD_PER_10MS = 200  # held transitions sent per 10 ms once a learner is back (20,000/s)
@@ -65,10 +69,6 @@ class TransitionShipper:
 
     # -- spool ---------------------------------------------------------------------------
     def _open_spool(self, path: Path, key_of: Callable[[Any], str]) -> None:
-        from hiril.services.translog import TransitionLog, read_records
-        from hiril.transport.codec import Decoder, Rejected
-        from hiril.transport.messages import TransitionMessage
-
         path.parent.mkdir(parents=True, exist_ok=True)
         self._lock = open(path.with_name(path.name + ".lock"), "w")  # noqa: SIM115 - held for the gate's life
         try:
@@ -95,9 +95,6 @@ class TransitionShipper:
         """Make the spool hold exactly what is held now (written aside, then renamed over it):
         empty once everything went out, or compacted when what was dropped beyond hold_mb
         makes it twice as large as that."""
-        from hiril.services.translog import TransitionLog
-        from hiril.transport.codec import encode
-
         path = self._spool.path
         tmp = path.with_name(path.name + ".tmp")
         fresh = TransitionLog(tmp, fsync_every=1 << 30)
@@ -167,8 +164,6 @@ class TransitionShipper:
             log.warning("no learner alive: holding transitions (up to %.0f MB%s)", self.hold_mb,
                         f", spooled to {self.spool_path}" if self._spool is not None else ", in memory only")
         if self._spool is not None and out:
-            from hiril.transport.codec import encode
-
             for _, msg in out:
                 self._spool.append(encode(msg))
         for key, msg in out:
