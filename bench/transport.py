@@ -122,7 +122,8 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=10.0, help="measurement window per phase (s)")
     ap.add_argument("--rounds", type=int, default=3,
                     help="interleaved rounds of all phases; figures are medians over them")
-    ap.add_argument("--warmup", type=float, default=3.0, help="skipped at the start of each phase (s)")
+    ap.add_argument("--warmup", type=float, default=3.0,
+                    help="skipped at the start of each phase, counted from every worker's first step (s)")
     ap.add_argument("--out", type=Path, default=Path("bench/results/transport.json"))
     ap.add_argument("--scene-every", type=int, default=0, help="hiril.sim --scene-every (0: scene on demand)")
     ap.add_argument("--batch-window-ms", type=float, default=1.0, help="hiril.gate --batch-window-ms")
