@@ -89,7 +89,8 @@ def env_for_run(run_cfg: dict, scenario: str):
     from hiril.env import DriveEnv, EnvConfig
 
     return DriveEnv(scenario, obs=run_cfg.get("obs", "kinematic"),
-                    config=EnvConfig(obs_gaps=run_cfg.get("obs_gaps", False)))
+                    config=EnvConfig(obs_gaps=run_cfg.get("obs_gaps", False),
+                                      obs_slots=run_cfg.get("obs_slots", "nearest")))
 
 
 def greedy_episodes(env, agent, seeds: Iterable[int]) -> list[EpisodeMetrics]:

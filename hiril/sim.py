@@ -33,6 +33,7 @@ from typing import Any
 import msgspec
 import numpy as np
 
+from hiril.env.observation import SLOT_ORDERS
 from hiril.env.training_view import TrainingView, check_view_options
 from hiril.services.common import (
     MetricsTicker,
@@ -71,6 +72,11 @@ class SimConfig(ServiceConfig):
     obs_gaps: bool = True
     """Kinematic obs: vehicles as bumper-to-bumper gaps (--no-obs-gaps: centre offsets, as before
     2026-12-12); every worker of a run must agree."""
+    obs_slots: str = "lanes"
+    """Kinematic obs: "lanes" (default) gives each of the six vehicle blocks a role, leader and
+    follower in the ego's lane and in the lanes left and right of it; "nearest" fills them with
+    the nearest vehicles by gap, the observation of runs before 2026-12-12 17:00; every worker of a
+    run must agree (docs/hiril.md)."""
     sensor_range: tuple[float, float] | None = (0.0, 60.0)
     """Training view (as hiril.train's --sensor-range): each episode hides the vehicles whose gap
     is beyond R ~ U[lo, hi] m from the observation the gate and learner get (the stations drive
@@ -97,6 +103,8 @@ class SimConfig(ServiceConfig):
         if self.obs not in ("kinematic", "bev"):
             raise ValueError(f"--obs must be kinematic or bev, got {self.obs!r}")
         check_view_options(self.sensor_range, self.obs_noise)
+        if self.obs_slots not in SLOT_ORDERS:
+            raise ValueError(f"--obs-slots must be one of {SLOT_ORDERS}, got {self.obs_slots!r}")
         if self.scene_every < 0:
             raise ValueError(f"--scene-every must be >= 0 (0 = on demand only), got {self.scene_every}")
         if self.republish_s <= 0:
@@ -297,7 +305,8 @@ def main(argv: list[str] | None = None) -> int:
     stop = stop_on_signals()
     from hiril.env import DriveEnv, EnvConfig  # libsumo: imported here, not at module import
 
-    env = DriveEnv(cfg.scenario, obs=cfg.obs, time_limit_s=cfg.time_limit_s, config=EnvConfig(obs_gaps=cfg.obs_gaps))
+    env_cfg = EnvConfig(obs_gaps=cfg.obs_gaps, obs_slots=cfg.obs_slots)
+    env = DriveEnv(cfg.scenario, obs=cfg.obs, time_limit_s=cfg.time_limit_s, config=env_cfg)
     ident = cfg.worker_id or default_id("sim")
     node = connect(cfg, "sim", ident)
     try:

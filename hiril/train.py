@@ -39,7 +39,8 @@ class Trainer:
 
         self.config = c = config
         torch.set_num_threads(c.threads)
-        self.env = DriveEnv(c.scenario, obs=c.obs, time_limit_s=c.time_limit_s, config=EnvConfig(obs_gaps=c.obs_gaps))
+        env_cfg = EnvConfig(obs_gaps=c.obs_gaps, obs_slots=c.obs_slots)
+        self.env = DriveEnv(c.scenario, obs=c.obs, time_limit_s=c.time_limit_s, config=env_cfg)
         obs_shape = self.env.observation_space.shape
         act_dim = int(self.env.action_space.shape[0])
         self.agent: BaseAgent = make_agent(c.algo, obs_shape, act_dim, c.agent_config())

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from hiril.agents import CONFIGS
+from hiril.env.observation import SLOT_ORDERS
 from hiril.env.training_view import check_view_options
 from hiril.intervention import InterventionConfig
 from hiril.replay.buffer import ReplayConfig
@@ -88,6 +89,11 @@ class TrainConfig:
     """Kinematic obs: other vehicles as bumper-to-bumper gaps (EnvConfig.obs_gaps); --no-obs-gaps =
     centre offsets, the observation of runs made before 2026-12-12 (hiril.evaluate reads it from
     config.json, a run without the key used centre offsets)."""
+    obs_slots: str = "lanes"
+    """Kinematic obs: "lanes" (default) gives each of the six vehicle blocks a role, leader and
+    follower in the ego's lane and in the lanes left and right of it; "nearest" fills them with
+    the nearest vehicles by gap, the observation of runs before 2026-12-12 17:00 (hiril.evaluate
+    reads it from config.json, a run without the key used "nearest"; docs/hiril.md)."""
     obs_noise: float = 0.0
     """Std of Gaussian noise added to every observation the agent sees while training (then
     clipped to the observation space): a robustness regulariser against over-fitting S0's
@@ -143,6 +149,8 @@ class TrainConfig:
         if self.episodes < 1:
             raise ValueError(f"episodes must be >= 1, got {self.episodes}")
         check_view_options(self.sensor_range, self.obs_noise)
+        if self.obs_slots not in SLOT_ORDERS:
+            raise ValueError(f"--obs-slots must be one of {SLOT_ORDERS}, got {self.obs_slots!r}")
         if self.eval_every < 0 or self.eval_episodes < 1:
             raise ValueError(f"eval_every must be >= 0 (0 = off) and eval_episodes >= 1, got {self.eval_every}, "
                              f"{self.eval_episodes}")

@@ -25,7 +25,15 @@ import numpy as np
 
 from hiril.env.collision import box_corners, boxes_overlap
 from hiril.env.kinematics import VehicleModel, bicycle_step
-from hiril.env.observation import BevRasteriser, EgoFrame, Traffic, kinematic_obs, kinematic_size
+from hiril.env.observation import (
+    LANE_ROLES,
+    SLOT_ORDERS,
+    BevRasteriser,
+    EgoFrame,
+    Traffic,
+    kinematic_obs,
+    kinematic_size,
+)
 from hiril.env.raster import build_raster
 from hiril.env.render import EGO_COLOUR, VCLASS_COLOURS, TopDownRenderer
 from hiril.env.reward import TERMS, RewardConfig, reward_terms
@@ -46,10 +54,15 @@ class EnvConfig:
     step_length: float = 0.1
     """Simulation step (s)."""
     k_nearest: int = 6
-    """Vehicles in the kinematic observation, nearest first."""
+    """Vehicle blocks in the kinematic observation (6 with obs_slots="lanes", one per role)."""
     obs_gaps: bool = True
     """Kinematic observation: other vehicles' positions as bumper-to-bumper gaps (default), or as
     centre offsets (False: the observation of runs made before 2026-12-12; hiril.env.observation)."""
+    obs_slots: str = "lanes"
+    """Kinematic observation: which vehicle goes into which block. "lanes" (default, K = 6): one
+    block per role, leader and follower in the ego's lane and in the lanes left and right of it.
+    "nearest": the K nearest by gap, nearest first, the observation of runs made before
+    2026-12-12 17:00 (hiril.env.observation; why: docs/hiril.md)."""
     context_range_m: float = 100.0
     """Radius of SUMO's context subscription around the ego (m): the vehicles the env sees."""
     bev_size: int = 64
@@ -75,6 +88,12 @@ class EnvConfig:
             raise ValueError(f"EnvConfig.step_length must be in (0, 1] s, got {self.step_length}")
         if self.k_nearest < 0:
             raise ValueError(f"EnvConfig.k_nearest must be >= 0, got {self.k_nearest}")
+        if self.obs_slots not in SLOT_ORDERS:
+            raise ValueError(f"EnvConfig.obs_slots must be one of {SLOT_ORDERS}, got {self.obs_slots!r}")
+        if self.obs_slots == "lanes" and self.k_nearest != len(LANE_ROLES):
+            raise ValueError(f"EnvConfig.obs_slots='lanes' has one block per role, {len(LANE_ROLES)} in all "
+                             f"({', '.join(LANE_ROLES)}): set k_nearest={len(LANE_ROLES)} (got {self.k_nearest}), or "
+                             f"obs_slots='nearest' for the k nearest vehicles")
         if self.context_range_m <= 0:
             raise ValueError(f"EnvConfig.context_range_m must be > 0, got {self.context_range_m}")
         if self.bev_size < 8 or self.bev_resolution <= 0:
@@ -323,7 +342,7 @@ class DriveEnv(gym.Env):
                        self._lane_offset(), self._heading_error(), self._goal_s)
         return kinematic_obs(ego, self._traffic, self.road, self.cfg.k_nearest, self.model.max_speed,
                              self.model.max_steer, self.spec_.goal_distance_m, self.cfg.obs_gaps,
-                             self.model.length, self.model.width)
+                             self.model.length, self.model.width, self.cfg.obs_slots)
 
     # ------------------------------------------------------------------ scene / render / close
     def scene(self) -> Scene:

@@ -8,7 +8,7 @@ Kinematic vector (float32, length 12 + 9 K, values clipped to [-5, 5]):
     [6:9] road heading at s + 5, 15, 30 m minus ego heading (rad / 0.5)
     [9]  distance of the ego centre to the left road edge / half road width
     [10] same for the right edge      [11] last accel command
-    then K blocks (nearest first, zeros when absent) of
+    then K blocks (by ``slots``, below; zeros when absent) of
     [present, gx/30, gy/30, dvx/10, dvy/10, cos dpsi, sin dpsi, length/10, width/3]
     in the ego frame (x forward, y left). (gx, gy) is the bumper-to-bumper gap: the centre
     offset (dx, dy) shortened by half of both bodies' lengths (widths), keeping its sign, 0
@@ -16,6 +16,13 @@ Kinematic vector (float32, length 12 + 9 K, values clipped to [-5, 5]):
     ``gaps=False`` (EnvConfig.obs_gaps) they are the centre offsets (dx, dy) themselves, the
     observation of runs before 2026-12-12: a bus's centre 12 m ahead leaves 3.75 m to its
     rear bumper, a sedan's 7.5 m, which centre offsets hide from a policy trained on sedans.
+    With ``slots="lanes"`` (EnvConfig.obs_slots, the env's default; K = 6) each block is a
+    role, not a rank: the nearest vehicle ahead in the ego's lane, behind it, ahead and behind
+    in the lane to the left, ahead and behind in the lane to the right (ahead: centre in front
+    of the ego's centre), zeros where no vehicle has the role; vehicles two lanes away are left
+    out. Ranked by distance, the same leader sits in block 2-3 on S0 (its side lanes are full)
+    and mostly in block 0-1 on S3, so what a policy learned about its leader on S0 was read
+    off the wrong block there (docs/hiril.md).
 
 BEV (float32, (4, H, W), ego-centred, heading up, the ego at row ``ego_row``):
 channel 0 drivable road, 1 lane lines and road edges, 2 drivable area beyond the
@@ -94,13 +101,18 @@ class EgoFrame:
     goal_s: float
 
 
+SLOT_ORDERS = ("nearest", "lanes")
+LANE_ROLES = ("ahead", "behind", "left ahead", "left behind", "right ahead", "right behind")
+_ROLE_BASE = {0: 0, 1: 2, -1: 4}  # lane relative to the ego's (+1 = left) -> its "ahead" block
+
+
 def kinematic_size(k_nearest: int) -> int:
     return EGO_FEATURES + VEHICLE_FEATURES * k_nearest
 
 
 def kinematic_obs(ego: EgoFrame, traffic: Traffic, road: Road, k_nearest: int, max_speed: float,
                   max_steer: float, goal_distance: float, gaps: bool = False, ego_length: float = 4.5,
-                  ego_width: float = 1.8) -> np.ndarray:
+                  ego_width: float = 1.8, slots: str = "nearest") -> np.ndarray:
     """The kinematic observation vector (see the module docstring), float32 (12 + 9 K,)."""
     out = np.zeros(kinematic_size(k_nearest), np.float32)
     hw = road.half_width
@@ -120,18 +132,33 @@ def kinematic_obs(ego: EgoFrame, traffic: Traffic, road: Road, k_nearest: int, m
         xs, ys = traffic.x, traffic.y
         fwd = [c * (xs[i] - ex) + s * (ys[i] - ey) for i in range(len(xs))]  # ego frame: x forward
         left = [c * (ys[i] - ey) - s * (xs[i] - ex) for i in range(len(xs))]  # y left
+        ahead = [f >= 0.0 for f in fwd]  # by centres, before the gaps shorten them
         if gaps:  # bumper to bumper, per axis (the sign says ahead/behind, left/right)
             hl, hw = 0.5 * ego_length, 0.5 * ego_width
             fwd = [math.copysign(max(abs(f) - hl - 0.5 * traffic.length[i], 0.0), f) for i, f in enumerate(fwd)]
             left = [math.copysign(max(abs(y) - hw - 0.5 * traffic.width[i], 0.0), y) for i, y in enumerate(left)]
         d2 = [fwd[i] ** 2 + left[i] ** 2 for i in range(len(xs))]
-        vals: list[float] = []
-        for i in sorted(range(len(d2)), key=d2.__getitem__)[:k]:
+        ranked = sorted(range(len(d2)), key=d2.__getitem__)
+        if slots == "lanes":  # block j holds role LANE_ROLES[j], nearest first within the role
+            blocks: list[int | None] = [None] * len(LANE_ROLES)
+            ego_lane = road.lane_of(ego.d)
+            for i in ranked:
+                side = traffic.lane[i] - ego_lane  # SUMO lane indices grow to the left
+                if side not in (0, 1, -1):
+                    continue
+                j = _ROLE_BASE[side] + (0 if ahead[i] else 1)
+                if blocks[j] is None:
+                    blocks[j] = i
+        else:
+            blocks = ranked[:k]
+        for j, i in enumerate(blocks):
+            if i is None:
+                continue
             dpsi = traffic.heading[i] - eh
             cd, sd, v = math.cos(dpsi), math.sin(dpsi), traffic.speed[i]
-            vals += (1.0, fwd[i] / 30.0, left[i] / 30.0, (v * cd - ev) / 10.0, v * sd / 10.0,
-                     cd, sd, traffic.length[i] / 10.0, traffic.width[i] / 3.0)
-        out[EGO_FEATURES:EGO_FEATURES + len(vals)] = vals
+            o = EGO_FEATURES + VEHICLE_FEATURES * j
+            out[o:o + VEHICLE_FEATURES] = (1.0, fwd[i] / 30.0, left[i] / 30.0, (v * cd - ev) / 10.0, v * sd / 10.0,
+                                           cd, sd, traffic.length[i] / 10.0, traffic.width[i] / 3.0)
     np.minimum(out, OBS_CLIP, out=out)  # np.clip's Python wrapper costs ~5 us at this size
     np.maximum(out, -OBS_CLIP, out=out)
     return out

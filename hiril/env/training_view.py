@@ -2,7 +2,7 @@
 
 Two options, both off in evaluation and for the operator (who drives on the privileged
 scene): ``sensor_range`` hides, per episode, the vehicles farther than R ~ U[lo, hi] m
-(S0 always fills all six vehicle slots, so without it an empty slot, e.g. on S1's empty
+(S0 always fills the same vehicle blocks, so without it an empty block, e.g. on S1's empty
 road, is new to the policy); ``obs_noise`` adds N(0, sigma^2) to every feature, clipped
 to the observation space. Why and what each did: docs/hiril.md, "Generalisation from S0".
 The embedded trainer (hiril.train) and the simulator service (hiril.sim) both apply it,
@@ -66,7 +66,7 @@ class TrainingView:
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         if self.sensor_range is not None:
             obs = obs.copy()
-            slots = obs[EGO_FEATURES:].reshape(-1, VEHICLE_FEATURES)  # [present, gx/30, gy/30, ...], nearest first
+            slots = obs[EGO_FEATURES:].reshape(-1, VEHICLE_FEATURES)  # [present, gx/30, gy/30, ...]
             far = np.hypot(slots[:, 1], slots[:, 2]) * 30.0 > self.range_m
             slots[far & (slots[:, 0] > 0.5)] = 0.0  # absent, exactly as the env writes a missing vehicle
         if self.obs_noise <= 0:

@@ -9,7 +9,7 @@ import pytest
 
 from hiril.env.collision import box_corners, boxes_overlap
 from hiril.env.kinematics import VehicleModel, bicycle_step
-from hiril.env.observation import EGO_FEATURES, VEHICLE_FEATURES, EgoFrame, Traffic, kinematic_obs
+from hiril.env.observation import EGO_FEATURES, LANE_ROLES, VEHICLE_FEATURES, EgoFrame, Traffic, kinematic_obs
 from hiril.env.reward import TERMS, RewardConfig, reward_terms
 from hiril.env.road import load_additional, load_road
 from hiril.env.scenario import load_scenario
@@ -127,11 +127,72 @@ def test_kinematic_obs_gaps_are_bumper_to_bumper_and_order_by_gap(road):
                                atol=1e-5)  # centre offsets (gaps=False): the sedan before the bus
 
 
+def test_kinematic_obs_lane_slots_put_each_vehicle_in_its_role_block(road):
+    # ego in lane 1 (d = 0) at x = 20; lanes: 0 right (y = -3.2), 2 left (y = +3.2)
+    ego = EgoFrame(x=20.0, y=0.0, heading=0.0, speed=5.0, steer=0.0, accel_cmd=0.0, s=20.0, d=0.0,
+                   lane_offset=0.0, heading_error=0.0, goal_s=120.0)
+    #            near left-ahead, far leader, near leader, left-behind, right-behind, right beside ahead
+    xs = [26.0, 60.0, 35.0, 12.0, 14.0, 21.0]
+    ys = [3.2, 0.0, 0.0, 3.2, -3.2, -3.2]
+    lanes = [2, 1, 1, 2, 0, 0]
+    n = len(xs)
+    tr = Traffic([f"v{i}" for i in range(n)], xs, ys, [0.0] * n, [4.0] * n, [4.5] * n, [1.8] * n, lanes,
+                 ["passenger"] * n)
+    kw = dict(k_nearest=6, max_speed=10.0, max_steer=0.5, goal_distance=100.0, gaps=True)
+    blocks = kinematic_obs(ego, tr, road, slots="lanes", **kw)[EGO_FEATURES:].reshape(6, VEHICLE_FEATURES)
+    assert LANE_ROLES == ("ahead", "behind", "left ahead", "left behind", "right ahead", "right behind")
+    # ahead: the nearer leader (35 m: gap 15 - 4.5 = 10.5), not the one at 60 m; nobody behind in lane 1
+    np.testing.assert_allclose(blocks[:, 0], [1, 0, 1, 1, 1, 1])
+    np.testing.assert_allclose(blocks[:, 1] * 30, [10.5, 0.0, 1.5, -3.5, 0.0, -1.5], atol=1e-5)
+    assert not blocks[1].any()  # an absent role reads exactly as an absent vehicle
+    # ranked by gap ("nearest", the default) the same leader is the fourth block, behind three side vehicles
+    ranked = kinematic_obs(ego, tr, road, **kw)[EGO_FEATURES:].reshape(6, VEHICLE_FEATURES)
+    np.testing.assert_allclose(ranked[:, 1] * 30, [0.0, 1.5, -1.5, -3.5, 10.5, 35.5], atol=1e-5)
+    # two lanes away is in no role: the ego in lane 0 (d = -3.2) sees nothing of lane 2
+    ego0 = EgoFrame(x=20.0, y=-3.2, heading=0.0, speed=5.0, steer=0.0, accel_cmd=0.0, s=20.0, d=-3.2,
+                    lane_offset=0.0, heading_error=0.0, goal_s=120.0)
+    b0 = kinematic_obs(ego0, tr, road, slots="lanes", **kw)[EGO_FEATURES:].reshape(6, VEHICLE_FEATURES)
+    assert b0[4:].sum() == 0  # no lane right of lane 0
+    np.testing.assert_allclose(b0[:4, 0], [1, 1, 1, 0])  # lane 0 ahead (21 m), behind (14 m); lane 1 ahead
+    np.testing.assert_allclose(b0[:3, 1] * 30, [0.0, -1.5, 10.5], atol=1e-5)
+
+
+def test_env_lane_slots_show_s0_and_s3_leaders_in_the_same_block():
+    """Ranked by gap, S0's leader sits behind its side neighbours (block 2 or 3) and S3's bus in
+    an earlier block; with obs_slots="lanes" both are block 0."""
+    from hiril.env import DriveEnv, EnvConfig
+
+    with pytest.raises(ValueError, match="k_nearest=6"):
+        EnvConfig(obs_slots="lanes", k_nearest=4)
+    with pytest.raises(ValueError, match="obs_slots must be one of"):
+        EnvConfig(obs_slots="role")
+    ranked_block = {}
+    for scen, leader in (("s0", "sedan_0"), ("s3", "bus_0")):
+        for slots in ("lanes", "nearest"):
+            env = DriveEnv(scen, config=EnvConfig(obs_slots=slots))
+            try:
+                obs, _ = env.reset(seed=3)
+                sc = env.scene()
+            finally:
+                env.close()
+            lead = next(v for v in sc.others if v.id == leader)
+            assert lead.lane_index == sc.ego.lane_index
+            blocks = obs[EGO_FEATURES:].reshape(6, VEHICLE_FEATURES)
+            gap = math.hypot(lead.x - sc.ego.x, lead.y - sc.ego.y) - 0.5 * (lead.length + sc.ego.length)
+            at = [j for j in range(6)
+                  if blocks[j, 0] and abs(blocks[j, 1] * 30 - gap) < 0.3 and abs(blocks[j, 2]) < 0.01]
+            if slots == "lanes":
+                assert at[:1] == [0] and blocks[0, 7] * 10 == pytest.approx(lead.length)
+            else:
+                ranked_block[scen] = at[0]
+    assert ranked_block["s0"] >= 2 and ranked_block["s3"] < ranked_block["s0"], ranked_block
+
+
 def test_env_default_obs_uses_gaps_and_the_switch_restores_centre_offsets():
     from hiril.env import DriveEnv, EnvConfig
 
     for gaps in (True, False):
-        env = DriveEnv("s0", config=EnvConfig(obs_gaps=gaps))
+        env = DriveEnv("s0", config=EnvConfig(obs_gaps=gaps, obs_slots="nearest"))
         try:
             obs, _ = env.reset(seed=0)
             sc = env.scene()
@@ -144,4 +205,4 @@ def test_env_default_obs_uses_gaps_and_the_switch_restores_centre_offsets():
             assert math.hypot(nearest[1], nearest[2]) * 30 < dists[0] - 2.0  # at least the two half-lengths shorter
         else:
             assert math.hypot(nearest[1], nearest[2]) * 30 == pytest.approx(dists[0], abs=1e-3)
-    assert EnvConfig().obs_gaps
+    assert EnvConfig().obs_gaps and EnvConfig().obs_slots == "lanes"

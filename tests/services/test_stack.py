@@ -122,7 +122,7 @@ def test_sim_workers_send_the_training_view(stack: Stack) -> None:
         slots = np.frombuffer(t.obs, dtype="<f4")[EGO_FEATURES:].reshape(-1, VEHICLE_FEATURES)
         present = slots[:, 0] > 0.5
         assert (np.hypot(slots[present, 1], slots[present, 2]) * 30.0 <= r + 1e-4).all(), (t.worker, t.episode, r)
-        fewer_at_reset += t.step == 0 and present.sum() < 6  # S0 fills all six slots at reset
+        fewer_at_reset += t.step == 0 and present.sum() < 5  # S0 fills five roles at reset (none right behind)
     assert fewer_at_reset > 0
 
 

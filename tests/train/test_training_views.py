@@ -90,6 +90,32 @@ def test_evaluation_uses_the_observation_the_run_trained_on() -> None:
         finally:
             env.close()
     assert TrainConfig().obs_gaps  # new runs: gaps
+    for cfg, slots in (({"obs": "kinematic", "obs_gaps": True, "obs_slots": "lanes"}, "lanes"),
+                       ({"obs": "kinematic", "obs_gaps": True}, "nearest")):  # a run from before obs_slots
+        env = env_for_run(cfg, "s0")
+        try:
+            assert env.cfg.obs_slots == slots
+        finally:
+            env.close()
+
+
+def test_obs_slots_option_is_checked_and_reaches_the_trainer_and_sim_envs(tmp_path: Path) -> None:
+    from hiril.env.observation import EGO_FEATURES, VEHICLE_FEATURES
+    from hiril.sim import SimConfig
+
+    for make in (TrainConfig, lambda **kw: SimConfig(zenoh="tcp/127.0.0.1:7447", **kw)):
+        with pytest.raises(ValueError, match="--obs-slots must be one of"):
+            make(obs_slots="roles")
+        assert make().obs_slots == "lanes"
+    tr = Trainer(TrainConfig(obs_slots="lanes", episodes=1, eval_every=0, threads=1, progress=False,
+                             run_dir=tmp_path / "lanes"))
+    try:
+        obs, _ = tr.env.reset(seed=0)
+        assert tr.env.cfg.obs_slots == "lanes"
+        ahead = obs[EGO_FEATURES:EGO_FEATURES + VEHICLE_FEATURES]
+        assert ahead[0] == 1.0 and ahead[1] > 0 and ahead[2] == 0.0  # block 0: S0's leader, straight ahead
+    finally:
+        tr.close()
 
 
 def test_sim_worker_publishes_the_training_view_per_episode_reproducibly() -> None:
