@@ -33,7 +33,7 @@ from typing import Any
 import msgspec
 import numpy as np
 
-from hiril.env.observation import SLOT_ORDERS
+from hiril.env.observation import check_slots
 from hiril.env.training_view import TrainingView, check_view_options
 from hiril.services.common import (
     MetricsTicker,
@@ -103,8 +103,7 @@ class SimConfig(ServiceConfig):
         if self.obs not in ("kinematic", "bev"):
             raise ValueError(f"--obs must be kinematic or bev, got {self.obs!r}")
         check_view_options(self.sensor_range, self.obs_noise)
-        if self.obs_slots not in SLOT_ORDERS:
-            raise ValueError(f"--obs-slots must be one of {SLOT_ORDERS}, got {self.obs_slots!r}")
+        check_slots(self.obs_slots, "--obs-slots")
         if self.scene_every < 0:
             raise ValueError(f"--scene-every must be >= 0 (0 = on demand only), got {self.scene_every}")
         if self.republish_s <= 0:

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from hiril.agents import CONFIGS
-from hiril.env.observation import SLOT_ORDERS
+from hiril.env.observation import check_slots
 from hiril.env.training_view import check_view_options
 from hiril.intervention import InterventionConfig
 from hiril.replay.buffer import ReplayConfig
@@ -149,8 +149,7 @@ class TrainConfig:
         if self.episodes < 1:
             raise ValueError(f"episodes must be >= 1, got {self.episodes}")
         check_view_options(self.sensor_range, self.obs_noise)
-        if self.obs_slots not in SLOT_ORDERS:
-            raise ValueError(f"--obs-slots must be one of {SLOT_ORDERS}, got {self.obs_slots!r}")
+        check_slots(self.obs_slots, "--obs-slots")
         if self.eval_every < 0 or self.eval_episodes < 1:
             raise ValueError(f"eval_every must be >= 0 (0 = off) and eval_episodes >= 1, got {self.eval_every}, "
                              f"{self.eval_episodes}")

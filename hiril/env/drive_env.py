@@ -27,10 +27,10 @@ from hiril.env.collision import box_corners, boxes_overlap
 from hiril.env.kinematics import VehicleModel, bicycle_step
 from hiril.env.observation import (
     LANE_ROLES,
-    SLOT_ORDERS,
     BevRasteriser,
     EgoFrame,
     Traffic,
+    check_slots,
     kinematic_obs,
     kinematic_size,
 )
@@ -88,8 +88,7 @@ class EnvConfig:
             raise ValueError(f"EnvConfig.step_length must be in (0, 1] s, got {self.step_length}")
         if self.k_nearest < 0:
             raise ValueError(f"EnvConfig.k_nearest must be >= 0, got {self.k_nearest}")
-        if self.obs_slots not in SLOT_ORDERS:
-            raise ValueError(f"EnvConfig.obs_slots must be one of {SLOT_ORDERS}, got {self.obs_slots!r}")
+        check_slots(self.obs_slots, "EnvConfig.obs_slots")
         if self.obs_slots == "lanes" and self.k_nearest != len(LANE_ROLES):
             raise ValueError(f"EnvConfig.obs_slots='lanes' has one block per role, {len(LANE_ROLES)} in all "
                              f"({', '.join(LANE_ROLES)}): set k_nearest={len(LANE_ROLES)} (got {self.k_nearest}), or "

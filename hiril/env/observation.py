@@ -106,6 +106,12 @@ LANE_ROLES = ("ahead", "behind", "left ahead", "left behind", "right ahead", "ri
 _ROLE_BASE = {0: 0, 1: 2, -1: 4}  # lane relative to the ego's (+1 = left) -> its "ahead" block
 
 
+def check_slots(slots: str, name: str) -> None:
+    """ValueError naming the option (``name``) when ``slots`` is not one of SLOT_ORDERS."""
+    if slots not in SLOT_ORDERS:
+        raise ValueError(f"{name} must be one of {SLOT_ORDERS}, got {slots!r}")
+
+
 def kinematic_size(k_nearest: int) -> int:
     return EGO_FEATURES + VEHICLE_FEATURES * k_nearest
 
@@ -132,7 +138,8 @@ def kinematic_obs(ego: EgoFrame, traffic: Traffic, road: Road, k_nearest: int, m
         xs, ys = traffic.x, traffic.y
         fwd = [c * (xs[i] - ex) + s * (ys[i] - ey) for i in range(len(xs))]  # ego frame: x forward
         left = [c * (ys[i] - ey) - s * (xs[i] - ex) for i in range(len(xs))]  # y left
-        ahead = [f >= 0.0 for f in fwd]  # by centres, before the gaps shorten them
+        if slots == "lanes":
+            ahead = [f >= 0.0 for f in fwd]  # by centres, before the gaps shorten them
         if gaps:  # bumper to bumper, per axis (the sign says ahead/behind, left/right)
             hl, hw = 0.5 * ego_length, 0.5 * ego_width
             fwd = [math.copysign(max(abs(f) - hl - 0.5 * traffic.length[i], 0.0), f) for i, f in enumerate(fwd)]
@@ -143,10 +150,10 @@ def kinematic_obs(ego: EgoFrame, traffic: Traffic, road: Road, k_nearest: int, m
             blocks: list[int | None] = [None] * len(LANE_ROLES)
             ego_lane = road.lane_of(ego.d)
             for i in ranked:
-                side = traffic.lane[i] - ego_lane  # SUMO lane indices grow to the left
-                if side not in (0, 1, -1):
+                base = _ROLE_BASE.get(traffic.lane[i] - ego_lane)  # SUMO lane indices grow to the left
+                if base is None:  # two lanes away
                     continue
-                j = _ROLE_BASE[side] + (0 if ahead[i] else 1)
+                j = base + (0 if ahead[i] else 1)
                 if blocks[j] is None:
                     blocks[j] = i
         else:
