@@ -62,7 +62,7 @@ class LearnerConfig(ServiceConfig):
     """HiRIL risk: dual, epistemic or aleatoric."""
     bc: bool = True
     """Behaviour cloning on human samples (Eq. (32))."""
-    bc_weight: float = 50.0
+    bc_weight: float = 100.0
     """lambda of Eq. (32) (hiril.train's default; docs/hiril.md)."""
     q_normalize: bool = True
     """Divide the actor's Q term by mean |Q| (TD3+BC), as hiril.train does."""

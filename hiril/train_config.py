@@ -65,11 +65,12 @@ class TrainConfig:
     """HiRIL risk: dual, epistemic or aleatoric (Fig. 6 ablation)."""
     bc: bool = True
     """Behaviour cloning on human samples (hiril, iarl); --no-bc is the ablation."""
-    bc_weight: float = 50.0
-    """lambda of Eq. (32). The paper gives none; with the Q term normalised (~1), lambda = 1 let
-    the greedy S0 policy fall from 100% to 0% in a short run (docs/results/s0-short-runs.md).
-    With the critic alive (BIQN kl_weight 1/38,400), lambda = 50 against 20 (2 seeds x 400
-    episodes) kept S1 at 100% (20: 50%) and S5 at 87% (20: 65%); docs/results/s0-live-critic."""
+    bc_weight: float = 100.0
+    """lambda of Eq. (32) (hiril, iarl). The paper gives none; with the Q term normalised (~1),
+    lambda = 1 let the greedy S0 policy fall from 100% to 0% in a short run
+    (docs/results/s0-short-runs.md). With role blocks and the live critic, lambda = 100 against
+    50 (4 seeds x 400 episodes on S0) took the S2 / S3 / S5 means from 75 / 79 / 75% to
+    100 / 87 / 90%; docs/results/s0-lanes."""
     kappa: float | None = None
     """hiril, hula: Huber threshold kappa of the quantile loss (Eq. 13); None = BIQNConfig's."""
     kl_weight: float | None = None

@@ -11,6 +11,9 @@ process), then ``hiril.evaluate`` on each run, and writes into ``--out``:
   training episodes, and greedy success / collision / distance per test scenario;
 * ``training.png``: the Fig. 3-style curves (mean ± std over seeds);
 * ``eval_success.png``: success per scenario and algorithm (Fig. 4-style);
+* with ``--control-noise 0.05``: the final policies once more on the unseen scenarios with
+  that control noise (paper §6.3, Table 1: success and surviving distance, mean over the
+  scenarios ± std over seeds);
 * the exact commands run (``commands.txt``); run directories and job logs stay under ``--runs-root``.
 """
 
@@ -46,11 +49,21 @@ class CompareConfig:
     """--tau-risk of every training (the budget threshold's starting value by default)."""
     eval_scenarios: str = "0-5"
     eval_episodes: int = 30
+    control_noise: float = 0.0
+    """> 0: also evaluate every final policy on the eval scenarios except S0 with this control noise
+    (fraction of the control range; paper §6.3: 0.05). 0 = no such evaluation."""
     parallel: int = 2
     """Trainings run at once (each with --threads 1)."""
     runs_root: Path = Path("runs/compare")
     extra: str = ""
     """Extra hiril.train arguments as one string, e.g. --extra="--min-hold-steps 5"."""
+
+    def __post_init__(self) -> None:  # fail before hours of training, not after
+        if not 0.0 <= self.control_noise <= 1.0:
+            raise ValueError(f"control_noise is a fraction of the control range in [0, 1] (paper: 0.05), "
+                             f"got {self.control_noise}")
+        if self.control_noise > 0:
+            _unseen(self)
 
 
 def _train_cmd(c: CompareConfig, algo: str, seed: int) -> list[str]:
@@ -59,14 +72,29 @@ def _train_cmd(c: CompareConfig, algo: str, seed: int) -> list[str]:
             "--run-dir", str(c.runs_root / f"{algo}__{seed}"), "--no-progress", *shlex.split(c.extra)]
 
 
-def _eval_cmd(c: CompareConfig, algo: str, seed: int, checkpoint: str = "last.pt") -> list[str]:
-    """hiril.evaluate of the final policy (eval.json) or of checkpoints/best.pt (eval_best.json)."""
+def _eval_cmd(c: CompareConfig, algo: str, seed: int, checkpoint: str = "last.pt", noise: float = 0.0) -> list[str]:
+    """hiril.evaluate of the final policy (eval.json), of checkpoints/best.pt (eval_best.json), or of the
+    final policy under control noise on the unseen scenarios (eval_noise{std}.json)."""
     run = c.runs_root / f"{algo}__{seed}"
-    cmd = [sys.executable, "-m", "hiril.evaluate", "--run", str(run), "--scenarios", c.eval_scenarios,
+    scenarios = c.eval_scenarios if noise == 0 else _unseen(c)
+    cmd = [sys.executable, "-m", "hiril.evaluate", "--run", str(run), "--scenarios", scenarios,
            "--episodes", str(c.eval_episodes), "--no-progress"]
     if checkpoint != "last.pt":
         cmd += ["--checkpoint", checkpoint, "--out", str(run / f"eval_{Path(checkpoint).stem}.json")]
+    if noise > 0:
+        cmd += ["--control-noise", f"{noise:g}"]
     return cmd
+
+
+def _unseen(c: CompareConfig) -> str:
+    """The eval scenarios without the training scenario, as hiril.evaluate's --scenarios list."""
+    from hiril.evaluate import parse_scenarios
+
+    rest = [s for s in parse_scenarios(c.eval_scenarios) if s != c.scenario]
+    if not rest:
+        raise ValueError(f"--control-noise needs an eval scenario other than the training scenario {c.scenario!r}, "
+                         f"got --eval-scenarios {c.eval_scenarios!r}")
+    return ",".join(rest)
 
 
 def _run_all(cmds: list[list[str]], parallel: int, log_dir: Path, phase: str) -> None:
@@ -130,6 +158,9 @@ def summarise(c: CompareConfig) -> dict:
                 name: {k: _mean_std([b["scenarios"][name][k] for b in best])
                        for k in ("success_rate", "collision_rate", "mean_distance_m")} for name in best[0]["scenarios"]}
             out["algos"][algo]["best_episode"] = [int(b.get("checkpoint_episode", -1)) for b in best]
+        noisy = _noise_evals(c, algo)
+        if noisy:
+            out["algos"][algo]["eval_noise"] = noisy
     c.out.mkdir(parents=True, exist_ok=True)
     (c.out / "summary.json").write_text(json.dumps(out, indent=2))
     plot_training_curves(curves, c.out / "training.png", title=f"S{c.scenario}, {len(c.seeds)} seeds")
@@ -137,6 +168,29 @@ def summarise(c: CompareConfig) -> dict:
     if any(any(v) for v in val_curves.values()):
         plot_eval_curves(val_curves, c.out / "validation.png", title=f"greedy on S{c.scenario} validation seeds")
     (c.out / "summary.md").write_text(to_markdown(out, c))
+    return out
+
+
+def _noise_evals(c: CompareConfig, algo: str) -> dict:
+    """{std: per-scenario mean ± std over seeds, plus "mean": the mean over the scenarios of one seed,
+    mean ± std over seeds (paper Table 1)} for every control noise all seeds were evaluated with."""
+    per_seed = []
+    for seed in c.seeds:
+        files = {}
+        for f in sorted((c.runs_root / f"{algo}__{seed}").glob("eval_noise*.json")):
+            d = json.loads(f.read_text())
+            files[f"{d['control_noise']:g}"] = d["scenarios"]
+        per_seed.append(files)
+    out = {}
+    for std in sorted(set.intersection(*(set(f) for f in per_seed)) if per_seed else ()):
+        evs = [f[std] for f in per_seed]
+        names = list(evs[0])
+        if any(list(ev) != names for ev in evs):
+            continue  # seeds evaluated on different scenario lists: no common table
+        keys = ("success_rate", "collision_rate", "mean_distance_m")
+        row = {n: {k: _mean_std([ev[n][k] for ev in evs]) for k in keys} for n in names}
+        row["mean"] = {k: _mean_std([np.mean([ev[n][k] for n in names]) for ev in evs]) for k in keys}
+        out[std] = row
     return out
 
 
@@ -192,6 +246,20 @@ def to_markdown(s: dict, c: CompareConfig) -> str:
             if "eval_best" in r:
                 lines.append(f"| {a} | " + " | ".join(f(v["success_rate"], True) for v in r["eval_best"].values())
                              + " |")
+    for std in sorted({k for r in s["algos"].values() for k in r.get("eval_noise", {})}):
+        names = next(r["eval_noise"][std] for r in s["algos"].values() if std in r.get("eval_noise", {}))
+        names = [n for n in names if n != "mean"]
+        lines += ["", f"## Greedy policy alone with control noise {std} (paper §6.3), {c.eval_episodes} episodes "
+                  "per scenario", "",
+                  "Mean over the scenarios: per seed, then mean ± std over seeds.", "",
+                  "| algo | mean success | mean surviving distance (m) | " +
+                  " | ".join(f"S{n} success" for n in names) + " |",
+                  "|---|---|---|" + "---|" * len(names)]
+        for a, r in s["algos"].items():
+            if std in r.get("eval_noise", {}):
+                e = r["eval_noise"][std]
+                lines.append(f"| {a} | {f(e['mean']['success_rate'], True)} | {f(e['mean']['mean_distance_m'])} | "
+                             + " | ".join(f(e[n]["success_rate"], True) for n in names) + " |")
     lines += ["", "![training](training.png)", "", "![eval](eval_success.png)", ""]
     if (c.out / "validation.png").exists():
         lines += ["![validation](validation.png)", ""]
@@ -201,7 +269,7 @@ def to_markdown(s: dict, c: CompareConfig) -> str:
 def main(argv: list[str] | None = None) -> None:
     import tyro
 
-    c = tyro.cli(CompareConfig, args=argv, description=__doc__)
+    c = tyro.cli(CompareConfig, args=argv, description=__doc__)  # a wrong value exits 2 with the message
     c.out.mkdir(parents=True, exist_ok=True)
     c.runs_root.mkdir(parents=True, exist_ok=True)
     trains = [_train_cmd(c, a, s) for a in c.algos for s in c.seeds]
@@ -212,6 +280,8 @@ def main(argv: list[str] | None = None) -> None:
     # The final policy of every run, and checkpoints/best.pt where periodic evaluation made one.
     evals = [_eval_cmd(c, a, s, ck) for a in c.algos for s in c.seeds for ck in ("last.pt", "best.pt")
              if ck == "last.pt" or (c.runs_root / f"{a}__{s}" / "checkpoints" / ck).exists()]
+    if c.control_noise > 0:
+        evals += [_eval_cmd(c, a, s, noise=c.control_noise) for a in c.algos for s in c.seeds]
     with open(c.out / "commands.txt", "a") as fh:
         fh.write("\n".join(shlex.join(x) for x in evals) + "\n")
     _run_all(evals, c.parallel, logs, "eval")

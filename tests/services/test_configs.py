@@ -89,5 +89,5 @@ def test_learner_trains_with_the_embedded_trainers_defaults() -> None:
     from hiril.train import TrainConfig
 
     lc, tc = LearnerConfig(zenoh="tcp/127.0.0.1:7447"), TrainConfig()
-    assert lc.bc_weight == tc.bc_weight == 50.0
+    assert lc.bc_weight == tc.bc_weight == 100.0
     assert lc.train_config().agent_config() == tc.agent_config()  # same HiRIL config (kl_weight, lambda, ...)

@@ -16,7 +16,8 @@ def test_compare_trains_evaluates_and_summarises(tmp_path: Path) -> None:
     out = tmp_path / "out"
     proc = subprocess.run(
         [sys.executable, "-m", "hiril.experiments.compare", "--out", str(out), "--algos", "hiril", "td3",
-         "--seeds", "0", "1", "--episodes", "2", "--eval-scenarios", "1", "--eval-episodes", "1",
+         "--seeds", "0", "1", "--episodes", "2", "--eval-scenarios", "0,1", "--eval-episodes", "1",
+         "--control-noise", "0.05",
          "--runs-root", str(tmp_path / "runs"),
          "--extra=--max-steps 60 --learning-starts 32 --eval-every 1 --eval-episodes 1"],
         capture_output=True, text=True, timeout=880)
@@ -24,14 +25,46 @@ def test_compare_trains_evaluates_and_summarises(tmp_path: Path) -> None:
     s = json.loads((out / "summary.json").read_text())
     assert set(s["algos"]) == {"hiril", "td3"}
     for algo in ("hiril", "td3"):
-        assert set(s["algos"][algo]["eval"]) == {"1"}
+        assert set(s["algos"][algo]["eval"]) == {"0", "1"}
+        assert set(s["algos"][algo]["eval_noise"]["0.05"]) == {"1", "mean"}  # S0 is the training scenario
         mean, std = s["algos"][algo]["train"]["collision_rate"]
         assert 0.0 <= mean <= 1.0 and std >= 0.0
     assert s["algos"]["td3"]["train"]["step_intervention_rate"] == [0.0, 0.0]
     assert (out / "training.png").stat().st_size > 1000 and (out / "eval_success.png").stat().st_size > 1000
     assert "| hiril |" in (out / "summary.md").read_text()
-    # 4 trainings, then the final policy and checkpoints/best.pt of each run evaluated
-    assert len((out / "commands.txt").read_text().splitlines()) == 12
+    # 4 trainings, then the final policy and checkpoints/best.pt of each run evaluated, then the final
+    # policy under control noise
+    assert len((out / "commands.txt").read_text().splitlines()) == 16
+    assert "control noise 0.05" in (out / "summary.md").read_text()
     for algo in ("hiril", "td3"):
-        assert set(s["algos"][algo]["eval_best"]) == {"1"} and len(s["algos"][algo]["best_episode"]) == 2
+        assert set(s["algos"][algo]["eval_best"]) == {"0", "1"} and len(s["algos"][algo]["best_episode"]) == 2
     assert (out / "validation.png").stat().st_size > 1000
+
+
+def _write_noise_eval(run: Path, std: float, success: dict[str, float]) -> None:
+    run.mkdir(parents=True, exist_ok=True)
+    scen = {k: {"success_rate": v, "collision_rate": 1 - v, "mean_distance_m": 100 * v} for k, v in success.items()}
+    (run / f"eval_noise{std:g}.json").write_text(json.dumps({"control_noise": std, "scenarios": scen}))
+
+
+def test_control_noise_table_averages_scenarios_per_seed_then_over_seeds(tmp_path: Path) -> None:
+    from hiril.experiments.compare import CompareConfig, _noise_evals
+
+    _write_noise_eval(tmp_path / "hiril__0", 0.05, {"1": 1.0, "2": 0.5})  # seed mean 0.75
+    _write_noise_eval(tmp_path / "hiril__1", 0.05, {"1": 0.5, "2": 0.0})  # seed mean 0.25
+    _write_noise_eval(tmp_path / "hiril__1", 0.1, {"1": 0.0, "2": 0.0})   # one seed only: no row
+    c = CompareConfig(out=tmp_path / "out", algos=("hiril",), seeds=(0, 1), runs_root=tmp_path)
+    rows = _noise_evals(c, "hiril")
+    assert set(rows) == {"0.05"}
+    assert rows["0.05"]["mean"]["success_rate"] == pytest.approx((0.5, 0.25))  # mean, std of [0.75, 0.25]
+    assert rows["0.05"]["1"]["success_rate"] == pytest.approx((0.75, 0.25))
+    assert rows["0.05"]["mean"]["mean_distance_m"] == pytest.approx((50.0, 25.0))
+
+
+def test_control_noise_needs_an_unseen_scenario(tmp_path: Path) -> None:
+    from hiril.experiments.compare import CompareConfig
+
+    with pytest.raises(ValueError, match="other than the training scenario"):
+        CompareConfig(out=tmp_path, control_noise=0.05, eval_scenarios="0")
+    with pytest.raises(ValueError, match=r"\[0, 1\]"):
+        CompareConfig(out=tmp_path, control_noise=1.5)

@@ -73,7 +73,7 @@ def test_resume_takes_the_runs_own_options_and_refuses_a_changed_one(tmp_path: P
     import torch
 
     run = tmp_path / "lam20"
-    _train("--episodes", "1", "--bc-weight", "20", "--run-dir", str(run))  # not today's default (50)
+    _train("--episodes", "1", "--bc-weight", "20", "--run-dir", str(run))  # not today's default (100)
     saved = (run / "config.json").read_text()
     # Only --resume and what may change: every other option is the run's own, not today's default.
     out = subprocess.run([sys.executable, "-m", "hiril.train", "--resume", str(run), "--episodes", "2",
