@@ -70,7 +70,7 @@ class TrainConfig:
     lambda = 1 let the greedy S0 policy fall from 100% to 0% in a short run
     (docs/results/s0-short-runs.md). With role blocks and the live critic, lambda = 100 against
     50 (4 seeds x 400 episodes on S0) took the S2 / S3 / S5 means from 75 / 79 / 75% to
-    100 / 87 / 90%; docs/results/s0-lanes."""
+    100 / 87 / 90%; docs/results/s0-lanes (50) and s0-lanes-bc100 (100)."""
     kappa: float | None = None
     """hiril, hula: Huber threshold kappa of the quantile loss (Eq. 13); None = BIQNConfig's."""
     kl_weight: float | None = None
