@@ -13,8 +13,12 @@
 # Overrides (add with -f): services/compose.bridge.yaml (own network namespace, port
 # published), services/compose.secure.yaml (TLS + user/password + ACL).
 # Settings come from the environment or an .env file: HIRIL_IMAGE, HIRIL_BASE_IMAGE,
-# HIRIL_BIND, HIRIL_PORT, HIRIL_RUN, HIRIL_ZENOH_MODE (peer | client), HIRIL_ALGO, HIRIL_SCENARIO, HIRIL_TAU_RISK,
-# HIRIL_OPERATOR_MODEL.
+# HIRIL_BIND, HIRIL_PORT, HIRIL_RUN, HIRIL_ZENOH_MODE (peer | client), HIRIL_ALGO, HIRIL_SCENARIO,
+# HIRIL_OPERATOR_MODEL. The method's options are the library defaults, the same as
+# `python -m hiril.train`'s and `python -m hiril.up`'s (one source: hiril.intervention,
+# hiril.agents.options); set one for gate and learner alike in an override file's
+# `command:` (e.g. ["gate", "--tau-risk", "0.2", ...]); tests/test_defaults.py checks that
+# this file sets none of them.
 
 x-hiril: &hiril
   image: ${HIRIL_IMAGE:-hiril:local}
@@ -66,7 +70,7 @@ services:
 
   gate:
     <<: *hiril
-    command: ["gate", "--algo", "${HIRIL_ALGO:-hiril}", "--tau-risk", "${HIRIL_TAU_RISK:-1.0}",
+    command: ["gate", "--algo", "${HIRIL_ALGO:-hiril}",
               "--hold-dir", "/app/runs/gate"]  # what it holds for an absent learner survives a gate restart
     depends_on: *depends-router
     healthcheck:
@@ -78,7 +82,8 @@ services:
 
   learner:
     <<: *hiril
-    command: ["learner", "--algo", "${HIRIL_ALGO:-hiril}", "--run-dir", "runs/${HIRIL_RUN:-default}"]
+    command: ["learner", "--algo", "${HIRIL_ALGO:-hiril}", "--run-dir", "runs/${HIRIL_RUN:-default}",
+              "--scenario", "${HIRIL_SCENARIO:-0}"]
     depends_on: *depends-router
     healthcheck:
       test: ["CMD", "python", "/app/services/healthcheck.py", "learner"]

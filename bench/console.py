@@ -131,7 +131,7 @@ def main(cfg: BenchConfig) -> dict[str, Any]:
     missed = 0
     try:
         for module, args in [("hiril.learner", ["--run-dir", str(logs / "run"), "--no-train"]),
-                             ("hiril.gate", ["--tau-risk", "0", "--max-wait-s", "0.3"]),
+                             ("hiril.gate", ["--threshold", "fixed", "--tau-risk", "0", "--max-wait-s", "0.3"]),
                              ("hiril.sim", ["--worker-id", "sim-0", "--scenario", "1", "--time-limit-s", "600"]),
                              ("hiril.console", ["--port", "0", "--console-id", "bench"])]:
             children.append(procs.start(module, common + args, 120, logs / f"{module}.log"))

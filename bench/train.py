@@ -18,13 +18,16 @@ import tempfile
 import time
 from pathlib import Path
 
+from hiril.agents.options import LearnConfig
+from hiril.intervention import InterventionConfig
 from hiril.train import TrainConfig, Trainer
 
 
 def measure(algo: str, args, root: Path) -> dict[str, float]:
     cfg = TrainConfig(algo=algo, scenario=args.scenario, seed=0, episodes=10_000, max_steps=args.warmup,
-                      learning_starts=args.warmup // 2, run_dir=root / algo, progress=False, threads=args.threads,
-                      tau_risk=args.tau_risk, checkpoint_every=10_000, eval_every=0)
+                      learn=LearnConfig(learning_starts=args.warmup // 2), run_dir=root / algo, progress=False,
+                      threads=args.threads, checkpoint_every=10_000, eval_every=0,
+                      intervention=InterventionConfig(tau_risk=args.tau_risk))
     tr = Trainer(cfg)
     try:
         tr.run()  # warm-up: fills the replay and starts updating
@@ -46,7 +49,8 @@ def main() -> int:
     ap.add_argument("--warmup", type=int, default=200)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--scenario", default="0")
-    ap.add_argument("--tau-risk", type=float, default=1.0)
+    ap.add_argument("--tau-risk", type=float, default=InterventionConfig.tau_risk,
+                    help="the takeover threshold's start (default: hiril.train's)")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         res = {algo: measure(algo, args, Path(tmp)) for algo in ("hiril", "td3")}

@@ -55,9 +55,12 @@ def free_port() -> int:
 def embedded_rate(seconds: float, scenario: str = "0") -> float:
     """Env steps/s of the embedded trainer (hiril.train.Trainer's own episode loop: propose, Eq. (22),
     env step, Eq. (25), replay add, metrics) with no learning and no takeovers (tau huge)."""
+    from hiril.agents.options import LearnConfig
+    from hiril.intervention import InterventionConfig
     from hiril.train import TrainConfig, Trainer
 
-    cfg = TrainConfig(scenario=scenario, threshold="fixed", tau_risk=1e9, learning_starts=10**9, episodes=10**6,
+    cfg = TrainConfig(scenario=scenario, intervention=InterventionConfig(threshold="fixed", tau_risk=1e9),
+                      learn=LearnConfig(learning_starts=10**9), episodes=10**6,
                       threads=1, progress=False, run_dir=Path(tempfile.mkdtemp(prefix="hiril-bench-emb-")) / "run")
     trainer = Trainer(cfg)
     try:
@@ -167,7 +170,7 @@ def main() -> int:
         for (st, ln), run in runs.items():
             if ln == "ingest":
                 start(run, "hiril.learner", "--run-dir", str(tmp / run), "--no-train")
-            start(run, "hiril.gate", "--tau-risk", "1e9", *gate_args, *spin[st],
+            start(run, "hiril.gate", "--threshold", "fixed", "--tau-risk", "1e9", *gate_args, *spin[st],
                   *(["--hold-mb", "0"] if ln == "off" else []))
         for r in range(a.rounds):  # interleaved, so that the machine's drift hits every phase alike
             row = {"embedded": embedded_rate(a.seconds)}  # no sim runs meanwhile: the services are idle
@@ -224,7 +227,7 @@ def main() -> int:
         res["embedded_steps_per_s"] = round(med(lambda x: x["embedded"]), 1)
         hrun = runs["sleep", "ingest"]
         stop(next(p for p in running if p.module == "hiril.gate" and hrun in p.args))
-        start(hrun, "hiril.gate", "--tau-risk", "0.00503", *gate_args)
+        start(hrun, "hiril.gate", "--threshold", "fixed", "--tau-risk", "0.00503", *gate_args)
         start(hrun, "hiril.sim", "--worker-id", "w0", "--seed", "0", *sim_args)
         start(hrun, "hiril.operator", "--station-id", "op-0", "--model", "expert")
         obs[hrun].wait_stepping(["w0"], 60.0)

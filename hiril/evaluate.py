@@ -109,6 +109,27 @@ def greedy_episodes(env, agent, seeds: Iterable[int]) -> list[EpisodeMetrics]:
     return eps
 
 
+def periodic_eval(rundir: RunDir, env, agent, episode: int, env_steps: int, first_seed: int, episodes: int,
+                  best: tuple[float, float] | None, config: dict) -> tuple[dict[str, float], tuple[float, float]]:
+    """The periodic greedy evaluation of a training run (hiril.train and hiril.learner): ``episodes``
+    greedy episodes on validation seeds from ``first_seed``, a row in eval.jsonl, and
+    checkpoints/best.pt when this one is at least as good as ``best`` (success, then reward).
+    Returns (row, the new best)."""
+    row = summary_row(greedy_episodes(env, agent, range(first_seed, first_seed + episodes)))
+    row = {"episode": episode, "env_steps": env_steps, **row}
+    rundir.append("eval.jsonl", row)
+    key = (row["success_rate"], row["mean_reward"])
+    if best is None or key >= best:
+        best = key
+        rundir.checkpoints.mkdir(parents=True, exist_ok=True)
+        tmp = rundir.checkpoints / "best.pt.tmp"
+        torch.save({"agent": agent.state_dict(), "episode": episode, "eval": row, "config": config}, tmp)
+        tmp.replace(rundir.checkpoints / "best.pt")
+    log.info("greedy eval after %d episodes: success %.2f, collision %.2f", episode, row["success_rate"],
+             row["collision_rate"])
+    return row, best
+
+
 def summary_row(eps: list[EpisodeMetrics]) -> dict[str, float]:
     """The per-scenario figures of an evaluation (success, collision, off-road, distance, reward)."""
     s = summarize(eps)

@@ -44,7 +44,14 @@ from hiril.services.shipper import TransitionShipper
 from hiril.services.weights import WeightFetcher
 from hiril.transport.codec import Decoder, Reject, Rejected, RejectionCounter
 from hiril.transport.desk import StationDesk
-from hiril.transport.messages import ActionCmd, EpisodeAbort, StepObs, WeightsMeta, obs_from_bytes
+from hiril.transport.messages import (
+    ActionCmd,
+    EpisodeAbort,
+    LearnerProgress,
+    StepObs,
+    WeightsMeta,
+    obs_from_bytes,
+)
 from hiril.transport.session import Node
 
 log = logging.getLogger("hiril.gate")
@@ -61,13 +68,20 @@ class GateService:
 
         torch.set_num_threads(cfg.threads)
         self.cfg, self.node, self.keys = cfg, node, node.keys
-        self.tcfg = cfg.train_config()
         self.counter = RejectionCounter()
-        self.desk = StationDesk(node, Arbiter(cfg.arbitration(), time.monotonic), self.counter, tau=cfg.tau_risk)
+        self.desk = StationDesk(node, Arbiter(cfg.arbitration(), time.monotonic), self.counter,
+                                tau=cfg.intervention.tau_risk)
         self.alive: dict[str, set[str]] = {"sim": set(), "learner": set()}
         self.presence = node.watch_alive(None)
         self.obs_q = node.subscribe(self.keys.obs_all, capacity=4096)
         self.meta_q = node.subscribe(self.keys.weights_meta, capacity=64)
+        self.progress_q = node.subscribe(self.keys.learner_progress, capacity=256)
+        self.progress_dec = Decoder(LearnerProgress, counter=self.counter,
+                                    is_known_sender=self.alive["learner"].__contains__)
+        self.progress: LearnerProgress | None = None  # the learner's latest (update-to-data rate limit)
+        self._progress_at = 0.0
+        self._held_since: float | None = None
+        self.held_s = 0.0  # seconds the rate limit held the policy's steps
         self.obs_dec = Decoder(StepObs, counter=self.counter, is_known_sender=self.alive["sim"].__contains__)
         self.meta_dec = Decoder(WeightsMeta, counter=self.counter, is_known_sender=self.alive["learner"].__contains__)
         self.fetcher = WeightFetcher(node)
@@ -101,8 +115,8 @@ class GateService:
         from hiril.agents import make_agent
         from hiril.gating import Gate
 
-        self.agent = make_agent(self.cfg.algo, obs_shape, 2, self.tcfg.agent_config())
-        self.gate = Gate(self.agent, self.tcfg.intervention(), has_operator=self.cfg.algo != "td3")
+        self.agent = make_agent(self.cfg.algo, obs_shape, 2, self.cfg.agent_config())
+        self.gate = Gate(self.agent, self.cfg.intervention, has_operator=self.cfg.algo != "td3")
         log.info("agent %s built for observations %s (weights version 0)", self.cfg.algo, obs_shape)
 
     def _load_weights(self) -> None:
@@ -144,7 +158,7 @@ class GateService:
         if book is None:
             # A worker met mid-episode (this gate restarted) starts over at its next episode number.
             nxt = max(self.next_episode.get(w, 0), msg.episode + (1 if msg.step > 0 else 0))
-            book = self.books[w] = WorkerBook(w, nxt, self.tcfg.intervention())
+            book = self.books[w] = WorkerBook(w, nxt, self.cfg.intervention)
             log.info("worker %s joined (at episode %d step %d)", w, msg.episode, msg.step)
             if msg.step == 0 and msg.episode >= nxt:
                 book.episode = msg.episode
@@ -222,8 +236,38 @@ class GateService:
             self._take_obs([item] + self.obs_q.drain())
 
     # -- decisions ---------------------------------------------------------------------
+    def _take_progress(self) -> None:
+        for item in self.progress_q.drain():
+            msg = self.progress_dec.decode(item.payload, key=item.key)
+            if not isinstance(msg, Rejected):
+                self.progress, self._progress_at = msg, time.monotonic()
+
+    def _holding_back(self) -> str | None:
+        """Why the policy's steps wait now: "done" (the run reached its episodes), "utd" (the
+        learner's updates are behind by more than its --utd-slack), or None. A learner that has
+        gone quiet (10 s: longer than its periodic evaluation) or left holds nothing: the shipper keeps its transitions meanwhile."""
+        p = self.progress
+        if p is None or not self.alive["learner"] or time.monotonic() - self._progress_at > 10.0:
+            return None
+        return "done" if p.done else "utd" if p.limit else None
+
+    def _paced_by_person(self, book: WorkerBook) -> bool:
+        c = self.desk.control(book.worker)
+        return c.source is Source.HUMAN and self.desk.kind(c.station) == "human"
+
     def _propose(self) -> None:
         todo = [b for b in self.books.values() if b.state == "decide" and b.proposal is None]
+        held = self._holding_back() if todo else None
+        if held == "done":
+            todo = []
+        elif held == "utd":  # the rate limiter: a person's paced steps go on, the policy's wait
+            todo = [b for b in todo if self._paced_by_person(b)]
+        now = time.monotonic()
+        if held and self._held_since is None:
+            self._held_since = now
+        elif not held and self._held_since is not None:
+            self.held_s += now - self._held_since
+            self._held_since = None
         if not todo:
             return
         t0 = time.perf_counter()
@@ -232,7 +276,8 @@ class GateService:
             mon = self.monitors.setdefault(todo[i].worker, self._monitor_cls())
             return mon.wants_control(self._scene_cls.from_dict(todo[i].scene_dict()))
         d = self.gate.propose(obs, explore=self.cfg.explore,  # one batched call, Eq. (21)-(23)
-                              wants_control=wants if self.cfg.algo == "iarl" else None)
+                              wants_control=wants if self.cfg.algo == "iarl" else None,
+                              holding=np.array([b.book.holding for b in todo]))  # the minimum hold
         for i, b in enumerate(todo):
             b.proposal = Proposal(d.a_rl[i], float(d.risk_rl[i]), bool(d.delta[i]), self.weight_version)
         self.decide_ms.append((time.perf_counter() - t0) * 1e3)
@@ -270,21 +315,17 @@ class GateService:
             if li is None or li.worker != w or li.epoch != c.epoch or li.step != book.step:
                 return  # a simulated station answers each step: wait for its input for this one
         c = self.desk.decide(w)  # counted in human/* stats
-        a_rl = [float(x) for x in p.a_rl]
-        a_h = du_h = None
-        if c.source in (Source.HUMAN, Source.FALLBACK):
-            assert c.action is not None
-            a_h = [float(x) for x in c.action]
-            du_h = float(self.gate.score_human(book.obs[None], np.asarray([a_h], dtype=np.float32))[0])
-        delta = int(c.source is Source.HUMAN)  # the fallback is no demonstration: Delta = 0
-        # The budget threshold counts every step taken from the policy for risk (human or fallback).
-        self.gate.observe(np.array([c.source is not Source.RL]))
+        source = c.source.value  # "rl" | "human" | "fallback" (hiril.gating.SOURCES)
+        st = self.gate.settle(book.obs, p.a_rl, p.du_rl, source, c.action)  # Eq. (22), labels, the budget
         self.desk.tau = self.gate.tau_risk
-        action = a_h if a_h is not None else a_rl  # Eq. (22)
+        a_rl = [float(x) for x in st.a_rl]
+        a_h = [float(x) for x in st.a_h] if source != "rl" else None
+        du_h = st.du_h if source != "rl" else None
+        delta, action = int(st.delta), [float(x) for x in st.action]
         book.seq += 1
         f = InFlight(seq=book.seq, step=book.step, obs=book.obs_msg.obs, obs_shape=list(book.obs_msg.obs_shape),
-                     action=action, a_rl=a_rl, a_h=a_h, du_rl=max(p.du_rl, 0.0), du_h=du_h, delta=delta,
-                     source=c.source.value, station=c.station if delta else "", weight_version=p.weight_version)
+                     action=action, a_rl=a_rl, a_h=a_h, du_rl=st.du_rl, du_h=du_h, delta=delta,
+                     source=source, station=c.station if delta else "", weight_version=p.weight_version)
         book.inflight, book.state = f, "inflight"
         cmd = self._cmd(book, f)
         f.paced, f.forwarded = cmd.paced and c.source is Source.HUMAN, list(action)
@@ -362,6 +403,7 @@ class GateService:
         self._take_obs(([first] if first else []) + self.obs_q.drain())
         self._gather()
         self._load_weights()
+        self._take_progress()
         self._note(self.desk.poll())
         self._forward_inputs()
         self._propose()
@@ -380,6 +422,12 @@ class GateService:
     def values(self) -> dict[str, float]:
         v: dict[str, float] = {**self.desk.metrics(), "weights/version": self.weight_version,
                                "gate/held": len(self.shipper.held), "gate/workers": len(self.books),
+                               "gate/tau": self.desk.tau,
+                               "gate/budget": self.gate.threshold.budget() if self.gate is not None else -1.0,
+                               "gate/min_hold_steps": self.cfg.intervention.min_hold_steps,
+                               "gate/threshold_budget": float(self.cfg.intervention.threshold == "budget"),
+                               "gate/utd_held_s": self.held_s + (time.monotonic() - self._held_since
+                                                                 if self._held_since is not None else 0.0),
                                **{f"gate/{k}": n for k, n in (self.counts | self.shipper.counts).items()}}
         for name, xs in (("decide", self.decide_ms), ("handoff", self.handoff_ms), ("turnaround", self.turnaround_ms)):
             if xs:

@@ -1,9 +1,20 @@
 """Who drives this step: the learner's risk-gated proposal or the operator (paper §5.1).
 
-:class:`Gate` turns an agent, the intervention settings and an optional operator into
-one decision per step, batched over workers. The embedded trainer calls it with B = 1;
-the distributed gate service calls it with one row per simulator worker. Pure: no env,
-no I/O; the scene is fetched lazily through a callable only when an operator must look.
+The one per-step decision of both runtimes. :class:`Gate` turns an agent, the
+intervention settings and an optional operator into the step's decision:
+
+1. :meth:`Gate.propose` (batched over workers): a_RL (Eq. 21), its risk, and Delta of
+   Eq. (23) against the threshold in force, held on for rows whose takeover is younger
+   than the minimum hold (``EpisodeInterventions.holding``);
+2. :meth:`Gate.settle` (per worker, once it is known who drives: the policy, the operator,
+   or, in the distributed runtime, the fallback when no station answers): the executed
+   action (Eq. 22), DU(s, a_H) for Eq. (28), the transition's labels, and the step counted
+   by the threshold rule (the budget counts every worker's steps);
+3. ``EpisodeInterventions.record`` (per worker, when the env has stepped): Eq. (25).
+
+The embedded trainer calls them with B = 1; the gate service calls ``propose`` with one
+row per waiting worker and adds only I/O and station arbitration. Pure: no env, no I/O;
+the scene is fetched lazily through a callable only when an operator must look.
 
 Per algorithm (paper §6.1):
 
@@ -21,12 +32,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hiril.intervention import InterventionConfig, RiskThreshold, decide
+from hiril.intervention import InterventionConfig, RiskThreshold, blend, decide
 
-__all__ = ["GateDecision", "Gate", "GATED_BY_RISK", "GATED_BY_OPERATOR"]
+__all__ = ["GateDecision", "Settled", "Gate", "GATED_BY_RISK", "GATED_BY_OPERATOR", "SOURCES"]
 
 GATED_BY_RISK = ("hiril", "hula")
 GATED_BY_OPERATOR = ("iarl",)
+SOURCES = ("rl", "human", "fallback")
+"""Who drove a step: the policy, the operator, or the safe fallback (no station answered in time)."""
 
 
 @dataclass(frozen=True)
@@ -36,6 +49,19 @@ class GateDecision:
     a_rl: np.ndarray  # [B, A] the learner's proposal (Eq. 21)
     risk_rl: np.ndarray  # [B] DU(s, a_RL) (hiril) / return variance (hula) / 0 (td3, iarl)
     delta: np.ndarray  # [B] bool: the operator drives (Eq. 23)
+
+
+@dataclass(frozen=True)
+class Settled:
+    """One worker's settled step: what is executed and the labels its transition carries."""
+
+    action: np.ndarray  # [A] float32, executed: a_H for human and fallback steps, else a_RL (Eq. 22)
+    a_rl: np.ndarray  # [A] float32
+    a_h: np.ndarray  # [A] float32, the operator's (or fallback's) action; zeros on RL steps
+    du_rl: float  # DU(s, a_RL) (>= 0)
+    du_h: float  # DU(s, a_H) for Eq. (28) (hiril, human and fallback steps; else 0)
+    delta: bool  # the label Delta of Eq. (24): the operator drove (the fallback is no demonstration)
+    source: str  # one of SOURCES
 
 
 class Gate:
@@ -83,6 +109,30 @@ class Gate:
         if holding is not None and self.has_operator:
             delta = delta | np.asarray(holding, dtype=bool)
         return GateDecision(a_rl=a_rl, risk_rl=risk_rl, delta=delta)
+
+    def settle(self, obs: np.ndarray, a_rl: np.ndarray, risk_rl: float, source: str,
+               a_h: np.ndarray | None = None) -> Settled:
+        """One worker's step once it is known who drives (``source``, one of SOURCES).
+
+        obs: [*obs_shape] s_t; a_rl: [A] this step's proposal and risk_rl its risk (from
+        :meth:`propose`); a_h: [A] the operator's action (source "human") or the fallback's
+        ("fallback"). Counts the step for the threshold rule: the budget spends every step taken
+        away from the policy, the fallback's too."""
+        if source not in SOURCES:
+            raise ValueError(f"source must be one of {SOURCES}, got {source!r}")
+        a_rl = np.asarray(a_rl, dtype=np.float32)
+        if source == "rl":
+            h, du_h = np.zeros_like(a_rl), 0.0
+        else:
+            if a_h is None:
+                raise ValueError(f"a {source} step needs the action it executes (a_h)")
+            h = np.asarray(a_h, dtype=np.float32)
+            du_h = float(self.score_human(np.asarray(obs)[None], h[None])[0])
+        delta = source == "human"
+        action = blend(a_rl[None], h[None], np.array([source != "rl"]))[0]  # Eq. (22)
+        self.observe(np.array([source != "rl"]))
+        return Settled(action=action, a_rl=a_rl, a_h=h, du_rl=max(float(risk_rl), 0.0), du_h=du_h, delta=delta,
+                       source=source)
 
     def score_human(self, obs: np.ndarray, a_h: np.ndarray) -> np.ndarray:
         """DU(s, a_H) [B] for the Eq. (28) risk difference (HiRIL only; zeros otherwise)."""

@@ -34,37 +34,37 @@ __all__ = ["InterventionConfig", "RiskThreshold", "decide", "takeover", "blend",
 
 @dataclass(frozen=True)
 class InterventionConfig:
-    """Gate settings. The paper gives no values for tau_risk or r_p; these defaults
-    are untuned placeholders (sweep tau_risk as in Fig. 7a)."""
+    """Who drives each step (Eq. 22-23), when the threshold moves, and the onset shaping
+    (Eq. 25). The one source of these defaults: hiril.train, hiril.gate, hiril.up and
+    compose all nest this class (``--tau-risk``, ``--threshold`` ... on every CLI)."""
 
-    tau_risk: float = 1.0
-    """Threshold of Eq. (23): the human takes over when risk(s, a_RL) > tau_risk.
-    Same units as the agent's risk score (DU: squared return units)."""
-    r_p: float = -1.0
-    """Onset shaping coefficient of Eq. (25), added to r_t at each takeover onset
-    (negative = penalty). Ignored when ``shaping`` is False."""
-    shaping: bool = True
-    """Apply Eq. (25); False is the paper's "no shaping" ablation."""
-    min_hold_steps: int = 10
-    """Once a takeover starts, the operator keeps control for at least this many steps
-    (10 = 1 s at 0.1 s/step) before Eq. (23) can hand back. Not in the paper: with a pure
-    per-step rule, DU hovering at tau_risk flips control every 100 ms, which no person can
-    follow and which multiplies the Eq. (25) onsets. 1 gives the paper's per-step rule."""
-
-    threshold: Literal["fixed", "budget"] = "fixed"
-    """How tau_risk moves. "fixed": the paper's constant threshold (Eq. 23). "budget": tau_risk
-    is the starting value of a threshold that adapts so that the fraction of human-driven
-    steps tracks the budget schedule below (see :class:`RiskThreshold`). DU still decides
-    *which* steps go to the human; the budget decides how many."""
+    tau_risk: float = 0.1
+    """Takeover threshold of Eq. (23) on the agent's risk score (hiril: DU; hula: return variance):
+    constant with --threshold fixed, the starting value with --threshold budget. The paper gives
+    no value; 0.1 from a first sweep on S0 (docs/results/tau-sweep.md)."""
+    threshold: Literal["fixed", "budget"] = "budget"
+    """How tau_risk moves. "budget" (default): tau adapts so that the human-driven fraction of
+    steps tracks budget_start -> budget_end (:class:`RiskThreshold`); DU still decides *which*
+    steps go to the human, the budget how many. "fixed": Eq. (23) as printed; with a fixed tau the
+    takeover rate drifted to 0 or 1 on S0 (docs/results/s0-fixed-tau/)."""
     budget_start: float = 0.8
-    """Target fraction of human-driven steps at the start ("budget" threshold)."""
+    """"budget" threshold: target human-step fraction at the start."""
     budget_end: float = 0.1
-    """Target fraction after ``budget_decay_steps`` env steps, kept afterwards."""
+    """"budget" threshold: target human-step fraction after budget_decay_steps env steps, kept afterwards."""
     budget_decay_steps: int = 30_000
-    """Env steps of the linear budget decay (the exploration schedule's length by default)."""
+    """"budget" threshold: env steps of the linear decay (the exploration schedule's length)."""
     threshold_lr: float = 0.02
-    """Step of log(tau_risk) per env step and unit of (human - budget): with the human driving
-    every step against a budget of 0.5, tau doubles in about 70 steps."""
+    """"budget" threshold: step of log(tau_risk) per env step and unit of (human - budget): with the
+    human driving every step against a budget of 0.5, tau doubles in about 70 steps."""
+    r_p: float = -1.0
+    """Onset shaping of Eq. (25) (<= 0), added to r_t once per takeover; excluded from the reported reward."""
+    shaping: bool = True
+    """Apply Eq. (25); --no-shaping is the paper's ablation."""
+    min_hold_steps: int = 10
+    """Once a takeover starts, the operator keeps control for at least this many steps (10 = 1 s
+    at 0.1 s/step) before Eq. (23) can hand back. Not in the paper: with a per-step rule, DU
+    hovering at tau flips control every 100 ms, which no person can follow and which multiplies
+    the Eq. (25) onsets. 1 = the paper's per-step Eq. (23)."""
 
     def __post_init__(self) -> None:
         if not np.isfinite(self.tau_risk):
@@ -228,9 +228,10 @@ class EpisodeInterventions:
         if not np.isfinite(reward):
             raise ValueError(f"env reward must be finite, got {reward}")
         d = bool(delta)
-        is_onset = d and not self.prev_delta  # Eq. (25) indicator
-        bonus = self.config.r_p if (self.config.shaping and is_onset) else 0.0
-        shaped = float(reward) + bonus
+        r_p = self.config.r_p if self.config.shaping else 0.0
+        is_onset = bool(onset(d, self.prev_delta))  # Eq. (25) indicator
+        shaped = float(shaped_reward(reward, d, self.prev_delta, r_p))  # Eq. (25)
+        bonus = r_p * is_onset  # = shaped - reward
         self.steps += 1
         self.human_steps += int(d)
         self.takeovers += int(is_onset)

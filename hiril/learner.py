@@ -22,10 +22,16 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Literal
 
 import numpy as np
+import tyro
 
+from hiril.agents import AgentConfig
+from hiril.agents.options import AgentOptions, Algo, LearnConfig
+from hiril.env.drive_env import EnvConfig
+from hiril.env.observation import check_slots
+from hiril.experiments.rundir import jsonable
 from hiril.replay.buffer import ReplayConfig
 from hiril.services.common import (
     MetricsTicker,
@@ -38,9 +44,10 @@ from hiril.services.common import (
 )
 from hiril.services.learner_state import LearnerState
 from hiril.services.weights import encode_policy, sha256
+from hiril.train_config import TrainConfig
 from hiril.transport.codec import Decoder, Reject, Rejected, RejectionCounter
 from hiril.transport.keys import check_id
-from hiril.transport.messages import EpisodeAbort, TransitionMessage, WeightsMeta
+from hiril.transport.messages import EpisodeAbort, LearnerProgress, TransitionMessage, WeightsMeta
 from hiril.transport.session import Node
 
 log = logging.getLogger("hiril.learner")
@@ -52,28 +59,43 @@ class LearnerConfig(ServiceConfig):
     """The learner (one per run)."""
 
     learner_id: str = "learner-0"
-    algo: str = "hiril"
+    algo: Algo = "hiril"
     """Agent: hiril, td3, iarl or hula (must match the gate's)."""
     seed: int = 0
     """Agent seed (must match the gate's)."""
     run_dir: Path = Path("runs/dist")
-    """Run directory: transitions.log, episodes.jsonl, train_stats.jsonl, checkpoints/."""
-    du_mode: str = "dual"
-    """HiRIL risk: dual, epistemic or aleatoric."""
-    bc: bool = True
-    """Behaviour cloning on human samples (Eq. (32))."""
-    bc_weight: float = 100.0
-    """lambda of Eq. (32) (hiril.train's default; docs/hiril.md)."""
-    q_normalize: bool = True
-    """Divide the actor's Q term by mean |Q| (TD3+BC), as hiril.train does."""
-    risk_difference: bool = True
-    """The Eq. (28) risk-difference priority (hiril)."""
-    expl_decay_steps: int = 30_000
-    """Exploration decay (Eq. (21)); must match the gate's."""
-    learning_starts: int = 256
-    """Transitions received before the first update."""
-    updates_per_step: float = 1.0
-    """Updates per received transition after learning_starts (Algorithm 1: 1)."""
+    """Run directory, laid out as hiril.train's: config.json, transitions.log, episodes.jsonl,
+    train_stats.jsonl, eval.jsonl, checkpoints/ (last.pt, best.pt), plots/."""
+    agent: Annotated[AgentOptions, tyro.conf.OmitArgPrefixes] = field(default_factory=AgentOptions)
+    """Agent options (hiril.agents.options, as hiril.train and hiril.gate nest them)."""
+    learn: Annotated[LearnConfig, tyro.conf.OmitArgPrefixes] = field(default_factory=LearnConfig)
+    """First update and update-to-data ratio (hiril.agents.options.LearnConfig, as hiril.train's)."""
+    utd_slack: float | None = 128.0
+    """Rate limiter of the update-to-data ratio: when the transitions received run ahead of the
+    updates (at --updates-per-step) by more than this many, the learner tells the gate to hold
+    the policy's steps until it has caught up (LearnerProgress.limit), so a distributed run
+    trains at the embedded ratio whatever the number of workers. None = off: the workers run
+    free and the ratio is what the learner's speed makes it (learner/utd)."""
+    episodes: int | None = None
+    """Stop after this many finished training episodes (all workers together): final checkpoint,
+    best.pt, plots, exit 0 (hiril.up --episodes stops the stack then). None = run until SIGTERM."""
+    scenario: str = "0"
+    """The workers' scenario: the periodic greedy evaluation drives it, and config.json records it."""
+    obs: Literal["kinematic", "bev"] = "kinematic"
+    """The workers' observation (for the evaluation env and config.json; the agent takes the
+    shape from the transitions)."""
+    obs_gaps: bool = EnvConfig.obs_gaps
+    """The workers' --obs-gaps (evaluation env, config.json)."""
+    obs_slots: str = EnvConfig.obs_slots
+    """The workers' --obs-slots (evaluation env, config.json)."""
+    eval_every: int = TrainConfig.eval_every
+    """Every this many finished episodes, run the greedy actor alone on eval_episodes episodes of
+    --scenario on validation seeds in this process, as hiril.train does (eval.jsonl, best.pt,
+    plots/eval.png); the workers wait meanwhile. 0 = off."""
+    eval_episodes: int = TrainConfig.eval_episodes
+    """Greedy episodes per periodic evaluation."""
+    eval_seed: int = TrainConfig.eval_seed
+    """First validation seed (hiril.train's)."""
     max_updates_per_pass: int = 8
     """At most this many updates between two looks at the bus (keeps weights/queries responsive)."""
     publish_every: int = 50
@@ -90,18 +112,33 @@ class LearnerConfig(ServiceConfig):
     def __post_init__(self) -> None:
         super().__post_init__()
         check_id(self.learner_id, "--learner-id")
-        if self.learning_starts < 0 or self.updates_per_step < 0 or self.max_updates_per_pass < 1:
-            raise ValueError("--learning-starts >= 0, --updates-per-step >= 0 and --max-updates-per-pass >= 1 needed")
+        check_slots(self.obs_slots, "--obs-slots")
+        if self.max_updates_per_pass < 1:
+            raise ValueError(f"--max-updates-per-pass must be >= 1, got {self.max_updates_per_pass}")
         if self.publish_every < 1 or self.checkpoint_every_s <= 0 or self.threads < 1:
             raise ValueError("--publish-every >= 1, --checkpoint-every-s > 0 and --threads >= 1 needed")
-        self.train_config()
+        if self.utd_slack is not None and not self.utd_slack >= 0:
+            raise ValueError(f"--utd-slack must be >= 0 transitions, or None (no rate limit), got {self.utd_slack}")
+        if self.episodes is not None and self.episodes < 1:
+            raise ValueError(f"--episodes must be >= 1, or None (until SIGTERM), got {self.episodes}")
+        if self.eval_every < 0 or self.eval_episodes < 1:
+            raise ValueError(f"--eval-every must be >= 0 (0 = off) and --eval-episodes >= 1, got {self.eval_every}, "
+                             f"{self.eval_episodes}")
+        self.agent_config()
 
-    def train_config(self) -> Any:
-        from hiril.train_config import TrainConfig
+    def agent_config(self) -> AgentConfig:
+        return self.agent.agent_config(self.algo, self.seed)
 
-        return TrainConfig(algo=self.algo, seed=self.seed, du_mode=self.du_mode, bc=self.bc,  # type: ignore[arg-type]
-                           bc_weight=self.bc_weight, risk_difference=self.risk_difference,
-                           q_normalize=self.q_normalize, expl_decay_steps=self.expl_decay_steps, replay=self.replay)
+    def run_config(self) -> dict[str, Any]:
+        """config.json of a run this learner starts: hiril.train's fields (so hiril.evaluate and
+        hiril.experiments.compare read it unchanged) plus ``distributed`` with this config.
+        hiril.up writes a fuller one (with the gate's and workers' options) before starting it."""
+        tc = TrainConfig(algo=self.algo, scenario=self.scenario, seed=self.seed, episodes=self.episodes or 1,
+                         obs=self.obs, obs_gaps=self.obs_gaps, obs_slots=self.obs_slots, agent=self.agent,
+                         learn=self.learn, replay=self.replay, eval_every=self.eval_every,
+                         eval_episodes=self.eval_episodes, eval_seed=self.eval_seed, run_dir=self.run_dir,
+                         threads=self.threads)
+        return {**jsonable(tc), "runtime": "distributed", "learner": jsonable(self)}
 
 
 class LearnerService:
@@ -114,7 +151,7 @@ class LearnerService:
 
         torch.set_num_threads(cfg.threads)
         self.cfg, self.node, self.keys = cfg, node, node.keys
-        self.state = LearnerState(cfg.run_dir, cfg.algo, cfg.train_config().agent_config(), cfg.replay, config=cfg)
+        self.state = LearnerState(cfg.run_dir, cfg.algo, cfg.agent_config(), cfg.replay, config=cfg.run_config())
         self.counter = RejectionCounter()
         self.gates: set[str] = set()
         self.presence = node.watch_alive("gate")
@@ -124,11 +161,18 @@ class LearnerService:
         self.metrics = MetricsTicker(node, cfg.metrics_every_s)
         self._blob: bytes | None = None
         self._meta: WeightsMeta | None = None
-        self._debt = 0.0
         self._since_publish = 0
         self._next_ckpt = time.monotonic() + cfg.checkpoint_every_s
         self._next_meta = time.monotonic() + 2.0
         self._stats: dict[str, list[float]] = {}
+        self.finished = False  # --episodes reached: main() stops, close() writes the final files
+        self._limited = False
+        self._limited_s = 0.0  # seconds the rate limiter held the gate's policy steps
+        self._limited_since = 0.0
+        self._next_progress = 0.0
+        self._eval_env: Any = None
+        self._best: tuple[float, float] | None = None
+        self._next_eval = cfg.eval_every * (self.state.episodes_done // cfg.eval_every + 1) if cfg.eval_every else 0
         if self.state.agent is not None:  # restarted: publish past every version a gate may have used
             self.state.weight_version = max(self.state.weight_version, self.state.max_version_seen)
             self._publish_weights()
@@ -173,7 +217,7 @@ class LearnerService:
 
     def _update(self) -> None:
         st, cfg = self.state, self.cfg
-        n = int(min(self._debt, cfg.max_updates_per_pass))
+        n = int(min(self.owed(), cfg.max_updates_per_pass))
         for _ in range(n):
             stats = st.agent.update(st.replay).to_dict()
             for k, v in stats.items():
@@ -183,31 +227,96 @@ class LearnerService:
             if self._since_publish >= cfg.publish_every:
                 self._since_publish = 0
                 self._publish_weights()
-        self._debt -= n
 
     def run_once(self) -> None:
         for item in self.presence.drain():  # a gate that has left stays known: its last transitions still count
             if item.kind == "put":
                 self.gates.add(item.key.rsplit("/", 1)[-1])
         self._serve_blob()
-        first = self.tq.get(timeout=0.005 if self._debt < 1 else 0.0)
+        first = self.tq.get(timeout=0.005 if self.owed() < 1 else 0.0)
         new = 0
         for item in ([first] if first else []) + self.tq.drain():
             new += self._take(item.payload, item.key)
         st = self.state
-        if new and self.cfg.train and st.received >= self.cfg.learning_starts:
-            self._debt += new * self.cfg.updates_per_step
-        if self._debt >= 1 and self.cfg.train:
+        if self.owed() >= 1:
             self._update()
         self._serve_blob()
         if self._meta is not None and time.monotonic() >= self._next_meta:  # for gates that (re)started since
             self._next_meta = time.monotonic() + 2.0
             self.node.publish(self.keys.weights_meta, self._meta)
+        self._progress()
+        if self.cfg.eval_every and st.episodes_done >= self._next_eval and st.agent is not None:
+            self._next_eval = self.cfg.eval_every * (st.episodes_done // self.cfg.eval_every + 1)
+            self.periodic_eval()
+        if self.cfg.episodes is not None and st.episodes_done >= self.cfg.episodes and not self.finished:
+            self.finished = True
+            log.info("%d episodes finished: the run is complete", st.episodes_done)
+            self._progress(force=True)
         if self.metrics.due():
             self._flush()
         if time.monotonic() >= self._next_ckpt:
             self._next_ckpt = time.monotonic() + self.cfg.checkpoint_every_s
             st.save()
+
+    # -- update-to-data ratio ------------------------------------------------------------
+    def owed(self) -> float:
+        """Updates owed: Algorithm 1's updates_per_step for each transition from the learning_starts-th
+        on (hiril.train's rule, so both runtimes make the same number of updates for the same data),
+        less the updates made. Derived from the counters, so a restarted learner catches up."""
+        st, learn = self.state, self.cfg.learn
+        if not self.cfg.train or st.agent is None:
+            return 0.0
+        return max(0, st.received - learn.learning_starts + 1) * learn.updates_per_step - self._updates()
+
+    def behind(self) -> float:
+        """Transitions received beyond what the updates made cover at --updates-per-step (>= 0)."""
+        utd = self.cfg.learn.updates_per_step
+        return max(0.0, self.owed() / utd) if utd > 0 else 0.0
+
+    def _updates(self) -> int:
+        return self.state.agent.n_updates if self.state.agent is not None else 0
+
+    def utd(self) -> float:
+        """Measured update-to-data ratio: updates per transition received after learning_starts."""
+        n = self.state.received - self.cfg.learn.learning_starts
+        return self._updates() / n if n > 0 else 0.0
+
+    def _progress(self, force: bool = False) -> None:
+        """Publish LearnerProgress (at most every 5 ms, at once when the limit flips)."""
+        behind = self.behind()
+        limit = self.cfg.utd_slack is not None and behind > self.cfg.utd_slack
+        now = time.monotonic()
+        if limit != self._limited:
+            if limit:
+                self._limited_since = now
+            else:
+                self._limited_s += now - self._limited_since
+            self._limited = limit
+            force = True
+        if not force and now < self._next_progress:
+            return
+        self._next_progress = now + 0.005
+        self.node.publish(self.keys.learner_progress, LearnerProgress(
+            sender=self.node.ident, received=self.state.received, updates=self._updates(), behind=behind,
+            limit=limit and not self.finished, done=self.finished, t_ns=time.time_ns()), block=False)
+
+    # -- periodic evaluation ----------------------------------------------------------------
+    def periodic_eval(self) -> dict[str, float]:
+        """hiril.train's periodic greedy evaluation, here: the workers wait (the limiter holds them,
+        and no transitions are taken meanwhile)."""
+        from hiril.evaluate import periodic_eval
+
+        if self._eval_env is None:
+            from hiril.env import DriveEnv, EnvConfig  # libsumo: only when an evaluation runs
+
+            self._eval_env = DriveEnv(self.cfg.scenario, obs=self.cfg.obs,
+                                      config=EnvConfig(obs_gaps=self.cfg.obs_gaps, obs_slots=self.cfg.obs_slots))
+        st = self.state
+        self._progress(force=True)
+        row, self._best = periodic_eval(st.rundir, self._eval_env, st.agent, st.episodes_done, st.received,
+                                        self.cfg.eval_seed, self.cfg.eval_episodes, self._best,
+                                        self.state.rundir.config())
+        return row
 
     def values(self) -> dict[str, float]:
         st = self.state
@@ -216,7 +325,10 @@ class LearnerService:
              "learner/log_records": st.log.records, "weights/version": st.weight_version,
              "train/updates": st.agent.n_updates if st.agent is not None else 0,
              "replay/size": len(st.replay) if st.replay is not None else 0,
-             "replay/human": st.replay.n_human if st.replay is not None else 0, **self.counter.as_metrics()}
+             "replay/human": st.replay.n_human if st.replay is not None else 0,
+             "learner/utd": self.utd(), "learner/behind": self.behind(),
+             "learner/limited_s": self._limited_s + (time.monotonic() - self._limited_since if self._limited else 0.0),
+             **self.counter.as_metrics()}
         v.update({f"learner/from/{k}": n for k, n in st.label_counts.items()})
         return v
 
@@ -242,6 +354,22 @@ class LearnerService:
         self._flush()
         self.state.save()
         self.state.close()
+        self._plot()
+        if self._eval_env is not None:
+            self._eval_env.close()
+
+    def _plot(self) -> None:
+        """plots/training.png and plots/eval.png, as hiril.train draws them."""
+        from hiril.experiments.plots import plot_eval_curves, plot_training_curves
+
+        rd = self.state.rundir
+        label = f"{self.cfg.algo} seed {self.cfg.seed} (distributed)"
+        episodes = list(rd.read("episodes.jsonl"))
+        if episodes:
+            plot_training_curves({label: [episodes]}, rd.plots / "training.png", title=rd.path.name)
+        evals = list(rd.read("eval.jsonl"))
+        if evals:
+            plot_eval_curves({label: [evals]}, rd.plots / "eval.png", title=rd.path.name)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -254,7 +382,7 @@ def main(argv: list[str] | None = None) -> int:
         service = LearnerService(cfg, node)
         node.announce()
         announce_ready("learner", node.ident, cfg.zenoh)
-        while not stop.is_set():
+        while not stop.is_set() and not service.finished:
             service.run_once()
         return 0
     finally:

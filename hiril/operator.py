@@ -86,6 +86,10 @@ class SimulatedStation:
         self.counts = {"grants": 0, "revokes": 0, "preempted": 0, "actions": 0, "scene_queries": 0}
 
     def start(self) -> None:
+        # A simulated operator's dead-man is always held: without this the client's first periodic
+        # input of the first lease (before the first action) said "released", and the gate let the
+        # fallback drive that step.
+        self.client.set_input([0.0, 0.0], active=True, step=-1)
         self.client.start()
 
     def _scene(self, msg: StepObs) -> dict[str, Any] | None:

@@ -27,14 +27,16 @@ import logging
 import sys
 import time
 from collections import deque
-from dataclasses import dataclass
-from typing import Any
+from dataclasses import dataclass, field
+from typing import Annotated, Any
 
 import msgspec
 import numpy as np
+import tyro
 
+from hiril.env.drive_env import EnvConfig
 from hiril.env.observation import check_slots
-from hiril.env.training_view import TrainingView, check_view_options
+from hiril.env.training_view import TrainingView, ViewConfig, episode_seed
 from hiril.services.common import (
     MetricsTicker,
     ServiceConfig,
@@ -69,20 +71,15 @@ class SimConfig(ServiceConfig):
     """Seeds the resets: episode e uses seed * 100_003 + e."""
     obs: str = "kinematic"
     """Observation: kinematic or bev (the gate and learner take the shape from the messages)."""
-    obs_gaps: bool = True
-    """Kinematic obs: vehicles as bumper-to-bumper gaps (--no-obs-gaps: centre offsets, as before
-    2026-12-12); every worker of a run must agree."""
-    obs_slots: str = "lanes"
-    """Kinematic obs: "lanes" (default) gives each of the six vehicle blocks a role, leader and
-    follower in the ego's lane and in the lanes left and right of it; "nearest" fills them with
-    the nearest vehicles by gap, the observation of runs before 2026-12-12 17:00; every worker of a
-    run must agree (docs/hiril.md)."""
-    sensor_range: tuple[float, float] | None = (0.0, 60.0)
-    """Training view (as hiril.train's --sensor-range): each episode hides the vehicles whose gap
-    is beyond R ~ U[lo, hi] m from the observation the gate and learner get (the stations drive
-    on the full scene); None = off. Every worker of a run should agree."""
-    obs_noise: float = 0.0
-    """Training view (as hiril.train's --obs-noise): Gaussian noise std on the observation; 0 = off."""
+    obs_gaps: bool = EnvConfig.obs_gaps
+    """Kinematic obs: vehicles as bumper-to-bumper gaps (hiril.env.EnvConfig.obs_gaps); every
+    worker of a run must agree."""
+    obs_slots: str = EnvConfig.obs_slots
+    """Kinematic obs: "lanes" or "nearest" vehicle blocks (hiril.env.EnvConfig.obs_slots); every
+    worker of a run must agree."""
+    view: Annotated[ViewConfig, tyro.conf.OmitArgPrefixes] = field(default_factory=ViewConfig)
+    """The training view the gate and learner get (as hiril.train's; the stations drive on the full
+    scene); every worker of a run should agree."""
     time_limit_s: float | None = None
     """Override the scenario's episode time limit (s)."""
     scene_every: int = 0
@@ -102,7 +99,6 @@ class SimConfig(ServiceConfig):
             check_id(self.worker_id, "--worker-id")
         if self.obs not in ("kinematic", "bev"):
             raise ValueError(f"--obs must be kinematic or bev, got {self.obs!r}")
-        check_view_options(self.sensor_range, self.obs_noise)
         check_slots(self.obs_slots, "--obs-slots")
         if self.scene_every < 0:
             raise ValueError(f"--scene-every must be >= 0 (0 = on demand only), got {self.scene_every}")
@@ -111,11 +107,6 @@ class SimConfig(ServiceConfig):
         check_spin_us(self.spin_us)
         if self.max_episodes is not None and self.max_episodes < 1:
             raise ValueError(f"--max-episodes must be >= 1 or omitted, got {self.max_episodes}")
-
-
-def episode_seed(seed: int, episode: int) -> int:
-    """The reset seed of ``episode`` (same rule as hiril.train.Trainer)."""
-    return seed * 100_003 + episode
 
 
 def step_info(info: dict[str, Any]) -> dict[str, Any]:
@@ -148,7 +139,7 @@ class SimWorker:
         self.inputs_late = 0  # ActionCmd updates applied within a paced step
         self._road: dict[str, Any] = {}
         space = env.observation_space
-        self.view = TrainingView(cfg.sensor_range, cfg.obs_noise, cfg.seed, space.low, space.high,
+        self.view = TrainingView(cfg.view.sensor_range, cfg.view.obs_noise, cfg.seed, space.low, space.high,
                                  kinematic=cfg.obs == "kinematic")
 
     # -- env side -------------------------------------------------------------------
@@ -302,7 +293,7 @@ def main(argv: list[str] | None = None) -> int:
     cfg = parse_cli(SimConfig, argv, __doc__)
     setup_logging(cfg.log_level)
     stop = stop_on_signals()
-    from hiril.env import DriveEnv, EnvConfig  # libsumo: imported here, not at module import
+    from hiril.env import DriveEnv  # libsumo: imported here, not at module import
 
     env_cfg = EnvConfig(obs_gaps=cfg.obs_gaps, obs_slots=cfg.obs_slots)
     env = DriveEnv(cfg.scenario, obs=cfg.obs, time_limit_s=cfg.time_limit_s, config=env_cfg)

@@ -19,11 +19,11 @@ import numpy as np
 import torch
 
 from hiril.agents import BaseAgent, make_agent
-from hiril.env.training_view import TrainingView
+from hiril.env.training_view import TrainingView, episode_seed
 from hiril.experiments.plots import plot_eval_curves, plot_training_curves
-from hiril.experiments.rundir import RunDir, run_name
+from hiril.experiments.rundir import RunDir, jsonable, run_name
 from hiril.gating import Gate
-from hiril.intervention import EpisodeInterventions, blend
+from hiril.intervention import EpisodeInterventions
 from hiril.metrics import EpisodeMetrics, EpisodeRecorder, RollingSummary
 from hiril.replay.buffer import ReplayBuffer, Transition
 from hiril.train_config import TrainConfig, config_from_json
@@ -49,16 +49,17 @@ class Trainer:
         self.operator = (None if c.operator == "none" or c.algo == "td3"
                          else make_operator(c.operator, seed=c.seed + 7919))
         self.monitor = DangerMonitor()
-        self.gate = Gate(self.agent, c.intervention(), has_operator=self.operator is not None)
-        self.interventions = EpisodeInterventions(c.intervention())
+        self.gate = Gate(self.agent, c.intervention, has_operator=self.operator is not None)
+        self.interventions = EpisodeInterventions(c.intervention)
         space = self.env.observation_space
         # --sensor-range and --obs-noise: their draws come from a generator of their own (view.rng).
-        self.view = TrainingView(c.sensor_range, c.obs_noise, c.seed, space.low, space.high,
+        self.view = TrainingView(c.view.sensor_range, c.view.obs_noise, c.seed, space.low, space.high,
                                  kinematic=c.obs == "kinematic")
-        if c.sensor_range is not None and c.obs != "kinematic":
+        if c.view.sensor_range is not None and c.obs != "kinematic":
             log.info("--sensor-range applies to the kinematic observation only; not used with --obs %s", c.obs)
         self.episode = 0
         self.total_steps = 0
+        self._update_debt = 0.0  # updates owed at the update-to-data ratio (fractional ratios accumulate)
         self.history: list[EpisodeMetrics] = []
         self.best: tuple[float, float] | None = None  # (success, reward) of checkpoints/best.pt
         self._stats_acc: dict[str, list[float]] = {}
@@ -106,9 +107,9 @@ class Trainer:
 
     def _run_episode(self) -> EpisodeMetrics:
         c = self.config
-        seed = c.seed * 100_003 + self.episode
+        seed = episode_seed(c.seed, self.episode)
         obs, _ = self.env.reset(seed=seed)
-        self.view.reset()
+        self.view.reset(seed)  # per episode, as every hiril.sim worker does
         obs = self.view(obs)
         if self.operator is not None:
             self.operator.reset(seed=seed)
@@ -127,22 +128,20 @@ class Trainer:
             d = self.gate.propose(obs[None], explore=True, wants_control=lambda i: self.monitor.wants_control(scene()),
                                   holding=np.array([self.interventions.holding]))
             a_rl, delta = d.a_rl[0], bool(d.delta[0])
-            a_h = np.zeros_like(a_rl)
-            du_h = 0.0
-            if delta:
-                a_h = np.asarray(self.operator.act(scene()), dtype=np.float32)
-                du_h = float(self.gate.score_human(obs[None], a_h[None])[0])
-            action = blend(a_rl[None], a_h[None], np.array([delta]))[0]  # Eq. (22)
-            self.gate.observe(np.array([delta]))
+            a_h = np.asarray(self.operator.act(scene()), dtype=np.float32) if delta else None
+            st = self.gate.settle(obs, a_rl, float(d.risk_rl[0]), "human" if delta else "rl", a_h)
+            action = st.action
             next_obs, reward, terminated, truncated, info = self.env.step(action)
             next_obs = self.view(next_obs)
             step = self.interventions.record(delta, float(reward))  # Eq. (25)
             self.replay.add(Transition(obs, action, step.reward_shaped, next_obs, terminated, truncated,
-                                       delta, a_rl, a_h, float(d.risk_rl[0]), du_h))
+                                       st.delta, st.a_rl, st.a_h, st.du_rl, st.du_h))
             rec.step(float(reward), step.shaping, delta, info)
             self.total_steps += 1
-            if self.total_steps >= c.learning_starts:
-                for _ in range(c.updates_per_step):
+            if self.total_steps >= c.learn.learning_starts:
+                self._update_debt += c.learn.updates_per_step
+                while self._update_debt >= 1.0:
+                    self._update_debt -= 1.0
                     self._accumulate(self.agent.update(self.replay).to_dict())
             obs = next_obs
             done = terminated or truncated
@@ -169,20 +168,11 @@ class Trainer:
     def periodic_eval(self) -> dict[str, float]:
         """Greedy actor on validation seeds of the training scenario (same env; the next
         training episode resets it with its own seed, so training is unchanged)."""
-        from hiril.evaluate import greedy_episodes, summary_row
+        from hiril.evaluate import periodic_eval
 
         c = self.config
-        row = summary_row(greedy_episodes(self.env, self.agent, range(c.eval_seed, c.eval_seed + c.eval_episodes)))
-        row = {"episode": self.episode, "env_steps": self.total_steps, **row}
-        self.rundir.append("eval.jsonl", row)
-        key = (row["success_rate"], row["mean_reward"])
-        if self.best is None or key >= self.best:
-            self.best = key
-            self.rundir.checkpoints.mkdir(parents=True, exist_ok=True)
-            torch.save({"agent": self.agent.state_dict(), "episode": self.episode, "eval": row,
-                        "config": dataclasses.asdict(self.config)}, self.rundir.checkpoints / "best.pt")
-        log.info("greedy eval after %d episodes: success %.2f, collision %.2f", self.episode,
-                 row["success_rate"], row["collision_rate"])
+        row, self.best = periodic_eval(self.rundir, self.env, self.agent, self.episode, self.total_steps, c.eval_seed,
+                                       c.eval_episodes, self.best, jsonable(c))
         return row
 
     # ------------------------------------------------------------------ persistence
@@ -193,6 +183,7 @@ class Trainer:
             "replay": self.replay.state_dict(),
             "episode": self.episode,
             "total_steps": self.total_steps,
+            "update_debt": self._update_debt,
             "operator_rng": self._operator_rng_state(),
             "obs_rng": self.view.rng.bit_generator.state,
             "threshold": self.gate.threshold.state_dict(),
@@ -212,13 +203,11 @@ class Trainer:
                  "checkpoint_every", "threads")
 
     def _check_resume_config(self, saved: dict[str, Any]) -> None:
-        from hiril.experiments.rundir import _jsonable
-
-        now = _jsonable(self.config)
-        diff = sorted(k for k in now if k not in self.RESUMABLE and saved.get(k) != now[k])
+        run, now = jsonable(config_from_json(saved)), jsonable(self.config)
+        diff = [(k, a, b) for k, a, b in config_diff(run, now) if k.split(".")[0] not in self.RESUMABLE]
         if diff:
             raise ValueError(f"--resume {self.config.resume}: options differ from the run's config.json: "
-                             + ", ".join(f"{k} (run: {saved.get(k)!r}, now: {now[k]!r})" for k in diff)
+                             + ", ".join(f"{k} (run: {a!r}, now: {b!r})" for k, a, b in diff)
                              + "; pass the run's own values (only " + ", ".join(self.RESUMABLE) + " may change)")
 
     def _operator_rng_state(self) -> dict | None:
@@ -229,9 +218,7 @@ class Trainer:
         if not path.exists():
             raise FileNotFoundError(f"no checkpoint at {path}; --resume needs a run directory with checkpoints/last.pt")
         state = torch.load(path, weights_only=False)
-        from hiril.agents.base import _plain
-
-        diff = config_diff(state["agent"].get("config") or {}, _plain(dataclasses.asdict(self.agent.config)))
+        diff = config_diff(state["agent"].get("config") or {}, jsonable(self.agent.config))
         if diff:
             # The options match config.json (checked above), so these are library defaults that
             # changed since the run was made (e.g. BIQN kl_weight on 2026-12-12). A resumed run goes
@@ -242,11 +229,12 @@ class Trainer:
             from hiril.agents import agent_from_state
 
             self.agent = agent_from_state(state["agent"], self.agent.obs_shape, self.agent.act_dim)
-            self.gate = Gate(self.agent, self.config.intervention(), has_operator=self.operator is not None)
+            self.gate = Gate(self.agent, self.config.intervention, has_operator=self.operator is not None)
         else:
             self.agent.load_state_dict(state["agent"])
         self.replay.load_state_dict(state["replay"])
         self.episode, self.total_steps = int(state["episode"]), int(state["total_steps"])
+        self._update_debt = float(state.get("update_debt", 0.0))
         self.best = tuple(state["best"]) if state.get("best") is not None else None
         if "threshold" in state:
             self.gate.threshold.load_state_dict(state["threshold"])

@@ -1,7 +1,11 @@
 """The embedded trainer's configuration (``python -m hiril.train --help`` lists every field).
 
-Defaults are the paper's (Tables A1-A2) where it gives one; hiril.gate and hiril.learner
-build their agents from the same class, so the three entry points agree.
+The method's options are the library's dataclasses, nested, not copied: the takeover rule
+(InterventionConfig), the agent options (AgentOptions), the training view (ViewConfig), the
+update schedule (LearnConfig) and the replay (ReplayConfig). hiril.gate, hiril.learner,
+hiril.sim and hiril.up nest the same classes, so every entry point runs one configuration
+of the method (tests/test_defaults.py checks it). Their options keep flat flags
+(``--tau-risk``, ``--bc-weight``), except the replay's (``--replay.capacity``).
 """
 
 from __future__ import annotations
@@ -9,16 +13,18 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from hiril.agents import CONFIGS
+import tyro
+
+from hiril.agents import AgentConfig
+from hiril.agents.options import AgentOptions, Algo, LearnConfig
+from hiril.env.drive_env import EnvConfig
 from hiril.env.observation import check_slots
-from hiril.env.training_view import check_view_options
+from hiril.env.training_view import ViewConfig
 from hiril.intervention import InterventionConfig
 from hiril.replay.buffer import ReplayConfig
-from hiril.risk import DUMode
 
-Algo = Literal["hiril", "td3", "iarl", "hula"]
 OperatorName = Literal["expert", "erroneous", "novice", "none"]
 
 
@@ -38,82 +44,22 @@ class TrainConfig:
     """Simulated human: expert, erroneous (25% random), novice, or none (no takeovers)."""
     obs: Literal["kinematic", "bev"] = "kinematic"
     """Observation: kinematic vector (default) or the paper's BEV raster."""
-    tau_risk: float = 0.1
-    """Takeover threshold of Eq. (23) on the agent's risk score (hiril: DU; hula: return variance):
-    constant with --threshold fixed, the starting value with --threshold budget. The paper gives
-    no value; 0.1 from a first sweep on S0 (docs/results/tau-sweep.md)."""
-    threshold: Literal["fixed", "budget"] = "budget"
-    """tau_risk rule: "budget" (tau adapts so the human-driven fraction of steps tracks
-    budget_start -> budget_end; hiril.intervention.RiskThreshold) or "fixed" (Eq. 23 as
-    printed). Default budget: with a fixed tau the takeover rate drifted to 0 or 1 on S0
-    (docs/results/s0-fixed-tau/)."""
-    budget_start: float = 0.8
-    """"budget" threshold: target human-step fraction at the start."""
-    budget_end: float = 0.1
-    """"budget" threshold: target human-step fraction after budget_decay_steps env steps."""
-    budget_decay_steps: int = 30_000
-    """"budget" threshold: env steps of the linear decay."""
-    threshold_lr: float = 0.02
-    """"budget" threshold: step of log(tau) per env step and unit of rate error."""
-    r_p: float = -1.0
-    """Onset shaping of Eq. (25) (<= 0), added once per takeover, excluded from the reported reward."""
-    shaping: bool = True
-    """Apply Eq. (25); --no-shaping is the paper's ablation."""
-    min_hold_steps: int = 10
-    """A takeover lasts at least this many steps (1 = the paper's per-step Eq. (23))."""
-    du_mode: DUMode = DUMode.DUAL
-    """HiRIL risk: dual, epistemic or aleatoric (Fig. 6 ablation)."""
-    bc: bool = True
-    """Behaviour cloning on human samples (hiril, iarl); --no-bc is the ablation."""
-    bc_weight: float = 100.0
-    """lambda of Eq. (32) (hiril, iarl). The paper gives none; with the Q term normalised (~1),
-    lambda = 1 let the greedy S0 policy fall from 100% to 0% in a short run
-    (docs/results/s0-short-runs.md). With role blocks and the live critic, lambda = 100 against
-    50 (4 seeds x 400 episodes on S0) took the S2 / S3 / S5 means from 75 / 79 / 75% to
-    100 / 87 / 90%; docs/results/s0-lanes (50) and s0-lanes-bc100 (100)."""
-    kappa: float | None = None
-    """hiril, hula: Huber threshold kappa of the quantile loss (Eq. 13); None = BIQNConfig's."""
-    kl_weight: float | None = None
-    """hiril, hula: weight of the BIQN KL term; None = BIQNConfig's."""
-    target_drop: int = 2
-    """hiril, hula: drop this many of the k_tau = 8 highest target samples per weight sample
-    (TQC truncation against the single critic's overestimation; 0 = Eq. (13) as printed)."""
-    q_normalize: bool = True
-    """Divide the actor's Q term by mean |Q| (TD3+BC) so lambda is scale-free (hiril, iarl);
-    --no-q-normalize is Eq. (32) as printed."""
-    risk_difference: bool = True
-    """The Eq. (28) risk-difference priority (hiril); --no-risk-difference is the ablation."""
-    rd_scale: float | None = 1.0
-    """hiril: the Eq. (28) risk difference made scale-free and bounded, kappa (DU_RL - DU_H) /
-    (|DU_RL| + |DU_H|) with kappa = rd_scale; None = exp(DU_RL - DU_H) as printed (docs/hiril.md)."""
-    obs_gaps: bool = True
-    """Kinematic obs: other vehicles as bumper-to-bumper gaps (EnvConfig.obs_gaps); --no-obs-gaps =
-    centre offsets, the observation of runs made before 2026-12-12 (hiril.evaluate reads it from
-    config.json, a run without the key used centre offsets)."""
-    obs_slots: str = "lanes"
-    """Kinematic obs: "lanes" (default) gives each of the six vehicle blocks a role, leader and
-    follower in the ego's lane and in the lanes left and right of it; "nearest" fills them with
-    the nearest vehicles by gap, the observation of runs before 2026-12-12 17:00 (hiril.evaluate
-    reads it from config.json, a run without the key used "nearest"; docs/hiril.md)."""
-    obs_noise: float = 0.0
-    """Std of Gaussian noise added to every observation the agent sees while training (then
-    clipped to the observation space): a robustness regulariser against over-fitting S0's
-    fixed layout. The operator (it reads the scene), the periodic eval and hiril.evaluate see
-    clean observations. 0 = off, as in the paper."""
-    sensor_range: tuple[float, float] | None = (0.0, 60.0)
-    """Each training episode draws a sensing range R ~ U[lo, hi] m and hides the vehicles whose gap
-    to the ego exceeds R from the agent (their slots read as absent, as the env encodes missing
-    vehicles), so that it also learns from views with fewer vehicles than S0's seven: without it
-    a policy trained on S0, which always shows six, stopped on S1's empty road. The nearest
-    vehicles, the dangerous ones, stay visible; the operator and every evaluation see
-    everything. Kinematic obs only (ignored with --obs bev). --sensor-range None = off, as in
-    the paper."""
-    learning_starts: int = 256
-    """Env steps collected before the first update."""
-    updates_per_step: int = 1
-    """Gradient updates per env step after learning_starts (Algorithm 1: 1)."""
-    expl_decay_steps: int = 30_000
-    """Env steps over which the exploration std decays from 1 to 0.05 (Table A1 ends)."""
+    intervention: Annotated[InterventionConfig, tyro.conf.OmitArgPrefixes] = field(
+        default_factory=InterventionConfig)
+    """Who drives: the takeover threshold (Eq. 22-23) and its budget rule, the minimum hold,
+    the Eq. (25) onset shaping (hiril.intervention.InterventionConfig; hiril.gate nests the same)."""
+    agent: Annotated[AgentOptions, tyro.conf.OmitArgPrefixes] = field(default_factory=AgentOptions)
+    """Agent options and ablation switches (hiril.agents.options; each applies to the algorithms
+    that have it, and one given to an algorithm without it is refused)."""
+    obs_gaps: bool = EnvConfig.obs_gaps
+    """Kinematic obs: other vehicles as bumper-to-bumper gaps; --no-obs-gaps = centre offsets
+    (hiril.env.EnvConfig.obs_gaps; hiril.evaluate reads it from config.json)."""
+    obs_slots: str = EnvConfig.obs_slots
+    """Kinematic obs: "lanes" (a neighbour role per vehicle block) or "nearest" (hiril.env.EnvConfig.obs_slots)."""
+    view: Annotated[ViewConfig, tyro.conf.OmitArgPrefixes] = field(default_factory=ViewConfig)
+    """What the agent sees while it trains: sensing range, observation noise (hiril.env.training_view)."""
+    learn: Annotated[LearnConfig, tyro.conf.OmitArgPrefixes] = field(default_factory=LearnConfig)
+    """When the agent learns: first update, update-to-data ratio (hiril.learner nests the same)."""
     checkpoint_every: int = 50
     """Write a checkpoint every this many episodes (and always at the end)."""
     eval_every: int = 25
@@ -143,59 +89,51 @@ class TrainConfig:
     """Prioritized replay (Tables A1-A2: capacity 38,400, alpha 1, beta 1, eps 1e-3)."""
 
     def __post_init__(self) -> None:
-        if self.algo not in CONFIGS:
-            raise ValueError(f"algo must be one of {sorted(CONFIGS)}, got {self.algo!r}")
         if self.operator not in ("expert", "erroneous", "novice", "none"):
             raise ValueError(f"operator must be expert, erroneous, novice or none, got {self.operator!r}")
         if self.episodes < 1:
             raise ValueError(f"episodes must be >= 1, got {self.episodes}")
-        check_view_options(self.sensor_range, self.obs_noise)
         check_slots(self.obs_slots, "--obs-slots")
         if self.eval_every < 0 or self.eval_episodes < 1:
             raise ValueError(f"eval_every must be >= 0 (0 = off) and eval_episodes >= 1, got {self.eval_every}, "
                              f"{self.eval_episodes}")
-        for name in ("learning_starts", "updates_per_step", "checkpoint_every", "threads"):
-            if getattr(self, name) < (0 if name in ("learning_starts", "updates_per_step") else 1):
-                raise ValueError(f"{name} must be >= {0 if name in ('learning_starts', 'updates_per_step') else 1}, "
-                                 f"got {getattr(self, name)}")
+        if self.checkpoint_every < 1 or self.threads < 1:
+            raise ValueError(f"checkpoint_every and threads must be >= 1, got {self.checkpoint_every}, {self.threads}")
         if self.max_steps is not None and self.max_steps < 1:
             raise ValueError(f"max_steps must be >= 1 or None, got {self.max_steps}")
-        object.__setattr__(self, "du_mode", DUMode(self.du_mode))
-        self.intervention()  # validates tau_risk / r_p / min_hold_steps
+        self.agent_config()  # validates algo and refuses options the algorithm does not have
 
-    def agent_config(self):
-        """The agent's config with this run's seed, ablation switches and schedule."""
-        cls = CONFIGS[self.algo]
-        names = {f.name for f in dataclasses.fields(cls)}
-        wanted = {"seed": self.seed, "expl_decay_steps": self.expl_decay_steps, "du_mode": self.du_mode,
-                  "bc": self.bc, "bc_weight": self.bc_weight, "risk_difference": self.risk_difference,
-                  "q_normalize": self.q_normalize, "target_drop": self.target_drop, "rd_scale": self.rd_scale}
-        biqn = {k: v for k, v in (("kappa", self.kappa), ("kl_weight", self.kl_weight)) if v is not None}
-        if biqn and "biqn" in names:
-            wanted["biqn"] = dataclasses.replace(cls().biqn, **biqn)
-        return cls(**{k: v for k, v in wanted.items() if k in names})
+    def agent_config(self) -> AgentConfig:
+        """The agent's config: this run's algorithm, seed and agent options."""
+        return self.agent.agent_config(self.algo, self.seed)
 
-    def intervention(self) -> InterventionConfig:
-        return InterventionConfig(tau_risk=self.tau_risk, r_p=self.r_p, shaping=self.shaping,
-                                  min_hold_steps=self.min_hold_steps, threshold=self.threshold,
-                                  budget_start=self.budget_start, budget_end=self.budget_end,
-                                  budget_decay_steps=self.budget_decay_steps, threshold_lr=self.threshold_lr)
+
+#: Where each option of a config.json written before the options were nested now lives.
+NESTED = {"intervention": InterventionConfig, "agent": AgentOptions, "view": ViewConfig, "learn": LearnConfig,
+          "replay": ReplayConfig}
+
+
+def nest_flat(saved: dict[str, Any], cls: type, nested: dict[str, type] = NESTED) -> dict[str, Any]:
+    """``saved`` (a config.json) with the options of the nested dataclasses in ``nested`` gathered
+    under their field name: a config.json of a run made before the nesting has them flat
+    (``"tau_risk": 0.1`` for ``"intervention": {"tau_risk": 0.1}``). Fields that ``cls`` no longer
+    has are dropped; those added since take their defaults."""
+    names = {f.name for f in dataclasses.fields(cls)}
+    out: dict[str, Any] = {k: v for k, v in saved.items() if k in names and k not in nested}
+    for key, sub in nested.items():
+        if key not in names:
+            continue
+        known = {f.name for f in dataclasses.fields(sub)}
+        part = {k: v for k, v in (saved.get(key) or {}).items() if k in known} if isinstance(saved.get(key), dict) \
+            else {}
+        part.update({k: v for k, v in saved.items() if k in known and k not in names})  # the flat, older form
+        out[key] = sub(**{k: tuple(v) if isinstance(v, list) else v for k, v in part.items()})
+    for k in ("run_dir", "runs_root", "resume"):
+        if out.get(k) is not None:
+            out[k] = Path(out[k])
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in out.items()}
 
 
 def config_from_json(saved: dict[str, Any]) -> TrainConfig:
-    """The TrainConfig a run's config.json describes. Fields added since take their defaults;
-    fields since removed are ignored (their effect, if any, is in the checkpoint)."""
-    names = {f.name for f in dataclasses.fields(TrainConfig)}
-    kw: dict[str, Any] = {}
-    for k, v in saved.items():
-        if k not in names:
-            continue
-        if k == "replay" and isinstance(v, dict):
-            known = {f.name for f in dataclasses.fields(ReplayConfig)}
-            v = ReplayConfig(**{a: b for a, b in v.items() if a in known})
-        elif k in ("run_dir", "runs_root", "resume") and v is not None:
-            v = Path(v)
-        elif isinstance(v, list):
-            v = tuple(v)
-        kw[k] = v
-    return TrainConfig(**kw)
+    """The TrainConfig a run's config.json describes (either layout, see :func:`nest_flat`)."""
+    return TrainConfig(**nest_flat(saved, TrainConfig))

@@ -1,14 +1,20 @@
 """``python -m hiril.up``: the whole distributed stack on one machine, as local processes.
 
-    python -m hiril.up --workers 2 --operators 2 [--consoles 1 --algo hiril --scenario 0 --seconds 60]
+    python -m hiril.up --workers 2 --operators 2 --episodes 400 [--consoles 1 --algo hiril --scenario 0]
 
 Opens an embedded Zenoh router (this process, router mode, listening on ``--listen``),
 then starts ``hiril.learner``, ``hiril.gate``, ``--workers`` x ``hiril.sim`` and
 ``--operators`` x ``hiril.operator`` and ``--consoles`` x ``hiril.console`` (web pages for
 people on 127.0.0.1, ports ``--console-port`` + k) as child processes connected to it, waits
-for each READY line, runs for ``--seconds`` (or until SIGTERM / Ctrl-C), stops the children
-(SIGTERM, newest first) and prints the run's episode summary (hiril.metrics.summarize
-over ``<run-dir>/episodes.jsonl``). Children's output goes to ``<run-dir>/logs/``.
+for each READY line, runs until ``--episodes`` training episodes have finished (or for
+``--seconds``, or until SIGTERM / Ctrl-C), stops the children (SIGTERM, newest first) and
+prints the run's summary (hiril.metrics.summarize over ``<run-dir>/episodes.jsonl``, the
+learner's update count and update-to-data ratio, the wall-clock; also ``up_summary.json``).
+
+It trains what ``hiril.train`` trains: the method's options are the same library dataclasses
+with the same defaults (``--tau-risk``, ``--bc-weight``, ... as in ``hiril.train --help``), and
+the run directory has hiril.train's layout, so ``hiril.evaluate --run <run-dir>`` works on it.
+Children's output goes to ``<run-dir>/logs/``.
 """
 
 from __future__ import annotations
@@ -17,48 +23,72 @@ import json
 import logging
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Annotated, Literal
 
+import tyro
 import zenoh
 
+from hiril.agents.options import AgentOptions, Algo, LearnConfig
+from hiril.env.training_view import ViewConfig
+from hiril.experiments.rundir import RunDir, jsonable
+from hiril.intervention import InterventionConfig
+from hiril.learner import LearnerConfig
 from hiril.metrics import EpisodeMetrics, summarize
-from hiril.services.common import check_spin_us, parse_cli, setup_logging, stop_on_signals
+from hiril.services.common import check_spin_us, cli_flags, parse_cli, setup_logging, stop_on_signals
 from hiril.services.procs import ServiceProcess, start
+from hiril.train_config import TrainConfig
 from hiril.transport.keys import Keys
 from hiril.transport.session import MODES, check_endpoint, router_config
 
 log = logging.getLogger("hiril.up")
 
+OperatorModel = Literal["expert", "erroneous", "novice"]
+
 
 @dataclass(frozen=True)
 class UpConfig:
-    """The whole stack as local processes."""
+    """The whole stack as local processes: the same method, with the same defaults, as hiril.train."""
 
     workers: int = 2
     """Simulator workers (hiril.sim processes)."""
     operators: int = 2
-    """Simulated operator stations (hiril.operator processes)."""
+    """Simulated operator stations (hiril.operator processes), each of --model."""
     consoles: int = 0
     """Operator consoles for people (hiril.console processes on 127.0.0.1; console k on --console-port + k)."""
     console_port: int = 8080
     """Port of the first console's page."""
-    algo: str = "hiril"
+    algo: Algo = "hiril"
     """Agent: hiril, td3, iarl or hula."""
     scenario: str = "0"
-    """Scenario of every worker (0-5)."""
+    """Scenario of every worker (0-5, or a spec path)."""
     seed: int = 0
-    """Agent seed; worker i uses seed + i for its resets, operator j seed + j."""
-    model: str = "expert"
-    """Operator model of every station: expert, erroneous or novice."""
-    tau_risk: float = 1.0
-    """Takeover threshold of Eq. (23)."""
-    learning_starts: int = 256
-    """Transitions before the learner's first update."""
+    """Agent seed; worker i uses seed + i for its resets (worker 0 sees hiril.train's episodes of
+    this seed), operator j seed + j."""
+    model: tuple[OperatorModel, ...] = ("expert",)
+    """Operator model per station: one name for all (expert, erroneous, novice), or one per
+    station, cycled (--model novice expert: station 0 novice, 1 expert, 2 novice ...)."""
+    episodes: int | None = None
+    """Stop after this many finished training episodes, all workers together (the learner writes
+    its final checkpoint, best.pt and plots; then the stack stops). None: run for --seconds or
+    until SIGTERM / Ctrl-C."""
+    intervention: Annotated[InterventionConfig, tyro.conf.OmitArgPrefixes] = field(
+        default_factory=InterventionConfig)
+    """Who drives (the gate's; hiril.intervention.InterventionConfig, as hiril.train nests it)."""
+    agent: Annotated[AgentOptions, tyro.conf.OmitArgPrefixes] = field(default_factory=AgentOptions)
+    """Agent options (the gate's and the learner's; hiril.agents.options)."""
+    learn: Annotated[LearnConfig, tyro.conf.OmitArgPrefixes] = field(default_factory=LearnConfig)
+    """The learner's first update and update-to-data ratio (hiril.train's)."""
+    utd_slack: float | None = LearnerConfig.utd_slack
+    """The learner's rate limiter: the policy's steps wait while the updates are behind by more
+    than this many transitions (None = off; hiril.learner --utd-slack)."""
+    view: Annotated[ViewConfig, tyro.conf.OmitArgPrefixes] = field(default_factory=ViewConfig)
+    """The workers' training view (hiril.train's --sensor-range, --obs-noise)."""
     time_limit_s: float | None = None
     """Override the scenario's episode time limit (s)."""
     seconds: float | None = None
-    """Run this long, then stop (None: until SIGTERM / Ctrl-C)."""
+    """Run this long, then stop (None: until --episodes, SIGTERM or Ctrl-C)."""
     listen: str = "tcp/127.0.0.1:7447"
     """The embedded router's endpoint (children connect to it)."""
     zenoh_mode: str = "peer"
@@ -67,7 +97,8 @@ class UpConfig:
     run: str = "default"
     """Run name (key prefix hiril/<run>/v1)."""
     run_dir: Path = Path("runs/up")
-    """The learner's run directory (logs of every process under <run-dir>/logs)."""
+    """The run directory (hiril.train's layout, written by the learner; logs of every process
+    under <run-dir>/logs)."""
     spin_us: float = 0.0
     """The gate's and workers' --spin-us: poll instead of sleeping for this long while an answer is
     due (faster steps, a busy core while waiting; for machines with a core per process). 0 = sleep."""
@@ -87,24 +118,44 @@ class UpConfig:
                              f"{self.console_port}")
         if self.seconds is not None and self.seconds <= 0:
             raise ValueError(f"--seconds must be > 0, got {self.seconds}")
+        if self.episodes is not None and self.episodes < 1:
+            raise ValueError(f"--episodes must be >= 1, got {self.episodes}")
         check_spin_us(self.spin_us)
-        if self.model not in ("expert", "erroneous", "novice"):
-            raise ValueError(f"--model must be expert, erroneous or novice, got {self.model!r}")
+        object.__setattr__(self, "model", (self.model,) if isinstance(self.model, str) else tuple(self.model))
+        bad = [m for m in self.model if m not in ("expert", "erroneous", "novice")]
+        if bad or not self.model:
+            raise ValueError(f"--model must name expert, erroneous or novice (one, or one per station), got {bad}")
+        self.agent.agent_config(self.algo, self.seed)  # refuses an option the algorithm does not have
+
+    def station_model(self, j: int) -> str:
+        """The operator model of station j."""
+        return self.model[j % len(self.model)]
+
+    def train_config(self) -> TrainConfig:
+        """This run as hiril.train would describe it (config.json: hiril.evaluate and
+        hiril.experiments.compare read a distributed run as they read an embedded one)."""
+        return TrainConfig(algo=self.algo, scenario=self.scenario, seed=self.seed, episodes=self.episodes or 1,
+                           operator=self.model[0] if self.operators else "none",  # type: ignore[arg-type]
+                           intervention=self.intervention, agent=self.agent, view=self.view, learn=self.learn,
+                           time_limit_s=self.time_limit_s, run_dir=self.run_dir)
 
 
 def child_args(cfg: UpConfig) -> list[tuple[str, list[str]]]:
-    """(module, argv) of every child, in start order."""
+    """(module, argv) of every child, in start order. Each gets the method's options that differ
+    from the library defaults, which every child shares."""
     common = ["--zenoh", cfg.listen, "--zenoh-mode", cfg.zenoh_mode, "--run", cfg.run, "--log-level", cfg.log_level]
     limit = ["--time-limit-s", str(cfg.time_limit_s)] if cfg.time_limit_s is not None else []
     spin = ["--spin-us", str(cfg.spin_us)] if cfg.spin_us else []
-    out = [("hiril.learner", common + ["--algo", cfg.algo, "--seed", str(cfg.seed), "--run-dir", str(cfg.run_dir),
-                                       "--learning-starts", str(cfg.learning_starts)]),
-           ("hiril.gate", common + ["--algo", cfg.algo, "--seed", str(cfg.seed), "--tau-risk", str(cfg.tau_risk),
-                                    "--hold-dir", str(cfg.run_dir / "gate")] + spin)]
+    agent = ["--algo", cfg.algo, "--seed", str(cfg.seed), *cli_flags(cfg.agent)]
+    learner = ["--run-dir", str(cfg.run_dir), "--scenario", cfg.scenario, *cli_flags(cfg.learn),
+               *cli_flags(cfg, ("utd_slack", "episodes"))]
+    out = [("hiril.learner", common + agent + learner),
+           ("hiril.gate", common + agent + cli_flags(cfg.intervention) + ["--hold-dir", str(cfg.run_dir / "gate")]
+            + spin)]
     out += [("hiril.sim", common + ["--worker-id", f"sim-{i}", "--scenario", cfg.scenario, "--seed", str(cfg.seed + i)]
-             + limit + spin) for i in range(cfg.workers)]
-    out += [("hiril.operator", common + ["--station-id", f"op-{j}", "--model", cfg.model, "--seed", str(cfg.seed + j)])
-            for j in range(cfg.operators)]
+             + cli_flags(cfg.view) + limit + spin) for i in range(cfg.workers)]
+    out += [("hiril.operator", common + ["--station-id", f"op-{j}", "--model", cfg.station_model(j),
+                                         "--seed", str(cfg.seed + j)]) for j in range(cfg.operators)]
     out += [("hiril.console", common + ["--console-id", f"con-{k}", "--host", "127.0.0.1",
                                         "--port", str(cfg.console_port + k)]) for k in range(cfg.consoles)]
     return out
@@ -128,7 +179,11 @@ def main(argv: list[str] | None = None) -> int:
     except zenoh.ZError as exc:
         log.error("cannot listen on %s: %s (port in use? pass --listen tcp/127.0.0.1:PORT)", cfg.listen, exc)
         return 2
+    rundir = RunDir(cfg.run_dir)
+    if not (cfg.run_dir / "config.json").exists():  # a restarted stack goes on with the run's own
+        rundir.create({**jsonable(cfg.train_config()), "runtime": "distributed", "up": jsonable(cfg)}, exist_ok=True)
     children: list[ServiceProcess] = []
+    t0, finished = time.monotonic(), False
     try:
         print(f"hiril.up READY router {cfg.listen}", flush=True)
         for module, args in child_args(cfg):
@@ -141,23 +196,82 @@ def main(argv: list[str] | None = None) -> int:
                 ready = next(x for x in children[-1].lines if " READY " in x)
                 log.info("%s: operators open %s", name, ready.split()[-1])
         log.info("stack up: %d workers, %d operators; run directory %s", cfg.workers, cfg.operators, cfg.run_dir)
-        deadline = None if cfg.seconds is None else time.monotonic() + cfg.seconds
-        while not stop.wait(0.5):
-            if deadline is not None and time.monotonic() >= deadline:
-                break
-            dead = [c for c in children if c.proc.poll() is not None]
-            if dead:
-                log.error("%s exited with %s; stopping the stack", dead[0].module, dead[0].proc.returncode)
-                return 1
+        t0 = time.monotonic()
+        deadline = None if cfg.seconds is None else t0 + cfg.seconds
+        learner = children[0]
+        with _EpisodeBar(cfg) as bar:
+            while not stop.wait(0.5):
+                bar.refresh()
+                if deadline is not None and time.monotonic() >= deadline:
+                    break
+                if cfg.episodes is not None and learner.proc.poll() == 0:
+                    finished = True  # the learner reached --episodes and wrote its final files
+                    break
+                dead = [c for c in children if c.proc.poll() is not None]
+                if dead:
+                    log.error("%s exited with %s; stopping the stack", dead[0].module, dead[0].proc.returncode)
+                    return 1
         return 0
     finally:
+        wall_s = time.monotonic() - t0
         for c in reversed(children):
             rc = c.stop()
             if rc != 0:
                 log.warning("%s exited with %d", c.module, rc)
         router.close()
         if (cfg.run_dir / "episodes.jsonl").exists():
-            print("hiril.up summary " + json.dumps(episode_summary(cfg.run_dir), sort_keys=True), flush=True)
+            summary = {**episode_summary(cfg.run_dir), **learner_summary(cfg.run_dir), "wall_s": wall_s,
+                       "finished": finished}
+            (cfg.run_dir / "up_summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True))
+            print("hiril.up summary " + json.dumps(summary, sort_keys=True), flush=True)
+
+
+def learner_summary(run_dir: Path) -> dict[str, float]:
+    """The learner's last published figures (train_stats.jsonl): updates, measured update-to-data
+    ratio, transitions by who drove, time the rate limiter held the workers."""
+    rows = list(RunDir(run_dir).read("train_stats.jsonl"))
+    last = rows[-1] if rows else {}
+    keys = ("train/updates", "learner/received", "learner/utd", "learner/limited_s", "replay/human")
+    out = {k: float(last[k]) for k in keys if k in last}
+    for src in ("rl", "human", "fallback"):
+        out[f"steps/{src}"] = float(sum(v for k, v in last.items() if k.startswith("learner/from/")
+                                        and k.endswith("/" + src)))
+    return out
+
+
+class _EpisodeBar:
+    """A progress bar of the learner's finished episodes (episodes.jsonl), with rolling rates."""
+
+    def __init__(self, cfg: UpConfig) -> None:
+        from tqdm.auto import tqdm
+
+        self.path = cfg.run_dir / "episodes.jsonl"
+        self.bar = tqdm(total=cfg.episodes, unit="ep", dynamic_ncols=True, disable=cfg.episodes is None)
+        self.rows: list[dict] = []
+        self._pos = 0
+
+    def __enter__(self) -> _EpisodeBar:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.bar.close()
+
+    def refresh(self) -> None:
+        if self.bar.disable or not self.path.exists():
+            return
+        with open(self.path, encoding="utf-8") as fh:
+            fh.seek(self._pos)
+            text = fh.read()
+        done = text[: text.rfind("\n") + 1]
+        self._pos += len(done.encode("utf-8"))
+        new = [json.loads(x) for x in done.splitlines() if x.strip()]
+        if new:
+            self.rows += new
+            last = self.rows[-50:]
+            self.bar.update(len(new))
+            human = sum(r.get("human_steps", 0) for r in last) / max(1, sum(r.get("steps", 0) for r in last))
+            self.bar.set_postfix(coll=f"{sum(bool(r.get('collision')) for r in last) / len(last):.2f}",
+                                 human=f"{human:.2f}")
 
 
 if __name__ == "__main__":

@@ -75,10 +75,13 @@ while :; do
 done
 
 echo "== watching metrics for up to ${smoke_s}s"
+# The gate runs the library's takeover rule: the budget threshold and its minimum hold.
+min_hold="$("${PYTHON:-python3}" -c 'from hiril.intervention import InterventionConfig as I; print(I().min_hold_steps)')"
 docker run --rm --network host --entrypoint python "$HIRIL_IMAGE" /app/services/smoke_check.py \
   --zenoh "tcp/127.0.0.1:$HIRIL_PORT" --run "$HIRIL_RUN" --timeout-s "$smoke_s" \
   --need learner:train/updates --need gate:human/grants --need gate:human/human_steps \
-  --need station:station/actions
+  --need station:station/actions \
+  --expect gate:gate/threshold_budget=1 --expect "gate:gate/min_hold_steps=$min_hold"
 
 # No service may have crashed and been restarted by the restart policy.
 restarts="$(for c in $(dc ps -q); do docker inspect -f '{{.Name}} {{.RestartCount}}' "$c"; done | awk '$2 > 0')"

@@ -43,12 +43,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--run", default="default")
     p.add_argument("--timeout-s", type=float, default=90.0)
     p.add_argument("--need", action="append", default=[], metavar="ROLE:METRIC")
+    p.add_argument("--expect", action="append", default=[], metavar="ROLE:METRIC=VALUE",
+                   help="also require that some process of ROLE reports METRIC equal to VALUE")
     a = p.parse_args(argv)
     try:
         needs = [parse_need(n) for n in a.need]
+        expects = [(*parse_need(e.rpartition("=")[0]), float(e.rpartition("=")[2])) for e in a.expect]
     except ValueError as exc:
-        p.error(str(exc))
-    if not needs or a.timeout_s <= 0:
+        p.error(f"{exc} (--expect: ROLE:METRIC=VALUE)")
+    if not (needs or expects) or a.timeout_s <= 0:
         p.error("give at least one --need ROLE:METRIC and a --timeout-s > 0")
 
     keys, dec = Keys(a.run), Decoder(Metrics)
@@ -65,13 +68,15 @@ def main(argv: list[str] | None = None) -> int:
             if isinstance(msg, Rejected):
                 continue
             latest[(msg.role, msg.sender)] = dict(msg.values)
-            if all(best(latest, r, m) > 0 for r, m in needs):
+            if all(best(latest, r, m) > 0 for r, m in needs) and all(
+                    any(v.get(m) == x for (rr, _), v in latest.items() if rr == r) for r, m, x in expects):
                 ok = True
                 break
     for (role, sender), values in sorted(latest.items()):
         shown = {k: v for k, v in sorted(values.items()) if not k.startswith("transport/rejected/")}
         print(f"{role:8s} {sender}: {json.dumps(shown)}")
     checked = {f"{r}:{m}": best(latest, r, m) for r, m in needs}
+    checked.update({f"{r}:{m}=={x:g}": [v.get(m) for (rr, _), v in latest.items() if rr == r] for r, m, x in expects})
     print(json.dumps({"ok": ok, "elapsed_s": round(time.monotonic() - t0, 1), "checked": checked,
                       "processes": len(latest)}))
     return 0 if ok else 1

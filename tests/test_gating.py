@@ -12,6 +12,11 @@ from hiril.intervention import InterventionConfig
 OBS = (6,)
 
 
+def fixed(tau: float, **kw) -> InterventionConfig:
+    """The constant Eq. (23) threshold (the library default adapts tau to a budget)."""
+    return InterventionConfig(threshold="fixed", tau_risk=tau, **kw)
+
+
 def _obs(b: int) -> np.ndarray:
     return np.random.default_rng(0).standard_normal((b, *OBS)).astype(np.float32)
 
@@ -19,18 +24,18 @@ def _obs(b: int) -> np.ndarray:
 def test_hiril_hands_over_exactly_where_du_exceeds_tau() -> None:
     agent = make_agent("hiril", OBS, 2)
     obs = _obs(64)
-    low = Gate(agent, InterventionConfig(tau_risk=0.0), has_operator=True).propose(obs, explore=False)
+    low = Gate(agent, fixed(0.0), has_operator=True).propose(obs, explore=False)
     assert np.all(low.risk_rl > 0) and low.delta.all()  # DU > 0 everywhere: all hand over
-    high = Gate(agent, InterventionConfig(tau_risk=1e9), has_operator=True).propose(obs, explore=False)
+    high = Gate(agent, fixed(1e9), has_operator=True).propose(obs, explore=False)
     assert not high.delta.any()
     tau = float(np.median(high.risk_rl))
-    d = Gate(agent, InterventionConfig(tau_risk=tau), has_operator=True).propose(obs, explore=False)
+    d = Gate(agent, fixed(tau), has_operator=True).propose(obs, explore=False)
     assert np.array_equal(d.delta, d.risk_rl > tau)  # Eq. (23), row by row, on the risk it scored
 
 
 def test_no_operator_means_no_takeover_whatever_the_risk() -> None:
     agent = make_agent("hiril", OBS, 2)
-    d = Gate(agent, InterventionConfig(tau_risk=-1e9 + 1), has_operator=False).propose(_obs(8), explore=False)
+    d = Gate(agent, fixed(-1e9 + 1), has_operator=False).propose(_obs(8), explore=False)
     assert not d.delta.any()
 
 
@@ -44,13 +49,13 @@ def test_iarl_follows_the_operators_judgement() -> None:
 
 
 def test_td3_never_asks_for_help() -> None:
-    d = Gate(make_agent("td3", OBS, 2), InterventionConfig(tau_risk=0.0), has_operator=True).propose(_obs(8), False)
+    d = Gate(make_agent("td3", OBS, 2), fixed(0.0), has_operator=True).propose(_obs(8), False)
     assert not d.delta.any() and np.all(d.risk_rl == 0)
 
 
 def test_holding_rows_stay_with_the_operator() -> None:
     agent = make_agent("hiril", OBS, 2)
-    d = Gate(agent, InterventionConfig(tau_risk=1e9), has_operator=True).propose(
+    d = Gate(agent, fixed(1e9), has_operator=True).propose(
         _obs(3), explore=False, holding=np.array([False, True, False]))
     assert d.delta.tolist() == [False, True, False]
 

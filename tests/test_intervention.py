@@ -61,7 +61,7 @@ def test_config_and_reward_validation():
     with pytest.raises(ValueError, match="must be <= 0"):
         InterventionConfig(r_p=1.0)
     with pytest.raises(ValueError, match="tau_risk must be finite"):
-        InterventionConfig(tau_risk=float("nan"))
+        InterventionConfig(threshold="fixed", tau_risk=float("nan"))
     with pytest.raises(ValueError, match="reward must be finite"):
         EpisodeInterventions().record(False, float("inf"))
 
@@ -103,7 +103,7 @@ from hiril.intervention import RiskThreshold  # noqa: E402
 
 
 def test_fixed_threshold_never_moves():
-    th = RiskThreshold(InterventionConfig(tau_risk=0.3))
+    th = RiskThreshold(InterventionConfig(threshold="fixed", tau_risk=0.3))
     th.observe(np.ones(500, dtype=bool))
     assert th.tau == 0.3 and th.steps == 500
 

@@ -32,7 +32,7 @@ class DistributionalConfig(AgentConfig):
     """Critic widths, k_tau = k_theta = 8, kappa = 1 (Table A1), Bayesian layers, KL weight.
     The critic's widths are ``biqn.hidden``; ``hidden`` above sizes the actor."""
 
-    target_drop: int = 0
+    target_drop: int = 2
     """Drop this many of the k_tau highest target samples per weight sample before the
     quantile loss (TQC, Kuznetsov et al. 2020). A single distributional critic has no twin
     to take a minimum over, and an actor climbing Q-bar exploits its overestimation; the

@@ -34,8 +34,10 @@ class HiRILConfig(DistributionalConfig):
 
     du_mode: Literal["dual", "epistemic", "aleatoric"] = "dual"
     """Risk score: "dual" (Eq. 16-20), "epistemic" or "aleatoric" only (Fig. 6 ablation)."""
-    bc_weight: float = 1.0
-    """lambda of Eq. (32). The paper gives no value; 1.0 is an untuned default."""
+    bc_weight: float = 100.0
+    """lambda of Eq. (32). The paper gives none. With the Q term normalised (~1), lambda = 1 let the
+    greedy S0 policy collapse in short runs; 100 against 50 (4 seeds x 400 episodes on S0) raised
+    S2 / S3 / S5 success (docs/results/s0-lanes, s0-lanes-bc100)."""
     bc: bool = True
     """Behaviour cloning on D2; False is the "no BC" ablation (actor loss -Q-bar on D1 only)."""
     q_normalize: bool = True

@@ -23,8 +23,9 @@ __all__ = ["IARLConfig", "IARLAgent"]
 class IARLConfig(TD3Config):
     """TD3 + PER settings plus the behaviour-cloning weight."""
 
-    bc_weight: float = 1.0
-    """lambda of the BC term on human rows (the paper gives no value; untuned on SUMO)."""
+    bc_weight: float = 100.0
+    """lambda of the BC term on human rows (the paper gives none; HiRIL's value, so that the two
+    differ in what triggers a takeover, not in how strongly they imitate)."""
     bc: bool = True
     """Behaviour cloning on human rows; False drops it (then IARL's actor is TD3's)."""
     q_normalize: bool = True

@@ -12,12 +12,19 @@ so a distributed run trains on the same view as an embedded one.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
 from hiril.env.observation import EGO_FEATURES, VEHICLE_FEATURES
 
-__all__ = ["TrainingView", "check_view_options"]
+__all__ = ["TrainingView", "ViewConfig", "check_view_options", "episode_seed"]
+
+
+def episode_seed(seed: int, episode: int) -> int:
+    """The reset seed of training episode ``episode`` of a run seeded ``seed``: the env's reset
+    and the view's draws (hiril.train and every hiril.sim worker use this one rule)."""
+    return seed * 100_003 + episode
 
 _STREAM = 0x0B5  # seeds the view's generator apart from every other draw
 
@@ -32,6 +39,29 @@ def check_view_options(sensor_range: tuple[float, float] | None, obs_noise: floa
         lo, hi = sensor_range
         if not (0 <= lo <= hi and math.isfinite(hi)):
             raise ValueError(f"sensor_range must be (lo, hi) metres with 0 <= lo <= hi, got {sensor_range}")
+
+
+@dataclass(frozen=True)
+class ViewConfig:
+    """The training view's options (hiril.train and hiril.sim nest this class)."""
+
+    sensor_range: tuple[float, float] | None = (0.0, 60.0)
+    """Each training episode draws a sensing range R ~ U[lo, hi] m and hides the vehicles whose gap
+    to the ego exceeds R from the agent (their slots read as absent, as the env encodes missing
+    vehicles), so that it also learns from views with fewer vehicles than S0's seven: without it
+    a policy trained on S0, which always shows six, stopped on S1's empty road. The nearest
+    vehicles, the dangerous ones, stay visible; the operator and every evaluation see
+    everything. Kinematic obs only (not used with --obs bev). --sensor-range None = off, as in
+    the paper."""
+    obs_noise: float = 0.0
+    """Std of Gaussian noise added to every observation the agent sees while training (then
+    clipped to the observation space): a robustness regulariser. The operator (it reads the
+    scene), the periodic eval and hiril.evaluate see clean observations. 0 = off, as in the paper."""
+
+    def __post_init__(self) -> None:
+        if self.sensor_range is not None:
+            object.__setattr__(self, "sensor_range", tuple(self.sensor_range))
+        check_view_options(self.sensor_range, self.obs_noise)
 
 
 class TrainingView:

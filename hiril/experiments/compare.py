@@ -45,8 +45,6 @@ class CompareConfig:
     """Training scenario."""
     episodes: int = 400
     operator: str = "expert"
-    tau_risk: float = 0.1
-    """--tau-risk of every training (the budget threshold's starting value by default)."""
     eval_scenarios: str = "0-5"
     eval_episodes: int = 30
     control_noise: float = 0.0
@@ -56,7 +54,8 @@ class CompareConfig:
     """Trainings run at once (each with --threads 1)."""
     runs_root: Path = Path("runs/compare")
     extra: str = ""
-    """Extra hiril.train arguments as one string, e.g. --extra="--min-hold-steps 5"."""
+    """Extra hiril.train arguments as one string, e.g. --extra="--min-hold-steps 5 --tau-risk 0.2"
+    (every training otherwise takes hiril.train's defaults)."""
 
     def __post_init__(self) -> None:  # fail before hours of training, not after
         if not 0.0 <= self.control_noise <= 1.0:
@@ -68,7 +67,7 @@ class CompareConfig:
 
 def _train_cmd(c: CompareConfig, algo: str, seed: int) -> list[str]:
     return [sys.executable, "-m", "hiril.train", "--algo", algo, "--seed", str(seed), "--scenario", c.scenario,
-            "--episodes", str(c.episodes), "--operator", c.operator, "--tau-risk", str(c.tau_risk), "--threads", "1",
+            "--episodes", str(c.episodes), "--operator", c.operator, "--threads", "1",
             "--run-dir", str(c.runs_root / f"{algo}__{seed}"), "--no-progress", *shlex.split(c.extra)]
 
 

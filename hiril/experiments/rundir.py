@@ -20,17 +20,18 @@ from pathlib import Path
 from typing import Any
 
 
-def _jsonable(obj: Any) -> Any:
+def jsonable(obj: Any) -> Any:
+    """``obj`` (dataclasses, enums, paths, numpy scalars ...) as plain JSON values."""
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        return {f.name: _jsonable(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+        return {f.name: jsonable(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
     if isinstance(obj, enum.Enum):
         return obj.value
     if isinstance(obj, Path):
         return str(obj)
     if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
+        return {str(k): jsonable(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
+        return [jsonable(v) for v in obj]
     if isinstance(obj, float) and obj != obj:  # NaN
         return None
     if hasattr(obj, "item") and callable(obj.item):  # numpy / torch scalars
@@ -59,12 +60,12 @@ class RunDir:
             )
         self.checkpoints.mkdir(parents=True, exist_ok=True)
         self.plots.mkdir(parents=True, exist_ok=True)
-        (self.path / "config.json").write_text(json.dumps(_jsonable(config), indent=2, sort_keys=True))
+        (self.path / "config.json").write_text(json.dumps(jsonable(config), indent=2, sort_keys=True))
         return self
 
     def append(self, name: str, record: Any) -> None:
         with open(self.path / name, "a", encoding="utf-8") as fh:
-            fh.write(json.dumps(_jsonable(record), sort_keys=True) + "\n")
+            fh.write(json.dumps(jsonable(record), sort_keys=True) + "\n")
 
     def read(self, name: str) -> Iterator[dict[str, Any]]:
         p = self.path / name

@@ -7,6 +7,8 @@ or SIGINT (after undeclaring everything and closing the session).
 
 from __future__ import annotations
 
+import dataclasses
+import enum
 import logging
 import os
 import re
@@ -16,7 +18,7 @@ import sys
 import threading
 import time
 from dataclasses import dataclass
-from typing import TypeVar
+from typing import Any, TypeVar
 
 from hiril.transport.keys import Keys, check_id
 from hiril.transport.messages import Metrics
@@ -65,6 +67,37 @@ def check_spin_us(spin_us: float) -> None:
     """ValueError unless ``spin_us`` (--spin-us of gate, sim and up) is a finite value >= 0."""
     if not 0 <= spin_us < float("inf"):
         raise ValueError(f"--spin-us must be >= 0 (microseconds; 0 = sleep while waiting), got {spin_us}")
+
+
+def cli_flags(obj: Any, names: tuple[str, ...] | None = None) -> list[str]:
+    """The command-line flags that give a child process ``obj``'s values: one flag per field whose
+    value differs from its default (the child has the same library defaults, so nothing else needs
+    saying). Nested dataclasses are walked without a prefix (they are nested with
+    ``tyro.conf.OmitArgPrefixes``), except ``replay`` (``--replay.capacity``). ``names``: only these
+    top-level fields."""
+    out: list[str] = []
+    for f in dataclasses.fields(obj):
+        if names is not None and f.name not in names:
+            continue
+        v = getattr(obj, f.name)
+        default = f.default if f.default is not dataclasses.MISSING else (
+            f.default_factory() if f.default_factory is not dataclasses.MISSING else dataclasses.MISSING)
+        if dataclasses.is_dataclass(v):
+            sub = cli_flags(v)
+            out += [f"--{f.name}.{x[2:]}" if f.name == "replay" else x for x in sub]
+            continue
+        if v == default:
+            continue
+        flag = "--" + f.name.replace("_", "-")
+        if isinstance(v, bool):
+            out.append(flag if v else "--no-" + f.name.replace("_", "-"))
+        elif v is None:
+            out += [flag, "None"]
+        elif isinstance(v, (tuple, list)):
+            out += [flag, *(str(x) for x in v)]
+        else:
+            out += [flag, str(v.value if isinstance(v, enum.Enum) else v)]
+    return out
 
 
 def connect(cfg: ServiceConfig, role: str, ident: str) -> Node:

@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Annotated
 
+import tyro
+
+from hiril.agents import AgentConfig
+from hiril.agents.options import AgentOptions, Algo
 from hiril.arbitration import ArbitrationConfig
+from hiril.intervention import InterventionConfig
 from hiril.services.common import ServiceConfig, check_spin_us
 from hiril.transport.keys import check_id
 
@@ -17,30 +22,17 @@ class GateConfig(ServiceConfig):
 
     gate_id: str = "gate-0"
     """This gate's id (sender of its commands, leases and transitions)."""
-    algo: str = "hiril"
+    algo: Algo = "hiril"
     """Agent: hiril, td3, iarl or hula (must match the learner's)."""
     seed: int = 0
     """Agent seed (must match the learner's: both start from the same version-0 networks)."""
-    tau_risk: float = 1.0
-    """Takeover threshold of Eq. (23) on DU(s, a_RL) (hula: return variance)."""
-    threshold: str = "fixed"
-    """tau_risk rule: fixed (Eq. 23) or budget (tau adapts so the fraction of steps taken from
-    the policy tracks --budget-start -> --budget-end; hiril.intervention.RiskThreshold).
-    The adapted tau lives in the gate's memory: a restarted gate starts again from --tau-risk."""
-    budget_start: float = 0.8
-    """budget threshold: target fraction of steps at the start."""
-    budget_end: float = 0.1
-    """budget threshold: target fraction after --budget-decay-steps steps."""
-    budget_decay_steps: int = 30_000
-    """budget threshold: steps of the linear decay."""
-    r_p: float = -1.0
-    """Onset shaping of Eq. (25) (<= 0)."""
-    shaping: bool = True
-    """Apply Eq. (25)."""
-    du_mode: str = "dual"
-    """HiRIL risk: dual, epistemic or aleatoric."""
-    expl_decay_steps: int = 30_000
-    """Env steps over which exploration decays (Eq. (21)); must match the learner's."""
+    intervention: Annotated[InterventionConfig, tyro.conf.OmitArgPrefixes] = field(
+        default_factory=InterventionConfig)
+    """Who drives (hiril.intervention.InterventionConfig, as hiril.train nests it). The adapted
+    budget threshold lives in the gate's memory: a restarted gate starts again from --tau-risk."""
+    agent: Annotated[AgentOptions, tyro.conf.OmitArgPrefixes] = field(default_factory=AgentOptions)
+    """Agent options (hiril.agents.options; must match the learner's: the gate acts and scores DU
+    with the learner's networks, so it builds the same agent)."""
     explore: bool = True
     """Add Eq. (21) exploration noise to a_RL (--no-explore for evaluation)."""
     max_wait_s: float = 1.0
@@ -91,17 +83,11 @@ class GateConfig(ServiceConfig):
                              "give --hold-mb > 0 or drop --hold-dir")
         if self.roster_every_s <= 0 or self.threads < 1:
             raise ValueError("--roster-every-s must be > 0 and --threads >= 1")
-        self.train_config()  # validates algo, tau_risk, r_p, du_mode
+        self.agent_config()  # validates algo and refuses options the algorithm does not have
         self.arbitration()
 
-    def train_config(self) -> Any:
-        from hiril.train_config import TrainConfig
-
-        return TrainConfig(algo=self.algo, seed=self.seed, tau_risk=self.tau_risk,  # type: ignore[arg-type]
-                           r_p=self.r_p, shaping=self.shaping, du_mode=self.du_mode,  # type: ignore[arg-type]
-                           threshold=self.threshold, budget_start=self.budget_start,  # type: ignore[arg-type]
-                           budget_end=self.budget_end, budget_decay_steps=self.budget_decay_steps,
-                           expl_decay_steps=self.expl_decay_steps)
+    def agent_config(self) -> AgentConfig:
+        return self.agent.agent_config(self.algo, self.seed)
 
     def arbitration(self) -> ArbitrationConfig:
         return ArbitrationConfig(lease_timeout_s=self.lease_timeout_s, max_wait_s=self.max_wait_s)

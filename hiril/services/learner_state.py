@@ -139,6 +139,7 @@ class LearnerState:
         self.log.sync()
         state = {
             "agent": self.agent.state_dict() if self.agent is not None else None,
+            "episode": self.episodes_done,  # as in hiril.train's checkpoints (hiril.evaluate reports it)
             "obs_shape": list(self.agent.obs_shape) if self.agent is not None else None,
             "replay": self.replay.state_dict() if self.replay is not None else None,
             "counters": {"received": self.received, "episodes_done": self.episodes_done, "aborts": self.aborts,

@@ -23,6 +23,7 @@ from hiril.transport.messages import (
     ACTION_DIM,
     SCHEMA_VERSION,
     ActionCmd,
+    LearnerProgress,
     LeaseGrant,
     Message,
     OperatorInput,
@@ -191,6 +192,8 @@ def validate(msg: Message) -> tuple[Reject, str] | None:
         )
     if isinstance(msg, (TakeoverRequest, LeaseGrant)):
         return _check_du(du=msg.du)
+    if isinstance(msg, LearnerProgress):
+        return _check_finite(behind=msg.behind)
     return None
 
 

@@ -142,6 +142,11 @@ class Keys:
         """Queryable served by the learner; a get returns the latest weights blob."""
         return f"{self.root}/weights/blob"
 
+    @property
+    def learner_progress(self) -> str:
+        """LearnerProgress (updates behind, rate limit, done) published by the learner."""
+        return f"{self.root}/learner/progress"
+
     # -- observability ---------------------------------------------------------
     def metrics(self, role: str, ident: str) -> str:
         """Metrics published by process ``ident`` of ``role``."""

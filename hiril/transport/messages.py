@@ -303,6 +303,28 @@ class WeightsMeta(Message, tag="weights_meta"):
     t_ns: int = 0
 
 
+class LearnerProgress(Message, tag="learner_progress"):
+    """How far the learner's updates are behind the transitions it holds; key learner/progress.
+
+    The rate limiter of the update-to-data ratio (Reverb's SampleToInsertRatio idea): while
+    ``limit`` is true the gate takes no further steps from the policy (a person's paced steps
+    go on), so producers wait for the learner instead of the ratio drifting. ``done``: the
+    run reached its episode count; the gate starts no more steps."""
+
+    received: int
+    """Transitions received (and logged)."""
+    updates: int
+    """Gradient updates made."""
+    behind: float
+    """Transitions not yet covered by updates at the configured ratio:
+    max(0, received - learning_starts) - updates / utd (0 when utd = 0)."""
+    limit: bool = False
+    """behind > the learner's --utd-slack: the gate holds the policy's steps."""
+    done: bool = False
+    """The run finished (--episodes reached)."""
+    t_ns: int = 0
+
+
 class Metrics(Message, tag="metrics"):
     """Namespaced scalar metrics (``train/``, ``rollout/``, ``human/``, ``transport/``...)."""
 
@@ -342,7 +364,7 @@ class Roster(Message, tag="roster"):
 ANY_MESSAGE = (
     StepObs | ActionCmd | TakeoverRequest | LeaseGrant | LeaseRevoke | Preemption
     | OperatorInput | Handback | PreemptRequest | StationStatus | Transition | EpisodeAbort
-    | WeightsMeta | Metrics | Roster
+    | WeightsMeta | LearnerProgress | Metrics | Roster
 )
 """Union of every message type (decoding an unknown key)."""
 

@@ -18,6 +18,11 @@ LIMIT = 1.2
 CRASH = -2.0
 
 
+def fixed(tau: float, **kw) -> InterventionConfig:
+    """The constant Eq. (23) threshold (the library default adapts tau to a budget)."""
+    return InterventionConfig(threshold="fixed", tau_risk=tau, **kw)
+
+
 class PointMass:
     """n parallel point masses; ``step`` auto-resets finished ones."""
 
@@ -98,7 +103,7 @@ def train(agent, steps: int, n_envs: int = 8, mode: str = "none", tau_risk: floa
     """
     env = PointMass(n_envs, seed)
     buf = ReplayBuffer(env.obs_shape, env.act_dim, ReplayConfig(capacity=20_000))
-    books = [EpisodeInterventions(InterventionConfig(tau_risk=tau_risk, r_p=r_p)) for _ in range(n_envs)]
+    books = [EpisodeInterventions(fixed(tau_risk, r_p=r_p)) for _ in range(n_envs)]
     human_steps = takeovers = 0
     obs = env.obs()
     for _ in range(steps // n_envs):

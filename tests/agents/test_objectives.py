@@ -121,6 +121,9 @@ def test_hiril_critic_loss_eq29_hand_checked(pooling):
     with torch.no_grad():
         target = biqn_td_target(agent.critic_target, b["reward"], b["next_obs"], next_act, b["terminated"],
                                 agent.config.gamma, k.k_theta, k.k_tau, g)
+        drop = agent.config.target_drop  # the default's TQC truncation: the k_tau - drop lowest per theta
+        assert drop == 2
+        target = target.sort(dim=-1).values[..., : k.k_tau - drop]
         taus = agent.critic.sample_taus(3, k.k_tau, g)
         z = agent.critic(b["obs"], b["action"], taus, k.k_theta, g)
         _, per_row = quantile_huber_loss(z, target, taus, k.kappa)

@@ -113,7 +113,7 @@ class ConsoleStack:
         self.common = common
         try:
             self._start("learner", "hiril.learner", ["--run-dir", str(logs / "run"), "--no-train"])
-            self._start("gate", "hiril.gate", ["--tau-risk", "0", "--max-wait-s", "0.3"])
+            self._start("gate", "hiril.gate", ["--threshold", "fixed", "--tau-risk", "0", "--max-wait-s", "0.3"])
             self._start("sim-0", "hiril.sim", ["--worker-id", "sim-0", "--scenario", "0", "--seed", "0",
                                                "--time-limit-s", "60"])
             line = self._start("console", "hiril.console", ["--port", "0", "--console-id", "con",

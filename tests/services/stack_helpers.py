@@ -98,7 +98,7 @@ class Stack:
         self.learner_args = ["--run-dir", str(run_dir), "--learning-starts", "32", "--publish-every", "20",
                              "--checkpoint-every-s", "5", *learner_args]
         self.start("learner", "hiril.learner", self.learner_args)
-        self.start("gate", "hiril.gate", ["--tau-risk", str(tau), "--max-wait-s", "0.3"])
+        self.start("gate", "hiril.gate", ["--threshold", "fixed", "--tau-risk", str(tau), "--max-wait-s", "0.3"])
         for i in range(sims):
             self.start_sim(f"sim-{i}")
         for j in range(stations):

@@ -10,6 +10,8 @@ from pathlib import Path
 
 import pytest
 
+from hiril.agents.options import AgentOptions
+from hiril.env.training_view import ViewConfig
 from hiril.gate import GateConfig
 from hiril.learner import LearnerConfig
 from hiril.operator import OperatorConfig
@@ -22,11 +24,11 @@ from hiril.up import UpConfig, child_args
     (lambda: GateConfig(zenoh="localhost"), "PROTO/HOST:PORT"),
     (lambda: GateConfig(run="a/b"), "valid key chunk"),
     (lambda: GateConfig(algo="ppo"), "algo must be one of"),
-    (lambda: GateConfig(r_p=1.0), "r_p"),
+    (lambda: GateConfig(algo="hula", agent=AgentOptions(bc_weight=5.0)), "--algo hula has no option --bc-weight"),
     (lambda: GateConfig(max_wait_s=-1.0), "max_wait_s"),
     (lambda: GateConfig(hold_mb=0.0, hold_dir=Path("/tmp/h")), "--hold-dir spools what the gate holds"),
     (lambda: GateConfig(hold_mb=-1.0), "--hold-mb, --hold-grace-s and --resend-s must be >= 0"),
-    (lambda: SimConfig(obs_noise=-0.5), "obs_noise must be >= 0"),
+    (lambda: SimConfig(view=ViewConfig(obs_noise=-0.5)), "obs_noise must be >= 0"),
     (lambda: SimConfig(worker_id="sim 0"), "--worker-id"),
     (lambda: SimConfig(obs="rgb"), "--obs"),
     (lambda: OperatorConfig(model="pro"), "--model must be one of"),
@@ -61,7 +63,7 @@ def test_episode_seeds_follow_the_embedded_trainer() -> None:
 
 
 def test_up_starts_one_learner_one_gate_and_the_requested_workers_and_stations() -> None:
-    args = child_args(UpConfig(workers=3, operators=2, listen="tcp/127.0.0.1:9999", tau_risk=0.5))
+    args = child_args(UpConfig(workers=3, operators=2, listen="tcp/127.0.0.1:9999"))
     mods = [m for m, _ in args]
     assert mods == ["hiril.learner", "hiril.gate"] + ["hiril.sim"] * 3 + ["hiril.operator"] * 2
     assert all(a[a.index("--zenoh") + 1] == "tcp/127.0.0.1:9999" for _, a in args)
@@ -83,11 +85,3 @@ def test_cli_rejects_a_bad_endpoint_with_exit_2() -> None:
     p = subprocess.run([sys.executable, "-m", "hiril.sim", "--zenoh", "localhost:7447"], capture_output=True,
                        text=True, timeout=60)
     assert p.returncode == 2 and "PROTO/HOST:PORT" in p.stdout + p.stderr
-
-
-def test_learner_trains_with_the_embedded_trainers_defaults() -> None:
-    from hiril.train import TrainConfig
-
-    lc, tc = LearnerConfig(zenoh="tcp/127.0.0.1:7447"), TrainConfig()
-    assert lc.bc_weight == tc.bc_weight == 100.0
-    assert lc.train_config().agent_config() == tc.agent_config()  # same HiRIL config (kl_weight, lambda, ...)

@@ -41,7 +41,7 @@ def test_book_matches_only_the_reply_to_its_command_and_keeps_the_road() -> None
 
 
 def test_transition_labels_and_onset_shaping_once_per_takeover() -> None:
-    book = WorkerBook("w0", 3, InterventionConfig(tau_risk=1.0, r_p=-0.5))
+    book = WorkerBook("w0", 3, InterventionConfig(threshold="fixed", tau_risk=1.0, r_p=-0.5))
     book.take_obs(obs_msg(0), np.zeros(4, np.float32))
     shaped, dec = [], Decoder(Transition)
     for step, human in enumerate([False, True, True, False, True]):

@@ -18,7 +18,7 @@ pytestmark = pytest.mark.timeout(300)
 
 def test_killed_gate_with_hold_dir_hands_its_backlog_to_the_next_gate(tmp_path: Path) -> None:
     hold = tmp_path / "hold"
-    gate_args = ["--tau-risk", str(TAU), "--max-wait-s", "0.3", "--hold-dir", str(hold)]
+    gate_args = ["--threshold", "fixed", "--tau-risk", str(TAU), "--max-wait-s", "0.3", "--hold-dir", str(hold)]
     with Stack(tmp_path / "run", sims=1, stations=1) as stack:
         w = stack.watch
         stack.procs["gate"].stop()

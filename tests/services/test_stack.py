@@ -77,9 +77,13 @@ def test_two_workers_reach_learner_labelled_and_weights_flow_back(stack: Stack) 
 
     def enough() -> bool:
         v = w.latest("learner-0")
-        return all(v.get(f"learner/from/sim-{i}/{s}", 0) >= 20 for i in (0, 1) for s in ("rl", "human")) \
-            and w.latest("gate-0").get("weights/version", 0) >= 2 and v.get("learner/episodes", 0) >= 4
-    wait_until(enough, 150, "human and RL transitions from both workers and two weight versions at the gate")
+        if not (all(v.get(f"learner/from/sim-{i}/{s}", 0) >= 20 for i in (0, 1) for s in ("rl", "human"))
+                and w.latest("gate-0").get("weights/version", 0) >= 2 and v.get("learner/episodes", 0) >= 4):
+            return False
+        newer = {t.worker for t in transitions(stack) if t.weight_version >= 1}  # acted on with new weights
+        return newer == {"sim-0", "sim-1"}
+    wait_until(enough, 150, "human and RL transitions from both workers, two weight versions at the gate and "
+               "transitions of both acted on with them", poll_s=0.5)
     trs = transitions(stack)
     assert {t.worker for t in trs} == {"sim-0", "sim-1"}
     for t in trs:
@@ -196,7 +200,7 @@ def test_killed_gate_restarts_and_the_workers_go_on(stack: Stack) -> None:
     last_ep = {wid: max(t.episode for t in before if t.worker == wid) for wid in ("sim-0", "sim-1")}
     stack.procs["gate"].kill()
     t_kill = time.time_ns()
-    stack.start("gate", "hiril.gate", ["--tau-risk", str(TAU), "--max-wait-s", "0.3"])
+    stack.start("gate", "hiril.gate", ["--threshold", "fixed", "--tau-risk", str(TAU), "--max-wait-s", "0.3"])
 
     def both_back() -> bool:
         new = [t for t in transitions(stack) if t.t_ns > t_kill]

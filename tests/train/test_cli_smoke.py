@@ -27,7 +27,8 @@ def test_train_cli_runs_updates_and_writes_run_directory(algo: str, tmp_path: Pa
     assert cfg["algo"] == algo and cfg["episodes"] == 2
     episodes = [json.loads(x) for x in (run / "episodes.jsonl").read_text().splitlines()]
     assert 1 <= len(episodes) <= 2
-    assert sum(e["steps"] for e in episodes) == 160
+    steps = sum(e["steps"] for e in episodes)
+    assert steps == 160 or (len(episodes) == 2 and steps < 160), "--max-steps 160 or the 2 episodes' end"
     stats = [json.loads(x) for x in (run / "train_stats.jsonl").read_text().splitlines()]
     assert stats and stats[-1]["train/n_updates"] > 0
     assert (run / "checkpoints" / "last.pt").exists()

@@ -10,11 +10,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from hiril.agents.options import LearnConfig
+from hiril.env.training_view import ViewConfig
 from hiril.train import TrainConfig, Trainer
 
 
 def _replay_obs(tmp_path: Path, name: str, noise: float) -> tuple[np.ndarray, Trainer]:
-    cfg = TrainConfig(algo="hiril", seed=1, episodes=1, max_steps=40, learning_starts=10**6, obs_noise=noise,
+    cfg = TrainConfig(algo="hiril", seed=1, episodes=1, max_steps=40, learn=LearnConfig(learning_starts=10**6),
+                      view=ViewConfig(obs_noise=noise),
                       eval_every=0, eval_episodes=1, threads=1, progress=False, run_dir=tmp_path / name)
     tr = Trainer(cfg)
     tr._run_episode()
@@ -41,13 +44,14 @@ def test_obs_noise_perturbs_what_the_agent_sees_by_the_given_std(tmp_path: Path)
 
 def test_negative_obs_noise_is_refused() -> None:
     with pytest.raises(ValueError, match="obs_noise must be >= 0"):
-        TrainConfig(obs_noise=-0.1)
+        TrainConfig(view=ViewConfig(obs_noise=-0.1))
 
 
 def test_sensor_range_hides_only_the_vehicles_beyond_the_episode_range(tmp_path: Path) -> None:
     from hiril.env.observation import EGO_FEATURES, VEHICLE_FEATURES
 
-    cfg = TrainConfig(algo="hiril", seed=2, episodes=1, max_steps=60, learning_starts=10**6, sensor_range=(12.0, 12.0),
+    cfg = TrainConfig(algo="hiril", seed=2, episodes=1, max_steps=60, learn=LearnConfig(learning_starts=10**6),
+                      view=ViewConfig(sensor_range=(12.0, 12.0)),
                       eval_every=0, threads=1, progress=False, run_dir=tmp_path / "r")
     tr = Trainer(cfg)
     try:
@@ -68,8 +72,8 @@ def test_sensor_range_hides_only_the_vehicles_beyond_the_episode_range(tmp_path:
 
 def test_bad_sensor_range_is_refused_and_bev_runs_without_it(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="0 <= lo <= hi"):
-        TrainConfig(sensor_range=(30.0, 10.0))
-    assert TrainConfig().sensor_range == (0.0, 60.0)  # the default
+        TrainConfig(view=ViewConfig(sensor_range=(30.0, 10.0)))
+    assert TrainConfig().view.sensor_range == (0.0, 60.0)  # the default
     tr = Trainer(TrainConfig(obs="bev", episodes=1, eval_every=0, threads=1, progress=False, run_dir=tmp_path / "bev"))
     try:
         obs, _ = tr.env.reset(seed=1)
@@ -125,9 +129,9 @@ def test_sim_worker_publishes_the_training_view_per_episode_reproducibly() -> No
     from hiril.env.training_view import TrainingView
     from hiril.sim import SimConfig, episode_seed
 
-    assert SimConfig(zenoh="tcp/127.0.0.1:7447").sensor_range == TrainConfig().sensor_range  # same default
+    assert SimConfig(zenoh="tcp/127.0.0.1:7447").view == TrainConfig().view  # same default
     with pytest.raises(ValueError, match="0 <= lo <= hi"):
-        SimConfig(zenoh="tcp/127.0.0.1:7447", sensor_range=(5.0, 1.0))
+        SimConfig(zenoh="tcp/127.0.0.1:7447", view=ViewConfig(sensor_range=(5.0, 1.0)))
     env = DriveEnv("s0")
     try:
         obs, _ = env.reset(seed=episode_seed(0, 3))

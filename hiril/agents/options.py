@@ -1,0 +1,99 @@
+"""The agent options an entry point offers, and the update schedule, over all four algorithms.
+
+Every default here *is* the algorithm's own library default (a reference to the field of
+HiRILConfig, IARLConfig, DistributionalConfig or AgentConfig, never a copy), so
+``hiril.train``, ``hiril.gate``, ``hiril.learner`` and ``hiril.up`` build the same agent
+for the same options. ``AgentOptions.agent_config(algo, seed)`` refuses an option that the
+chosen algorithm does not have (``--bc-weight 5 --algo hula``) instead of ignoring it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any, Literal
+
+from hiril.agents import CONFIGS
+from hiril.agents.base import AgentConfig
+from hiril.agents.distributional import DistributionalConfig
+from hiril.agents.hiril import HiRILConfig
+
+__all__ = ["Algo", "AgentOptions", "LearnConfig", "applies_to"]
+
+Algo = Literal["hiril", "td3", "iarl", "hula"]
+"""The learners: hiril (the paper's method) and the baselines td3, iarl, hula."""
+
+_BIQN = ("kappa", "kl_weight")  # options that set a field of the agent's BIQNConfig
+
+
+@dataclass(frozen=True)
+class AgentOptions:
+    """Agent options (each applies to the algorithms that have it; the default is theirs)."""
+
+    du_mode: Literal["dual", "epistemic", "aleatoric"] = HiRILConfig.du_mode
+    """hiril: risk score, dual (Eq. 16-20), epistemic or aleatoric only (Fig. 6 ablation)."""
+    bc: bool = HiRILConfig.bc
+    """hiril, iarl: behaviour cloning on human samples (Eq. 32); --no-bc is the ablation."""
+    bc_weight: float = HiRILConfig.bc_weight
+    """hiril, iarl: lambda of Eq. (32) (the paper gives none; docs/hiril.md)."""
+    q_normalize: bool = HiRILConfig.q_normalize
+    """hiril, iarl: divide the actor's Q term by mean |Q| (TD3+BC) so lambda is scale-free;
+    --no-q-normalize is Eq. (32) as printed."""
+    risk_difference: bool = HiRILConfig.risk_difference
+    """hiril: the Eq. (28) risk-difference priority; --no-risk-difference is the ablation."""
+    rd_scale: float | None = HiRILConfig.rd_scale
+    """hiril: the Eq. (28) risk difference made scale-free and bounded, kappa (DU_RL - DU_H) /
+    (|DU_RL| + |DU_H|) with kappa = rd_scale; None = exp(DU_RL - DU_H) as printed (docs/hiril.md)."""
+    target_drop: int = DistributionalConfig.target_drop
+    """hiril, hula: drop this many of the k_tau = 8 highest target samples per weight sample
+    (TQC truncation against the single critic's overestimation; 0 = Eq. (13) as printed)."""
+    kappa: float | None = None
+    """hiril, hula: Huber threshold kappa of the quantile loss (Eq. 13); None = BIQNConfig's."""
+    kl_weight: float | None = None
+    """hiril, hula: weight of the BIQN KL term; None = BIQNConfig's."""
+    expl_decay_steps: int = AgentConfig.expl_decay_steps
+    """All: env steps over which the Eq. (21) exploration std decays from 1 to 0.05 (Table A1 ends)."""
+
+    def agent_config(self, algo: str, seed: int) -> AgentConfig:
+        """The config of agent ``algo`` with these options and ``seed``; ValueError for an option
+        set away from its default that ``algo`` does not have."""
+        if algo not in CONFIGS:
+            raise ValueError(f"algo must be one of {sorted(CONFIGS)}, got {algo!r}")
+        cls = CONFIGS[algo]
+        given = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
+                 if getattr(self, f.name) != f.default}
+        foreign = sorted(k for k in given if algo not in applies_to(k))
+        if foreign:
+            raise ValueError(f"--algo {algo} has no option " + ", ".join(
+                f"--{k.replace('_', '-')} (applies to {', '.join(applies_to(k)) or 'none'})" for k in foreign)
+                + "; drop it or choose an algorithm that has it")
+        names = {f.name for f in dataclasses.fields(cls)}
+        kw: dict[str, Any] = {k: getattr(self, k) for k in names & {f.name for f in dataclasses.fields(self)}}
+        biqn = {k: given[k] for k in _BIQN if k in given}
+        if biqn:
+            kw["biqn"] = dataclasses.replace(cls().biqn, **biqn)  # type: ignore[attr-defined]
+        return cls(**kw, seed=seed)
+
+
+def applies_to(option: str) -> tuple[str, ...]:
+    """The algorithms whose config has ``option`` (the BIQN options: those with a BIQN critic)."""
+    field_name = "biqn" if option in _BIQN else option
+    return tuple(a for a, cls in CONFIGS.items() if field_name in {f.name for f in dataclasses.fields(cls)})
+
+
+@dataclass(frozen=True)
+class LearnConfig:
+    """When the agent learns: the same schedule in the embedded trainer and the learner service."""
+
+    learning_starts: int = 256
+    """Env steps (transitions) collected before the first update."""
+    updates_per_step: float = 1.0
+    """Update-to-data ratio: gradient updates per env step after learning_starts (Algorithm 1: 1).
+    A fraction accumulates (0.5 = one update every second step). The distributed learner keeps it
+    with --utd-slack (hiril.learner)."""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.learning_starts, int) or self.learning_starts < 0:
+            raise ValueError(f"learning_starts must be an int >= 0, got {self.learning_starts!r}")
+        if not 0 <= self.updates_per_step < float("inf"):
+            raise ValueError(f"updates_per_step (the update-to-data ratio) must be >= 0, got {self.updates_per_step}")
