@@ -245,7 +245,8 @@ class GateService:
     def _holding_back(self) -> str | None:
         """Why the policy's steps wait now: "done" (the run reached its episodes), "utd" (the
         learner's updates are behind by more than its --utd-slack), or None. A learner that has
-        gone quiet (10 s: longer than its periodic evaluation) or left holds nothing: the shipper keeps its transitions meanwhile."""
+        gone quiet (10 s: longer than its periodic evaluation) or left holds nothing: the shipper
+        keeps its transitions meanwhile."""
         p = self.progress
         if p is None or not self.alive["learner"] or time.monotonic() - self._progress_at > 10.0:
             return None

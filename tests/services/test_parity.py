@@ -115,7 +115,8 @@ def test_embedded_and_distributed_make_the_same_decisions_step_for_step(tmp_path
     np.testing.assert_allclose([t.action for t in dist], emb["action"], atol=1e-6)
     np.testing.assert_allclose([t.du_rl for t in dist], emb["du_rl"], rtol=1e-5, atol=1e-9)
     ends = np.cumsum(emb["episode_ends"])
-    assert [i + 1 for i, t in enumerate(dist) if t.terminated or t.truncated] == list(ends[ends < STEPS])  # the last is cut by max_steps
+    ended = [i + 1 for i, t in enumerate(dist) if t.terminated or t.truncated]
+    assert ended == list(ends[ends < STEPS])  # the embedded run's last episode is cut by max_steps
 
 
 def test_the_human_driven_fraction_tracks_the_same_budget_in_both(tmp_path: Path) -> None:
