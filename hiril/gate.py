@@ -248,9 +248,11 @@ class GateService:
         gone quiet (10 s: longer than its periodic evaluation) or left holds nothing: the shipper
         keeps its transitions meanwhile."""
         p = self.progress
+        if p is not None and p.done:
+            return "done"  # until a learner says otherwise (one restarted with a higher --episodes)
         if p is None or not self.alive["learner"] or time.monotonic() - self._progress_at > 10.0:
             return None
-        return "done" if p.done else "utd" if p.limit else None
+        return "utd" if p.limit else None
 
     def _paced_by_person(self, book: WorkerBook) -> bool:
         c = self.desk.control(book.worker)

@@ -151,7 +151,8 @@ class LearnerService:
 
         torch.set_num_threads(cfg.threads)
         self.cfg, self.node, self.keys = cfg, node, node.keys
-        self.state = LearnerState(cfg.run_dir, cfg.algo, cfg.agent_config(), cfg.replay, config=cfg.run_config())
+        self.state = LearnerState(cfg.run_dir, cfg.algo, cfg.agent_config(), cfg.replay, config=cfg.run_config(),
+                                  episode_limit=cfg.episodes)
         self.counter = RejectionCounter()
         self.gates: set[str] = set()
         self.presence = node.watch_alive("gate")
@@ -235,9 +236,12 @@ class LearnerService:
         self._serve_blob()
         first = self.tq.get(timeout=0.005 if self.owed() < 1 else 0.0)
         new = 0
-        for item in ([first] if first else []) + self.tq.drain():
-            new += self._take(item.payload, item.key)
         st = self.state
+        for item in ([first] if first else []) + self.tq.drain():
+            done = st.episodes_done
+            new += self._take(item.payload, item.key)
+            if st.episodes_done != done:
+                self._episode_done()
         if self.owed() >= 1:
             self._update()
         self._serve_blob()
@@ -245,18 +249,29 @@ class LearnerService:
             self._next_meta = time.monotonic() + 2.0
             self.node.publish(self.keys.weights_meta, self._meta)
         self._progress()
-        if self.cfg.eval_every and st.episodes_done >= self._next_eval and st.agent is not None:
-            self._next_eval = self.cfg.eval_every * (st.episodes_done // self.cfg.eval_every + 1)
-            self.periodic_eval()
-        if self.cfg.episodes is not None and st.episodes_done >= self.cfg.episodes and not self.finished:
-            self.finished = True
-            log.info("%d episodes finished: the run is complete", st.episodes_done)
-            self._progress(force=True)
         if self.metrics.due():
             self._flush()
         if time.monotonic() >= self._next_ckpt:
             self._next_ckpt = time.monotonic() + self.cfg.checkpoint_every_s
             st.save()
+
+    def _episode_done(self) -> None:
+        """An episode finished: the periodic evaluation and the end of the run happen here, at the
+        episode count hiril.train has them at, after the updates its steps are owed (as there)."""
+        st, cfg = self.state, self.cfg
+        due_eval = cfg.eval_every and st.episodes_done >= self._next_eval and st.agent is not None
+        due_end = cfg.episodes is not None and st.episodes_done >= cfg.episodes and not self.finished
+        if not (due_eval or due_end):
+            return
+        while cfg.train and self.owed() >= 1:
+            self._update()
+        if due_eval:
+            self._next_eval = cfg.eval_every * (st.episodes_done // cfg.eval_every + 1)
+            self.periodic_eval()
+        if due_end:
+            self.finished = True
+            log.info("%d episodes finished: the run is complete", st.episodes_done)
+            self._progress(force=True)
 
     # -- update-to-data ratio ------------------------------------------------------------
     def owed(self) -> float:
@@ -330,6 +345,7 @@ class LearnerService:
              "learner/limited_s": self._limited_s + (time.monotonic() - self._limited_since if self._limited else 0.0),
              **self.counter.as_metrics()}
         v.update({f"learner/from/{k}": n for k, n in st.label_counts.items()})
+        v["learner/episodes_beyond_limit"] = st.beyond_limit
         return v
 
     def _flush(self) -> None:

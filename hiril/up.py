@@ -85,6 +85,11 @@ class UpConfig:
     than this many transitions (None = off; hiril.learner --utd-slack)."""
     view: Annotated[ViewConfig, tyro.conf.OmitArgPrefixes] = field(default_factory=ViewConfig)
     """The workers' training view (hiril.train's --sensor-range, --obs-noise)."""
+    eval_every: int = TrainConfig.eval_every
+    """The learner's periodic greedy evaluation every this many finished episodes (hiril.train's;
+    eval.jsonl, best.pt); 0 = off."""
+    eval_episodes: int = TrainConfig.eval_episodes
+    """Greedy episodes per periodic evaluation."""
     time_limit_s: float | None = None
     """Override the scenario's episode time limit (s)."""
     seconds: float | None = None
@@ -137,7 +142,8 @@ class UpConfig:
         return TrainConfig(algo=self.algo, scenario=self.scenario, seed=self.seed, episodes=self.episodes or 1,
                            operator=self.model[0] if self.operators else "none",  # type: ignore[arg-type]
                            intervention=self.intervention, agent=self.agent, view=self.view, learn=self.learn,
-                           time_limit_s=self.time_limit_s, run_dir=self.run_dir)
+                           time_limit_s=self.time_limit_s, run_dir=self.run_dir, eval_every=self.eval_every,
+                           eval_episodes=self.eval_episodes)
 
 
 def child_args(cfg: UpConfig) -> list[tuple[str, list[str]]]:
@@ -148,7 +154,7 @@ def child_args(cfg: UpConfig) -> list[tuple[str, list[str]]]:
     spin = ["--spin-us", str(cfg.spin_us)] if cfg.spin_us else []
     agent = ["--algo", cfg.algo, "--seed", str(cfg.seed), *cli_flags(cfg.agent)]
     learner = ["--run-dir", str(cfg.run_dir), "--scenario", cfg.scenario, *cli_flags(cfg.learn),
-               *cli_flags(cfg, ("utd_slack", "episodes"))]
+               *cli_flags(cfg, ("utd_slack", "episodes", "eval_every", "eval_episodes"))]
     out = [("hiril.learner", common + agent + learner),
            ("hiril.gate", common + agent + cli_flags(cfg.intervention) + ["--hold-dir", str(cfg.run_dir / "gate")]
             + spin)]

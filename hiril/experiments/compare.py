@@ -15,6 +15,10 @@ process), then ``hiril.evaluate`` on each run, and writes into ``--out``:
   that control noise (paper §6.3, Table 1: success and surviving distance, mean over the
   scenarios ± std over seeds);
 * the exact commands run (``commands.txt``); run directories and job logs stay under ``--runs-root``.
+
+``--runtime distributed --parallel 1`` trains each run with the whole stack instead
+(``hiril.up --episodes``: simulator workers, gate, learner, simulated stations over Zenoh);
+the method, its defaults and the run directories are the same, so the rest is unchanged.
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
@@ -51,13 +56,24 @@ class CompareConfig:
     """> 0: also evaluate every final policy on the eval scenarios except S0 with this control noise
     (fraction of the control range; paper §6.3: 0.05). 0 = no such evaluation."""
     parallel: int = 2
-    """Trainings run at once (each with --threads 1)."""
+    """Trainings run at once (each with --threads 1; distributed: give 1, a stack uses every core)."""
+    runtime: Literal["embedded", "distributed"] = "embedded"
+    """Train with hiril.train (embedded) or with the whole stack, hiril.up --episodes (distributed:
+    --workers simulator workers, --stations simulated stations of --operator); the same method and
+    defaults, the same run directories, evaluated alike."""
+    workers: int = 2
+    """Distributed runtime: simulator workers per training."""
+    stations: int = 2
+    """Distributed runtime: simulated operator stations per training."""
     runs_root: Path = Path("runs/compare")
     extra: str = ""
     """Extra hiril.train arguments as one string, e.g. --extra="--min-hold-steps 5 --tau-risk 0.2"
     (every training otherwise takes hiril.train's defaults)."""
 
     def __post_init__(self) -> None:  # fail before hours of training, not after
+        if self.runtime == "distributed" and (self.operator == "none" or self.workers < 1 or self.stations < 1):
+            raise ValueError("--runtime distributed needs --workers >= 1, --stations >= 1 and an --operator model "
+                             f"(expert, erroneous, novice), got {self.workers}, {self.stations}, {self.operator!r}")
         if not 0.0 <= self.control_noise <= 1.0:
             raise ValueError(f"control_noise is a fraction of the control range in [0, 1] (paper: 0.05), "
                              f"got {self.control_noise}")
@@ -66,9 +82,23 @@ class CompareConfig:
 
 
 def _train_cmd(c: CompareConfig, algo: str, seed: int) -> list[str]:
+    if c.runtime == "distributed":
+        job = f"{algo}__{seed}"
+        return [sys.executable, "-m", "hiril.up", "--algo", algo, "--seed", str(seed), "--scenario", c.scenario,
+                "--episodes", str(c.episodes), "--workers", str(c.workers), "--operators", str(c.stations),
+                "--model", c.operator, "--run", job.replace("__", "-"), "--listen", f"tcp/127.0.0.1:{_free_port()}",
+                "--run-dir", str(c.runs_root / job), *shlex.split(c.extra)]
     return [sys.executable, "-m", "hiril.train", "--algo", algo, "--seed", str(seed), "--scenario", c.scenario,
             "--episodes", str(c.episodes), "--operator", c.operator, "--threads", "1",
             "--run-dir", str(c.runs_root / f"{algo}__{seed}"), "--no-progress", *shlex.split(c.extra)]
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
 
 
 def _eval_cmd(c: CompareConfig, algo: str, seed: int, checkpoint: str = "last.pt", noise: float = 0.0) -> list[str]:

@@ -45,7 +45,7 @@ class LearnerState:
     """Everything the learner must not lose; see the module docstring."""
 
     def __init__(self, run_dir: Path, algo: str, agent_config: Any, replay_config: ReplayConfig,
-                 config: Any = None) -> None:
+                 config: Any = None, episode_limit: int | None = None) -> None:
         self.rundir = RunDir(run_dir)
         self.algo, self.agent_config, self.replay_config = algo, agent_config, replay_config
         self.agent: Any = None
@@ -60,6 +60,8 @@ class LearnerState:
         # episodes per worker: a gate re-sends what a killed learner may have lost (is_duplicate()).
         self.seen: dict[str, dict[int, int]] = {}
         self.duplicates = 0
+        self.episode_limit: int | None = episode_limit
+        self.beyond_limit = 0  # episodes that finished after the limit (in flight when the run ended)
         ckpt = self.rundir.checkpoints / "last.pt"
         offset = 0
         if ckpt.exists():
@@ -128,6 +130,9 @@ class LearnerState:
     def _finish(self, worker: str, episode: int, **extra: Any) -> None:
         rec = self.recorders.pop((worker, episode), None)
         if rec is None:
+            return
+        if self.episode_limit is not None and self.episodes_done >= self.episode_limit:
+            self.beyond_limit += 1  # the run has its --episodes: logged (transitions.log), not a training episode
             return
         self.episodes_done += 1
         if (worker, episode) not in self._written:

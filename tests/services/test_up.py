@@ -31,3 +31,30 @@ def test_up_runs_the_stack_for_the_given_time_and_reports_episodes(tmp_path: Pat
     workers = {json.loads(x)["worker"] for x in (run_dir / "episodes.jsonl").read_text().splitlines()}
     assert workers == {"sim-0", "sim-1"}
     assert (run_dir / "checkpoints" / "last.pt").exists() and (run_dir / "transitions.log").stat().st_size > 8
+
+
+def test_up_stops_after_the_episodes_with_hiril_trains_run_directory(tmp_path: Path) -> None:
+    """--episodes N: the learner stops after N finished episodes of all workers, writes hiril.train's
+    layout (config.json with hiril.train's fields, last.pt, best.pt, eval.jsonl, plots), and
+    hiril.evaluate reads the run as it reads an embedded one."""
+    run_dir = tmp_path / "up"
+    p = subprocess.run(
+        [sys.executable, "-m", "hiril.up", "--workers", "2", "--operators", "1", "--episodes", "4",
+         "--listen", f"tcp/127.0.0.1:{free_port()}", "--run", "upeps", "--run-dir", str(run_dir),
+         "--learning-starts", "16", "--time-limit-s", "3", "--eval-every", "2", "--eval-episodes", "1",
+         "--log-level", "WARNING"],
+        capture_output=True, text=True, timeout=280)
+    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
+    summary = json.loads((run_dir / "up_summary.json").read_text())
+    assert summary["finished"] and summary["episodes"] == 4 and summary["train/updates"] > 0
+    assert 0.0 < summary["learner/utd"] <= 1.0 + 1e-9
+    cfg = json.loads((run_dir / "config.json").read_text())
+    assert cfg["runtime"] == "distributed" and cfg["episodes"] == 4 and cfg["intervention"]["threshold"] == "budget"
+    assert len((run_dir / "episodes.jsonl").read_text().splitlines()) == 4
+    assert [json.loads(x)["episode"] for x in (run_dir / "eval.jsonl").read_text().splitlines()][:2] == [2, 4]
+    for f in ("checkpoints/last.pt", "checkpoints/best.pt", "plots/training.png", "plots/eval.png"):
+        assert (run_dir / f).exists(), f
+    ev = subprocess.run([sys.executable, "-m", "hiril.evaluate", "--run", str(run_dir), "--scenarios", "1",
+                         "--episodes", "1", "--no-progress"], capture_output=True, text=True, timeout=120)
+    assert ev.returncode == 0, ev.stderr[-2000:]
+    assert json.loads((run_dir / "eval.json").read_text())["scenarios"]["1"]["episodes"] == 1

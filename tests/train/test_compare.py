@@ -68,3 +68,20 @@ def test_control_noise_needs_an_unseen_scenario(tmp_path: Path) -> None:
         CompareConfig(out=tmp_path, control_noise=0.05, eval_scenarios="0")
     with pytest.raises(ValueError, match=r"\[0, 1\]"):
         CompareConfig(out=tmp_path, control_noise=1.5)
+
+
+def test_distributed_runtime_trains_each_run_with_hiril_up(tmp_path: Path) -> None:
+    import tyro
+
+    from hiril.experiments.compare import CompareConfig, _train_cmd
+    from hiril.up import UpConfig
+
+    c = CompareConfig(out=tmp_path / "out", runtime="distributed", parallel=1, episodes=40, workers=3, stations=1,
+                      operator="novice", runs_root=tmp_path / "runs", extra="--tau-risk 0.2")
+    cmd = _train_cmd(c, "hiril", 1)
+    assert cmd[1:3] == ["-m", "hiril.up"]
+    up = tyro.cli(UpConfig, args=cmd[3:])
+    assert (up.seed, up.episodes, up.workers, up.operators, up.model) == (1, 40, 3, 1, ("novice",))
+    assert up.run_dir == tmp_path / "runs" / "hiril__1" and up.intervention.tau_risk == 0.2
+    with pytest.raises(ValueError, match="--runtime distributed needs"):
+        CompareConfig(out=tmp_path, runtime="distributed", operator="none")
