@@ -81,7 +81,7 @@ class LearnerConfig(ServiceConfig):
     best.pt, plots, exit 0 (hiril.up --episodes stops the stack then). None = run until SIGTERM."""
     scenario: str = "0"
     """The workers' scenario: the periodic greedy evaluation drives it, and config.json records it."""
-    obs: Literal["kinematic", "bev"] = "kinematic"
+    obs: Literal["kinematic", "bev"] = TrainConfig.obs
     """The workers' observation (for the evaluation env and config.json; the agent takes the
     shape from the transitions)."""
     obs_gaps: bool = EnvConfig.obs_gaps
@@ -131,7 +131,7 @@ class LearnerConfig(ServiceConfig):
 
     def run_config(self) -> dict[str, Any]:
         """config.json of a run this learner starts: hiril.train's fields (so hiril.evaluate and
-        hiril.experiments.compare read it unchanged) plus ``distributed`` with this config.
+        hiril.experiments.compare read it unchanged), ``runtime: distributed`` and ``learner`` (this config).
         hiril.up writes a fuller one (with the gate's and workers' options) before starting it."""
         tc = TrainConfig(algo=self.algo, scenario=self.scenario, seed=self.seed, episodes=self.episodes or 1,
                          obs=self.obs, obs_gaps=self.obs_gaps, obs_slots=self.obs_slots, agent=self.agent,
