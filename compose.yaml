@@ -15,7 +15,7 @@
 # Settings come from the environment or an .env file: HIRIL_IMAGE, HIRIL_BASE_IMAGE,
 # HIRIL_BIND, HIRIL_PORT, HIRIL_RUN, HIRIL_ZENOH_MODE (peer | client), HIRIL_ALGO, HIRIL_SCENARIO,
 # HIRIL_OPERATOR_MODEL. The method's options are the library defaults, the same as
-# `python -m hiril.train`'s and `python -m hiril.up`'s (one source: hiril.intervention,
+# `python -m hiril.train`'s and `python -m hiril.up`'s (one source: hiril.gate.intervention,
 # hiril.agents.options); set one for gate and learner alike in an override file's
 # `command:` (e.g. ["gate", "--tau-risk", "0.2", ...]); tests/test_defaults.py checks that
 # this file sets none of them.

@@ -41,11 +41,11 @@ import numpy as np
 import tyro
 
 from hiril.router import start_router
-from hiril.services import procs
 from hiril.transport.codec import Decoder, Rejected
 from hiril.transport.keys import Keys
 from hiril.transport.messages import ActionCmd, Metrics, StepObs
 from hiril.transport.session import Node
+from hiril.up import procs
 
 CHROMIUM = "/usr/bin/chromium"
 ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",

@@ -19,8 +19,8 @@ import time
 from pathlib import Path
 
 from hiril.agents.options import LearnConfig
-from hiril.intervention import InterventionConfig
-from hiril.train import TrainConfig, Trainer
+from hiril.gate.intervention import InterventionConfig
+from hiril.train.loop import TrainConfig, Trainer
 
 
 def measure(algo: str, args, root: Path) -> dict[str, float]:

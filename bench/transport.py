@@ -6,7 +6,7 @@
 Phases (one router; every service a real process), each in two settings: "sleep" (the
 services' default: a process waiting for its answer sleeps) and "spin" (gate and sims with
 --spin-us: they poll while an answer is due):
-  embedded     hiril.train.Trainer's episode loop in this process, no learning, no takeovers
+  embedded     hiril.train.loop.Trainer's episode loop in this process, no learning, no takeovers
   1 worker     gate (tau huge: no takeovers) + 1 sim + a learner with --no-train taking every
                transition: env steps/s (distributed_vs_embedded), step RTT (sim -> gate -> sim,
                measured by the sim from publishing s_t to receiving its ActionCmd), and the gate's
@@ -37,11 +37,11 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from hiril.router import start_router  # noqa: E402
-from hiril.services import procs  # noqa: E402
 from hiril.transport.codec import Decoder, Rejected  # noqa: E402
 from hiril.transport.keys import Keys  # noqa: E402
 from hiril.transport.messages import Metrics  # noqa: E402
 from hiril.transport.session import Node  # noqa: E402
+from hiril.up import procs  # noqa: E402
 
 RUN = "bench"
 
@@ -53,11 +53,11 @@ def free_port() -> int:
 
 
 def embedded_rate(seconds: float, scenario: str = "0") -> float:
-    """Env steps/s of the embedded trainer (hiril.train.Trainer's own episode loop: propose, Eq. (22),
+    """Env steps/s of the embedded trainer (hiril.train.loop.Trainer's own episode loop: propose, Eq. (22),
     env step, Eq. (25), replay add, metrics) with no learning and no takeovers (tau huge)."""
     from hiril.agents.options import LearnConfig
-    from hiril.intervention import InterventionConfig
-    from hiril.train import TrainConfig, Trainer
+    from hiril.gate.intervention import InterventionConfig
+    from hiril.train.loop import TrainConfig, Trainer
 
     cfg = TrainConfig(scenario=scenario, intervention=InterventionConfig(threshold="fixed", tau_risk=1e9),
                       learn=LearnConfig(learning_starts=10**9), episodes=10**6,

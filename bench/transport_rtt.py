@@ -35,10 +35,10 @@ from typing import Any
 import numpy as np
 import tyro
 
-from hiril.arbitration import Arbiter, ArbitrationConfig, Source
+from hiril.gate.arbitration import Arbiter, ArbitrationConfig, Source
+from hiril.gate.desk import StationDesk
 from hiril.router import start_router
 from hiril.transport.codec import Decoder, Rejected, encode
-from hiril.transport.desk import StationDesk
 from hiril.transport.keys import Keys
 from hiril.transport.messages import ActionCmd, StepObs, obs_to_bytes
 from hiril.transport.session import Node

@@ -23,13 +23,13 @@ from hiril.agents.options import AgentOptions, LearnConfig, applies_to
 from hiril.env.drive_env import EnvConfig
 from hiril.env.training_view import ViewConfig
 from hiril.experiments.compare import CompareConfig
-from hiril.gate import GateConfig
-from hiril.intervention import InterventionConfig
-from hiril.learner import LearnerConfig
+from hiril.gate.intervention import InterventionConfig
+from hiril.gate.service import GateConfig
+from hiril.learner.service import LearnerConfig
 from hiril.replay.buffer import ReplayConfig
-from hiril.sim import SimConfig
-from hiril.train_config import TrainConfig
-from hiril.up import UpConfig, child_args
+from hiril.sim.worker import SimConfig
+from hiril.train.config import TrainConfig
+from hiril.up.stack import UpConfig, child_args
 
 ROOT = Path(__file__).resolve().parents[1]
 ZENOH = {"zenoh": "tcp/127.0.0.1:7447"}
@@ -144,7 +144,7 @@ def test_compose_sets_no_method_option() -> None:
 
 
 def test_a_config_json_of_an_earlier_run_with_flat_options_loads() -> None:
-    from hiril.train_config import config_from_json
+    from hiril.train.config import config_from_json
 
     old = {"algo": "hiril", "seed": 2, "tau_risk": 0.3, "threshold": "fixed", "bc_weight": 50.0,
            "sensor_range": [0, 30], "learning_starts": 100, "updates_per_step": 1, "replay": {"capacity": 1000},

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from hiril.agents import make_agent
-from hiril.gating import Gate
-from hiril.intervention import InterventionConfig
+from hiril.gate.decision import Gate
+from hiril.gate.intervention import InterventionConfig
 
 OBS = (6,)
 

@@ -3,7 +3,15 @@
 import numpy as np
 import pytest
 
-from hiril.intervention import EpisodeInterventions, InterventionConfig, blend, decide, onset, shaped_reward, takeover
+from hiril.gate.intervention import (
+    EpisodeInterventions,
+    InterventionConfig,
+    blend,
+    decide,
+    onset,
+    shaped_reward,
+    takeover,
+)
 
 
 def test_takeover_is_strictly_above_threshold_eq23():
@@ -99,7 +107,7 @@ def test_min_hold_must_be_a_positive_int() -> None:
 
 
 # ---------------------------------------------------------------- the "budget" threshold
-from hiril.intervention import RiskThreshold  # noqa: E402
+from hiril.gate.intervention import RiskThreshold  # noqa: E402
 
 
 def test_fixed_threshold_never_moves():

@@ -1,7 +1,7 @@
 """HiRIL agent (paper §5, Algorithm 1): BIQN critic, TDRD replay priorities, BC on human rows.
 
 - risk = DU(s, a_RL) (Eq. 16-20; dual, epistemic or aleatoric mode), compared with
-  tau_risk in hiril.intervention (Eq. 22-23);
+  tau_risk in hiril.gate.intervention (Eq. 22-23);
 - critic loss Eq. (29)-(31): D1 and D2 rows use the executed action; by default the two
   expectations are pooled separately (E_D1 + E_D2), ``critic_pooling="batch"`` uses one mean;
 - priorities Eq. (28): |mean TD| + eps + [human] exp(DU(s, a_RL) - DU(s, a_H)) with the DU
@@ -78,7 +78,7 @@ class HiRILConfig(DistributionalConfig):
 
 
 class HiRILAgent(DistributionalAgent):
-    """The paper's method. Setting ``tau_risk``/``r_p``/shaping lives in hiril.intervention."""
+    """The paper's method. Setting ``tau_risk``/``r_p``/shaping lives in hiril.gate.intervention."""
 
     name: ClassVar[str] = "hiril"
 

@@ -1,7 +1,7 @@
 """HULA (Singi et al., 2024), the paper's uncertainty-triggered help baseline (§6.1).
 
 Asks for help when the return variance of its distributional critic is high
-(hiril.risk.return_variance, compared with tau_risk in hiril.intervention). It does not
+(hiril.risk.return_variance, compared with tau_risk in hiril.gate.intervention). It does not
 change the learning: no behaviour cloning, no imitation, no risk-difference priority;
 human rows are ordinary off-policy data for the critic (Eq. 27 PER) and the actor
 (-Q-bar on every row). The critic is plain IQN by default (``biqn.bayesian_layers=0``).

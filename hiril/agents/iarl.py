@@ -3,7 +3,7 @@
 The operator decides when to intervene by its own danger judgement (the agent's
 ``risk`` is None; the trainer passes the operator's flag as Delta). Human actions
 replace the exploratory ones, the reward gets the intervention penalty (onset shaping,
-hiril.intervention), and the actor adds behaviour cloning on the human rows:
+hiril.gate.intervention), and the actor adds behaviour cloning on the human rows:
 Eq. (32)'s form, -Q1 on D1 + lambda * ||pi(s) - a_H||^2 on D2. TD3 critic, Eq. (27) PER.
 """
 

@@ -46,7 +46,7 @@ class UpdateStats:
 class Agent(Protocol):
     """The contract the trainer, the learner and the gate service use.
 
-    The takeover decision itself is not here: hiril.intervention.decide compares
+    The takeover decision itself is not here: hiril.gate.intervention.decide compares
     ``risk`` with tau_risk (Eq. 23) or, when ``risk`` is None (IARL), uses the
     operator's own flag.
     """

@@ -19,7 +19,7 @@ from aiohttp import web
 
 from hiril.console.config import ConsoleConfig
 from hiril.console.server import ConsoleServer
-from hiril.services.common import READY, default_id, parse_cli, setup_logging
+from hiril.transport.service import READY, default_id, parse_cli, setup_logging
 
 log = logging.getLogger("hiril.console")
 

@@ -28,7 +28,6 @@ import msgspec
 
 from hiril.console.config import ConsoleConfig
 from hiril.console.progress import OperatorStats, RunProgress
-from hiril.services.common import connect
 from hiril.transport.codec import Decoder, Rejected
 from hiril.transport.messages import (
     EpisodeAbort,
@@ -41,6 +40,7 @@ from hiril.transport.messages import (
     Transition,
     TransitionMessage,
 )
+from hiril.transport.service import connect
 from hiril.transport.session import Node
 from hiril.transport.station import StationClient
 

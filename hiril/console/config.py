@@ -13,8 +13,8 @@ import os
 import re
 from dataclasses import dataclass
 
-from hiril.services.common import ServiceConfig
 from hiril.transport.keys import check_id
+from hiril.transport.service import ServiceConfig
 
 TOKEN_ENV = "HIRIL_CONSOLE_TOKEN"
 MIN_TOKEN_CHARS = 8

@@ -34,8 +34,8 @@ from typing import Literal
 
 import numpy as np
 
-from hiril.experiments.plots import plot_eval_curves, plot_training_curves
-from hiril.experiments.rundir import RunDir
+from hiril.train.plots import plot_eval_curves, plot_training_curves
+from hiril.train.rundir import RunDir
 
 
 @dataclass(frozen=True)
@@ -117,7 +117,7 @@ def _eval_cmd(c: CompareConfig, algo: str, seed: int, checkpoint: str = "last.pt
 
 def _unseen(c: CompareConfig) -> str:
     """The eval scenarios without the training scenario, as hiril.evaluate's --scenarios list."""
-    from hiril.evaluate import parse_scenarios
+    from hiril.train.evaluate import parse_scenarios
 
     rest = [s for s in parse_scenarios(c.eval_scenarios) if s != c.scenario]
     if not rest:

@@ -5,9 +5,13 @@
 - :mod:`hiril.transport.codec`: encode; decode + validate with typed rejection reasons.
 - :mod:`hiril.transport.session`: zenoh configs, client/router sessions, liveliness,
   bounded-queue subscribers (the only module here that imports zenoh).
+- :mod:`hiril.transport.service`: what every service shares (common config fields, ids, the
+  READY line, signals, metrics); :mod:`hiril.transport.station`: the station client;
+  :mod:`hiril.transport.translog`: the durable transition log; :mod:`hiril.transport.weights`:
+  the weights blob and its fetcher.
 
-This package's ``__init__`` imports no zenoh, so pure code (hiril.arbitration) can use
-the codec's reasons without pulling the network stack in. Wire protocol: docs/protocol.md.
+The rejection reasons and the action check are :mod:`hiril.checks` (pure), so the arbiter uses
+them without this package. Wire protocol: docs/protocol.md.
 """
 
 from hiril.transport.codec import Decoder, Reject, Rejected, RejectionCounter, encode

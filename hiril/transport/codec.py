@@ -8,19 +8,18 @@ A received payload becomes either the typed message or a :class:`Rejected` with 
 
 from __future__ import annotations
 
-import enum
 import logging
 import math
 import threading
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Generic, TypeVar, Union, get_args
 
 import msgspec
 import numpy as np
 
+from hiril.checks import Reject, check_action
 from hiril.transport.messages import (
-    ACTION_DIM,
     SCHEMA_VERSION,
     ActionCmd,
     LearnerProgress,
@@ -35,33 +34,6 @@ from hiril.transport.messages import (
 log = logging.getLogger(__name__)
 
 T = TypeVar("T", bound=Message)
-
-
-class Reject(str, enum.Enum):
-    """Why a message was rejected (the value is the metric name suffix)."""
-
-    SCHEMA_VERSION = "schema_version"
-    """``schema`` differs from SCHEMA_VERSION (an incompatible build)."""
-    UNDECODABLE = "undecodable"
-    """Not MessagePack, or fields missing / of the wrong type."""
-    WRONG_TYPE = "wrong_type"
-    """A valid message of a type this key does not carry."""
-    NON_FINITE = "non_finite"
-    """NaN or inf in an action, observation, reward or DU value."""
-    OUT_OF_RANGE = "out_of_range"
-    """Action component outside [-1, 1], wrong action length, or negative DU."""
-    BAD_SHAPE = "bad_shape"
-    """Observation bytes do not match obs_shape."""
-    UNKNOWN_SENDER = "unknown_sender"
-    """Sender id not in the receiver's roster (no liveliness token seen)."""
-    SENDER_MISMATCH = "sender_mismatch"
-    """``sender`` differs from the id in the key it was published on."""
-    NOT_HOLDER = "not_holder"
-    """A station acted on a worker it does not hold (arbitration)."""
-    STALE_EPOCH = "stale_epoch"
-    """Input for a lease of this station that has already ended (arbitration)."""
-    PREEMPT_REFUSED = "preempt_refused"
-    """PreemptRequest refused: requester busy/unready, rank not higher, or worker not held."""
 
 
 @dataclass(frozen=True)
@@ -126,20 +98,6 @@ def encode(msg: Message) -> bytes:
     if not isinstance(msg, Message):
         raise TypeError(f"encode() takes a hiril.transport.messages.Message, got {type(msg).__name__}")
     return _ENCODER.encode(msg)
-
-
-def check_action(action: Iterable[float] | None, what: str = "action") -> tuple[Reject, str] | None:
-    """None when ``action`` is ACTION_DIM finite floats in [-1, 1], else (reason, detail)."""
-    values = list(action) if action is not None else []
-    if len(values) != ACTION_DIM:
-        return Reject.OUT_OF_RANGE, f"{what} has {len(values)} components, expected {ACTION_DIM} (steer, accel)"
-    for v in values:
-        if not math.isfinite(v):
-            return Reject.NON_FINITE, f"{what} {values} has a NaN/inf component"
-    for v in values:
-        if not -1.0 <= v <= 1.0:
-            return Reject.OUT_OF_RANGE, f"{what} {values} has a component outside [-1, 1]"
-    return None
 
 
 def _check_obs(data: bytes, shape: list[int], what: str) -> tuple[Reject, str] | None:

@@ -18,11 +18,10 @@ from typing import Any, Literal
 import msgspec
 import numpy as np
 
+from hiril.checks import ACTION_DIM  # noqa: F401 - part of the message contract: [steer, accel]
+
 SCHEMA_VERSION = 2
 """Minor schema version carried in every message; receivers reject any other value."""
-
-ACTION_DIM = 2
-"""Action = (steer, accel), each in [-1, 1]."""
 
 ControlSource = Literal["rl", "human", "fallback"]
 """Who produced the action a worker applies: the actor, an operator station, or the safe fallback."""

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hiril.intervention import EpisodeInterventions, InterventionConfig, blend, decide
+from hiril.gate.intervention import EpisodeInterventions, InterventionConfig, blend, decide
 from hiril.replay import ReplayBuffer, ReplayConfig, Transition
 
 STEP = 0.25
@@ -96,7 +96,7 @@ def random_return(episodes: int = 256, seed: int = 999) -> float:
 
 def train(agent, steps: int, n_envs: int = 8, mode: str = "none", tau_risk: float = 0.0,
           r_p: float = -0.5, updates_per_step: int = 2, warmup: int = 256, seed: int = 0) -> dict:
-    """Embedded loop over the toy: act, gate (Eq. 22-23 via hiril.intervention), shape (Eq. 25), store, update.
+    """Embedded loop over the toy: act, gate (Eq. 22-23 via hiril.gate.intervention), shape (Eq. 25), store, update.
 
     mode: "none" (no human), "risk" (takeover when agent.risk > tau_risk), "operator" (IARL).
     Returns counters: human steps, takeovers, transitions.

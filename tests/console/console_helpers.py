@@ -15,7 +15,6 @@ from typing import Any
 from waiting import wait_until as _wait_until
 
 from hiril.router import start_router
-from hiril.services import procs
 from hiril.transport.codec import Decoder, Rejected
 from hiril.transport.keys import Keys
 from hiril.transport.messages import (
@@ -27,6 +26,7 @@ from hiril.transport.messages import (
     TransitionMessage,
 )
 from hiril.transport.session import Node
+from hiril.up import procs
 
 RUN = "console"
 CHROMIUM = "/usr/bin/chromium"

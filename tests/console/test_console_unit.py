@@ -16,7 +16,7 @@ from hiril.console.bridge import clamp_action
 from hiril.console.config import ConsoleConfig, is_loopback, token_ok
 from hiril.console.progress import OperatorStats, RunProgress
 from hiril.console.server import same_origin
-from hiril.services import procs
+from hiril.up import procs
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -138,7 +138,7 @@ def test_websocket_login_checks_token_and_name(tmp_path) -> None:
 
 
 def test_up_starts_consoles_on_loopback_ports() -> None:
-    from hiril.up import UpConfig, child_args
+    from hiril.up.stack import UpConfig, child_args
 
     args = child_args(UpConfig(workers=1, operators=0, consoles=2, console_port=9100, listen="tcp/127.0.0.1:9999"))
     consoles = [a for m, a in args if m == "hiril.console"]

@@ -13,7 +13,7 @@ from hiril.nets.bayes import BayesLinear, bayes_linear
 from hiril.nets.critic import BIQNConfig, BIQNCritic
 from hiril.nets.fast import MAX_ROWS, FastPolicy, supports
 from hiril.risk import DUMode, du_from_samples
-from hiril.train import TrainConfig
+from hiril.train.loop import TrainConfig
 
 
 def torch_z(critic: BIQNCritic, obs: np.ndarray, act: np.ndarray, taus: np.ndarray, draws) -> np.ndarray:

@@ -15,11 +15,11 @@ import msgspec
 from waiting import WAIT, wait_until  # noqa: F401 - re-exported for the service tests
 
 from hiril.router import start_router
-from hiril.services import procs
 from hiril.transport.codec import Decoder, Rejected
 from hiril.transport.keys import Keys
 from hiril.transport.messages import ActionCmd, Metrics
 from hiril.transport.session import Node
+from hiril.up import procs
 
 RUN = "svc"
 TAU = 0.00503  # about the median DU(s, a_RL) of the seed-0 initial networks: takeovers come and go
@@ -96,6 +96,7 @@ class Stack:
         self.common = ["--zenoh", self.endpoint, "--zenoh-mode", mode, "--run", RUN, "--metrics-every-s", "0.1",
                        "--log-level", "WARNING"]
         self.learner_args = ["--run-dir", str(run_dir), "--learning-starts", "32", "--publish-every", "20",
+                             "--eval-every", "0",
                              "--checkpoint-every-s", "5", *learner_args]
         self.start("learner", "hiril.learner", self.learner_args)
         self.start("gate", "hiril.gate", ["--threshold", "fixed", "--tau-risk", str(tau), "--max-wait-s", "0.3"])
@@ -139,8 +140,8 @@ class Stack:
 
 
 def decode_log(path: Path) -> list[Any]:
-    from hiril.services.translog import read_records
     from hiril.transport.messages import TransitionMessage
+    from hiril.transport.translog import read_records
 
     dec = msgspec.msgpack.Decoder(TransitionMessage)
     return [dec.decode(p) for _, p in read_records(path)]

@@ -12,12 +12,12 @@ import pytest
 
 from hiril.agents.options import AgentOptions
 from hiril.env.training_view import ViewConfig
-from hiril.gate import GateConfig
-from hiril.learner import LearnerConfig
-from hiril.operator import OperatorConfig
-from hiril.services.common import default_id
-from hiril.sim import SimConfig, episode_seed
-from hiril.up import UpConfig, child_args
+from hiril.gate.service import GateConfig
+from hiril.learner.service import LearnerConfig
+from hiril.sim.worker import SimConfig, episode_seed
+from hiril.station.service import OperatorConfig
+from hiril.transport.service import default_id
+from hiril.up.stack import UpConfig, child_args
 
 
 @pytest.mark.parametrize(("make", "match"), [
@@ -53,7 +53,7 @@ def test_default_ids_are_valid_key_chunks_unique_per_process() -> None:
     ident = default_id("sim")
     assert re.fullmatch(r"sim-[A-Za-z0-9_.\-]+-\d+", ident) and ident.endswith(f"-{os.getpid()}")
     other = subprocess.run([sys.executable, "-c",
-                            "from hiril.services.common import default_id; print(default_id('sim'))"],
+                            "from hiril.transport.service import default_id; print(default_id('sim'))"],
                            capture_output=True, text=True, timeout=60, check=True).stdout.strip()
     assert other != ident
 

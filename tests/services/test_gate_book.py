@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from hiril.intervention import InterventionConfig
-from hiril.services.gate_book import InFlight, WorkerBook, make_transition
+from hiril.gate.book import InFlight, WorkerBook, make_transition
+from hiril.gate.intervention import InterventionConfig
 from hiril.transport.codec import Decoder, encode
 from hiril.transport.messages import StepObs, Transition, obs_to_bytes
 

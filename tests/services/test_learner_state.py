@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 import torch
 
+from hiril.learner.state import LearnerState, to_replay
 from hiril.replay.buffer import ReplayConfig
-from hiril.services.learner_state import LearnerState, to_replay
-from hiril.train import TrainConfig
+from hiril.train.loop import TrainConfig
 from hiril.transport.codec import encode
 from hiril.transport.messages import EpisodeAbort, Transition, obs_to_bytes
 

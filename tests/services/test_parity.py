@@ -18,11 +18,11 @@ import pytest
 from stack_helpers import decode_log, free_port, wait_until
 
 from hiril.agents.options import LearnConfig
-from hiril.intervention import InterventionConfig, RiskThreshold
+from hiril.gate.intervention import InterventionConfig, RiskThreshold
 from hiril.router import start_router
-from hiril.services import procs
-from hiril.train import TrainConfig, Trainer
+from hiril.train.loop import TrainConfig, Trainer
 from hiril.transport.messages import Transition
+from hiril.up import procs
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(600)]
 

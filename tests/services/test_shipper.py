@@ -1,4 +1,4 @@
-"""hiril.services.shipper.TransitionShipper on a fake clock: hold while no learner, drain in
+"""hiril.gate.shipper.TransitionShipper on a fake clock: hold while no learner, drain in
 order at a bounded rate, drop the oldest beyond hold_mb, re-send the last resend_s when a
 learner comes back. (The stack tests exercise the same paths through real processes.)"""
 
@@ -9,9 +9,9 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from hiril.services.shipper import HELD_PER_10MS, TransitionShipper, approx_size
-from hiril.services.translog import read_records
+from hiril.gate.shipper import HELD_PER_10MS, TransitionShipper, approx_size
 from hiril.transport.messages import Transition, obs_to_bytes
+from hiril.transport.translog import read_records
 
 
 @dataclass

@@ -113,7 +113,7 @@ def test_sim_workers_send_the_training_view(stack: Stack) -> None:
     --sensor-range 0 60, the trainer's), drawn from the worker's episode seed."""
     from hiril.env.observation import EGO_FEATURES, VEHICLE_FEATURES
     from hiril.env.training_view import TrainingView
-    from hiril.sim import episode_seed
+    from hiril.sim.worker import episode_seed
 
     trs = transitions(stack)
     fewer_at_reset = 0

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from hiril.services.translog import MAGIC, TransitionLog, read_records
+from hiril.transport.translog import MAGIC, TransitionLog, read_records
 
 
 def test_records_round_trip_in_order_with_offsets(tmp_path: Path) -> None:

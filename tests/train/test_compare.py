@@ -74,7 +74,7 @@ def test_distributed_runtime_trains_each_run_with_hiril_up(tmp_path: Path) -> No
     import tyro
 
     from hiril.experiments.compare import CompareConfig, _train_cmd
-    from hiril.up import UpConfig
+    from hiril.up.stack import UpConfig
 
     c = CompareConfig(out=tmp_path / "out", runtime="distributed", parallel=1, episodes=40, workers=3, stations=1,
                       operator="novice", runs_root=tmp_path / "runs", extra="--tau-risk 0.2")

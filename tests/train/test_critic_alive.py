@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 
-from hiril.train import TrainConfig, Trainer
+from hiril.train.loop import TrainConfig, Trainer
 
 
 def _last_hidden(critic, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:

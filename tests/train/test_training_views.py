@@ -12,7 +12,7 @@ import pytest
 
 from hiril.agents.options import LearnConfig
 from hiril.env.training_view import ViewConfig
-from hiril.train import TrainConfig, Trainer
+from hiril.train.loop import TrainConfig, Trainer
 
 
 def _replay_obs(tmp_path: Path, name: str, noise: float) -> tuple[np.ndarray, Trainer]:
@@ -84,7 +84,7 @@ def test_bad_sensor_range_is_refused_and_bev_runs_without_it(tmp_path: Path) -> 
 
 
 def test_evaluation_uses_the_observation_the_run_trained_on() -> None:
-    from hiril.evaluate import env_for_run
+    from hiril.train.evaluate import env_for_run
 
     for cfg, gaps in (({"obs": "kinematic", "obs_gaps": True}, True), ({"obs": "kinematic", "obs_gaps": False}, False),
                       ({"obs": "kinematic"}, False)):  # a run from before the switch: centre offsets
@@ -105,7 +105,7 @@ def test_evaluation_uses_the_observation_the_run_trained_on() -> None:
 
 def test_obs_slots_option_is_checked_and_reaches_the_trainer_and_sim_envs(tmp_path: Path) -> None:
     from hiril.env.observation import EGO_FEATURES, VEHICLE_FEATURES
-    from hiril.sim import SimConfig
+    from hiril.sim.worker import SimConfig
 
     for make in (TrainConfig, lambda **kw: SimConfig(zenoh="tcp/127.0.0.1:7447", **kw)):
         with pytest.raises(ValueError, match="--obs-slots must be one of"):
@@ -127,7 +127,7 @@ def test_sim_worker_publishes_the_training_view_per_episode_reproducibly() -> No
     from hiril.env import DriveEnv
     from hiril.env.observation import EGO_FEATURES, VEHICLE_FEATURES
     from hiril.env.training_view import TrainingView
-    from hiril.sim import SimConfig, episode_seed
+    from hiril.sim.worker import SimConfig, episode_seed
 
     assert SimConfig(zenoh="tcp/127.0.0.1:7447").view == TrainConfig().view  # same default
     with pytest.raises(ValueError, match="0 <= lo <= hi"):

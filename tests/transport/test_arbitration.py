@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from hiril.arbitration import (
+from hiril.gate.arbitration import (
     SAFE_FALLBACK_ACTION,
     Arbiter,
     ArbitrationConfig,
@@ -254,7 +254,7 @@ def test_config_validation_says_what_to_fix() -> None:
 
 
 def test_arbitration_imports_no_zenoh() -> None:
-    code = "import sys, hiril.arbitration; print(any(m.split('.')[0] == 'zenoh' for m in sys.modules))"
+    code = "import sys, hiril.gate.arbitration; print(any(m.split('.')[0] == 'zenoh' for m in sys.modules))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "False"

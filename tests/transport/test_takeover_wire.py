@@ -13,10 +13,10 @@ from typing import Any
 
 import pytest
 
-from hiril.arbitration import Arbiter, ArbitrationConfig, Revoked, Source
+from hiril.gate.arbitration import Arbiter, ArbitrationConfig, Revoked, Source
+from hiril.gate.desk import StationDesk
 from hiril.router import RouterProcess
 from hiril.transport.codec import encode
-from hiril.transport.desk import StationDesk
 from hiril.transport.keys import Keys
 from hiril.transport.messages import LeaseGrant, LeaseRevoke, OperatorInput, Preemption, StationStatus
 from hiril.transport.session import Node

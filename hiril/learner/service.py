@@ -3,7 +3,7 @@
     python -m hiril.learner --zenoh tcp/HOST:7447 --run default --algo hiril --run-dir runs/dist
 
 Takes the gate's labelled Transitions (``transitions/<worker>``), appends each one to the
-durable log ``<run-dir>/transitions.log`` (hiril.services.translog) *before* adding it to
+durable log ``<run-dir>/transitions.log`` (hiril.transport.translog) *before* adding it to
 the prioritized replay, makes ``updates_per_step`` agent updates per transition after
 ``learning_starts`` (Algorithm 1, the same ``BaseAgent.update`` as the embedded trainer),
 publishes a new weights version every ``publish_every`` updates, fills one
@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import logging
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -31,9 +32,14 @@ from hiril.agents import AgentConfig
 from hiril.agents.options import AgentOptions, Algo, LearnConfig
 from hiril.env.drive_env import EnvConfig
 from hiril.env.observation import check_slots
-from hiril.experiments.rundir import jsonable
+from hiril.learner.state import LearnerState
 from hiril.replay.buffer import ReplayConfig
-from hiril.services.common import (
+from hiril.train.config import TrainConfig
+from hiril.train.rundir import jsonable
+from hiril.transport.codec import Decoder, Reject, Rejected, RejectionCounter
+from hiril.transport.keys import check_id
+from hiril.transport.messages import EpisodeAbort, LearnerProgress, TransitionMessage, WeightsMeta
+from hiril.transport.service import (
     MetricsTicker,
     ServiceConfig,
     announce_ready,
@@ -42,13 +48,8 @@ from hiril.services.common import (
     setup_logging,
     stop_on_signals,
 )
-from hiril.services.learner_state import LearnerState
-from hiril.services.weights import encode_policy, sha256
-from hiril.train_config import TrainConfig
-from hiril.transport.codec import Decoder, Reject, Rejected, RejectionCounter
-from hiril.transport.keys import check_id
-from hiril.transport.messages import EpisodeAbort, LearnerProgress, TransitionMessage, WeightsMeta
 from hiril.transport.session import Node
+from hiril.transport.weights import encode_policy, sha256
 
 log = logging.getLogger("hiril.learner")
 DRAIN_QUIET_S = 0.1  # at shutdown, a transition queue quiet this long is taken to be empty (s)
@@ -144,13 +145,14 @@ class LearnerConfig(ServiceConfig):
 class LearnerService:
     """The learner's loop on an open node (role "learner"); :meth:`run_once` is one pass."""
 
-    def __init__(self, cfg: LearnerConfig, node: Node) -> None:
+    def __init__(self, cfg: LearnerConfig, node: Node, stop: threading.Event | None = None) -> None:
         import torch
 
         import hiril.agents  # noqa: F401 - import before READY, not on the first transition
 
         torch.set_num_threads(cfg.threads)
         self.cfg, self.node, self.keys = cfg, node, node.keys
+        self.stop = stop or threading.Event()  # set on SIGTERM: a periodic evaluation ends early
         self.state = LearnerState(cfg.run_dir, cfg.algo, cfg.agent_config(), cfg.replay, config=cfg.run_config(),
                                   episode_limit=cfg.episodes)
         self.counter = RejectionCounter()
@@ -259,7 +261,7 @@ class LearnerService:
         """An episode finished: the periodic evaluation and the end of the run happen here, at the
         episode count hiril.train has them at, after the updates its steps are owed (as there)."""
         st, cfg = self.state, self.cfg
-        due_eval = cfg.eval_every and st.episodes_done >= self._next_eval and st.agent is not None
+        due_eval = cfg.eval_every and cfg.train and st.episodes_done >= self._next_eval and st.agent is not None
         due_end = cfg.episodes is not None and st.episodes_done >= cfg.episodes and not self.finished
         if not (due_eval or due_end):
             return
@@ -316,10 +318,10 @@ class LearnerService:
             limit=limit and not self.finished, done=self.finished, t_ns=time.time_ns()), block=False)
 
     # -- periodic evaluation ----------------------------------------------------------------
-    def periodic_eval(self) -> dict[str, float]:
+    def periodic_eval(self) -> dict[str, float] | None:
         """hiril.train's periodic greedy evaluation, here: the workers wait (the limiter holds them,
         and no transitions are taken meanwhile)."""
-        from hiril.evaluate import periodic_eval
+        from hiril.train.evaluate import periodic_eval
 
         if self._eval_env is None:
             from hiril.env import DriveEnv, EnvConfig  # libsumo: only when an evaluation runs
@@ -330,7 +332,7 @@ class LearnerService:
         self._progress(force=True)
         row, self._best = periodic_eval(st.rundir, self._eval_env, st.agent, st.episodes_done, st.received,
                                         self.cfg.eval_seed, self.cfg.eval_episodes, self._best,
-                                        self.state.rundir.config())
+                                        self.state.rundir.config(), stop=self.stop.is_set)
         return row
 
     def values(self) -> dict[str, float]:
@@ -376,7 +378,7 @@ class LearnerService:
 
     def _plot(self) -> None:
         """plots/training.png and plots/eval.png, as hiril.train draws them."""
-        from hiril.experiments.plots import plot_eval_curves, plot_training_curves
+        from hiril.train.plots import plot_eval_curves, plot_training_curves
 
         rd = self.state.rundir
         label = f"{self.cfg.algo} seed {self.cfg.seed} (distributed)"
@@ -395,7 +397,7 @@ def main(argv: list[str] | None = None) -> int:
     node = connect(cfg, "learner", cfg.learner_id)
     service = None
     try:
-        service = LearnerService(cfg, node)
+        service = LearnerService(cfg, node, stop)
         node.announce()
         announce_ready("learner", node.ident, cfg.zenoh)
         while not stop.is_set() and not service.finished:

@@ -3,9 +3,9 @@
     python -m hiril.gate --zenoh tcp/HOST:7447 --run default --algo hiril --tau-risk 1.0
 
 Every loop it takes in the workers' StepObs, computes a_RL and DU(s, a_RL) for all
-workers waiting for an action in ONE batched call (:class:`hiril.gating.Gate`, the
+workers waiting for an action in ONE batched call (:class:`hiril.gate.decision.Gate`, the
 object the embedded trainer uses), decides takeovers by Eq. (23), arbitrates the
-operator stations (:class:`hiril.transport.desk.StationDesk`), answers each worker with
+operator stations (:class:`hiril.gate.desk.StationDesk`), answers each worker with
 an ActionCmd (a_RL, the lease holder's a_H, or the safe fallback; Eq. (22)), and ships
 each completed step as a labelled Transition (Eq. (24), onset shaping Eq. (25)) to the
 learner. A worker that waits for a station never blocks the others: waiting is a
@@ -28,22 +28,12 @@ from typing import Any
 
 import numpy as np
 
-from hiril.arbitration import Arbiter, Granted, Source
-from hiril.services.common import (
-    MetricsTicker,
-    announce_ready,
-    connect,
-    default_id,
-    parse_cli,
-    setup_logging,
-    stop_on_signals,
-)
-from hiril.services.gate_book import InFlight, Proposal, WorkerBook, make_transition
-from hiril.services.gate_config import GateConfig
-from hiril.services.shipper import TransitionShipper
-from hiril.services.weights import WeightFetcher
+from hiril.gate.arbitration import Arbiter, Granted, Source
+from hiril.gate.book import InFlight, Proposal, WorkerBook, make_transition
+from hiril.gate.config import GateConfig
+from hiril.gate.desk import StationDesk
+from hiril.gate.shipper import TransitionShipper
 from hiril.transport.codec import Decoder, Reject, Rejected, RejectionCounter
-from hiril.transport.desk import StationDesk
 from hiril.transport.messages import (
     ActionCmd,
     EpisodeAbort,
@@ -52,7 +42,17 @@ from hiril.transport.messages import (
     WeightsMeta,
     obs_from_bytes,
 )
+from hiril.transport.service import (
+    MetricsTicker,
+    announce_ready,
+    connect,
+    default_id,
+    parse_cli,
+    setup_logging,
+    stop_on_signals,
+)
 from hiril.transport.session import Node
+from hiril.transport.weights import WeightFetcher
 
 log = logging.getLogger("hiril.gate")
 
@@ -113,7 +113,7 @@ class GateService:
         if self.agent is not None:
             return
         from hiril.agents import make_agent
-        from hiril.gating import Gate
+        from hiril.gate.decision import Gate
 
         self.agent = make_agent(self.cfg.algo, obs_shape, 2, self.cfg.agent_config())
         self.gate = Gate(self.agent, self.cfg.intervention, has_operator=self.cfg.algo != "td3")
@@ -318,7 +318,7 @@ class GateService:
             if li is None or li.worker != w or li.epoch != c.epoch or li.step != book.step:
                 return  # a simulated station answers each step: wait for its input for this one
         c = self.desk.decide(w)  # counted in human/* stats
-        source = c.source.value  # "rl" | "human" | "fallback" (hiril.gating.SOURCES)
+        source = c.source.value  # "rl" | "human" | "fallback" (hiril.gate.decision.SOURCES)
         st = self.gate.settle(book.obs, p.a_rl, p.du_rl, source, c.action)  # Eq. (22), labels, the budget
         self.desk.tau = self.gate.tau_risk
         a_rl = [float(x) for x in st.a_rl]

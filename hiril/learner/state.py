@@ -13,13 +13,13 @@ from typing import Any
 import numpy as np
 import torch
 
-from hiril.experiments.rundir import RunDir
 from hiril.metrics import EpisodeRecorder
 from hiril.replay.buffer import ReplayBuffer, ReplayConfig
 from hiril.replay.buffer import Transition as ReplayTransition
-from hiril.services.translog import TransitionLog, read_records
+from hiril.train.rundir import RunDir
 from hiril.transport.codec import Decoder, Rejected
 from hiril.transport.messages import EpisodeAbort, Transition, TransitionMessage, obs_from_bytes
+from hiril.transport.translog import TransitionLog, read_records
 
 log = logging.getLogger(__name__)
 

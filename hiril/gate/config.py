@@ -10,10 +10,10 @@ import tyro
 
 from hiril.agents import AgentConfig
 from hiril.agents.options import AgentOptions, Algo
-from hiril.arbitration import ArbitrationConfig
-from hiril.intervention import InterventionConfig
-from hiril.services.common import ServiceConfig, check_spin_us
+from hiril.gate.arbitration import ArbitrationConfig
+from hiril.gate.intervention import InterventionConfig
 from hiril.transport.keys import check_id
+from hiril.transport.service import ServiceConfig, check_spin_us
 
 
 @dataclass(frozen=True)
@@ -28,7 +28,7 @@ class GateConfig(ServiceConfig):
     """Agent seed (must match the learner's: both start from the same version-0 networks)."""
     intervention: Annotated[InterventionConfig, tyro.conf.OmitArgPrefixes] = field(
         default_factory=InterventionConfig)
-    """Who drives (hiril.intervention.InterventionConfig, as hiril.train nests it). The adapted
+    """Who drives (hiril.gate.intervention.InterventionConfig, as hiril.train nests it). The adapted
     budget threshold lives in the gate's memory: a restarted gate starts again from --tau-risk."""
     agent: Annotated[AgentOptions, tyro.conf.OmitArgPrefixes] = field(default_factory=AgentOptions)
     """Agent options (hiril.agents.options; must match the learner's: the gate acts and scores DU

@@ -9,7 +9,7 @@ A worker is in one of three states:
 
 :func:`make_transition` builds the labelled Transition message from the step that was
 in flight and the StepObs that answered it, with the Eq. (25) onset shaping from the
-worker's :class:`~hiril.intervention.EpisodeInterventions`.
+worker's :class:`~hiril.gate.intervention.EpisodeInterventions`.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from hiril.intervention import EpisodeInterventions, InterventionConfig
+from hiril.gate.intervention import EpisodeInterventions, InterventionConfig
 from hiril.transport.messages import StepObs, Transition
 
 

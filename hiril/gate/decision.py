@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hiril.intervention import InterventionConfig, RiskThreshold, blend, decide
+from hiril.gate.intervention import InterventionConfig, RiskThreshold, blend, decide
 
 __all__ = ["GateDecision", "Settled", "Gate", "GATED_BY_RISK", "GATED_BY_OPERATOR", "SOURCES"]
 

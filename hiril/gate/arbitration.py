@@ -27,7 +27,7 @@ from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
-from hiril.transport.codec import Reject, check_action
+from hiril.checks import Reject, check_action
 
 SAFE_FALLBACK_ACTION: tuple[float, float] = (0.0, -1.0)
 """Default fallback: wheel straight, full brake. At the task's 3-10 m/s the ego stops

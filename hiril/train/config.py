@@ -22,7 +22,7 @@ from hiril.agents.options import AgentOptions, Algo, LearnConfig
 from hiril.env.drive_env import EnvConfig
 from hiril.env.observation import check_slots
 from hiril.env.training_view import ViewConfig
-from hiril.intervention import InterventionConfig
+from hiril.gate.intervention import InterventionConfig
 from hiril.replay.buffer import ReplayConfig
 
 OperatorName = Literal["expert", "erroneous", "novice", "none"]
@@ -47,7 +47,7 @@ class TrainConfig:
     intervention: Annotated[InterventionConfig, tyro.conf.OmitArgPrefixes] = field(
         default_factory=InterventionConfig)
     """Who drives: the takeover threshold (Eq. 22-23) and its budget rule, the minimum hold,
-    the Eq. (25) onset shaping (hiril.intervention.InterventionConfig; hiril.gate nests the same)."""
+    the Eq. (25) onset shaping (hiril.gate.intervention.InterventionConfig; hiril.gate nests the same)."""
     agent: Annotated[AgentOptions, tyro.conf.OmitArgPrefixes] = field(default_factory=AgentOptions)
     """Agent options and ablation switches (hiril.agents.options; each applies to the algorithms
     that have it, and one given to an algorithm without it is refused)."""

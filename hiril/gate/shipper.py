@@ -11,7 +11,7 @@ memory while none is, re-sent when one comes back (hiril.gate, docs/distributed.
 ``hold_mb`` 0 sends regardless: nothing is held or re-sent.
 
 With a ``spool`` file (``hiril.gate --hold-dir``) what is held is also appended there
-(hiril.services.translog's record format, each message as it goes on the wire), so a gate
+(hiril.transport.translog's record format, each message as it goes on the wire), so a gate
 killed while it holds loses nothing: the next gate of the run loads the spool at start and
 sends it first (the learner drops what it already has: learner/duplicates). The spool is
 emptied whenever the backlog is. The re-send of the last resend_s is memory only: it repeats
@@ -30,9 +30,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from hiril.services.translog import TransitionLog, read_records
 from hiril.transport.codec import Decoder, Rejected, encode
 from hiril.transport.messages import TransitionMessage
+from hiril.transport.translog import TransitionLog, read_records
 
 log = logging.getLogger("hiril.gate")
 
@@ -60,7 +60,7 @@ class TransitionShipper:
         self._next_drain = 0.0
         self._learner_since: float | None = None  # when a learner was first seen alive (None: none is)
         self.spool_path = spool
-        self._spool: Any = None  # hiril.services.translog.TransitionLog while spooling
+        self._spool: Any = None  # hiril.transport.translog.TransitionLog while spooling
         self._lock: Any = None
         if spool is not None:
             if key_of is None:

@@ -37,7 +37,10 @@ import tyro
 from hiril.env.drive_env import EnvConfig
 from hiril.env.observation import check_slots
 from hiril.env.training_view import TrainingView, ViewConfig, episode_seed
-from hiril.services.common import (
+from hiril.transport.codec import Decoder, Rejected
+from hiril.transport.keys import check_id
+from hiril.transport.messages import ActionCmd, StepObs, obs_to_bytes
+from hiril.transport.service import (
     MetricsTicker,
     ServiceConfig,
     announce_ready,
@@ -48,9 +51,6 @@ from hiril.services.common import (
     setup_logging,
     stop_on_signals,
 )
-from hiril.transport.codec import Decoder, Rejected
-from hiril.transport.keys import check_id
-from hiril.transport.messages import ActionCmd, StepObs, obs_to_bytes
 from hiril.transport.session import Node
 
 log = logging.getLogger("hiril.sim")

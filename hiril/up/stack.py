@@ -32,15 +32,15 @@ import zenoh
 
 from hiril.agents.options import AgentOptions, Algo, LearnConfig
 from hiril.env.training_view import ViewConfig
-from hiril.experiments.rundir import RunDir, jsonable
-from hiril.intervention import InterventionConfig
-from hiril.learner import LearnerConfig
+from hiril.gate.intervention import InterventionConfig
+from hiril.learner.service import LearnerConfig
 from hiril.metrics import EpisodeMetrics, summarize
-from hiril.services.common import check_spin_us, cli_flags, parse_cli, setup_logging, stop_on_signals
-from hiril.services.procs import ServiceProcess, start
-from hiril.train_config import TrainConfig
+from hiril.train.config import TrainConfig
+from hiril.train.rundir import RunDir, jsonable
 from hiril.transport.keys import Keys
+from hiril.transport.service import check_spin_us, cli_flags, parse_cli, setup_logging, stop_on_signals
 from hiril.transport.session import MODES, check_endpoint, router_config
+from hiril.up.procs import ServiceProcess, start
 
 log = logging.getLogger("hiril.up")
 
@@ -75,7 +75,7 @@ class UpConfig:
     until SIGTERM / Ctrl-C."""
     intervention: Annotated[InterventionConfig, tyro.conf.OmitArgPrefixes] = field(
         default_factory=InterventionConfig)
-    """Who drives (the gate's; hiril.intervention.InterventionConfig, as hiril.train nests it)."""
+    """Who drives (the gate's; hiril.gate.intervention.InterventionConfig, as hiril.train nests it)."""
     agent: Annotated[AgentOptions, tyro.conf.OmitArgPrefixes] = field(default_factory=AgentOptions)
     """Agent options (the gate's and the learner's; hiril.agents.options)."""
     learn: Annotated[LearnConfig, tyro.conf.OmitArgPrefixes] = field(default_factory=LearnConfig)

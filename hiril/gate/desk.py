@@ -1,4 +1,4 @@
-"""Gate side of the takeover protocol: the :class:`~hiril.arbitration.Arbiter` on the wire.
+"""Gate side of the takeover protocol: the :class:`~hiril.gate.arbitration.Arbiter` on the wire.
 
 :class:`StationDesk` subscribes every station's input and status keys and the
 stations' liveliness, decodes and validates what arrives (counting rejections),
@@ -13,7 +13,7 @@ from __future__ import annotations
 import logging
 import time
 
-from hiril.arbitration import Arbiter, Control, Event, FallbackEngaged, Granted, Preempted, Queued, Revoked
+from hiril.gate.arbitration import Arbiter, Control, Event, FallbackEngaged, Granted, Preempted, Queued, Revoked
 from hiril.transport.codec import Decoder, Reject, Rejected, RejectionCounter
 from hiril.transport.messages import (
     Handback,

@@ -3,7 +3,7 @@
     python -m hiril.train --algo hiril --scenario 0 --seed 0 --episodes 400 --operator expert
 
 Algorithm 1 of the paper, one update per env step. Writes a run directory (see
-hiril.experiments.rundir) with the resolved config, per-episode metrics, training stats,
+hiril.train.rundir) with the resolved config, per-episode metrics, training stats,
 checkpoints and PNG plots. ``--resume DIR`` continues a run from its last checkpoint.
 """
 
@@ -20,13 +20,13 @@ import torch
 
 from hiril.agents import BaseAgent, make_agent
 from hiril.env.training_view import TrainingView, episode_seed
-from hiril.experiments.plots import plot_eval_curves, plot_training_curves
-from hiril.experiments.rundir import RunDir, jsonable, run_name
-from hiril.gating import Gate
-from hiril.intervention import EpisodeInterventions
+from hiril.gate.decision import Gate
+from hiril.gate.intervention import EpisodeInterventions
 from hiril.metrics import EpisodeMetrics, EpisodeRecorder, RollingSummary
 from hiril.replay.buffer import ReplayBuffer, Transition
-from hiril.train_config import TrainConfig, config_from_json
+from hiril.train.config import TrainConfig, config_from_json
+from hiril.train.plots import plot_eval_curves, plot_training_curves
+from hiril.train.rundir import RunDir, jsonable, run_name
 
 log = logging.getLogger(__name__)
 
@@ -165,10 +165,10 @@ class Trainer:
         self.rundir.append("train_stats.jsonl", rec)
         self._stats_acc.clear()
 
-    def periodic_eval(self) -> dict[str, float]:
+    def periodic_eval(self) -> dict[str, float] | None:
         """Greedy actor on validation seeds of the training scenario (same env; the next
         training episode resets it with its own seed, so training is unchanged)."""
-        from hiril.evaluate import periodic_eval
+        from hiril.train.evaluate import periodic_eval
 
         c = self.config
         row, self.best = periodic_eval(self.rundir, self.env, self.agent, self.episode, self.total_steps, c.eval_seed,

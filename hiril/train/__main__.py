@@ -1,0 +1,7 @@
+"""``python -m hiril.train``: see :mod:`hiril.train.loop`."""
+
+import sys
+
+from hiril.train.loop import main
+
+sys.exit(main())
