@@ -2,8 +2,7 @@
 
 Runs one seeded episode of the scripted expert on a scenario, writes the rendered
 top-down view of its last frame (with the ego's path drawn in) to a PNG, and prints
-the episode's success and distance.  This is the README's main job until the
-trainer exists.
+the episode's success and distance: a look at the task without training anything.
 """
 
 from __future__ import annotations

@@ -25,12 +25,12 @@ def test_hiril_hands_over_exactly_where_du_exceeds_tau() -> None:
     agent = make_agent("hiril", OBS, 2)
     obs = _obs(64)
     low = Gate(agent, fixed(0.0), has_operator=True).propose(obs, explore=False)
-    assert np.all(low.risk_rl > 0) and low.delta.all()  # DU > 0 everywhere: all hand over
+    assert np.all(low.du_rl > 0) and low.delta.all()  # DU > 0 everywhere: all hand over
     high = Gate(agent, fixed(1e9), has_operator=True).propose(obs, explore=False)
     assert not high.delta.any()
-    tau = float(np.median(high.risk_rl))
+    tau = float(np.median(high.du_rl))
     d = Gate(agent, fixed(tau), has_operator=True).propose(obs, explore=False)
-    assert np.array_equal(d.delta, d.risk_rl > tau)  # Eq. (23), row by row, on the risk it scored
+    assert np.array_equal(d.delta, d.du_rl > tau)  # Eq. (23), row by row, on the risk it scored
 
 
 def test_no_operator_means_no_takeover_whatever_the_risk() -> None:
@@ -50,7 +50,7 @@ def test_iarl_follows_the_operators_judgement() -> None:
 
 def test_td3_never_asks_for_help() -> None:
     d = Gate(make_agent("td3", OBS, 2), fixed(0.0), has_operator=True).propose(_obs(8), False)
-    assert not d.delta.any() and np.all(d.risk_rl == 0)
+    assert not d.delta.any() and np.all(d.du_rl == 0)
 
 
 def test_holding_rows_stay_with_the_operator() -> None:

@@ -159,7 +159,7 @@ class BaseAgent:
         self.critic = self._build_critic(init_gen).to(self.device)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
-        # Fused Adam: same update rule, one kernel for all tensors (measured ~3x faster step on CPU).
+        # Fused Adam: same update rule, one kernel for all tensors.
         fused = self.device.type in ("cpu", "cuda")
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=config.actor_lr, fused=fused)
         self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=config.critic_lr, fused=fused)

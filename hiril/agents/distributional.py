@@ -19,7 +19,7 @@ from torch import Tensor, nn
 from hiril.agents.base import AgentConfig, BaseAgent, CriticStep
 from hiril.agents.objectives import pool_batch
 from hiril.nets.critic import BIQNConfig, BIQNCritic
-from hiril.nets.losses import biqn_td_target, quantile_huber_loss
+from hiril.nets.losses import biqn_critic_terms
 
 __all__ = ["DistributionalConfig", "DistributionalAgent"]
 
@@ -61,23 +61,14 @@ class DistributionalAgent(BaseAgent):
 
     def _critic_step(self, b: dict[str, Tensor], next_act: Tensor) -> CriticStep:
         cfg = self.config.biqn
-        m, n, g = cfg.k_theta, cfg.k_tau, self.gen_learn
-        # Eq. (13) target, treated as a constant.                 batch x M x N'
-        target = biqn_td_target(self.critic_target, b["reward"], b["next_obs"], next_act, b["terminated"],
-                                self.config.gamma, m, n, g)
-        if self.config.target_drop > 0:  # TQC truncation: keep the N' - d lowest target samples per theta
-            target = target.sort(dim=-1).values[..., : n - self.config.target_drop]
-        taus = self.critic.sample_taus(b["obs"].shape[0], n, g)  # batch x N
-        z = self.critic(b["obs"], b["action"], taus, m, g)  # batch x M x N
-        _, per_sample = quantile_huber_loss(z, target, taus, cfg.kappa, None)  # [B], with grad
-        loss = self._pool_critic(per_sample, b["delta"], b["weights"])
-        kl = self.critic.kl()
+        t = biqn_critic_terms(self.critic, self.critic_target, b["obs"], b["action"], b["reward"], b["next_obs"],
+                              next_act, b["terminated"], self.config.gamma, cfg.k_theta, cfg.k_tau, cfg.kappa,
+                              self.config.target_drop, self.gen_learn)  # Eq. (13) target, Eq. (15) per row
+        loss = self._pool_critic(t.per_sample, b["delta"], b["weights"])  # Eq. (29)
         if cfg.kl_weight > 0:
-            loss = loss + cfg.kl_weight * kl
-        q_bar = z.detach().mean(dim=(1, 2))  # [B]
-        target_mean = target.mean(dim=(1, 2))  # [B]
-        return CriticStep(loss=loss, td_error=target_mean - q_bar, q_mean=float(q_bar.mean()),
-                          target_mean=float(target_mean.mean()), kl=float(kl.detach()))
+            loss = loss + cfg.kl_weight * t.kl
+        return CriticStep(loss=loss, td_error=t.td_error, q_mean=float(t.q_bar.mean()),
+                          target_mean=float(t.target_mean.mean()), kl=float(t.kl.detach()))
 
     def _q_for_actor(self, obs: Tensor, act: Tensor) -> Tensor:
         cfg = self.config.biqn

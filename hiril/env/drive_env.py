@@ -57,12 +57,12 @@ class EnvConfig:
     """Vehicle blocks in the kinematic observation (6 with obs_slots="lanes", one per role)."""
     obs_gaps: bool = True
     """Kinematic observation: other vehicles' positions as bumper-to-bumper gaps (default), or as
-    centre offsets (False: the observation of runs made before 2026-12-12; hiril.env.observation)."""
+    centre offsets (False: the observation of the earliest runs, docs/changelog.md; hiril.env.observation)."""
     obs_slots: str = "lanes"
     """Kinematic observation: which vehicle goes into which block. "lanes" (default, K = 6): one
     block per role, leader and follower in the ego's lane and in the lanes left and right of it.
-    "nearest": the K nearest by gap, nearest first, the observation of runs made before
-    2026-12-12 17:00 (hiril.env.observation; why: docs/hiril.md)."""
+    "nearest": the K nearest by gap, nearest first, the observation of earlier runs
+    (hiril.env.observation; why: docs/hiril.md)."""
     context_range_m: float = 100.0
     """Radius of SUMO's context subscription around the ego (m): the vehicles the env sees."""
     bev_size: int = 64

@@ -14,7 +14,7 @@ Kinematic vector (float32, length 12 + 9 K, values clipped to [-5, 5]):
     offset (dx, dy) shortened by half of both bodies' lengths (widths), keeping its sign, 0
     where the bodies overlap along that axis; "nearest" is the smallest gap. With
     ``gaps=False`` (EnvConfig.obs_gaps) they are the centre offsets (dx, dy) themselves, the
-    observation of runs before 2026-12-12: a bus's centre 12 m ahead leaves 3.75 m to its
+    observation of the earliest runs: a bus's centre 12 m ahead leaves 3.75 m to its
     rear bumper, a sedan's 7.5 m, which centre offsets hide from a policy trained on sedans.
     With ``slots="lanes"`` (EnvConfig.obs_slots, the env's default; K = 6) each block is a
     role, not a rank: the nearest vehicle ahead in the ego's lane, behind it, ahead and behind

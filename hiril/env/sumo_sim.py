@@ -3,8 +3,8 @@
 libsumo holds one simulation per process, so at most one :class:`SumoSim` may be live;
 a second raises RuntimeError.  Reset does not reload SUMO: it removes every vehicle
 and re-adds the episode's ones (inserted at rest, then given their speed with
-setPreviousSpeed, so insertion never fails on speed): measured 0.3-0.5 ms, against
-3-4 ms for simulation.loadState and 9-12 ms for simulation.load (bench/env.py).  SUMO itself is
+setPreviousSpeed, so insertion never fails on speed), several times faster than
+simulation.loadState or simulation.load (bench/env.py, docs/benchmarks.md).  SUMO itself is
 deterministic here (vTypes have speedDev 0, IDM has no noise), so an episode depends
 only on the placements, which the env draws from its seeded generator.
 """

@@ -30,7 +30,7 @@ class Proposal:
 
     a_rl: np.ndarray  # [A] float32, Eq. (21) with exploration noise
     du_rl: float  # DU(s_t, a_RL) (hiril) / return variance (hula) / 0
-    want: bool  # Delta of Eq. (23): a human should drive this step
+    delta: bool  # Delta of Eq. (23) (with the minimum hold): a human should drive this step
     weight_version: int
 
 
@@ -70,10 +70,10 @@ class WorkerBook:
     seq: int = 0
     reset_sent: float = 0.0
     road: dict[str, Any] = field(default_factory=dict)
-    book: EpisodeInterventions = field(init=False)
+    takeovers: EpisodeInterventions = field(init=False)
 
     def __post_init__(self) -> None:
-        self.book = EpisodeInterventions(self.intervention)
+        self.takeovers = EpisodeInterventions(self.intervention)
 
     @property
     def step(self) -> int:
@@ -83,7 +83,7 @@ class WorkerBook:
         """Expect step 0 of ``episode`` (after sending a reset)."""
         self.episode, self.state, self.delivered = episode, "resetting", 0
         self.obs_msg = self.obs = self.proposal = self.inflight = None
-        self.book.reset()
+        self.takeovers.reset()
         self.reset_sent = time.monotonic()
 
     def take_obs(self, msg: StepObs, obs: np.ndarray) -> None:
@@ -113,7 +113,7 @@ def make_transition(sender: str, book: WorkerBook, nxt: StepObs) -> Transition:
     """The labelled Eq. (24) tuple for the step in flight, completed by s_{t+1} = ``nxt``."""
     f = book.inflight
     assert f is not None
-    rec = book.book.record(bool(f.delta), float(nxt.reward))  # Eq. (25) onset shaping
+    rec = book.takeovers.record(bool(f.delta), float(nxt.reward))  # Eq. (25) onset shaping
     action, a_h = f.action, f.a_h
     if nxt.applied and f.a_h is not None:  # the person's inputs changed within the step (late binding):
         action = a_h = list(nxt.applied)  # record what the ego was driven with (time-weighted mean)

@@ -64,10 +64,9 @@ class GateConfig(ServiceConfig):
     """torch CPU threads."""
     spin_us: float = 0.0
     """Poll instead of sleeping for up to this many microseconds after a command goes out, while
-    its worker's next StepObs is due (and in the batching window): the answer is handled sooner
-    (bench/transport.py, 2 cores, 2000 on the sim too: one worker's step round trip p50 1.43 -> 1.10
-    ms, 1.16-1.28x steps/s) at the price of a busy core while waiting; worth it where every process
-    has a core of its own (two workers on 2 cores lose throughput). 0 = sleep (default)."""
+    its worker's next StepObs is due (and in the batching window): the answer is handled sooner, at
+    the price of a busy core while waiting; worth it where every process has a core of its own
+    (measured: docs/benchmarks.md, bench/transport.py). 0 = sleep (default)."""
 
     def __post_init__(self) -> None:
         super().__post_init__()

@@ -47,7 +47,7 @@ class GateDecision:
     """One step's decision for B workers."""
 
     a_rl: np.ndarray  # [B, A] the learner's proposal (Eq. 21)
-    risk_rl: np.ndarray  # [B] DU(s, a_RL) (hiril) / return variance (hula) / 0 (td3, iarl)
+    du_rl: np.ndarray  # [B] DU(s, a_RL) (hiril) / return variance (hula) / 0 (td3, iarl)
     delta: np.ndarray  # [B] bool: the operator drives (Eq. 23)
 
 
@@ -97,24 +97,24 @@ class Gate:
         a_rl = self.agent.act(obs, explore=explore)  # [B, A]
         b = a_rl.shape[0]
         risk = self.agent.risk(obs, a_rl)
-        risk_rl = np.zeros(b) if risk is None else np.asarray(risk, dtype=np.float64)
+        du_rl = np.zeros(b) if risk is None else np.asarray(risk, dtype=np.float64)
         if not self.has_operator or self.algo not in GATED_BY_RISK + GATED_BY_OPERATOR:
             delta = np.zeros(b, dtype=bool)
         elif self.algo in GATED_BY_RISK:
-            delta = decide(risk_rl, self.threshold.tau)  # Eq. (23)
+            delta = decide(du_rl, self.threshold.tau)  # Eq. (23)
         else:
             if wants_control is None:
                 raise ValueError("IARL needs the operator's own judgement: pass wants_control")
             delta = decide(None, self.config.tau_risk, np.array([bool(wants_control(i)) for i in range(b)]))
         if holding is not None and self.has_operator:
             delta = delta | np.asarray(holding, dtype=bool)
-        return GateDecision(a_rl=a_rl, risk_rl=risk_rl, delta=delta)
+        return GateDecision(a_rl=a_rl, du_rl=du_rl, delta=delta)
 
-    def settle(self, obs: np.ndarray, a_rl: np.ndarray, risk_rl: float, source: str,
+    def settle(self, obs: np.ndarray, a_rl: np.ndarray, du_rl: float, source: str,
                a_h: np.ndarray | None = None) -> Settled:
         """One worker's step once it is known who drives (``source``, one of SOURCES).
 
-        obs: [*obs_shape] s_t; a_rl: [A] this step's proposal and risk_rl its risk (from
+        obs: [*obs_shape] s_t; a_rl: [A] this step's proposal and du_rl its risk (from
         :meth:`propose`); a_h: [A] the operator's action (source "human") or the fallback's
         ("fallback"). Counts the step for the threshold rule: the budget spends every step taken
         away from the policy, the fallback's too."""
@@ -131,7 +131,7 @@ class Gate:
         delta = source == "human"
         action = blend(a_rl[None], h[None], np.array([source != "rl"]))[0]  # Eq. (22)
         self.observe(np.array([source != "rl"]))
-        return Settled(action=action, a_rl=a_rl, a_h=h, du_rl=max(float(risk_rl), 0.0), du_h=du_h, delta=delta,
+        return Settled(action=action, a_rl=a_rl, a_h=h, du_rl=max(float(du_rl), 0.0), du_h=du_h, delta=delta,
                        source=source)
 
     def score_human(self, obs: np.ndarray, a_h: np.ndarray) -> np.ndarray:

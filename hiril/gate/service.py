@@ -280,9 +280,9 @@ class GateService:
             return mon.wants_control(self._scene_cls.from_dict(todo[i].scene_dict()))
         d = self.gate.propose(obs, explore=self.cfg.explore,  # one batched call, Eq. (21)-(23)
                               wants_control=wants if self.cfg.algo == "iarl" else None,
-                              holding=np.array([b.book.holding for b in todo]))  # the minimum hold
+                              holding=np.array([b.takeovers.holding for b in todo]))  # the minimum hold
         for i, b in enumerate(todo):
-            b.proposal = Proposal(d.a_rl[i], float(d.risk_rl[i]), bool(d.delta[i]), self.weight_version)
+            b.proposal = Proposal(d.a_rl[i], float(d.du_rl[i]), bool(d.delta[i]), self.weight_version)
         self.decide_ms.append((time.perf_counter() - t0) * 1e3)
         self.counts["batches"] += 1
         self.counts["batched_rows"] += len(todo)
@@ -306,7 +306,7 @@ class GateService:
     def _act(self, book: WorkerBook) -> None:
         p, w = book.proposal, book.worker
         assert p is not None and book.obs_msg is not None
-        if p.want:
+        if p.delta:
             self._note(self.desk.request(w, p.du_rl))
         elif self.desk.control(w).source is not Source.RL:
             self.desk.release(w)  # risk back under tau (rule 7)

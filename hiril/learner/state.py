@@ -172,7 +172,7 @@ class LearnerState:
             self.replay.load_state_dict(state["replay"])
         c = state["counters"]
         self.received, self.episodes_done, self.aborts = c["received"], c["episodes_done"], c["aborts"]
-        self.cut_episodes = c.get("cut_episodes", 0)  # checkpoints before 2026-12-12 lack it
+        self.cut_episodes = c.get("cut_episodes", 0)  # older checkpoints lack it
         self.weight_version, self.max_version_seen = c["weight_version"], c["max_version_seen"]
         self.label_counts = dict(state["label_counts"])
         for k, d in state["recorders"].items():

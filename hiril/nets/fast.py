@@ -2,10 +2,9 @@
 
 The gate (embedded and distributed) calls pi(s) and DU(s, a) on one to a few states per
 step. At that size torch spends its time in dispatch and nn.Module plumbing, not in
-arithmetic: `python bench/biqn.py --obs-dim 66` measured DU of one state-action at p50
-0.16 ms here against 0.31 ms in torch, and the gate's whole a_RL + DU decision took about half
-as long, also right after the process slept (its case: it waits for the next StepObs between
-calls; 0.47 against 0.95 ms p50, docs/biqn.md).
+arithmetic, so the same formulas in NumPy take about half the time, also right after the
+process slept, which is the gate's case (`python bench/biqn.py --obs-dim 66`; figures in
+docs/benchmarks.md and docs/biqn.md).
 
 :class:`FastPolicy` holds *views* of the torch parameters (``Tensor.numpy()`` shares their
 memory), so optimizer steps and ``load_state_dict`` (both in place) are seen without a copy;

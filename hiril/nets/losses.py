@@ -20,6 +20,7 @@ from torch import Tensor
 __all__ = [
     "BIQNLoss",
     "biqn_critic_loss",
+    "biqn_critic_terms",
     "biqn_td_target",
     "hiril_actor_loss",
     "huber",
@@ -155,6 +156,55 @@ def biqn_td_target(
     return reward.to(z_next.dtype)[:, None, None] + gamma * not_done * z_next
 
 
+class BIQNTerms(NamedTuple):
+    """Output of biqn_critic_terms: the per-transition parts an agent pools (Eq. 29) itself."""
+
+    per_sample: Tensor
+    """[B] quantile Huber loss per transition (Eq. 15; with grad)."""
+    kl: Tensor
+    """Scalar KL(q || p) of the Bayesian layers (with grad)."""
+    td_error: Tensor
+    """[B] mean target minus Q-bar(s, a) (detached), for Eq. (27)."""
+    q_bar: Tensor
+    """[B] Q-bar(s, a) = mean of Z over weight and tau samples (detached)."""
+    target_mean: Tensor
+    """[B] mean of the (truncated) target samples (detached)."""
+
+
+def biqn_critic_terms(
+    critic: torch.nn.Module,
+    target_critic: torch.nn.Module,
+    obs: Tensor,
+    act: Tensor,
+    reward: Tensor,
+    next_obs: Tensor,
+    next_act: Tensor,
+    done: Tensor,
+    gamma: float,
+    n_theta: int,
+    n_tau: int,
+    kappa: float,
+    target_drop: int = 0,
+    generator: torch.Generator | None = None,
+) -> BIQNTerms:
+    """The BIQN critic's Eq. (13) target and Eq. (15) loss per transition: what training runs
+    (DistributionalAgent._critic_step pools it over D1 and D2, Eq. 29).
+
+    act is the action actually executed (a_RL for D1, a_H for D2, Eq. 30-31). ``target_drop`` > 0
+    keeps the N' - target_drop lowest target samples per weight sample (TQC truncation; 0 = Eq. 13
+    as printed)."""
+    # Eq. (13) target, treated as a constant.                 batch x M x N'
+    target = biqn_td_target(target_critic, reward, next_obs, next_act, done, gamma, n_theta, n_tau, generator)
+    if target_drop > 0:
+        target = target.sort(dim=-1).values[..., : n_tau - target_drop]  # batch x M x (N' - d)
+    taus = critic.sample_taus(obs.shape[0], n_tau, generator)  # batch x N
+    z = critic(obs, act, taus, n_theta, generator)  # batch x M x N
+    _, per_sample = quantile_huber_loss(z, target, taus, kappa, None)  # [B], with grad
+    q_bar = z.detach().mean(dim=(1, 2))  # [B]
+    target_mean = target.mean(dim=(1, 2))  # [B]
+    return BIQNTerms(per_sample, critic.kl(), target_mean - q_bar, q_bar, target_mean)
+
+
 def biqn_critic_loss(
     critic: torch.nn.Module,
     target_critic: torch.nn.Module,
@@ -170,24 +220,23 @@ def biqn_critic_loss(
     n_tau: int | None = None,
     kl_weight: float | None = None,
     generator: torch.Generator | None = None,
+    target_drop: int = 0,
 ) -> BIQNLoss:
-    """Full BIQN critic objective: Eq. (15) over M weight samples and N = N' taus + kl_weight * KL.
-
-    act is the action actually executed (a_RL for D1, a_H for D2, Eq. 30-31). Defaults for
-    n_theta, n_tau, kl_weight and kappa come from critic.config (BIQNConfig).
-    """
+    """Full BIQN critic objective over one batch: :func:`biqn_critic_terms` as one IS-weighted mean
+    (Eq. 15) + kl_weight * KL. Defaults for n_theta, n_tau, kl_weight and kappa come from
+    critic.config (BIQNConfig)."""
     cfg = critic.config
     m = cfg.k_theta if n_theta is None else n_theta
     n = cfg.k_tau if n_tau is None else n_tau
     beta = cfg.kl_weight if kl_weight is None else kl_weight
-    target = biqn_td_target(target_critic, reward, next_obs, next_act, done, gamma, m, n, generator)
-    taus = critic.sample_taus(obs.shape[0], n, generator)  # [B, N]
-    z = critic(obs, act, taus, m, generator)  # [B, M, N]
-    q_loss, per_sample = quantile_huber_loss(z, target, taus, cfg.kappa, weights)
-    kl = critic.kl()
-    loss = q_loss + beta * kl if beta > 0 else q_loss
-    td = (target.mean(dim=(1, 2)) - z.detach().mean(dim=(1, 2)))  # [B]
-    return BIQNLoss(loss, per_sample.detach(), td, q_loss.detach(), kl.detach())
+    t = biqn_critic_terms(critic, target_critic, obs, act, reward, next_obs, next_act, done, gamma, m, n, cfg.kappa,
+                          target_drop, generator)
+    w = torch.ones_like(t.per_sample) if weights is None else weights
+    if w.shape != t.per_sample.shape:
+        raise ValueError(f"weights must be [B] = {tuple(t.per_sample.shape)}, got {tuple(w.shape)}")
+    q_loss = (w * t.per_sample).mean()
+    loss = q_loss + beta * t.kl if beta > 0 else q_loss
+    return BIQNLoss(loss, t.per_sample.detach(), t.td_error, q_loss.detach(), t.kl.detach())
 
 
 def hiril_actor_loss(

@@ -11,7 +11,6 @@ __all__ = [
     "td_priority",
     "tdrd_priority",
     "RD_SCALE",
-    "is_human",
     "importance_weights",
     "sampling_probabilities",
 ]
@@ -84,11 +83,6 @@ def tdrd_priority(
         diff = rd_scale * np.divide(diff, denom, out=np.zeros_like(diff), where=denom > 1e-12)
     rd = np.where(d, np.exp(np.minimum(diff, MAX_RD_EXPONENT)), 0.0)  # [B] Eq. (28)
     return base + rd
-
-
-def is_human(delta: np.ndarray) -> np.ndarray:
-    """D2 membership: True where the human acted (Delta_i = I); D1 = ~is_human."""
-    return np.asarray(delta, dtype=bool)
 
 
 def sampling_probabilities(priorities: np.ndarray, alpha: float) -> np.ndarray:

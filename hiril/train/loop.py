@@ -129,7 +129,7 @@ class Trainer:
                                   holding=np.array([self.interventions.holding]))
             a_rl, delta = d.a_rl[0], bool(d.delta[0])
             a_h = np.asarray(self.operator.act(scene()), dtype=np.float32) if delta else None
-            st = self.gate.settle(obs, a_rl, float(d.risk_rl[0]), "human" if delta else "rl", a_h)
+            st = self.gate.settle(obs, a_rl, float(d.du_rl[0]), "human" if delta else "rl", a_h)
             action = st.action
             next_obs, reward, terminated, truncated, info = self.env.step(action)
             next_obs = self.view(next_obs)
@@ -148,7 +148,7 @@ class Trainer:
             if c.max_steps is not None and self.total_steps >= c.max_steps:
                 break
         self.episode += 1
-        return rec.finish(seed=seed, du_rl_last=float(d.risk_rl[0]), human_at_end=delta)
+        return rec.finish(seed=seed, du_rl_last=float(d.du_rl[0]), human_at_end=delta)
 
     def _accumulate(self, stats: dict[str, float]) -> None:
         for k, v in stats.items():
@@ -221,7 +221,7 @@ class Trainer:
         diff = config_diff(state["agent"].get("config") or {}, jsonable(self.agent.config))
         if diff:
             # The options match config.json (checked above), so these are library defaults that
-            # changed since the run was made (e.g. BIQN kl_weight on 2026-12-12). A resumed run goes
+            # changed since the run was made (docs/changelog.md). A resumed run goes
             # on as it was: with the checkpoint's own agent config.
             log.warning("--resume %s: the run was made with agent settings that today's defaults change (%s); "
                         "it goes on with its own", self.config.resume,

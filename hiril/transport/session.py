@@ -222,8 +222,8 @@ class QueueSubscriber:
 
         ``spin_s`` > 0: poll for the first ``spin_s`` of the wait (at most ``timeout``) instead
         of sleeping, releasing the GIL between polls so the subscriber callback can run. Work
-        done right after a sleep runs 2-3x slower than in a hot loop (the gate's decide call:
-        0.16 ms hot, 0.47 ms after a 1.5 ms sleep), so a lockstep loop that expects its answer
+        done right after a sleep runs 2-3x slower than in a hot loop (docs/benchmarks.md), so a
+        lockstep loop that expects its answer
         within a millisecond or two goes on sooner by spinning, at the price of a core while it
         waits (bench/transport.py)."""
         if spin_s < 0:
@@ -368,7 +368,3 @@ class Node:
     def __exit__(self, *_exc: object) -> None:
         self.close()
 
-
-def wait_for_router(endpoint: str, timeout_s: float = 10.0) -> None:
-    """Block until a router accepts a client session at ``endpoint`` (ConnectionError after timeout_s)."""
-    open_client(endpoint, timeout_s).close()

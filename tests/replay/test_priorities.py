@@ -9,7 +9,6 @@ from hiril.replay.priorities import (
     MAX_RD_EXPONENT,
     RD_SCALE,
     importance_weights,
-    is_human,
     sampling_probabilities,
     td_priority,
     tdrd_priority,
@@ -67,10 +66,6 @@ def test_priority_bad_input():
         td_priority(np.array([np.nan]), 1e-3)
     with pytest.raises(ValueError, match="shape mismatch"):
         tdrd_priority(np.zeros(2), np.zeros(3, bool), np.zeros(2), np.zeros(2), 1e-3)
-
-
-def test_d1_d2_membership():
-    np.testing.assert_array_equal(is_human(np.array([0, 1, 1, 0])), [False, True, True, False])
 
 
 def test_sampling_probabilities_eq26_with_alpha():
