@@ -29,7 +29,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-__all__ = ["DUMode", "du_from_samples", "dual_uncertainty", "plugin_variance", "return_variance"]
+__all__ = ["DUMode", "du_from_samples", "dual_uncertainty", "return_variance"]
 
 
 class DUMode(str, Enum):
@@ -100,14 +100,6 @@ def du_numpy(z: np.ndarray, mode: DUMode, sigma_z: float) -> np.ndarray:
     ss_e = np.square(within - col + grand).sum(axis=(1, 2))
     epistemic = (ss_a / (m - 1) - ss_e / ((m - 1) * (n - 1))) / n
     return epistemic if mode is DUMode.EPISTEMIC else epistemic + aleatoric
-
-
-def plugin_variance(z: Tensor, sigma_z: float = 0.0) -> Tensor:
-    """Eq. (19)-(20) with the 1/(M M') factor restored but NO sample correction: biased low.
-
-    z [B, M, N] -> sigma_z + mean(z^2) - mean(z)^2 [B]. Kept for the bias test and docs only.
-    """
-    return sigma_z + z.square().mean(dim=(1, 2)) - z.mean(dim=(1, 2)).square()
 
 
 @torch.inference_mode()

@@ -5,7 +5,7 @@ import torch
 
 from hiril.nets import BIQNConfig, BIQNCritic
 from hiril.nets.bayes import softplus_inverse
-from hiril.risk import DUMode, du_from_samples, dual_uncertainty, plugin_variance, return_variance
+from hiril.risk import DUMode, du_from_samples, dual_uncertainty, return_variance
 
 torch.set_num_threads(1)
 
@@ -13,6 +13,14 @@ S, K = 0.8, 2.0  # theta ~ N(0, S^2); f(theta, tau) = theta + tau + K * theta * 
 TRUE_EPI = S**2  # Var_theta E_tau f = Var(theta + 1/2)
 TRUE_ALE = (1 + K**2 * S**2) / 12  # E_theta Var_tau f = E[(1 + K theta)^2] / 12
 TRUE_VAR = TRUE_EPI + TRUE_ALE
+
+
+def plugin_variance(z: torch.Tensor, sigma_z: float = 0.0) -> torch.Tensor:
+    """Eq. (19)-(20) with the 1/(M M') factor restored but NO sample correction: biased low.
+
+    z [B, M, N] -> sigma_z + mean(z^2) - mean(z)^2 [B].
+    """
+    return sigma_z + z.square().mean(dim=(1, 2)) - z.mean(dim=(1, 2)).square()
 
 
 def _known_model_draws(reps: int, m: int, n: int, seed: int = 0) -> torch.Tensor:

@@ -25,7 +25,6 @@ __all__ = [
     "hiril_actor_loss",
     "huber",
     "quantile_huber_loss",
-    "quantile_huber_terms",
 ]
 
 
@@ -33,19 +32,6 @@ def huber(u: Tensor, kappa: float) -> Tensor:
     """Huber_kappa(u) = u^2 / 2 if |u| <= kappa else kappa * (|u| - kappa / 2); elementwise."""
     abs_u = u.abs()
     return torch.where(abs_u <= kappa, 0.5 * u * u, kappa * (abs_u - 0.5 * kappa))
-
-
-def quantile_huber_terms(z_pred: Tensor, z_target: Tensor, taus: Tensor, kappa: float) -> Tensor:
-    """Readable reference: rho^{tau_i}_kappa(delta^{tau_i, tau'_j}(theta_m)) -> [B, M, N, N'] (Eq. 13).
-
-    Differentiable by plain autograd; quantile_huber_loss computes the same sums with a
-    hand-written backward (tests check the two agree, values and gradients).
-    """
-    # Eq. (13): delta^{tau_i, tau'_j} = target_j - pred_i.   batch x M x N x N'
-    u = z_target.detach().unsqueeze(-2) - z_pred.unsqueeze(-1)
-    # |tau_i - 1{u < 0}|                                    batch x 1 x N x 1 -> broadcast
-    tau_weight = (taus[:, None, :, None] - (u.detach() < 0).to(u.dtype)).abs()
-    return tau_weight * huber(u, kappa) / kappa
 
 
 class _QuantileHuber(torch.autograd.Function):

@@ -3,7 +3,22 @@ import torch
 
 from hiril.nets import BIQNConfig, BIQNCritic, biqn_critic_loss, hiril_actor_loss, quantile_huber_loss
 from hiril.nets.bayes import softplus_inverse
-from hiril.nets.losses import huber, quantile_huber_terms
+from hiril.nets.losses import huber
+
+
+def quantile_huber_terms(z_pred: torch.Tensor, z_target: torch.Tensor, taus: torch.Tensor,
+                         kappa: float) -> torch.Tensor:
+    """The test oracle, Eq. (13) read off the paper: rho^{tau_i}_kappa(delta^{tau_i, tau'_j}(theta_m))
+    -> [B, M, N, N'].
+
+    Differentiable by plain autograd; quantile_huber_loss computes the same sums with a
+    hand-written backward (tests check the two agree, values and gradients).
+    """
+    # Eq. (13): delta^{tau_i, tau'_j} = target_j - pred_i.   batch x M x N x N'
+    u = z_target.detach().unsqueeze(-2) - z_pred.unsqueeze(-1)
+    # |tau_i - 1{u < 0}|                                    batch x 1 x N x 1 -> broadcast
+    tau_weight = (taus[:, None, :, None] - (u.detach() < 0).to(u.dtype)).abs()
+    return tau_weight * huber(u, kappa) / kappa
 
 
 def test_hand_computed_pairs():
