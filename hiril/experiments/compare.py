@@ -61,6 +61,9 @@ class CompareConfig:
     """Train with hiril.train (embedded) or with the whole stack, hiril.up --episodes (distributed:
     --workers simulator workers, --stations simulated stations of --operator); the same method and
     defaults, the same run directories, evaluated alike."""
+    reference: Path | None = None
+    """A summary.json of an earlier comparison (e.g. the embedded reference) to put beside this one's
+    in summary.json (``reference``) and summary.md, for the algorithms both have."""
     workers: int = 2
     """Distributed runtime: simulator workers per training."""
     stations: int = 2
@@ -82,7 +85,11 @@ class CompareConfig:
 
 
 def _train_cmd(c: CompareConfig, algo: str, seed: int) -> list[str]:
-    if c.runtime == "distributed":
+    run = c.runs_root / f"{algo}__{seed}"
+    if c.runtime == "embedded" and (run / "checkpoints" / "last.pt").exists():  # cut off: go on from there
+        return [sys.executable, "-m", "hiril.train", "--resume", str(run), "--episodes", str(c.episodes),
+                "--threads", "1", "--no-progress"]
+    if c.runtime == "distributed":  # a learner restarted on its run directory goes on from its checkpoint
         job = f"{algo}__{seed}"
         return [sys.executable, "-m", "hiril.up", "--algo", algo, "--seed", str(seed), "--scenario", c.scenario,
                 "--episodes", str(c.episodes), "--workers", str(c.workers), "--operators", str(c.stations),
@@ -91,6 +98,22 @@ def _train_cmd(c: CompareConfig, algo: str, seed: int) -> list[str]:
     return [sys.executable, "-m", "hiril.train", "--algo", algo, "--seed", str(seed), "--scenario", c.scenario,
             "--episodes", str(c.episodes), "--operator", c.operator, "--threads", "1",
             "--run-dir", str(c.runs_root / f"{algo}__{seed}"), "--no-progress", *shlex.split(c.extra)]
+
+
+def _done_mark(c: CompareConfig, algo: str, seed: int) -> Path:
+    """Written when the training of (algo, seed) has finished: a batch run again skips it, and one cut
+    off mid-training resumes it from its last checkpoint (:func:`_train_cmd`)."""
+    return c.runs_root / f"{algo}__{seed}" / "TRAINED"
+
+
+def _eval_out(cmd: list[str]) -> Path:
+    """The JSON an evaluation command writes (hiril.evaluate's --out, else its default name)."""
+    if "--out" in cmd:
+        return Path(cmd[cmd.index("--out") + 1])
+    run = Path(cmd[cmd.index("--run") + 1])
+    if "--control-noise" in cmd:
+        return run / f"eval_noise{float(cmd[cmd.index('--control-noise') + 1]):g}.json"
+    return run / "eval.json"
 
 
 def _free_port() -> int:
@@ -126,8 +149,12 @@ def _unseen(c: CompareConfig) -> str:
     return ",".join(rest)
 
 
-def _run_all(cmds: list[list[str]], parallel: int, log_dir: Path, phase: str) -> None:
+def _run_all(cmds: list[list[str]], parallel: int, log_dir: Path, phase: str,
+             done: list[Path] | None = None) -> None:
+    """Run ``cmds``, ``parallel`` at a time; ``done[i]`` (if given) is touched when command i succeeds."""
     from tqdm.auto import tqdm
+
+    marks = dict(zip(map(id, cmds), done)) if done is not None else {}
 
     pending = list(cmds)
     running: list[tuple[subprocess.Popen, list[str]]] = []
@@ -144,6 +171,8 @@ def _run_all(cmds: list[list[str]], parallel: int, log_dir: Path, phase: str) ->
                     bar.update(1)
                     if p.returncode != 0:
                         raise RuntimeError(f"job failed ({p.returncode}): {shlex.join(cmd)}; see the logs in {log_dir}")
+                    if id(cmd) in marks:
+                        marks[id(cmd)].touch()
 
 
 def _mean_std(xs: list[float]) -> tuple[float, float]:
@@ -190,6 +219,10 @@ def summarise(c: CompareConfig) -> dict:
         noisy = _noise_evals(c, algo)
         if noisy:
             out["algos"][algo]["eval_noise"] = noisy
+    if c.reference is not None:
+        ref = json.loads(Path(c.reference).read_text())
+        out["reference"] = {"summary": str(c.reference), "config": ref.get("config", {}),
+                            "algos": {a: v for a, v in ref.get("algos", {}).items() if a in c.algos}}
     c.out.mkdir(parents=True, exist_ok=True)
     (c.out / "summary.json").write_text(json.dumps(out, indent=2))
     plot_training_curves(curves, c.out / "training.png", title=f"S{c.scenario}, {len(c.seeds)} seeds")
@@ -289,6 +322,20 @@ def to_markdown(s: dict, c: CompareConfig) -> str:
                 e = r["eval_noise"][std]
                 lines.append(f"| {a} | {f(e['mean']['success_rate'], True)} | {f(e['mean']['mean_distance_m'])} | "
                              + " | ".join(f(e[n]["success_rate"], True) for n in names) + " |")
+    ref = s.get("reference")
+    if ref and ref["algos"]:
+        names = list(next(iter(s["algos"].values()))["eval"])
+        lines += ["", f"## Beside the reference ({ref['summary']}, seeds "
+                  f"{', '.join(map(str, ref['config'].get('seeds', [])))})", "",
+                  "| algo | run | " + " | ".join(f"S{n} success" for n in names) + " | training collisions | "
+                  "human-driven steps |", "|---|---|" + "---|" * (len(names) + 2)]
+        for a in s["algos"]:
+            for label, r in (("this", s["algos"][a]), ("reference", ref["algos"].get(a))):
+                if r is None:
+                    continue
+                lines.append(f"| {a} | {label} | " + " | ".join(
+                    f(r["eval"][n]["success_rate"], True) if n in r["eval"] else "—" for n in names)
+                    + f" | {f(r['train']['collision_rate'], True)} | {f(r['train']['step_intervention_rate'], True)} |")
     lines += ["", "![training](training.png)", "", "![eval](eval_success.png)", ""]
     if (c.out / "validation.png").exists():
         lines += ["![validation](validation.png)", ""]
@@ -305,7 +352,11 @@ def main(argv: list[str] | None = None) -> None:
     (c.out / "commands.txt").write_text("\n".join(shlex.join(x) for x in trains) + "\n")
     logs = c.runs_root / "logs"
     logs.mkdir(parents=True, exist_ok=True)
-    _run_all(trains, c.parallel, logs, "train")
+    jobs = [(a, sd) for a in c.algos for sd in c.seeds]
+    todo = [(_train_cmd(c, a, sd), _done_mark(c, a, sd)) for a, sd in jobs if not _done_mark(c, a, sd).exists()]
+    if len(todo) < len(jobs):
+        print(f"{len(jobs) - len(todo)} of {len(jobs)} trainings already done in {c.runs_root}: not run again")
+    _run_all([t for t, _ in todo], c.parallel, logs, "train", [d for _, d in todo])
     # The final policy of every run, and checkpoints/best.pt where periodic evaluation made one.
     evals = [_eval_cmd(c, a, s, ck) for a in c.algos for s in c.seeds for ck in ("last.pt", "best.pt")
              if ck == "last.pt" or (c.runs_root / f"{a}__{s}" / "checkpoints" / ck).exists()]
@@ -313,7 +364,7 @@ def main(argv: list[str] | None = None) -> None:
         evals += [_eval_cmd(c, a, s, noise=c.control_noise) for a in c.algos for s in c.seeds]
     with open(c.out / "commands.txt", "a") as fh:
         fh.write("\n".join(shlex.join(x) for x in evals) + "\n")
-    _run_all(evals, c.parallel, logs, "eval")
+    _run_all([e for e in evals if not _eval_out(e).exists()], c.parallel, logs, "eval")
     print(to_markdown(summarise(c), c))
 
 

@@ -39,6 +39,13 @@ def test_compare_trains_evaluates_and_summarises(tmp_path: Path) -> None:
     for algo in ("hiril", "td3"):
         assert set(s["algos"][algo]["eval_best"]) == {"0", "1"} and len(s["algos"][algo]["best_episode"]) == 2
     assert (out / "validation.png").stat().st_size > 1000
+    # Run again (a cut-off batch started anew): nothing finished is trained or evaluated again.
+    stamp = {p: p.stat().st_mtime_ns for p in (tmp_path / "runs").glob("*/eval*.json")}
+    again = subprocess.run(proc.args, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert "4 of 4 trainings already done" in again.stdout
+    assert {p: p.stat().st_mtime_ns for p in stamp} == stamp
+    assert json.loads((out / "summary.json").read_text())["algos"] == s["algos"]
 
 
 def _write_noise_eval(run: Path, std: float, success: dict[str, float]) -> None:
