@@ -259,21 +259,22 @@ class LearnerService:
 
     def _episode_done(self) -> None:
         """An episode finished: the periodic evaluation and the end of the run happen here, at the
-        episode count hiril.train has them at, after the updates its steps are owed (as there)."""
+        episode count hiril.train has them at, after the updates its steps are owed (as there).
+        At the end the gate is told first (LearnerProgress.done), so no worker starts another step."""
         st, cfg = self.state, self.cfg
         due_eval = cfg.eval_every and cfg.train and st.episodes_done >= self._next_eval and st.agent is not None
         due_end = cfg.episodes is not None and st.episodes_done >= cfg.episodes and not self.finished
         if not (due_eval or due_end):
             return
+        if due_end:
+            self.finished = True
+            log.info("%d episodes finished: the run is complete", st.episodes_done)
+        self._progress(force=True)  # done, or the limit while the updates catch up and the evaluation runs
         while cfg.train and self.owed() >= 1:
             self._update()
         if due_eval:
             self._next_eval = cfg.eval_every * (st.episodes_done // cfg.eval_every + 1)
             self.periodic_eval()
-        if due_end:
-            self.finished = True
-            log.info("%d episodes finished: the run is complete", st.episodes_done)
-            self._progress(force=True)
 
     # -- update-to-data ratio ------------------------------------------------------------
     def owed(self) -> float:
@@ -294,14 +295,16 @@ class LearnerService:
         return self.state.agent.n_updates if self.state.agent is not None else 0
 
     def utd(self) -> float:
-        """Measured update-to-data ratio: updates per transition received after learning_starts."""
-        n = self.state.received - self.cfg.learn.learning_starts
+        """Measured update-to-data ratio: updates per transition from the learning_starts-th on (the
+        transitions hiril.train updates after; 1.0 when every owed update is made)."""
+        n = self.state.received - self.cfg.learn.learning_starts + 1
         return self._updates() / n if n > 0 else 0.0
 
-    def _progress(self, force: bool = False) -> None:
-        """Publish LearnerProgress (at most every 5 ms, at once when the limit flips)."""
+    def _progress(self, force: bool = False, holding: bool = False) -> None:
+        """Publish LearnerProgress (at most every 5 ms, at once when the limit flips). ``holding``:
+        ask the gate to hold the policy's steps whatever the ratio (a periodic evaluation runs)."""
         behind = self.behind()
-        limit = self.cfg.utd_slack is not None and behind > self.cfg.utd_slack
+        limit = holding or (self.cfg.utd_slack is not None and behind > self.cfg.utd_slack)
         now = time.monotonic()
         if limit != self._limited:
             if limit:
@@ -330,9 +333,13 @@ class LearnerService:
                                       config=EnvConfig(obs_gaps=self.cfg.obs_gaps, obs_slots=self.cfg.obs_slots))
         st = self.state
         self._progress(force=True)
+        def stop() -> bool:  # before each evaluation episode: keep the gate's hold fresh, heed SIGTERM
+            self._progress(force=True, holding=True)
+            return self.stop.is_set()
+
         row, self._best = periodic_eval(st.rundir, self._eval_env, st.agent, st.episodes_done, st.received,
                                         self.cfg.eval_seed, self.cfg.eval_episodes, self._best,
-                                        self.state.rundir.config(), stop=self.stop.is_set)
+                                        self.state.rundir.config(), stop=stop)
         return row
 
     def values(self) -> dict[str, float]:
@@ -348,6 +355,7 @@ class LearnerService:
              **self.counter.as_metrics()}
         v.update({f"learner/from/{k}": n for k, n in st.label_counts.items()})
         v["learner/episodes_beyond_limit"] = st.beyond_limit
+        v["learner/transitions_beyond_limit"] = st.beyond_limit_rows
         return v
 
     def _flush(self) -> None:

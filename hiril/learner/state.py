@@ -62,6 +62,7 @@ class LearnerState:
         self.duplicates = 0
         self.episode_limit: int | None = episode_limit
         self.beyond_limit = 0  # episodes that finished after the limit (in flight when the run ended)
+        self.beyond_limit_rows = 0  # their transitions: in transitions.log, not in the replay
         ckpt = self.rundir.checkpoints / "last.pt"
         offset = 0
         if ckpt.exists():
@@ -95,10 +96,14 @@ class LearnerState:
             del eps[min(eps)]
 
     def add(self, msg: Transition) -> None:
-        """One delivered transition: replay row, episode metrics, label counts."""
+        """One delivered transition: replay row, episode metrics, label counts. Once the run has its
+        episode_limit, a transition still arriving (from an episode in flight) is logged, not trained on."""
         for w, e in [k for k in self.recorders if k[0] == msg.worker and k[1] < msg.episode]:
             self._cut(w, e)
         self._mark(msg.worker, msg.episode, msg.step)
+        if self.episode_limit is not None and self.episodes_done >= self.episode_limit:
+            self.beyond_limit_rows += 1
+            return
         self._ensure(msg.obs_shape)
         assert self.replay is not None
         self.replay.add(to_replay(msg))
