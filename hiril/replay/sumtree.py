@@ -88,10 +88,13 @@ class SumTree:
             raise ValueError(f"sum-tree masses must be finite and >= 0, got {m[~np.isfinite(m) | (m < 0)][:4]}")
         node = idx + self.n_leaves
         self.nodes[node] = m  # numpy fancy assignment: last duplicate wins
-        parents = np.unique(node // 2)
+        # One level at a time, bottom up. A parent shared by several updated leaves is written once per
+        # leaf, each time with the same sum of its (already final) children, so no de-duplication is
+        # needed: cheaper than np.unique per level, and the same sums.
+        parents = node >> 1
         for _ in range(self.depth):
             self.nodes[parents] = self.nodes[2 * parents] + self.nodes[2 * parents + 1]
-            parents = np.unique(parents // 2)
+            parents >>= 1
 
     def state_dict(self) -> dict:
         """The leaf masses (the inner nodes are rebuilt on load)."""
