@@ -9,7 +9,6 @@ Subclasses (one per file) supply the critic: ``_build_critic``, ``_critic_step``
 from __future__ import annotations
 
 import copy
-import math
 from dataclasses import asdict, dataclass
 from enum import Enum
 from typing import Any, ClassVar
@@ -126,9 +125,14 @@ def _plain(x: Any) -> Any:
 
 
 def _grad_step(opt: torch.optim.Optimizer, loss: Tensor, params: list[Tensor], max_norm: float | None) -> float:
+    """Backward, the total gradient norm (reported), clipping when ``max_norm`` is set, optimizer step."""
     opt.zero_grad(set_to_none=True)
     loss.backward()
-    norm = torch.nn.utils.clip_grad_norm_(params, math.inf if max_norm is None else max_norm)
+    if max_norm is not None:
+        norm = torch.nn.utils.clip_grad_norm_(params, max_norm)
+    else:  # the same 2-norm clip_grad_norm_ reports, without its clip pass and per-call checks
+        grads = [p.grad for p in params if p.grad is not None]
+        norm = torch.linalg.vector_norm(torch.stack(torch._foreach_norm(grads))) if grads else torch.zeros(())
     opt.step()
     return float(norm)
 
