@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
+
+import tyro
 
 from hiril.agents import CONFIGS
 from hiril.agents.base import AgentConfig
@@ -87,8 +89,8 @@ class LearnConfig:
 
     learning_starts: int = 256
     """Env steps (transitions) collected before the first update."""
-    updates_per_step: float = 1.0
-    """Update-to-data ratio: gradient updates per env step after learning_starts (Algorithm 1: 1).
+    updates_per_step: Annotated[float, tyro.conf.arg(aliases=("--utd",))] = 1.0
+    """Update-to-data ratio (--utd): gradient updates per env step after learning_starts (Algorithm 1: 1).
     A fraction accumulates (0.5 = one update every second step). The distributed learner keeps it
     with --utd-slack (hiril.learner)."""
 
