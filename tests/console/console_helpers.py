@@ -113,7 +113,11 @@ class ConsoleStack:
         self.common = common
         try:
             self._start("learner", "hiril.learner", ["--run-dir", str(logs / "run"), "--no-train"])
-            self._start("gate", "hiril.gate", ["--threshold", "fixed", "--tau-risk", "0", "--max-wait-s", "0.3"])
+            # A 1 s input-silence revoke (the default is 0.2 s): these tests check what happens and why;
+            # on a loaded machine a starved browser misses a 200 ms window and loses its lease
+            # (how fast a revoke comes is bench/console.py's business).
+            self._start("gate", "hiril.gate", ["--threshold", "fixed", "--tau-risk", "0", "--max-wait-s", "0.3",
+                                               "--lease-timeout-s", "1.0"])
             self._start("sim-0", "hiril.sim", ["--worker-id", "sim-0", "--scenario", "0", "--seed", "0",
                                                "--time-limit-s", "60"])
             line = self._start("console", "hiril.console", ["--port", "0", "--console-id", "con",

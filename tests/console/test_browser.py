@@ -171,7 +171,7 @@ def test_closing_the_tab_mid_takeover_revokes_the_lease_and_no_input_follows(sta
     t_close = time.monotonic()
     alice.context.close()  # the tab (and its profile) goes away mid-takeover, key still held
     rev = wait_until(lambda: w.revokes(sid, t_close), 5, "the revoke of the closed tab's lease")[0]
-    assert rev.msg.reason in ("handback", "liveliness", "silence")
+    assert rev.msg.reason in ("handback", "liveliness", "silence", "deadman")  # deadman: keys released on close
     time.sleep(0.5)
     assert not w.human_cmds(sid, rev.t + 0.02), "input of the closed tab applied after the revoke"
 
