@@ -250,7 +250,10 @@ def test_killed_learner_restarts_from_checkpoint_and_log(stack: Stack) -> None:
     wait_until(lambda: w.latest("gate-0").get("gate/held", 1) == 0 and w.history("gate-0")[-1].t_ns > t_restart,
                30, "the gate to send every held transition")
     t_back = time.time_ns()
-    wait_until(lambda: any(t.t_ns > t_back for t in transitions(stack)), 30, "transitions after the catch-up")
+    # The rate limiter holds the workers until the new learner has made the updates its backlog owes
+    # (the update-to-data ratio is kept across the restart), so new steps come after that catch-up.
+    wait_until(lambda: any(t.t_ns > t_back for t in transitions(stack)), 120, "transitions after the catch-up",
+               poll_s=0.5)
     trs = [t for t in transitions(stack) if t.t_ns > t_kill - 2_000_000_000]
     held = [t for t in trs if t_kill < t.t_ns < t_restart + 2_000_000_000]
     assert len(held) >= 10, len(held)
