@@ -67,3 +67,28 @@ def test_human_action_is_scored_for_the_risk_difference() -> None:
     assert du_h.shape == (5,) and np.all(du_h >= 0) and np.any(du_h > 0)
     assert np.all(Gate(make_agent("hula", OBS, 2), InterventionConfig(), True).score_human(
         _obs(5), np.zeros((5, 2), np.float32)) == 0)
+
+
+def test_settle_executes_labels_and_counts_each_source_for_the_budget() -> None:
+    agent = make_agent("hiril", OBS, 2)
+    gate = Gate(agent, InterventionConfig(tau_risk=1.0, budget_start=0.5, budget_end=0.5), has_operator=True)
+    obs = _obs(1)
+    d = gate.propose(obs, explore=False)
+    a_h = np.array([0.5, -0.25], dtype=np.float32)
+    tau0 = gate.tau_risk
+    rl = gate.settle(obs[0], d.a_rl[0], float(d.du_rl[0]), "rl")
+    np.testing.assert_array_equal(rl.action, d.a_rl[0])  # Eq. (22) with Delta = 0
+    assert not rl.delta and rl.du_h == 0.0 and not rl.a_h.any()
+    assert gate.tau_risk < tau0  # an RL step under a 50% budget: tau falls (more help next time)
+    human = gate.settle(obs[0], d.a_rl[0], float(d.du_rl[0]), "human", a_h)
+    np.testing.assert_array_equal(human.action, a_h)  # Eq. (22) with Delta = I
+    assert human.delta and human.du_h > 0 and human.source == "human"
+    tau1 = gate.tau_risk
+    fallback = gate.settle(obs[0], d.a_rl[0], float(d.du_rl[0]), "fallback", np.array([0.0, -1.0]))
+    assert not fallback.delta and fallback.action.tolist() == [0.0, -1.0]  # driven, but no demonstration
+    assert gate.tau_risk > tau1 and gate.threshold.steps == 3  # the budget spends the fallback's step too
+    assert gate.settle(obs[0], d.a_rl[0], -0.5, "rl").du_rl == 0.0  # stored DU is a non-negative score
+    with pytest.raises(ValueError, match="needs the action"):
+        gate.settle(obs[0], d.a_rl[0], 0.1, "human")
+    with pytest.raises(ValueError, match="source must be one of"):
+        gate.settle(obs[0], d.a_rl[0], 0.1, "robot")

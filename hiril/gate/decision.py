@@ -128,10 +128,12 @@ class Gate:
                 raise ValueError(f"a {source} step needs the action it executes (a_h)")
             h = np.asarray(a_h, dtype=np.float32)
             du_h = float(self.score_human(np.asarray(obs)[None], h[None])[0])
+        # Stored DU values are >= 0: the unbiased epistemic estimate (--du-mode epistemic) can fall
+        # below 0 by sampling noise, and the wire carries DU as a non-negative score.
         delta = source == "human"
         action = blend(a_rl[None], h[None], np.array([source != "rl"]))[0]  # Eq. (22)
         self.observe(np.array([source != "rl"]))
-        return Settled(action=action, a_rl=a_rl, a_h=h, du_rl=max(float(du_rl), 0.0), du_h=du_h, delta=delta,
+        return Settled(action=action, a_rl=a_rl, a_h=h, du_rl=max(float(du_rl), 0.0), du_h=max(du_h, 0.0), delta=delta,
                        source=source)
 
     def score_human(self, obs: np.ndarray, a_h: np.ndarray) -> np.ndarray:
