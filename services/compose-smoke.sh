@@ -76,7 +76,7 @@ done
 
 echo "== watching metrics for up to ${smoke_s}s"
 # The gate runs the library's takeover rule: the budget threshold and its minimum hold.
-min_hold="$("${PYTHON:-python3}" -c 'from hiril.intervention import InterventionConfig as I; print(I().min_hold_steps)')"
+min_hold="$("${PYTHON:-python3}" -c 'from hiril.gate.intervention import InterventionConfig as I; print(I().min_hold_steps)')"
 docker run --rm --network host --entrypoint python "$HIRIL_IMAGE" /app/services/smoke_check.py \
   --zenoh "tcp/127.0.0.1:$HIRIL_PORT" --run "$HIRIL_RUN" --timeout-s "$smoke_s" \
   --need learner:train/updates --need gate:human/grants --need gate:human/human_steps \
