@@ -92,3 +92,34 @@ def test_settle_executes_labels_and_counts_each_source_for_the_budget() -> None:
         gate.settle(obs[0], d.a_rl[0], 0.1, "human")
     with pytest.raises(ValueError, match="source must be one of"):
         gate.settle(obs[0], d.a_rl[0], 0.1, "robot")
+
+
+def test_random_takeover_score_ignores_du_but_keeps_it_and_spends_the_same_budget() -> None:
+    agent = make_agent("hiril", OBS, 2)
+    obs = _obs(4000)
+    du = Gate(agent, fixed(0.5), has_operator=True).propose(obs, explore=False)
+    rnd_gate = Gate(agent, fixed(0.5, takeover_score="random"), has_operator=True, seed=3)
+    rnd = rnd_gate.propose(obs, explore=False)
+    # DU is still scored (Eq. 28, metrics; a fresh Bayesian sample per call) and < 0.5 everywhere, so
+    assert np.all(rnd.du_rl > 0) and rnd.du_rl.max() < 0.5 and du.du_rl.max() < 0.5
+    assert not du.delta.any()  # Eq. (23) on DU never hands over,
+    assert 0.45 < rnd.delta.mean() < 0.55  # while u ~ U(0, 1) > 0.5 does for half the rows, at random
+    again = Gate(agent, fixed(0.5, takeover_score="random"), has_operator=True, seed=3).propose(obs, explore=False)
+    assert np.array_equal(again.delta, rnd.delta)  # the control's draws are seeded
+    # The budget rule settles the random score's share at the budget, as it does DU's.
+    budget = InterventionConfig(takeover_score="random", budget_start=0.3, budget_end=0.3, threshold_lr=0.05)
+    gate = Gate(agent, budget, has_operator=True, seed=0)
+    share = []
+    for _ in range(3000):
+        d = gate.propose(obs[:1], explore=False)
+        gate.observe(d.delta)
+        share.append(bool(d.delta[0]))
+    assert abs(np.mean(share[1000:]) - 0.3) < 0.05
+    assert 0.6 < gate.tau_risk < 0.8  # the (1 - budget) quantile of U(0, 1)
+
+
+def test_random_takeover_score_is_refused_where_no_risk_score_decides() -> None:
+    with pytest.raises(ValueError, match="no risk score|has none"):
+        Gate(make_agent("iarl", OBS, 2), InterventionConfig(takeover_score="random"), has_operator=True)
+    with pytest.raises(ValueError, match="takeover_score"):
+        InterventionConfig(takeover_score="dus")

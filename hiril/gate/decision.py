@@ -23,6 +23,10 @@ Per algorithm (paper §6.1):
 * hula:  Delta = Var_tau Z(s, a_RL) > tau_risk (help requested on return variance);
 * iarl:  Delta = the operator's own danger judgement (hiril.operators.models.DangerMonitor);
 * td3:   never (no human).
+
+With ``InterventionConfig.takeover_score = "random"`` (hiril, hula) Eq. (23) compares a fresh
+u ~ U(0, 1) per row with tau instead of the risk: the random-takeover control, the same budget
+spent at moments chosen without the critic. du_rl is still the agent's risk.
 """
 
 from __future__ import annotations
@@ -67,12 +71,26 @@ class Settled:
 class Gate:
     """Risk gate around an agent (see the module docstring)."""
 
-    def __init__(self, agent, intervention: InterventionConfig, has_operator: bool) -> None:
+    def __init__(self, agent, intervention: InterventionConfig, has_operator: bool, seed: int = 0) -> None:
         self.agent = agent
         self.config = intervention
         self.has_operator = has_operator
         self.algo = agent.name
         self.threshold = RiskThreshold(intervention)
+        if intervention.takeover_score == "random" and has_operator and self.algo not in GATED_BY_RISK:
+            raise ValueError(f"--takeover-score random replaces the risk score of Eq. (23); {self.algo} has none "
+                             f"(use it with {' or '.join(GATED_BY_RISK)})")
+        # The control's draws: a generator of their own, so that the policy's and the operator's stay as they are.
+        self.rng = np.random.default_rng([seed, 0x7A4E])
+
+    def state_dict(self) -> dict:
+        """The threshold rule's state and the random control's generator (for a resumed run)."""
+        return {"threshold": self.threshold.state_dict(), "rng": self.rng.bit_generator.state}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.threshold.load_state_dict(state["threshold"])
+        if "rng" in state:
+            self.rng.bit_generator.state = state["rng"]
 
     @property
     def tau_risk(self) -> float:
@@ -101,7 +119,8 @@ class Gate:
         if not self.has_operator or self.algo not in GATED_BY_RISK + GATED_BY_OPERATOR:
             delta = np.zeros(b, dtype=bool)
         elif self.algo in GATED_BY_RISK:
-            delta = decide(du_rl, self.threshold.tau)  # Eq. (23)
+            score = du_rl if self.config.takeover_score == "du" else self.rng.random(b)
+            delta = decide(score, self.threshold.tau)  # Eq. (23), or the random control
         else:
             if wants_control is None:
                 raise ValueError("IARL needs the operator's own judgement: pass wants_control")

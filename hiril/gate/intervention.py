@@ -60,6 +60,12 @@ class InterventionConfig:
     """Onset shaping of Eq. (25) (<= 0), added to r_t once per takeover; excluded from the reported reward."""
     shaping: bool = True
     """Apply Eq. (25); --no-shaping is the paper's ablation."""
+    takeover_score: Literal["du", "random"] = "du"
+    """What Eq. (23) compares with tau: "du" (the method: hiril's DU(s, a_RL), hula's return
+    variance) or "random", a control the paper lacks: a fresh u ~ U(0, 1) per step, so that the
+    same budget buys takeovers at moments chosen without the critic (DU is still computed, stored
+    and used for the Eq. (28) priority). With --threshold budget the human share is the same as
+    with "du"; with --threshold fixed it is 1 - tau_risk. hiril and hula only."""
     min_hold_steps: int = 10
     """Once a takeover starts, the operator keeps control for at least this many steps (10 = 1 s
     at 0.1 s/step) before Eq. (23) can hand back. Not in the paper: with a per-step rule, DU
@@ -87,6 +93,9 @@ class InterventionConfig:
             raise ValueError(f"r_p must be finite, got {self.r_p}")
         if self.r_p > 0:
             raise ValueError(f"r_p is added at takeover onset and must be <= 0 (a penalty), got {self.r_p}")
+        if self.takeover_score not in ("du", "random"):
+            raise ValueError("takeover_score must be 'du' (Eq. 23) or 'random' (the control), "
+                             f"got {self.takeover_score!r}")
         if not isinstance(self.min_hold_steps, int) or self.min_hold_steps < 1:
             raise ValueError("min_hold_steps must be an int >= 1 (1 = the paper's per-step rule), "
                              f"got {self.min_hold_steps!r}")

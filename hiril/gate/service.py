@@ -116,7 +116,7 @@ class GateService:
         from hiril.gate.decision import Gate
 
         self.agent = make_agent(self.cfg.algo, obs_shape, 2, self.cfg.agent_config())
-        self.gate = Gate(self.agent, self.cfg.intervention, has_operator=self.cfg.algo != "td3")
+        self.gate = Gate(self.agent, self.cfg.intervention, has_operator=self.cfg.algo != "td3", seed=self.cfg.seed)
         log.info("agent %s built for observations %s (weights version 0)", self.cfg.algo, obs_shape)
 
     def _load_weights(self) -> None:
@@ -429,6 +429,7 @@ class GateService:
                                "gate/budget": self.gate.threshold.budget() if self.gate is not None else -1.0,
                                "gate/min_hold_steps": self.cfg.intervention.min_hold_steps,
                                "gate/threshold_budget": float(self.cfg.intervention.threshold == "budget"),
+                               "gate/takeover_score_random": float(self.cfg.intervention.takeover_score == "random"),
                                "gate/utd_held_s": self.held_s + (time.monotonic() - self._held_since
                                                                  if self._held_since is not None else 0.0),
                                **{f"gate/{k}": n for k, n in (self.counts | self.shipper.counts).items()}}

@@ -49,7 +49,7 @@ class Trainer:
         self.operator = (None if c.operator == "none" or c.algo == "td3"
                          else make_operator(c.operator, seed=c.seed + 7919))
         self.monitor = DangerMonitor()
-        self.gate = Gate(self.agent, c.intervention, has_operator=self.operator is not None)
+        self.gate = Gate(self.agent, c.intervention, has_operator=self.operator is not None, seed=c.seed)
         self.interventions = EpisodeInterventions(c.intervention)
         space = self.env.observation_space
         # --sensor-range and --obs-noise: their draws come from a generator of their own (view.rng).
@@ -187,6 +187,7 @@ class Trainer:
             "operator_rng": self._operator_rng_state(),
             "obs_rng": self.view.rng.bit_generator.state,
             "threshold": self.gate.threshold.state_dict(),
+            "takeover_rng": self.gate.rng.bit_generator.state,
             "best": self.best,
             "config": dataclasses.asdict(self.config),
         }
@@ -229,7 +230,8 @@ class Trainer:
             from hiril.agents import agent_from_state
 
             self.agent = agent_from_state(state["agent"], self.agent.obs_shape, self.agent.act_dim)
-            self.gate = Gate(self.agent, self.config.intervention, has_operator=self.operator is not None)
+            self.gate = Gate(self.agent, self.config.intervention, has_operator=self.operator is not None,
+                             seed=self.config.seed)
         else:
             self.agent.load_state_dict(state["agent"])
         self.replay.load_state_dict(state["replay"])
@@ -238,6 +240,8 @@ class Trainer:
         self.best = tuple(state["best"]) if state.get("best") is not None else None
         if "threshold" in state:
             self.gate.threshold.load_state_dict(state["threshold"])
+        if "takeover_rng" in state:
+            self.gate.rng.bit_generator.state = state["takeover_rng"]
         if state.get("operator_rng") and hasattr(self.operator, "rng"):
             self.operator.rng.bit_generator.state = state["operator_rng"]
         if state.get("obs_rng"):
