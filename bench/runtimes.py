@@ -32,10 +32,10 @@ def embedded(seconds: float, warmup_s: float, root: Path) -> dict[str, float]:
     try:
         t_end_warm = time.perf_counter() + warmup_s
         while tr.total_steps < tr.config.learn.learning_starts or time.perf_counter() < t_end_warm:
-            tr._run_episode()
+            tr.run_episode()
         s0, u0, t0 = tr.total_steps, tr.agent.n_updates, time.perf_counter()
         while time.perf_counter() - t0 < seconds:
-            tr._run_episode()
+            tr.run_episode()
         dt = time.perf_counter() - t0
         steps, updates = tr.total_steps - s0, tr.agent.n_updates - u0
         return {"steps_per_s": steps / dt, "updates_per_s": updates / dt, "utd": updates / max(1, steps)}

@@ -66,7 +66,7 @@ def embedded_rate(seconds: float, scenario: str = "0") -> float:
     try:
         t0 = time.perf_counter()
         while time.perf_counter() - t0 < seconds:
-            trainer._run_episode()
+            trainer.run_episode()
         return trainer.total_steps / (time.perf_counter() - t0)
     finally:
         trainer.close()

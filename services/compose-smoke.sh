@@ -81,7 +81,8 @@ docker run --rm --network host --entrypoint python "$HIRIL_IMAGE" /app/services/
   --zenoh "tcp/127.0.0.1:$HIRIL_PORT" --run "$HIRIL_RUN" --timeout-s "$smoke_s" \
   --need learner:train/updates --need gate:human/grants --need gate:human/human_steps \
   --need station:station/actions \
-  --expect gate:gate/threshold_budget=1 --expect "gate:gate/min_hold_steps=$min_hold"
+  --expect gate:gate/threshold_budget=1 --expect "gate:gate/min_hold_steps=$min_hold" \
+  --expect gate:gate/takeover_score_random=0
 
 # No service may have crashed and been restarted by the restart policy.
 restarts="$(for c in $(dc ps -q); do docker inspect -f '{{.Name}} {{.RestartCount}}' "$c"; done | awk '$2 > 0')"

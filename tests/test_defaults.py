@@ -108,7 +108,8 @@ def test_train_gate_learner_and_up_build_the_same_agent(algo: str) -> None:
 
 
 def test_up_hands_its_options_to_the_gate_learner_and_workers_unchanged() -> None:
-    up = UpConfig(intervention=InterventionConfig(tau_risk=0.2, threshold="fixed", min_hold_steps=3, shaping=False),
+    up = UpConfig(intervention=InterventionConfig(tau_risk=0.2, threshold="fixed", min_hold_steps=3, shaping=False,
+                                                takeover_score="random"),
                   agent=AgentOptions(bc_weight=7.0, rd_scale=None, du_mode="epistemic"),
                   learn=LearnConfig(learning_starts=99, updates_per_step=0.5),
                   view=ViewConfig(sensor_range=None, obs_noise=0.01), utd_slack=None, episodes=12)

@@ -2,6 +2,12 @@
 
     python -m hiril.experiments.compare --algos hiril td3 --seeds 0 1 --episodes 400 \
         --eval-scenarios 0-5 --eval-episodes 30 --out docs/results/s0-hiril-vs-td3 [--extra="--min-hold-steps 5"]
+    python -m hiril.experiments.compare --arms "hiril=hiril" "random=hiril --takeover-score random" ...
+
+An *arm* is one row of the comparison: a name (its run directories are ``NAME__SEED``), an
+algorithm, optionally its own operator and its own training arguments. ``--algos a b`` is
+the arms ``a=a b=b``; ``--arms "NAME=ALGO[@OPERATOR] [ARGS...]" ...`` gives them one by one
+(hiril.experiments.paper builds its figures from arms).
 
 Runs up to ``--parallel`` trainings at once (separate processes: one libsumo env per
 process), then ``hiril.evaluate`` on each run, and writes into ``--out``:
@@ -39,6 +45,34 @@ from hiril.train.rundir import RunDir
 
 
 @dataclass(frozen=True)
+class Arm:
+    """One row of a comparison: trained as ``ALGO`` with ``--operator OPERATOR`` and ``ARGS``."""
+
+    name: str
+    algo: str
+    operator: str | None = None
+    """None: the comparison's --operator."""
+    args: tuple[str, ...] = ()
+    """hiril.train (embedded) / hiril.up (distributed) arguments, after the comparison's --extra."""
+
+    @classmethod
+    def parse(cls, spec: str) -> Arm:
+        """``NAME=ALGO[@OPERATOR] [ARGS...]``, e.g. ``"random=hiril --takeover-score random"``."""
+        from typing import get_args
+
+        from hiril.agents.options import Algo
+
+        ALGOS = get_args(Algo)  # noqa: N806
+        head, *args = shlex.split(spec)
+        name, sep, rest = head.partition("=")
+        algo, _, operator = rest.partition("@")
+        if not sep or not name or "__" in name or "/" in name or algo not in ALGOS:
+            raise ValueError(f"an arm is NAME=ALGO[@OPERATOR] [ARGS...] with ALGO one of {', '.join(ALGOS)} and a "
+                             f"NAME without '__' or '/', got {spec!r}")
+        return cls(name, algo, operator or None, tuple(args))
+
+
+@dataclass(frozen=True)
 class CompareConfig:
     """Train algos x seeds, evaluate, summarise."""
 
@@ -72,8 +106,14 @@ class CompareConfig:
     extra: str = ""
     """Extra hiril.train arguments as one string, e.g. --extra="--min-hold-steps 5 --tau-risk 0.2"
     (every training otherwise takes hiril.train's defaults)."""
+    arms: tuple[str, ...] = ()
+    """Rows "NAME=ALGO[@OPERATOR] [ARGS...]" in place of --algos, e.g. "random=hiril --takeover-score random"
+    or "novice=hula@novice" (ARGS come after --extra)."""
 
     def __post_init__(self) -> None:  # fail before hours of training, not after
+        names = [a.name for a in self.arm_list()]
+        if len(set(names)) != len(names):
+            raise ValueError(f"arm names must differ (they name the run directories), got {names}")
         if self.runtime == "distributed" and (self.operator == "none" or self.workers < 1 or self.stations < 1):
             raise ValueError("--runtime distributed needs --workers >= 1, --stations >= 1 and an --operator model "
                              f"(expert, erroneous, novice), got {self.workers}, {self.stations}, {self.operator!r}")
@@ -83,27 +123,34 @@ class CompareConfig:
         if self.control_noise > 0:
             _unseen(self)
 
+    def arm_list(self) -> list[Arm]:
+        """The rows: --arms, else one arm per --algos entry (named after it)."""
+        if self.arms:
+            return [Arm.parse(x) for x in self.arms]
+        return [Arm(a, a) for a in self.algos]
 
-def _train_cmd(c: CompareConfig, algo: str, seed: int) -> list[str]:
-    run = c.runs_root / f"{algo}__{seed}"
+
+def _train_cmd(c: CompareConfig, arm: Arm, seed: int) -> list[str]:
+    job = f"{arm.name}__{seed}"
+    run = c.runs_root / job
+    operator = arm.operator or c.operator
     if c.runtime == "embedded" and (run / "checkpoints" / "last.pt").exists():  # cut off: go on from there
         return [sys.executable, "-m", "hiril.train", "--resume", str(run), "--episodes", str(c.episodes),
                 "--threads", "1", "--no-progress"]
     if c.runtime == "distributed":  # a learner restarted on its run directory goes on from its checkpoint
-        job = f"{algo}__{seed}"
-        return [sys.executable, "-m", "hiril.up", "--algo", algo, "--seed", str(seed), "--scenario", c.scenario,
+        return [sys.executable, "-m", "hiril.up", "--algo", arm.algo, "--seed", str(seed), "--scenario", c.scenario,
                 "--episodes", str(c.episodes), "--workers", str(c.workers), "--operators", str(c.stations),
-                "--model", c.operator, "--run", job.replace("__", "-"), "--listen", f"tcp/127.0.0.1:{_free_port()}",
-                "--run-dir", str(c.runs_root / job), *shlex.split(c.extra)]
-    return [sys.executable, "-m", "hiril.train", "--algo", algo, "--seed", str(seed), "--scenario", c.scenario,
-            "--episodes", str(c.episodes), "--operator", c.operator, "--threads", "1",
-            "--run-dir", str(c.runs_root / f"{algo}__{seed}"), "--no-progress", *shlex.split(c.extra)]
+                "--model", operator, "--run", job.replace("__", "-").replace("_", "-"),
+                "--listen", f"tcp/127.0.0.1:{_free_port()}", "--run-dir", str(run), *shlex.split(c.extra), *arm.args]
+    return [sys.executable, "-m", "hiril.train", "--algo", arm.algo, "--seed", str(seed), "--scenario", c.scenario,
+            "--episodes", str(c.episodes), "--operator", operator, "--threads", "1",
+            "--run-dir", str(run), "--no-progress", *shlex.split(c.extra), *arm.args]
 
 
-def _done_mark(c: CompareConfig, algo: str, seed: int) -> Path:
-    """Written when the training of (algo, seed) has finished: a batch run again skips it, and one cut
+def _done_mark(c: CompareConfig, arm: str, seed: int) -> Path:
+    """Written when the training of (arm, seed) has finished: a batch run again skips it, and one cut
     off mid-training resumes it from its last checkpoint (:func:`_train_cmd`)."""
-    return c.runs_root / f"{algo}__{seed}" / "TRAINED"
+    return c.runs_root / f"{arm}__{seed}" / "TRAINED"
 
 
 def _eval_out(cmd: list[str]) -> Path:
@@ -124,10 +171,10 @@ def _free_port() -> int:
         return int(sock.getsockname()[1])
 
 
-def _eval_cmd(c: CompareConfig, algo: str, seed: int, checkpoint: str = "last.pt", noise: float = 0.0) -> list[str]:
+def _eval_cmd(c: CompareConfig, arm: str, seed: int, checkpoint: str = "last.pt", noise: float = 0.0) -> list[str]:
     """hiril.evaluate of the final policy (eval.json), of checkpoints/best.pt (eval_best.json), or of the
     final policy under control noise on the unseen scenarios (eval_noise{std}.json)."""
-    run = c.runs_root / f"{algo}__{seed}"
+    run = c.runs_root / f"{arm}__{seed}"
     scenarios = c.eval_scenarios if noise == 0 else _unseen(c)
     cmd = [sys.executable, "-m", "hiril.evaluate", "--run", str(run), "--scenarios", scenarios,
            "--episodes", str(c.eval_episodes), "--no-progress"]
@@ -183,7 +230,8 @@ def _mean_std(xs: list[float]) -> tuple[float, float]:
 def summarise(c: CompareConfig) -> dict:
     out: dict = {"config": {k: (str(v) if isinstance(v, Path) else v) for k, v in c.__dict__.items()}, "algos": {}}
     curves, val_curves = {}, {}
-    for algo in c.algos:
+    for arm in c.arm_list():
+        algo = arm.name
         per_seed, evals, best, val = [], [], [], []
         for seed in c.seeds:
             rd = RunDir(c.runs_root / f"{algo}__{seed}")
@@ -210,7 +258,8 @@ def summarise(c: CompareConfig) -> dict:
         for name in evals[0]:
             scen[name] = {k: _mean_std([ev[name][k] for ev in evals])
                           for k in ("success_rate", "collision_rate", "mean_distance_m")}
-        out["algos"][algo] = {"train": train, "eval": scen}
+        spec = {"algo": arm.algo, "operator": arm.operator or c.operator, "args": list(arm.args)}
+        out["algos"][algo] = {"train": train, "eval": scen, "arm": spec}
         if len(best) == len(c.seeds):  # checkpoints/best.pt: chosen on S0 validation seeds during training
             out["algos"][algo]["eval_best"] = {
                 name: {k: _mean_std([b["scenarios"][name][k] for b in best])
@@ -222,7 +271,8 @@ def summarise(c: CompareConfig) -> dict:
     if c.reference is not None:
         ref = json.loads(Path(c.reference).read_text())
         out["reference"] = {"summary": str(c.reference), "config": ref.get("config", {}),
-                            "algos": {a: v for a, v in ref.get("algos", {}).items() if a in c.algos}}
+                            "algos": {a: v for a, v in ref.get("algos", {}).items()
+                                      if a in {arm.name for arm in c.arm_list()}}}
     c.out.mkdir(parents=True, exist_ok=True)
     (c.out / "summary.json").write_text(json.dumps(out, indent=2))
     plot_training_curves(curves, c.out / "training.png", title=f"S{c.scenario}, {len(c.seeds)} seeds")
@@ -233,13 +283,13 @@ def summarise(c: CompareConfig) -> dict:
     return out
 
 
-def _noise_evals(c: CompareConfig, algo: str) -> dict:
+def _noise_evals(c: CompareConfig, arm: str) -> dict:
     """{std: per-scenario mean ± std over seeds, plus "mean": the mean over the scenarios of one seed,
     mean ± std over seeds (paper Table 1)} for every control noise all seeds were evaluated with."""
     per_seed = []
     for seed in c.seeds:
         files = {}
-        for f in sorted((c.runs_root / f"{algo}__{seed}").glob("eval_noise*.json")):
+        for f in sorted((c.runs_root / f"{arm}__{seed}").glob("eval_noise*.json")):
             d = json.loads(f.read_text())
             files[f"{d['control_noise']:g}"] = d["scenarios"]
         per_seed.append(files)
@@ -282,7 +332,8 @@ def _plot_eval(summary: dict, path: Path) -> None:
 def to_markdown(s: dict, c: CompareConfig) -> str:
     f = lambda ms, pct=False: (f"{100 * ms[0]:.1f} ± {100 * ms[1]:.1f}%" if pct  # noqa: E731
                                else f"{ms[0]:.2f} ± {ms[1]:.2f}")
-    lines = [f"# S{c.scenario}: {' vs '.join(c.algos)}, seeds {', '.join(map(str, c.seeds))}, "
+    first = next(iter(s["algos"]))
+    lines = [f"# S{c.scenario}: {' vs '.join(s['algos'])}, seeds {', '.join(map(str, c.seeds))}, "
              f"{c.episodes} episodes", "",
              "Commands: see commands.txt. Mean ± std over seeds.", "",
              "## Training (all episodes)", "",
@@ -295,15 +346,15 @@ def to_markdown(s: dict, c: CompareConfig) -> str:
                      f"{f(t['collision_rate'], True)} | {f(t['step_intervention_rate'], True)} | "
                      f"{f(t['episode_intervention_rate'], True)} |")
     lines += ["", f"## Greedy policy alone, {c.eval_episodes} episodes per scenario", "",
-              "| algo | " + " | ".join(f"S{k} success" for k in s["algos"][c.algos[0]]["eval"]) + " |",
-              "|---|" + "---|" * len(s["algos"][c.algos[0]]["eval"])]
+              "| algo | " + " | ".join(f"S{k} success" for k in s["algos"][first]["eval"]) + " |",
+              "|---|" + "---|" * len(s["algos"][first]["eval"])]
     for a, r in s["algos"].items():
         lines.append(f"| {a} | " + " | ".join(f(v["success_rate"], True) for v in r["eval"].values()) + " |")
     if any("eval_best" in r for r in s["algos"].values()):
         lines += ["", "Greedy success of checkpoints/best.pt (the periodic evaluation's best on S0 validation "
                   "seeds 20000+, not the test seeds above):", "",
-                  "| algo | " + " | ".join(f"S{k} success" for k in s["algos"][c.algos[0]]["eval"]) + " |",
-                  "|---|" + "---|" * len(s["algos"][c.algos[0]]["eval"])]
+                  "| algo | " + " | ".join(f"S{k} success" for k in s["algos"][first]["eval"]) + " |",
+                  "|---|" + "---|" * len(s["algos"][first]["eval"])]
         for a, r in s["algos"].items():
             if "eval_best" in r:
                 lines.append(f"| {a} | " + " | ".join(f(v["success_rate"], True) for v in r["eval_best"].values())
@@ -342,29 +393,38 @@ def to_markdown(s: dict, c: CompareConfig) -> str:
     return "\n".join(lines)
 
 
+def run_batch(c: CompareConfig) -> None:
+    """Train every (arm, seed) not yet marked TRAINED, then evaluate what has no evaluation yet."""
+    arms = c.arm_list()
+    c.out.mkdir(parents=True, exist_ok=True)
+    c.runs_root.mkdir(parents=True, exist_ok=True)
+    trains = [_train_cmd(c, a, s) for a in arms for s in c.seeds]
+    (c.out / "commands.txt").write_text("\n".join(shlex.join(x) for x in trains) + "\n")
+    logs = c.runs_root / "logs"
+    logs.mkdir(parents=True, exist_ok=True)
+    jobs = [(a, sd) for a in arms for sd in c.seeds]
+    todo = [(_train_cmd(c, a, sd), _done_mark(c, a.name, sd)) for a, sd in jobs
+            if not _done_mark(c, a.name, sd).exists()]
+    if len(todo) < len(jobs):
+        print(f"{len(jobs) - len(todo)} of {len(jobs)} trainings already done in {c.runs_root}: not run again")
+    _run_all([t for t, _ in todo], c.parallel, logs, "train", [d for _, d in todo])
+    # The final policy of every run, and checkpoints/best.pt where periodic evaluation made one.
+    evals = [_eval_cmd(c, a.name, s, ck) for a in arms for s in c.seeds for ck in ("last.pt", "best.pt")
+             if ck == "last.pt" or (c.runs_root / f"{a.name}__{s}" / "checkpoints" / ck).exists()]
+    if c.control_noise > 0:
+        evals += [_eval_cmd(c, a.name, s, noise=c.control_noise) for a in arms for s in c.seeds]
+    with open(c.out / "commands.txt", "a") as fh:
+        fh.write("\n".join(shlex.join(x) for x in evals) + "\n")
+    _run_all([e for e in evals if not _eval_out(e).exists()], c.parallel, logs, "eval")
+
+
 def main(argv: list[str] | None = None) -> None:
     import tyro
 
     c = tyro.cli(CompareConfig, args=argv, description=__doc__)  # a wrong value exits 2 with the message
     c.out.mkdir(parents=True, exist_ok=True)
     c.runs_root.mkdir(parents=True, exist_ok=True)
-    trains = [_train_cmd(c, a, s) for a in c.algos for s in c.seeds]
-    (c.out / "commands.txt").write_text("\n".join(shlex.join(x) for x in trains) + "\n")
-    logs = c.runs_root / "logs"
-    logs.mkdir(parents=True, exist_ok=True)
-    jobs = [(a, sd) for a in c.algos for sd in c.seeds]
-    todo = [(_train_cmd(c, a, sd), _done_mark(c, a, sd)) for a, sd in jobs if not _done_mark(c, a, sd).exists()]
-    if len(todo) < len(jobs):
-        print(f"{len(jobs) - len(todo)} of {len(jobs)} trainings already done in {c.runs_root}: not run again")
-    _run_all([t for t, _ in todo], c.parallel, logs, "train", [d for _, d in todo])
-    # The final policy of every run, and checkpoints/best.pt where periodic evaluation made one.
-    evals = [_eval_cmd(c, a, s, ck) for a in c.algos for s in c.seeds for ck in ("last.pt", "best.pt")
-             if ck == "last.pt" or (c.runs_root / f"{a}__{s}" / "checkpoints" / ck).exists()]
-    if c.control_noise > 0:
-        evals += [_eval_cmd(c, a, s, noise=c.control_noise) for a in c.algos for s in c.seeds]
-    with open(c.out / "commands.txt", "a") as fh:
-        fh.write("\n".join(shlex.join(x) for x in evals) + "\n")
-    _run_all([e for e in evals if not _eval_out(e).exists()], c.parallel, logs, "eval")
+    run_batch(c)
     print(to_markdown(summarise(c), c))
 
 

@@ -86,7 +86,7 @@ class Trainer:
             while self.episode < c.episodes:
                 if c.max_steps is not None and self.total_steps >= c.max_steps:
                     break
-                m = self._run_episode()
+                m = self.run_episode()
                 self.history.append(m)
                 self.rundir.append("episodes.jsonl", m.to_dict())
                 self._flush_stats()
@@ -105,7 +105,8 @@ class Trainer:
         log.info("trained %d episodes, %d steps in %.1f s", self.episode, self.total_steps, time.perf_counter() - t0)
         return self.history
 
-    def _run_episode(self) -> EpisodeMetrics:
+    def run_episode(self) -> EpisodeMetrics:
+        """One training episode (acting, the gate, the operator, the updates); run() adds the logging."""
         c = self.config
         seed = episode_seed(c.seed, self.episode)
         obs, _ = self.env.reset(seed=seed)

@@ -80,15 +80,37 @@ def test_control_noise_needs_an_unseen_scenario(tmp_path: Path) -> None:
 def test_distributed_runtime_trains_each_run_with_hiril_up(tmp_path: Path) -> None:
     import tyro
 
-    from hiril.experiments.compare import CompareConfig, _train_cmd
+    from hiril.experiments.compare import Arm, CompareConfig, _train_cmd
     from hiril.up.stack import UpConfig
 
     c = CompareConfig(out=tmp_path / "out", runtime="distributed", parallel=1, episodes=40, workers=3, stations=1,
                       operator="novice", runs_root=tmp_path / "runs", extra="--tau-risk 0.2")
-    cmd = _train_cmd(c, "hiril", 1)
+    cmd = _train_cmd(c, Arm("hiril", "hiril"), 1)
     assert cmd[1:3] == ["-m", "hiril.up"]
     up = tyro.cli(UpConfig, args=cmd[3:])
     assert (up.seed, up.episodes, up.workers, up.operators, up.model) == (1, 40, 3, 1, ("novice",))
     assert up.run_dir == tmp_path / "runs" / "hiril__1" and up.intervention.tau_risk == 0.2
     with pytest.raises(ValueError, match="--runtime distributed needs"):
         CompareConfig(out=tmp_path, runtime="distributed", operator="none")
+
+
+def test_arms_name_their_runs_and_carry_their_own_operator_and_arguments(tmp_path: Path) -> None:
+    import tyro
+
+    from hiril.experiments.compare import Arm, CompareConfig, _train_cmd
+    from hiril.train.config import TrainConfig
+
+    c = CompareConfig(out=tmp_path, arms=("hiril=hiril", "random=hiril --takeover-score random", "nov=hula@novice"),
+                      runs_root=tmp_path / "runs", extra="--tau-risk 0.2")
+    arms = c.arm_list()
+    assert [a.name for a in arms] == ["hiril", "random", "nov"]
+    cfgs = [tyro.cli(TrainConfig, args=_train_cmd(c, a, 3)[3:]) for a in arms]
+    assert [x.intervention.takeover_score for x in cfgs] == ["du", "random", "du"]
+    assert [(x.algo, x.operator) for x in cfgs] == [("hiril", "expert"), ("hiril", "expert"), ("hula", "novice")]
+    assert cfgs[1].run_dir == tmp_path / "runs" / "random__3" and {x.intervention.tau_risk for x in cfgs} == {0.2}
+    assert Arm.parse("a=td3") == Arm("a", "td3")
+    for bad in ("hiril", "a=ppo", "a__b=hiril", "=hiril"):
+        with pytest.raises(ValueError, match="NAME=ALGO"):
+            Arm.parse(bad)
+    with pytest.raises(ValueError, match="must differ"):
+        CompareConfig(out=tmp_path, arms=("a=hiril", "a=td3"))

@@ -28,7 +28,7 @@ def test_biqn_critic_stays_alive_and_state_dependent_in_s0_training(tmp_path: Pa
     tr = Trainer(cfg)
     try:
         while tr.total_steps < 3000:
-            tr._run_episode()
+            tr.run_episode()
         critic = tr.agent.critic
         idx = np.random.default_rng(0).integers(0, len(tr.replay), 256)
         obs = torch.from_numpy(tr.replay._data["obs"][idx])

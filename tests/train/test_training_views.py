@@ -20,7 +20,7 @@ def _replay_obs(tmp_path: Path, name: str, noise: float) -> tuple[np.ndarray, Tr
                       view=ViewConfig(obs_noise=noise),
                       eval_every=0, eval_episodes=1, threads=1, progress=False, run_dir=tmp_path / name)
     tr = Trainer(cfg)
-    tr._run_episode()
+    tr.run_episode()
     return tr.replay._data["obs"][: len(tr.replay)].copy(), tr
 
 
