@@ -61,6 +61,29 @@ class EpisodeMetrics:
         return d
 
 
+def episode_scalars(row: Mapping[str, Any]) -> dict[str, float]:
+    """The namespaced scalars of one finished episode, from its episodes.jsonl row
+    (:meth:`EpisodeMetrics.to_dict`): ``rollout/`` (what the episode did) and ``human/`` (who
+    drove it), with the names hiril.gate.intervention.EpisodeInterventions.summary uses.
+    Booleans are 0/1; rewards in the env's reward units, distance in m."""
+    return {
+        "rollout/reward": float(row["reward"]),
+        "rollout/reward_shaped": float(row["shaped_reward"]),
+        "rollout/steps": float(row["steps"]),
+        "rollout/distance_m": float(row["distance_m"]),
+        "rollout/success": float(row["success"]),
+        "rollout/collision": float(row["collision"]),
+        "rollout/off_road": float(row["off_road"]),
+        "rollout/timeout": float(row["timeout"]),
+        "human/steps": float(row["human_steps"]),
+        "human/step_rate": float(row["step_intervention_rate"]),
+        "human/takeovers": float(row["takeovers"]),
+        "human/intervened": float(row["intervened"]),
+        "human/shaping": float(row["shaped_reward"]) - float(row["reward"]),
+        "human/fallback_steps": float(row.get("fallback_steps", 0)),
+    }
+
+
 class EpisodeRecorder:
     """Accumulates one episode step by step; :meth:`finish` returns :class:`EpisodeMetrics`."""
 

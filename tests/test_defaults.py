@@ -112,7 +112,7 @@ def test_up_hands_its_options_to_the_gate_learner_and_workers_unchanged() -> Non
                                                 takeover_score="random"),
                   agent=AgentOptions(bc_weight=7.0, rd_scale=None, du_mode="epistemic"),
                   learn=LearnConfig(learning_starts=99, updates_per_step=0.5),
-                  view=ViewConfig(sensor_range=None, obs_noise=0.01), utd_slack=None, episodes=12)
+                  view=ViewConfig(sensor_range=None, obs_noise=0.01), utd_slack=None, episodes=12, tensorboard=False)
     argv = dict(child_args(up))
     gate = tyro.cli(GateConfig, args=argv["hiril.gate"])
     learner = tyro.cli(LearnerConfig, args=argv["hiril.learner"])
@@ -120,8 +120,24 @@ def test_up_hands_its_options_to_the_gate_learner_and_workers_unchanged() -> Non
     assert gate.intervention == up.intervention and gate.agent == up.agent
     assert learner.agent == up.agent and learner.learn == up.learn
     assert learner.utd_slack is None and learner.episodes == 12 and learner.scenario == up.scenario
+    assert "--no-tensorboard" in argv["hiril.learner"] and learner.tensorboard is False
     assert sim.view == up.view
     assert up.train_config().intervention == up.intervention  # config.json of the run says the same
+
+
+RUN_DIRECTORY = ("eval_every", "eval_episodes", "eval_seed", "tensorboard")
+"""hiril.train's options of what goes into a run directory, which hiril.learner and hiril.up reference."""
+
+
+@pytest.mark.parametrize("entry", ["hiril.learner", "hiril.up"])
+def test_the_run_directory_options_default_to_hiril_trains(entry: str) -> None:
+    cfg, train = ENTRY_POINTS[entry], TrainConfig()
+    names = [n for n in RUN_DIRECTORY if hasattr(cfg, n)]
+    assert "tensorboard" in names and "eval_every" in names
+    for name in names:
+        assert getattr(cfg, name) == getattr(train, name), f"{entry} --{name.replace('_', '-')} is not hiril.train's"
+    run_json = cfg.run_config() if entry == "hiril.learner" else cfg.train_config().__dict__
+    assert all(run_json[n] == getattr(cfg, n) for n in names), "config.json records the run directory's options"
 
 
 def test_an_option_the_algorithm_lacks_is_refused_not_ignored(tmp_path: Path) -> None:

@@ -8,7 +8,8 @@ the prioritized replay, makes ``updates_per_step`` agent updates per transition 
 ``learning_starts`` (Algorithm 1, the same ``BaseAgent.update`` as the embedded trainer),
 publishes a new weights version every ``publish_every`` updates, fills one
 :class:`hiril.metrics.EpisodeRecorder` per (worker, episode) from the transitions and
-writes the finished episodes to ``episodes.jsonl``: the embedded trainer's definitions.
+writes the finished episodes to ``episodes.jsonl``: the embedded trainer's definitions;
+with their TensorBoard scalars in ``tb/`` as hiril.train writes them (--no-tensorboard: none).
 
 Restart with the same ``--run-dir``: the checkpoint (agent, replay with priorities,
 counters, open episodes, log offset) is loaded and every log record after that offset is
@@ -66,7 +67,7 @@ class LearnerConfig(ServiceConfig):
     """Agent seed (must match the gate's)."""
     run_dir: Path = Path("runs/dist")
     """Run directory, laid out as hiril.train's: config.json, transitions.log, episodes.jsonl,
-    train_stats.jsonl, eval.jsonl, checkpoints/ (last.pt, best.pt), plots/."""
+    train_stats.jsonl, eval.jsonl, tb/ (TensorBoard), checkpoints/ (last.pt, best.pt), plots/."""
     agent: Annotated[AgentOptions, tyro.conf.OmitArgPrefixes] = field(default_factory=AgentOptions)
     """Agent options (hiril.agents.options, as hiril.train and hiril.gate nest them)."""
     learn: Annotated[LearnConfig, tyro.conf.OmitArgPrefixes] = field(default_factory=LearnConfig)
@@ -105,6 +106,10 @@ class LearnerConfig(ServiceConfig):
     """Write a checkpoint this often (s), and at exit."""
     train: bool = True
     """--no-train: only log and count transitions (benchmarks)."""
+    tensorboard: bool = TrainConfig.tensorboard
+    """Also write TensorBoard event files into <run-dir>/tb/, as hiril.train does: rollout/ and human/
+    per episode, train/, replay/, learner/ per stats flush, eval/, at the received-transition
+    (env-step) count (hiril.train.tensorboard). --no-tensorboard: the JSONL files only."""
     threads: int = 1
     """torch CPU threads."""
     replay: ReplayConfig = field(default_factory=ReplayConfig)
@@ -138,7 +143,7 @@ class LearnerConfig(ServiceConfig):
                          obs=self.obs, obs_gaps=self.obs_gaps, obs_slots=self.obs_slots, agent=self.agent,
                          learn=self.learn, replay=self.replay, eval_every=self.eval_every,
                          eval_episodes=self.eval_episodes, eval_seed=self.eval_seed, run_dir=self.run_dir,
-                         threads=self.threads)
+                         threads=self.threads, tensorboard=self.tensorboard)
         return {**jsonable(tc), "runtime": "distributed", "learner": jsonable(self)}
 
 
@@ -154,7 +159,7 @@ class LearnerService:
         self.cfg, self.node, self.keys = cfg, node, node.keys
         self.stop = stop or threading.Event()  # set on SIGTERM: a periodic evaluation ends early
         self.state = LearnerState(cfg.run_dir, cfg.algo, cfg.agent_config(), cfg.replay, config=cfg.run_config(),
-                                  episode_limit=cfg.episodes)
+                                  episode_limit=cfg.episodes, tensorboard=cfg.tensorboard)
         self.counter = RejectionCounter()
         self.gates: set[str] = set()
         self.presence = node.watch_alive("gate")
@@ -363,7 +368,8 @@ class LearnerService:
         self._stats.clear()
         values = self.values()
         if rec:
-            self.state.rundir.append("train_stats.jsonl", {**rec, **values, "t": time.time()})
+            self.state.rundir.append("train_stats.jsonl", {**rec, **values, "t": time.time()},
+                                     step=int(values["learner/received"]))
         self.metrics.publish({**values, **rec}, int(values["learner/received"]))  # rec keys are train/... already
 
     def close(self, drain_s: float = 2.0) -> None:
@@ -402,6 +408,14 @@ def main(argv: list[str] | None = None) -> int:
     cfg = parse_cli(LearnerConfig, argv, __doc__)
     setup_logging(cfg.log_level)
     stop = stop_on_signals()
+    if cfg.tensorboard:  # before connecting: a missing package is one line and exit 2, as a bad option is
+        from hiril.train.tensorboard import TensorBoardError, require_tensorboard
+
+        try:
+            require_tensorboard()
+        except TensorBoardError as e:
+            print(f"hiril.learner: {e}", file=sys.stderr)
+            return 2
     node = connect(cfg, "learner", cfg.learner_id)
     service = None
     try:

@@ -45,7 +45,10 @@ class LearnerState:
     """Everything the learner must not lose; see the module docstring."""
 
     def __init__(self, run_dir: Path, algo: str, agent_config: Any, replay_config: ReplayConfig,
-                 config: Any = None, episode_limit: int | None = None) -> None:
+                 config: Any = None, episode_limit: int | None = None, tensorboard: bool = False) -> None:
+        """``tensorboard``: also write the episodes' scalars to the run's event files (tb/,
+        hiril.train.tensorboard) at the received-transition count; hiril.learner passes its
+        --tensorboard (LearnerConfig.tensorboard, hiril.train's default)."""
         self.rundir = RunDir(run_dir)
         self.algo, self.agent_config, self.replay_config = algo, agent_config, replay_config
         self.agent: Any = None
@@ -69,6 +72,8 @@ class LearnerState:
             offset = self._load(ckpt)
         elif not (self.rundir.path / "config.json").exists():
             self.rundir.create(config if config is not None else {"algo": algo}, exist_ok=True)
+        if tensorboard:  # before the log is re-read: an episode it finishes for the first time is logged there too
+            self.rundir.open_tensorboard()
         log_path = self.rundir.path / LOG_NAME
         if log_path.exists():
             self._rebuild(log_path, offset)
@@ -141,7 +146,8 @@ class LearnerState:
             return
         self.episodes_done += 1
         if (worker, episode) not in self._written:
-            self.rundir.append("episodes.jsonl", rec.finish(**extra).to_dict())
+            # Global step: the env steps received so far (this episode's last one included), as hiril.train's.
+            self.rundir.append("episodes.jsonl", rec.finish(**extra).to_dict(), step=self.received)
 
     # -- persistence ---------------------------------------------------------------------
     def save(self) -> Path | None:
@@ -208,3 +214,4 @@ class LearnerState:
 
     def close(self) -> None:
         self.log.close()
+        self.rundir.close()

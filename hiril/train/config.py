@@ -85,6 +85,10 @@ class TrainConfig:
     """torch CPU threads."""
     progress: bool = True
     """Show a progress bar."""
+    tensorboard: bool = True
+    """Also write TensorBoard event files into RUN_DIR/tb/ (``tensorboard --logdir runs``): the
+    rollout/, human/, train/, risk/, replay/ and eval/ scalars of the JSONL files, at the env-step
+    count (hiril.train.tensorboard). --no-tensorboard: the JSONL files only."""
     replay: ReplayConfig = field(default_factory=ReplayConfig)
     """Prioritized replay (Tables A1-A2: capacity 38,400, alpha 1, beta 1, eps 1e-3)."""
 

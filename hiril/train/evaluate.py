@@ -116,7 +116,8 @@ def periodic_eval(rundir: RunDir, env, agent, episode: int, env_steps: int, firs
                   best: tuple[float, float] | None, config: dict,
                   stop: Callable[[], bool] | None = None) -> tuple[dict[str, float] | None, tuple[float, float] | None]:
     """The periodic greedy evaluation of a training run (hiril.train and hiril.learner): ``episodes``
-    greedy episodes on validation seeds from ``first_seed``, a row in eval.jsonl, and
+    greedy episodes on validation seeds from ``first_seed``, a row in eval.jsonl (and its ``eval/``
+    scalars at ``env_steps`` in the event files, when the run writes them), and
     checkpoints/best.pt when this one is at least as good as ``best`` (success, then reward).
     Returns (row, the new best); (None, best) when ``stop()`` cut it short (nothing written)."""
     eps = greedy_episodes(env, agent, range(first_seed, first_seed + episodes), stop)
@@ -124,7 +125,7 @@ def periodic_eval(rundir: RunDir, env, agent, episode: int, env_steps: int, firs
         return None, best
     row = summary_row(eps)
     row = {"episode": episode, "env_steps": env_steps, **row}
-    rundir.append("eval.jsonl", row)
+    rundir.append("eval.jsonl", row, step=env_steps)  # and eval/ scalars, where the run writes event files
     key = (row["success_rate"], row["mean_reward"])
     if best is None or key >= best:
         best = key

@@ -4,13 +4,15 @@
 
 Algorithm 1 of the paper, one update per env step. Writes a run directory (see
 hiril.train.rundir) with the resolved config, per-episode metrics, training stats,
-checkpoints and PNG plots. ``--resume DIR`` continues a run from its last checkpoint.
+TensorBoard event files (tb/, hiril.train.tensorboard; --no-tensorboard: none), checkpoints
+and PNG plots. ``--resume DIR`` continues a run from its last checkpoint.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import logging
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -38,6 +40,10 @@ class Trainer:
         from hiril.operators.models import DangerMonitor, make_operator
 
         self.config = c = config
+        if c.tensorboard:  # before anything is written: a missing package leaves no half-made run directory
+            from hiril.train.tensorboard import require_tensorboard
+
+            require_tensorboard()
         torch.set_num_threads(c.threads)
         env_cfg = EnvConfig(obs_gaps=c.obs_gaps, obs_slots=c.obs_slots)
         self.env = DriveEnv(c.scenario, obs=c.obs, time_limit_s=c.time_limit_s, config=env_cfg)
@@ -71,6 +77,9 @@ class Trainer:
             path = c.run_dir or c.runs_root / run_name(
                 f"s{c.scenario}" if c.scenario.isdigit() else Path(c.scenario).stem, c.algo, c.seed)
             self.rundir = RunDir(path).create(c)
+        if c.tensorboard:
+            # Resumed: events written after the checkpoint (by a run that was killed) are hidden.
+            self.rundir.open_tensorboard(purge_step=self.total_steps + 1 if c.resume is not None else None)
 
     # ------------------------------------------------------------------ loop
     def run(self) -> list[EpisodeMetrics]:
@@ -88,7 +97,7 @@ class Trainer:
                     break
                 m = self.run_episode()
                 self.history.append(m)
-                self.rundir.append("episodes.jsonl", m.to_dict())
+                self.rundir.append("episodes.jsonl", m.to_dict(), step=self.total_steps)
                 self._flush_stats()
                 s = rolling.add(m)
                 bar.update(1)
@@ -163,7 +172,7 @@ class Trainer:
                     "risk/expl_std": self.agent.exploration_std(), "risk/tau": self.gate.tau_risk,
                     "risk/budget": self.gate.threshold.budget(), "replay/size": len(self.replay),
                     "replay/human": self.replay.n_human})
-        self.rundir.append("train_stats.jsonl", rec)
+        self.rundir.append("train_stats.jsonl", rec, step=self.total_steps)
         self._stats_acc.clear()
 
     def periodic_eval(self) -> dict[str, float] | None:
@@ -202,7 +211,7 @@ class Trainer:
 
     #: Options that may change when a run is resumed; everything else must match config.json.
     RESUMABLE = ("episodes", "max_steps", "eval_every", "eval_episodes", "resume", "run_dir", "runs_root", "progress",
-                 "checkpoint_every", "threads")
+                 "checkpoint_every", "threads", "tensorboard")
 
     def _check_resume_config(self, saved: dict[str, Any]) -> None:
         run, now = jsonable(config_from_json(saved)), jsonable(self.config)
@@ -260,6 +269,7 @@ class Trainer:
 
     def close(self) -> None:
         self.env.close()
+        self.rundir.close()
 
 
 def config_diff(saved: dict[str, Any], now: dict[str, Any], prefix: str = "") -> list[tuple[str, Any, Any]]:
@@ -285,7 +295,13 @@ def main(argv: list[str] | None = None) -> None:
         # not today's default; one given that differs is refused by the Trainer (unless resumable).
         base = dataclasses.replace(config_from_json(RunDir(config.resume).config()), resume=config.resume)
         config = tyro.cli(TrainConfig, args=argv, description=__doc__, default=base)
-    trainer = Trainer(config)
+    from hiril.train.tensorboard import TensorBoardError
+
+    try:
+        trainer = Trainer(config)
+    except TensorBoardError as e:  # one line and exit 2, as for a bad option
+        print(f"hiril.train: {e}", file=sys.stderr)
+        raise SystemExit(2) from None
     try:
         trainer.run()
     finally:

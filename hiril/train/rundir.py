@@ -5,7 +5,10 @@ Layout (``runs/{scenario}__{algo}__{seed}__{time}/``)::
     config.json          resolved configuration (every field, defaults included)
     episodes.jsonl       one EpisodeMetrics per line, appended as episodes finish
     train_stats.jsonl    one update-stats record per logging interval
-    checkpoints/         ckpt_{episode:05d}.pt and last.pt
+    eval.jsonl           one periodic greedy evaluation per line
+    tb/                  TensorBoard event files of the same records (hiril.train.tensorboard;
+                         --no-tensorboard: none)
+    checkpoints/         ckpt_{episode:05d}.pt, last.pt, best.pt
     plots/*.png          training curves
 """
 
@@ -17,7 +20,10 @@ import json
 import time
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from hiril.train.tensorboard import TensorBoardLog
 
 
 def jsonable(obj: Any) -> Any:
@@ -51,6 +57,7 @@ class RunDir:
         self.path = Path(path)
         self.checkpoints = self.path / "checkpoints"
         self.plots = self.path / "plots"
+        self.tb: TensorBoardLog | None = None  # open_tensorboard(): records with a step go there too
 
     def create(self, config: Any, exist_ok: bool = False) -> RunDir:
         if self.path.exists() and any(self.path.iterdir()) and not exist_ok:
@@ -63,9 +70,29 @@ class RunDir:
         (self.path / "config.json").write_text(json.dumps(jsonable(config), indent=2, sort_keys=True))
         return self
 
-    def append(self, name: str, record: Any) -> None:
+    def open_tensorboard(self, purge_step: int | None = None) -> TensorBoardLog:
+        """Write TensorBoard event files into ``tb/`` from now on (appending to those already there;
+        ``purge_step``: hide their events from this env step on, for a run resumed from a checkpoint)."""
+        from hiril.train.tensorboard import TB_DIR, TensorBoardLog
+
+        if self.tb is None:
+            self.tb = TensorBoardLog(self.path / TB_DIR, purge_step=purge_step)
+        return self.tb
+
+    def append(self, name: str, record: Any, step: int | None = None) -> None:
+        """One JSON line of ``record`` to ``name``; with ``step`` (env steps) and open_tensorboard()
+        also its scalars to the event files (hiril.train.tensorboard.SCALARS), flushed."""
+        row = jsonable(record)
         with open(self.path / name, "a", encoding="utf-8") as fh:
-            fh.write(json.dumps(jsonable(record), sort_keys=True) + "\n")
+            fh.write(json.dumps(row, sort_keys=True) + "\n")
+        if step is not None and self.tb is not None:
+            self.tb.write(name, row, step)
+
+    def close(self) -> None:
+        """Close the event files (the JSONL files are closed after each append)."""
+        if self.tb is not None:
+            self.tb.close()
+            self.tb = None
 
     def read(self, name: str) -> Iterator[dict[str, Any]]:
         p = self.path / name

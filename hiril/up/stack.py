@@ -90,6 +90,8 @@ class UpConfig:
     eval.jsonl, best.pt); 0 = off."""
     eval_episodes: int = TrainConfig.eval_episodes
     """Greedy episodes per periodic evaluation."""
+    tensorboard: bool = TrainConfig.tensorboard
+    """The learner's TensorBoard event files in <run-dir>/tb/ (hiril.train's; --no-tensorboard: none)."""
     time_limit_s: float | None = None
     """Override the scenario's episode time limit (s)."""
     seconds: float | None = None
@@ -143,7 +145,7 @@ class UpConfig:
                            operator=self.model[0] if self.operators else "none",  # type: ignore[arg-type]
                            intervention=self.intervention, agent=self.agent, view=self.view, learn=self.learn,
                            time_limit_s=self.time_limit_s, run_dir=self.run_dir, eval_every=self.eval_every,
-                           eval_episodes=self.eval_episodes)
+                           eval_episodes=self.eval_episodes, tensorboard=self.tensorboard)
 
 
 def child_args(cfg: UpConfig) -> list[tuple[str, list[str]]]:
@@ -154,7 +156,7 @@ def child_args(cfg: UpConfig) -> list[tuple[str, list[str]]]:
     spin = ["--spin-us", str(cfg.spin_us)] if cfg.spin_us else []
     agent = ["--algo", cfg.algo, "--seed", str(cfg.seed), *cli_flags(cfg.agent)]
     learner = ["--run-dir", str(cfg.run_dir), "--scenario", cfg.scenario, *cli_flags(cfg.learn),
-               *cli_flags(cfg, ("utd_slack", "episodes", "eval_every", "eval_episodes"))]
+               *cli_flags(cfg, ("utd_slack", "episodes", "eval_every", "eval_episodes", "tensorboard"))]
     out = [("hiril.learner", common + agent + learner),
            ("hiril.gate", common + agent + cli_flags(cfg.intervention) + ["--hold-dir", str(cfg.run_dir / "gate")]
             + spin)]

@@ -35,8 +35,9 @@ def tr(worker: str, episode: int, step: int, source: str = "rl", done: bool = Fa
                       station="op-0" if human else "", weight_version=1, info={"distance_travelled": float(step)})
 
 
-def make(path: Path) -> LearnerState:
-    return LearnerState(path, "hiril", TrainConfig(algo="hiril").agent_config(), ReplayConfig(capacity=256))
+def make(path: Path, tensorboard: bool = False) -> LearnerState:
+    return LearnerState(path, "hiril", TrainConfig(algo="hiril").agent_config(), ReplayConfig(capacity=256),
+                        tensorboard=tensorboard)
 
 
 def feed(state: LearnerState, msgs: list) -> None:
@@ -125,3 +126,27 @@ def test_an_episode_cut_off_by_a_lost_gate_ends_truncated_when_the_next_one_star
     r = make(run)  # rebuilt from the log: the cut is not written twice
     assert len((run / "episodes.jsonl").read_text().splitlines()) == 1 and r.cut_episodes == 1
     r.close()
+
+
+def test_episode_scalars_go_to_the_event_files_at_the_received_count_once_across_a_restart(tmp_path: Path) -> None:
+    """The learner's rollout/ and human/ scalars (hiril.train.tensorboard): one event per episodes.jsonl
+    row, at the transitions received when it ended (env steps, as hiril.train's), none written twice
+    when the log is re-read after a crash."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    run = tmp_path / "run"
+    s = make(run, tensorboard=True)
+    feed(s, [tr("a", 0, 0), tr("b", 0, 0), tr("a", 0, 1, "human", done=True)])  # a's episode ends at 3 received
+    s.save()
+    feed(s, [tr("b", 0, 1, done=True)])  # after the checkpoint: only in the log (and episodes.jsonl)
+    s.log.close()  # crash
+    r = make(run, tensorboard=True)
+    feed(r, [tr("a", 1, 0, done=True)])
+    r.close()
+    rows = [json.loads(x) for x in (run / "episodes.jsonl").read_text().splitlines()]
+    acc = EventAccumulator(str(run / "tb"))
+    acc.Reload()
+    reward = acc.Scalars("rollout/reward")
+    assert [e.step for e in reward] == [3, 4, 5] and len(rows) == 3
+    assert [e.value for e in acc.Scalars("human/takeovers")] == [r["takeovers"] for r in rows] == [1, 0, 0]
+    assert [e.value for e in acc.Scalars("rollout/distance_m")] == pytest.approx([r["distance_m"] for r in rows])

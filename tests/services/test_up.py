@@ -54,6 +54,20 @@ def test_up_stops_after_the_episodes_with_hiril_trains_run_directory(tmp_path: P
     assert [json.loads(x)["episode"] for x in (run_dir / "eval.jsonl").read_text().splitlines()][:2] == [2, 4]
     for f in ("checkpoints/last.pt", "checkpoints/best.pt", "plots/training.png", "plots/eval.png"):
         assert (run_dir / f).exists(), f
+    # The learner's TensorBoard event files (tb/), at the received-transition (env-step) count.
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    acc = EventAccumulator(str(run_dir / "tb"), size_guidance={"scalars": 0})
+    acc.Reload()
+    episodes = [json.loads(x) for x in (run_dir / "episodes.jsonl").read_text().splitlines()]
+    reward = acc.Scalars("rollout/reward")
+    assert [e.value for e in reward] == pytest.approx([r["reward"] for r in episodes], rel=1e-6)
+    assert [e.step for e in reward] == sorted(e.step for e in reward) and reward[-1].step <= summary["learner/received"]
+    stats = [json.loads(x) for x in (run_dir / "train_stats.jsonl").read_text().splitlines()]
+    assert [e.step for e in acc.Scalars("train/critic_loss")] == [r["learner/received"] for r in stats]
+    assert [e.step for e in acc.Scalars("eval/success_rate")] == [json.loads(x)["env_steps"] for x in
+                                                                   (run_dir / "eval.jsonl").read_text().splitlines()]
+    assert {"human/step_rate", "replay/size", "learner/utd"} <= set(acc.Tags()["scalars"])
     ev = subprocess.run([sys.executable, "-m", "hiril.evaluate", "--run", str(run_dir), "--scenarios", "1",
                          "--episodes", "1", "--no-progress"], capture_output=True, text=True, timeout=120)
     assert ev.returncode == 0, ev.stderr[-2000:]
