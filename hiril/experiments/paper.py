@@ -314,6 +314,14 @@ def page_random(c: PaperConfig, s: dict, prov: dict) -> list[str]:
                                 c.out_dir / "interventions.png", "human share per 50 episodes")
     h, r = s["algos"]["hiril"], s["algos"]["random"]
     dcoll = 100 * (r["train"]["collision_rate"][0] - h["train"]["collision_rate"][0])
+    # Who drove when a training episode ended in a collision, and how late collisions still came.
+    who = {}
+    for n in names:
+        runs = _runs_of(cc, n)
+        col = [e for run in runs for e in run if e["collision"]]
+        who[n] = (sum(not e.get("extra", {}).get("human_at_end", False) for e in col), len(col),
+                  max((e["episode"] for e in col), default=-1))
+    mean_succ = {n: 100 * np.mean([v["success_rate"][0] for v in s["algos"][n]["eval"].values()]) for n in names}
     lines = _header("Risk-aware or random takeovers: the control the paper lacks", prov, c,
                     "HiRIL as is (takeover when DU(s, a_RL) > tau, Eq. 23) beside the same method whose takeover "
                     "moments are drawn at random (`--takeover-score random`: u ~ U(0, 1) > tau), with the same "
@@ -324,6 +332,12 @@ def page_random(c: PaperConfig, s: dict, prov: dict) -> list[str]:
               f"(per seed DU {', '.join(f'{100 * x:.1f}%' for x in per_seed['hiril']['collision_rate'])}; random "
               f"{', '.join(f'{100 * x:.1f}%' for x in per_seed['random']['collision_rate'])}). The human share is set "
               "by the budget in both arms (table), so this is collisions at equal human time.", "",
+              "Training collisions by who was driving (all seeds): " + "; ".join(
+                  f"{n}: {w[0]} of {w[1]} with the policy driving, the last in episode {w[2]}" for n, w in who.items())
+              + ".", "",
+              "Greedy test success, mean over the scenarios: "
+              + ", ".join(f"{n} {v:.1f}%" for n, v in mean_succ.items())
+              + f" (S1-S5 unseen in training; {c.eval_episodes} episodes per scenario and seed).", "",
               "![random vs DU](random.png)", "", "![human share](interventions.png)", "",
               "![training](training.png)", "", "![eval](eval_success.png)", ""]
     return lines
