@@ -49,7 +49,7 @@ import numpy as np
 import tyro
 
 from hiril.experiments.compare import CompareConfig, run_batch, summarise, to_markdown
-from hiril.train.rundir import RunDir
+from hiril.train.rundir import RunDir, code_version
 
 Figure = Literal["random", "fig5", "fig6", "fig7a", "fig7b", "fig8", "cost", "detector"]
 TRAINING_FIGURES = ("random", "fig5", "fig6", "fig7a", "fig8")
@@ -162,25 +162,13 @@ def compare_config(c: PaperConfig) -> CompareConfig:
 
 
 # ----------------------------------------------------------------------------- provenance
-def _commit() -> str:
-    try:
-        root = Path(__file__).resolve().parents[2]
-        rev = subprocess.run(["git", "-C", str(root), "rev-parse", "--short", "HEAD"], capture_output=True,
-                             text=True, timeout=10)
-        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
-                               capture_output=True, text=True, timeout=10).stdout.strip()
-        return rev.stdout.strip() + (" (with uncommitted changes)" if dirty else "") if rev.returncode == 0 else "?"
-    except (OSError, subprocess.SubprocessError):
-        return "?"
-
-
 def provenance(argv: list[str]) -> dict:
     """Command, date, machine and commit for the page."""
     return {"command": "python -m hiril.experiments.paper " + shlex.join(argv),
             "date": dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
             "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, {platform.python_implementation()} "
                        f"{platform.python_version()}, load {os.getloadavg()[0]:.1f}",
-            "commit": _commit()}
+            "commit": code_version()}
 
 
 def _header(title: str, prov: dict, c: PaperConfig, what: str) -> list[str]:
@@ -190,6 +178,19 @@ def _header(title: str, prov: dict, c: PaperConfig, what: str) -> list[str]:
                     f"{c.episodes} training episodes, greedy evaluation {c.eval_episodes} episodes per scenario. "
                     f"Runs: `{c.runs_dir}` (not in git).")
     return [f"# {title}", "", what, "", "```", prov["command"], "```", "", written, ""]
+
+
+def _run_codes(cc: CompareConfig) -> list[str]:
+    """Which code trained each run (its starts.jsonl), or where that was recorded otherwise."""
+    lines = ["## The runs' code", "", "| run | trained by (starts.jsonl: code, time) |", "|---|---|"]
+    for arm in cc.arm_list():
+        for seed in cc.seeds:
+            rd = RunDir(cc.runs_root / f"{arm.name}__{seed}")
+            starts = rd.starts()
+            lines.append(f"| {arm.name}__{seed} | " + ("; ".join(f"`{x['code']}` {x['time']}" for x in starts)
+                                                      if starts else "not recorded (a run older than starts.jsonl)")
+                         + " |")
+    return [*lines, ""]
 
 
 def _deviations() -> list[str]:
@@ -483,7 +484,7 @@ def run_training_figure(c: PaperConfig, argv: list[str]) -> dict:
     s = summarise(cc)
     (c.out_dir / "summary.md").write_text(to_markdown(s, cc))
     prov = provenance(argv)
-    lines = PAGES[c.figure](c, s, prov) + _deviations() + [
+    lines = PAGES[c.figure](c, s, prov) + _run_codes(cc) + _deviations() + [
         "Also here: summary.md / summary.json (every number of the table), commands.txt (each run's command).", ""]
     (c.out_dir / "README.md").write_text("\n".join(lines))
     return s

@@ -72,6 +72,7 @@ class LearnerState:
             offset = self._load(ckpt)
         elif not (self.rundir.path / "config.json").exists():
             self.rundir.create(config if config is not None else {"algo": algo}, exist_ok=True)
+        self.rundir.record_start("hiril.learner", episode=self.episodes_done, env_steps=self.received)
         if tensorboard:  # before the log is re-read: an episode it finishes for the first time is logged there too
             self.rundir.open_tensorboard()
         log_path = self.rundir.path / LOG_NAME

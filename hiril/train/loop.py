@@ -77,6 +77,7 @@ class Trainer:
             path = c.run_dir or c.runs_root / run_name(
                 f"s{c.scenario}" if c.scenario.isdigit() else Path(c.scenario).stem, c.algo, c.seed)
             self.rundir = RunDir(path).create(c)
+        self.rundir.record_start("hiril.train", episode=self.episode, env_steps=self.total_steps)
         if c.tensorboard:
             # Resumed: events written after the checkpoint (by a run that was killed) are hidden.
             self.rundir.open_tensorboard(purge_step=self.total_steps + 1 if c.resume is not None else None)

@@ -6,6 +6,8 @@ Layout (``runs/{scenario}__{algo}__{seed}__{time}/``)::
     episodes.jsonl       one EpisodeMetrics per line, appended as episodes finish
     train_stats.jsonl    one update-stats record per logging interval
     eval.jsonl           one periodic greedy evaluation per line
+    starts.jsonl         one line per start or resume of the run: code version, machine, command
+                         (RunDir.record_start), so a result says what code made it
     tb/                  TensorBoard event files of the same records (hiril.train.tensorboard;
                          --no-tensorboard: none)
     checkpoints/         ckpt_{episode:05d}.pt, last.pt, best.pt
@@ -15,8 +17,13 @@ Layout (``runs/{scenario}__{algo}__{seed}__{time}/``)::
 from __future__ import annotations
 
 import dataclasses
+import datetime as dt
 import enum
 import json
+import os
+import platform
+import subprocess
+import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -50,6 +57,35 @@ def run_name(scenario: str, algo: str, seed: int, now: float | None = None) -> s
     return f"{scenario}__{algo}__{seed}__{int(now if now is not None else time.time())}"
 
 
+def code_version() -> str:
+    """The git commit of the hiril package's checkout (``+dirty`` with uncommitted changes to tracked
+    files), or the installed package version where it is not a checkout."""
+    root = Path(__file__).resolve().parents[2]
+    try:
+        rev = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
+                             timeout=10)
+        if rev.returncode == 0:
+            dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+                                   capture_output=True, text=True, timeout=10).stdout.strip()
+            return rev.stdout.strip() + ("+dirty" if dirty else "")
+    except (OSError, subprocess.SubprocessError):
+        pass
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return f"hiril {version('hiril')}"
+    except PackageNotFoundError:
+        return "unknown"
+
+
+def machine() -> str:
+    """One line: architecture, CPUs, Python and torch."""
+    import torch
+
+    return (f"{platform.node()} {platform.machine()}, {os.cpu_count()} CPUs, Python {platform.python_version()}, "
+            f"torch {torch.__version__}")
+
+
 class RunDir:
     """Writes (and reads back) the files of one run."""
 
@@ -69,6 +105,18 @@ class RunDir:
         self.plots.mkdir(parents=True, exist_ok=True)
         (self.path / "config.json").write_text(json.dumps(jsonable(config), indent=2, sort_keys=True))
         return self
+
+    def record_start(self, role: str, **state: Any) -> dict[str, Any]:
+        """Append this process's start to starts.jsonl: when, which code (:func:`code_version`), which
+        machine, the command line, and ``state`` (e.g. the episode a resume starts from)."""
+        row = {"time": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"), "role": role,
+               "code": code_version(), "machine": machine(), "argv": sys.argv, **state}
+        self.append("starts.jsonl", row)
+        return row
+
+    def starts(self) -> list[dict[str, Any]]:
+        """The run's starts (:meth:`record_start`), oldest first; [] for a run made before they were recorded."""
+        return list(self.read("starts.jsonl"))
 
     def open_tensorboard(self, purge_step: int | None = None) -> TensorBoardLog:
         """Write TensorBoard event files into ``tb/`` from now on (appending to those already there;

@@ -59,7 +59,7 @@ def _check_against_jsonl(run: Path) -> EventAccumulator:
     return acc
 
 
-def test_train_writes_event_files_with_the_jsonl_values_and_a_resume_appends(tmp_path: Path) -> None:
+def test_train_writes_event_files_with_the_jsonl_values_and_a_resume_appends_and_is_recorded(tmp_path: Path) -> None:
     run = tmp_path / "run"
     out = _train(*TINY, "--episodes", "2", "--run-dir", str(run))
     assert out.returncode == 0, out.stderr[-3000:]
@@ -72,6 +72,10 @@ def test_train_writes_event_files_with_the_jsonl_values_and_a_resume_appends(tmp
     assert len(list((run / "tb").glob("events.out.tfevents.*"))) == 2  # a new file in the same folder
     acc = _check_against_jsonl(run)
     assert len(acc.Scalars("rollout/reward")) == 3
+    # The run directory also says which code made each part of the run (starts.jsonl).
+    starts = _rows(run, "starts.jsonl")
+    assert [(x["role"], x["episode"]) for x in starts] == [("hiril.train", 0), ("hiril.train", 2)]
+    assert starts[1]["env_steps"] > 0 and "--resume" in starts[1]["argv"] and starts[0]["code"] != "unknown"
 
 
 def test_no_tensorboard_writes_no_event_file(tmp_path: Path) -> None:
