@@ -524,9 +524,15 @@ def run_fig7b(c: PaperConfig, argv: list[str]) -> dict:
                      + " | ".join(f"{100 * v[i]['step_rate']:.1f} ± {100 * v[i]['step_rate_std']:.1f}%"
                                   for v in per_run.values()) + " | "
                      + " | ".join(f"{100 * v[i]['episode_rate']:.0f}%" for v in per_run.values()) + " |")
-    lines += ["", "With the budget threshold the step-based rate follows the budget (0.8 -> 0.1 over 30k steps) by "
-              "construction; the paper's decline comes from a fixed tau and a safer policy. The episode-based rate "
-              "is not set by the budget.", "", "![fig7b](fig7b.png)", "", *_deviations()]
+    last = [v[n - 1] for v in per_run.values()]
+    lines += ["", "With the budget threshold (the default) the step-based rate follows the budget (0.8 -> 0.1 of the "
+              "steps over 30k steps) by construction; in the paper it falls because a fixed tau is crossed less often "
+              "as the policy gets safer. In the last interval "
+              + ", ".join(f"{100 * iv['episode_rate']:.0f}%" for iv in last)
+              + " of the episodes still had a takeover: a budget spends its share of the steps in every episode "
+              "whether or not the policy needs it, where the paper's episode-based rate falls too. "
+              "With `--threshold fixed` the step- and episode-based rates are outcomes, as in the paper.", "",
+              "![fig7b](fig7b.png)", "", *_deviations()]
     (c.out_dir / "README.md").write_text("\n".join(lines))
     out = {"runs": per_run, "provenance": prov}
     (c.out_dir / "summary.json").write_text(json.dumps(out, indent=2))
