@@ -45,13 +45,12 @@ ENV PATH=/opt/venv/bin:/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/
     PYTHONPATH=/app \
     PYTHONUNBUFFERED=1 \
     PYTHONDONTWRITEBYTECODE=1 \
-    OMP_NUM_THREADS=1 \
-    HIRIL_SCENARIO_DIR=/app/sumo_scenarios
+    OMP_NUM_THREADS=1
 COPY pyproject.toml /app/
 COPY services/entrypoint.sh services/healthcheck.py services/smoke_check.py /app/services/
 COPY services/zenoh/ /app/services/zenoh/
-COPY sumo_scenarios/ /app/sumo_scenarios/
-# Last: the layer that changes with every code edit (warm rebuilds redo only this).
+# Last: the layer that changes with every code edit (warm rebuilds redo only this). It carries
+# the package data too: the scenarios (hiril/sumo_scenarios) and the console's page.
 COPY hiril/ /app/hiril/
 USER hiril
 VOLUME ["/app/runs"]

@@ -1,7 +1,7 @@
 """Scenario specs: a small declarative JSON file per scenario, validated on load.
 
 A spec names the SUMO files (relative to the spec file), the ego start, the goal and
-the traffic.  Example (``sumo_scenarios/s0.json``)::
+the traffic.  Example (``hiril/sumo_scenarios/s0.json``)::
 
     {
       "name": "s0",
@@ -24,9 +24,10 @@ is optional.  So is ``max_speed_factor`` (``[lo, hi]``, > 0): each traffic vehic
 desired speed becomes its vType's maxSpeed times a factor drawn per vehicle and episode,
 so that drivers differ as in SUMO's speedFactor (which scales the lane's limit, not the
 vType's, and is therefore not used); without it every vehicle of a type wants the same speed.
-Names "s0".."s5", "0".."5", "S0" resolve to ``sumo_scenarios/`` found by walking up from
-this package, or to ``$HIRIL_SCENARIO_DIR`` when set; so does the stem of any other spec
-there (``s0_mixed`` -> ``sumo_scenarios/s0_mixed.json``).
+Names "s0".."s5", "0".."5", "S0" resolve to the specs bundled in the package,
+``hiril/sumo_scenarios/`` (package data: in a wheel as in a checkout, where the top-level
+``sumo_scenarios`` is a link to it), or to ``$HIRIL_SCENARIO_DIR`` when set; so does the stem
+of any other spec there (``s0_mixed`` -> ``hiril/sumo_scenarios/s0_mixed.json``).
 """
 
 from __future__ import annotations
@@ -39,8 +40,10 @@ from pathlib import Path
 from typing import Any
 
 SCENARIO_DIR_ENV = "HIRIL_SCENARIO_DIR"
+BUNDLED_SCENARIO_DIR = Path(__file__).resolve().parents[1] / "sumo_scenarios"
+"""The specs S0-S5 (and s0_mixed), the network and the vTypes, shipped as package data of ``hiril``."""
 VEHICLE_TYPES = ("sedan", "truck", "bus", "motorcycle")
-"""Vehicle types that sumo_scenarios/vtypes.add.xml defines for traffic."""
+"""Vehicle types that hiril/sumo_scenarios/vtypes.add.xml defines for traffic."""
 
 Range = tuple[float, float]
 
@@ -111,21 +114,19 @@ class ScenarioSpec:
 
 
 def scenario_dir() -> Path:
-    """The directory holding the bundled scenario specs (``$HIRIL_SCENARIO_DIR`` overrides)."""
+    """The directory holding the scenario specs: the package's own (``BUNDLED_SCENARIO_DIR``) unless
+    ``$HIRIL_SCENARIO_DIR`` names another."""
     override = os.environ.get(SCENARIO_DIR_ENV)
     if override:
         path = Path(override).expanduser()
         if not path.is_dir():
-            raise FileNotFoundError(f"{SCENARIO_DIR_ENV}={override!r} is not a directory; point it at sumo_scenarios/")
+            raise FileNotFoundError(f"{SCENARIO_DIR_ENV}={override!r} is not a directory; point it at a "
+                                    "directory of specs such as hiril/sumo_scenarios/")
         return path
-    for parent in Path(__file__).resolve().parents:
-        candidate = parent / "sumo_scenarios"
-        if candidate.is_dir():
-            return candidate
-    raise FileNotFoundError(
-        "sumo_scenarios/ not found above the hiril package; set "
-        f"{SCENARIO_DIR_ENV} to the directory that holds s0.json .. s5.json"
-    )
+    if not BUNDLED_SCENARIO_DIR.is_dir():
+        raise FileNotFoundError(f"{BUNDLED_SCENARIO_DIR} is missing: this hiril install lacks its package data "
+                                f"(reinstall it, or set {SCENARIO_DIR_ENV} to a directory holding s0.json .. s5.json)")
+    return BUNDLED_SCENARIO_DIR
 
 
 def resolve_scenario(scenario: str | os.PathLike[str] | int) -> Path:
@@ -144,7 +145,7 @@ def resolve_scenario(scenario: str | os.PathLike[str] | int) -> Path:
             if bundled.is_file():
                 return bundled
         raise FileNotFoundError(f"scenario spec {path} does not exist; pass s0..s5, the stem of a spec in "
-                                f"sumo_scenarios/ or a path to a JSON spec")
+                                f"{scenario_dir()} or a path to a JSON spec")
     return path
 
 

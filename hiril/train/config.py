@@ -35,7 +35,7 @@ class TrainConfig:
     algo: Algo = "hiril"
     """Learner: hiril (the paper's method) or a baseline: td3, iarl, hula."""
     scenario: str = "0"
-    """Training scenario: 0-5, s0-s5, the stem of another spec in sumo_scenarios/ (s0_mixed), or a path to your own."""
+    """Training scenario: 0-5, s0-s5, the stem of another spec in hiril/sumo_scenarios/ (s0_mixed), or a file path."""
     seed: int = 0
     """Seeds the env resets, the agent, the operator and the replay sampling."""
     episodes: int = 400

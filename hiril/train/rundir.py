@@ -59,17 +59,19 @@ def run_name(scenario: str, algo: str, seed: int, now: float | None = None) -> s
 
 def code_version() -> str:
     """The git commit of the hiril package's checkout (``+dirty`` with uncommitted changes to tracked
-    files), or the installed package version where it is not a checkout."""
+    files), or the installed package version where it is not a checkout (a wheel install: site-packages
+    has no ``.git``, and a git repository further up, one the venv happens to sit in, is not hiril's)."""
     root = Path(__file__).resolve().parents[2]
-    try:
-        rev = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
-                             timeout=10)
-        if rev.returncode == 0:
-            dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
-                                   capture_output=True, text=True, timeout=10).stdout.strip()
-            return rev.stdout.strip() + ("+dirty" if dirty else "")
-    except (OSError, subprocess.SubprocessError):
-        pass
+    if (root / ".git").exists():
+        try:
+            rev = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
+                                 timeout=10)
+            if rev.returncode == 0:
+                dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+                                       capture_output=True, text=True, timeout=10).stdout.strip()
+                return rev.stdout.strip() + ("+dirty" if dirty else "")
+        except (OSError, subprocess.SubprocessError):
+            pass
     from importlib.metadata import PackageNotFoundError, version
 
     try:

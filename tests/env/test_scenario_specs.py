@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,6 +14,16 @@ from hiril.env.scenario import SCENARIO_DIR_ENV, ScenarioError, load_scenario, r
 @pytest.mark.parametrize("name", ["s0", "S0", "0", 0])
 def test_names_resolve_to_bundled_spec(name):
     assert resolve_scenario(name) == scenario_dir() / "s0.json"
+
+
+def test_bundled_specs_are_package_data_and_the_top_level_link_points_at_them(monkeypatch):
+    import hiril
+
+    monkeypatch.delenv(SCENARIO_DIR_ENV, raising=False)
+    package_dir = Path(hiril.__file__).resolve().parent / "sumo_scenarios"
+    assert scenario_dir() == package_dir  # found through the package: the same in a wheel (tests/deploy/test_wheel.py)
+    top = Path(__file__).resolve().parents[2] / "sumo_scenarios"
+    assert top.is_symlink() and top.resolve() == package_dir
 
 
 def test_all_bundled_specs_load():

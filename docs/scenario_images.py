@@ -1,6 +1,6 @@
 """Render docs/img/scenario_N.png: the top-down view of each scenario at reset (seed 0).
 
-    python sumo_scenarios/render_images.py
+    python docs/scenario_images.py
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import matplotlib.image as mpimg
 
 from hiril.env import DriveEnv
 
-OUT = Path(__file__).resolve().parents[1] / "docs" / "img"
+OUT = Path(__file__).resolve().parent / "img"
 
 
 def main() -> None:
