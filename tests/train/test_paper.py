@@ -37,6 +37,16 @@ def test_every_arm_of_every_figure_parses_as_the_training_it_names(figure: str, 
     for name, cfg in cfgs.items():
         assert cfg.run_dir == tmp_path / f"{name}__0" and cfg.episodes == 400
         cfg.agent_config()  # an option the arm's algorithm lacks would raise here
+    # The same arms trained by the distributed stack (--runtime distributed): hiril.up takes them as they are.
+    from hiril.up.stack import UpConfig
+
+    dc = compare_config(PaperConfig(figure=figure, runs_root=tmp_path, runtime="distributed", parallel=1))
+    for a in dc.arm_list():
+        up = tyro.cli(UpConfig, args=_train_cmd(dc, a, 0)[3:])
+        emb = cfgs[a.name]
+        assert (up.algo, up.model) == (emb.algo, (emb.operator,))
+        assert (up.intervention, up.agent) == (emb.intervention, emb.agent)
+        assert up.run_dir == tmp_path / f"{a.name}__0" and up.episodes == 400
     if figure == "random":
         assert cfgs["random"].intervention.takeover_score == "random"
         assert cfgs["hiril"].intervention.takeover_score == "du"
