@@ -22,6 +22,17 @@ from collections.abc import Iterable, Mapping
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+import numpy as np
+
+INFO_KEYS = ("distance_travelled", "success", "collision", "off_road", "timeout")
+"""The env info fields :class:`EpisodeRecorder` reads (what a StepObs and a logged transition carry)."""
+
+
+def step_info(info: Mapping[str, Any]) -> dict[str, Any]:
+    """The metric fields of an env info dict, as plain floats / bools."""
+    return {k: (bool(info[k]) if isinstance(info[k], (bool, np.bool_)) else float(info[k]))
+            for k in INFO_KEYS if k in info}
+
 
 @dataclass(frozen=True)
 class EpisodeMetrics:

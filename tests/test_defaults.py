@@ -112,7 +112,8 @@ def test_up_hands_its_options_to_the_gate_learner_and_workers_unchanged() -> Non
                                                 takeover_score="random"),
                   agent=AgentOptions(bc_weight=7.0, rd_scale=None, du_mode="epistemic"),
                   learn=LearnConfig(learning_starts=99, updates_per_step=0.5),
-                  view=ViewConfig(sensor_range=None, obs_noise=0.01), utd_slack=None, episodes=12, tensorboard=False)
+                  view=ViewConfig(sensor_range=None, obs_noise=0.01), utd_slack=None, episodes=12, tensorboard=False,
+                  demos="hiril/s0-expert-v0", demos_path=Path("data"))
     argv = dict(child_args(up))
     gate = tyro.cli(GateConfig, args=argv["hiril.gate"])
     learner = tyro.cli(LearnerConfig, args=argv["hiril.learner"])
@@ -121,19 +122,21 @@ def test_up_hands_its_options_to_the_gate_learner_and_workers_unchanged() -> Non
     assert learner.agent == up.agent and learner.learn == up.learn
     assert learner.utd_slack is None and learner.episodes == 12 and learner.scenario == up.scenario
     assert "--no-tensorboard" in argv["hiril.learner"] and learner.tensorboard is False
+    assert (learner.demos, learner.demos_path) == ("hiril/s0-expert-v0", Path("data"))  # --demos is the learner's
     assert sim.view == up.view
     assert up.train_config().intervention == up.intervention  # config.json of the run says the same
 
 
-RUN_DIRECTORY = ("eval_every", "eval_episodes", "eval_seed", "tensorboard")
-"""hiril.train's options of what goes into a run directory, which hiril.learner and hiril.up reference."""
+RUN_DIRECTORY = ("eval_every", "eval_episodes", "eval_seed", "tensorboard", "demos", "demos_path")
+"""hiril.train's options of what goes into a run directory and of --demos, which hiril.learner and hiril.up
+reference."""
 
 
 @pytest.mark.parametrize("entry", ["hiril.learner", "hiril.up"])
 def test_the_run_directory_options_default_to_hiril_trains(entry: str) -> None:
     cfg, train = ENTRY_POINTS[entry], TrainConfig()
     names = [n for n in RUN_DIRECTORY if hasattr(cfg, n)]
-    assert "tensorboard" in names and "eval_every" in names
+    assert "tensorboard" in names and "eval_every" in names and "demos" in names
     for name in names:
         assert getattr(cfg, name) == getattr(train, name), f"{entry} --{name.replace('_', '-')} is not hiril.train's"
     run_json = cfg.run_config() if entry == "hiril.learner" else cfg.train_config().__dict__

@@ -45,6 +45,8 @@ from hiril.env.traffic import sample_placements
 
 log = logging.getLogger(__name__)
 OBS_MODES = ("kinematic", "bev")
+OBS_BOUNDS = {"kinematic": (-5.0, 5.0), "bev": (0.0, 1.0)}
+"""(low, high) of the observation_space Box of each mode (hiril.experiments.export writes it without an env)."""
 
 
 @dataclass(frozen=True)
@@ -132,11 +134,12 @@ class DriveEnv(gym.Env):
         self.action_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
         self._bev: BevRasteriser | None = None
         if obs == "kinematic":
-            self.observation_space = gym.spaces.Box(-5.0, 5.0, (kinematic_size(cfg.k_nearest),), np.float32)
+            self.observation_space = gym.spaces.Box(*OBS_BOUNDS["kinematic"], (kinematic_size(cfg.k_nearest),),
+                                                    np.float32)
         else:
             self._bev = BevRasteriser(build_raster(self.road), cfg.bev_size, cfg.bev_resolution, cfg.bev_ego_row,
                                       self.model.max_speed, self.model.length, self.model.width)
-            self.observation_space = gym.spaces.Box(0.0, 1.0, self._bev.shape, np.float32)
+            self.observation_space = gym.spaces.Box(*OBS_BOUNDS["bev"], self._bev.shape, np.float32)
         self._renderer: TopDownRenderer | None = None
         self._lengths = {k: v.length for k, v in self.vtypes.items()}
         self._sim: SumoSim | None = SumoSim(spec, cfg.step_length, cfg.context_range_m)

@@ -35,7 +35,8 @@ from hiril.env.drive_env import EnvConfig
 from hiril.env.observation import check_slots
 from hiril.learner.state import LearnerState
 from hiril.replay.buffer import ReplayConfig
-from hiril.train.config import TrainConfig
+from hiril.train.config import TrainConfig, check_demos
+from hiril.train.demos import DemosError, read_demos
 from hiril.train.rundir import jsonable
 from hiril.transport.codec import Decoder, Reject, Rejected, RejectionCounter
 from hiril.transport.keys import check_id
@@ -112,12 +113,19 @@ class LearnerConfig(ServiceConfig):
     (env-step) count (hiril.train.tensorboard). --no-tensorboard: the JSONL files only."""
     threads: int = 1
     """torch CPU threads."""
+    demos: str | None = TrainConfig.demos
+    """A Minari dataset id whose human steps pre-fill the replay's human part (D2) before the first
+    update, as hiril.train --demos does (hiril.train.demos); checked against the first transition's
+    observation shape. None: an empty replay."""
+    demos_path: Path | None = TrainConfig.demos_path
+    """Where --demos is looked up (hiril.train's; None: $MINARI_DATASETS_PATH, else ~/.minari/datasets)."""
     replay: ReplayConfig = field(default_factory=ReplayConfig)
     """Prioritized replay (Tables A1-A2)."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
         check_id(self.learner_id, "--learner-id")
+        check_demos(self.demos, self.algo)
         check_slots(self.obs_slots, "--obs-slots")
         if self.max_updates_per_pass < 1:
             raise ValueError(f"--max-updates-per-pass must be >= 1, got {self.max_updates_per_pass}")
@@ -143,7 +151,8 @@ class LearnerConfig(ServiceConfig):
                          obs=self.obs, obs_gaps=self.obs_gaps, obs_slots=self.obs_slots, agent=self.agent,
                          learn=self.learn, replay=self.replay, eval_every=self.eval_every,
                          eval_episodes=self.eval_episodes, eval_seed=self.eval_seed, run_dir=self.run_dir,
-                         threads=self.threads, tensorboard=self.tensorboard)
+                         threads=self.threads, tensorboard=self.tensorboard, demos=self.demos,
+                         demos_path=self.demos_path)
         return {**jsonable(tc), "runtime": "distributed", "learner": jsonable(self)}
 
 
@@ -158,8 +167,10 @@ class LearnerService:
         torch.set_num_threads(cfg.threads)
         self.cfg, self.node, self.keys = cfg, node, node.keys
         self.stop = stop or threading.Event()  # set on SIGTERM: a periodic evaluation ends early
+        demos = read_demos(cfg.demos, cfg.demos_path) if cfg.demos is not None else None
         self.state = LearnerState(cfg.run_dir, cfg.algo, cfg.agent_config(), cfg.replay, config=cfg.run_config(),
-                                  episode_limit=cfg.episodes, tensorboard=cfg.tensorboard)
+                                  episode_limit=cfg.episodes, tensorboard=cfg.tensorboard, demos=demos,
+                                  run_env={"obs": cfg.obs, "obs_gaps": cfg.obs_gaps, "obs_slots": cfg.obs_slots})
         self.counter = RejectionCounter()
         self.gates: set[str] = set()
         self.presence = node.watch_alive("gate")
@@ -425,6 +436,9 @@ def main(argv: list[str] | None = None) -> int:
         while not stop.is_set() and not service.finished:
             service.run_once()
         return 0
+    except DemosError as e:  # --demos refused: one line and exit 2, as for a bad option
+        print(f"hiril.learner: {e}", file=sys.stderr)
+        return 2
     finally:
         if service is not None:
             service.close()

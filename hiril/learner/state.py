@@ -16,14 +16,14 @@ import torch
 from hiril.metrics import EpisodeRecorder
 from hiril.replay.buffer import ReplayBuffer, ReplayConfig
 from hiril.replay.buffer import Transition as ReplayTransition
+from hiril.train.demos import Demos, prefill
 from hiril.train.rundir import RunDir
 from hiril.transport.codec import Decoder, Rejected
 from hiril.transport.messages import EpisodeAbort, Transition, TransitionMessage, obs_from_bytes
-from hiril.transport.translog import TransitionLog, read_records
+from hiril.transport.translog import LOG_NAME, TransitionLog, read_records
 
 log = logging.getLogger(__name__)
 
-LOG_NAME = "transitions.log"
 SEEN_EPISODES = 64  # episodes per worker remembered for duplicate checks
 ABORTED = 1 << 30  # the "last step" of an aborted episode: nothing of it may follow
 
@@ -45,11 +45,15 @@ class LearnerState:
     """Everything the learner must not lose; see the module docstring."""
 
     def __init__(self, run_dir: Path, algo: str, agent_config: Any, replay_config: ReplayConfig,
-                 config: Any = None, episode_limit: int | None = None, tensorboard: bool = False) -> None:
+                 config: Any = None, episode_limit: int | None = None, tensorboard: bool = False,
+                 demos: Demos | None = None, run_env: dict[str, Any] | None = None) -> None:
         """``tensorboard``: also write the episodes' scalars to the run's event files (tb/,
         hiril.train.tensorboard) at the received-transition count; hiril.learner passes its
-        --tensorboard (LearnerConfig.tensorboard, hiril.train's default)."""
+        --tensorboard (LearnerConfig.tensorboard, hiril.train's default). ``demos`` (--demos):
+        pre-fill a new replay's human part with them when the first transition gives the
+        observation shape, checked against it and ``run_env`` (the workers' obs options)."""
         self.rundir = RunDir(run_dir)
+        self.demos, self.run_env = demos, dict(run_env or {})
         self.algo, self.agent_config, self.replay_config = algo, agent_config, replay_config
         self.agent: Any = None
         self.replay: ReplayBuffer | None = None
@@ -85,8 +89,14 @@ class LearnerState:
         if self.agent is None:
             from hiril.agents import make_agent
 
+            if self.demos is not None:  # refused before there is a replay a checkpoint could keep without them
+                self.demos.check(tuple(obs_shape), 2, self.run_env)
             self.agent = make_agent(self.algo, tuple(obs_shape), 2, self.agent_config)
             self.replay = ReplayBuffer(tuple(obs_shape), 2, self.replay_config)
+            if self.demos is not None:  # a new replay: a restarted learner's checkpoint holds them already
+                kept = prefill(self.replay, self.demos)
+                log.info("--demos %s: %d human steps of %d episodes pre-filled the replay (D2)",
+                         self.demos.dataset_id, kept, self.demos.episodes)
 
     def is_duplicate(self, msg: Transition | EpisodeAbort) -> bool:
         """True when ``msg`` is already logged (a gate's re-send after this learner restarted)."""

@@ -37,6 +37,7 @@ import tyro
 from hiril.env.drive_env import EnvConfig
 from hiril.env.observation import check_slots
 from hiril.env.training_view import TrainingView, ViewConfig, episode_seed
+from hiril.metrics import step_info
 from hiril.transport.codec import Decoder, Rejected
 from hiril.transport.keys import check_id
 from hiril.transport.messages import ActionCmd, StepObs, obs_to_bytes
@@ -55,8 +56,6 @@ from hiril.transport.session import Node
 
 log = logging.getLogger("hiril.sim")
 
-INFO_KEYS = ("distance_travelled", "success", "collision", "off_road", "timeout")
-"""The env info fields a StepObs carries (what hiril.metrics.EpisodeRecorder reads)."""
 
 
 @dataclass(frozen=True)
@@ -107,12 +106,6 @@ class SimConfig(ServiceConfig):
         check_spin_us(self.spin_us)
         if self.max_episodes is not None and self.max_episodes < 1:
             raise ValueError(f"--max-episodes must be >= 1 or omitted, got {self.max_episodes}")
-
-
-def step_info(info: dict[str, Any]) -> dict[str, Any]:
-    """The metric fields of an env info dict, as plain floats / bools."""
-    return {k: (bool(info[k]) if isinstance(info[k], (bool, np.bool_)) else float(info[k]))
-            for k in INFO_KEYS if k in info}
 
 
 class SimWorker:

@@ -89,6 +89,20 @@ class TrainConfig:
     """Also write TensorBoard event files into RUN_DIR/tb/ (``tensorboard --logdir runs``): the
     rollout/, human/, train/, risk/, replay/ and eval/ scalars of the JSONL files, at the env-step
     count (hiril.train.tensorboard). --no-tensorboard: the JSONL files only."""
+    transitions: bool = True
+    """Keep every transition, labels included (a_RL, a_H, DU, who drove, raw and shaped reward), in
+    RUN_DIR/transitions.log, the log hiril.learner keeps (hiril.transport.translog), for
+    ``python -m hiril.experiments.export``; about 1 KB per env step with the kinematic observation,
+    100 KB with bev. It does not change training. --no-transitions: none (an export then reads the
+    replay of checkpoints/last.pt: the last replay.capacity steps, weight versions unknown)."""
+    demos: str | None = None
+    """A Minari dataset id (hiril.experiments.export's --out, e.g. hiril/s0-expert-v0): before training,
+    its human-driven steps pre-fill the human part (D2, Delta = 1) of the replay, so the takeovers of an
+    earlier run are learned from again (hiril.train.demos). Its observations must be this run's
+    (shape and obs options). None: start with an empty replay. Not with --algo td3 (no D2)."""
+    demos_path: Path | None = None
+    """Where --demos is looked up: a Minari datasets directory. None: $MINARI_DATASETS_PATH, else
+    ~/.minari/datasets."""
     replay: ReplayConfig = field(default_factory=ReplayConfig)
     """Prioritized replay (Tables A1-A2: capacity 38,400, alpha 1, beta 1, eps 1e-3)."""
 
@@ -105,11 +119,21 @@ class TrainConfig:
             raise ValueError(f"checkpoint_every and threads must be >= 1, got {self.checkpoint_every}, {self.threads}")
         if self.max_steps is not None and self.max_steps < 1:
             raise ValueError(f"max_steps must be >= 1 or None, got {self.max_steps}")
+        check_demos(self.demos, self.algo)
         self.agent_config()  # validates algo and refuses options the algorithm does not have
 
     def agent_config(self) -> AgentConfig:
         """The agent's config: this run's algorithm, seed and agent options."""
         return self.agent.agent_config(self.algo, self.seed)
+
+
+def check_demos(demos: str | None, algo: str) -> None:
+    """Refuse --demos where it cannot apply: an empty id, or td3 (no human part of the replay)."""
+    if demos is not None and not demos.strip():
+        raise ValueError("--demos must be a Minari dataset id (e.g. hiril/s0-expert-v0), or None")
+    if demos is not None and algo == "td3":
+        raise ValueError("--algo td3 has no option --demos (applies to hiril, iarl, hula): td3 keeps no "
+                         "human-driven (D2) transitions")
 
 
 #: Where each option of a config.json written before the options were nested now lives.

@@ -4,14 +4,18 @@
 
 Algorithm 1 of the paper, one update per env step. Writes a run directory (see
 hiril.train.rundir) with the resolved config, per-episode metrics, training stats,
-TensorBoard event files (tb/, hiril.train.tensorboard; --no-tensorboard: none), checkpoints
-and PNG plots. ``--resume DIR`` continues a run from its last checkpoint.
+TensorBoard event files (tb/, hiril.train.tensorboard; --no-tensorboard: none), every
+transition with its labels in transitions.log (the learner's log, hiril.transport.translog;
+--no-transitions: none), checkpoints and PNG plots. ``--resume DIR`` continues a run from its
+last checkpoint. ``--demos ID`` pre-fills the replay's human part from a Minari dataset
+(hiril.train.demos).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import logging
+import os
 import sys
 import time
 from pathlib import Path
@@ -24,11 +28,15 @@ from hiril.agents import BaseAgent, make_agent
 from hiril.env.training_view import TrainingView, episode_seed
 from hiril.gate.decision import Gate
 from hiril.gate.intervention import EpisodeInterventions
-from hiril.metrics import EpisodeMetrics, EpisodeRecorder, RollingSummary
+from hiril.metrics import EpisodeMetrics, EpisodeRecorder, RollingSummary, step_info
 from hiril.replay.buffer import ReplayBuffer, Transition
 from hiril.train.config import TrainConfig, config_from_json
 from hiril.train.plots import plot_eval_curves, plot_training_curves
 from hiril.train.rundir import RunDir, jsonable, run_name
+from hiril.transport.codec import encode
+from hiril.transport.messages import Transition as LoggedTransition
+from hiril.transport.messages import obs_to_bytes
+from hiril.transport.translog import LOG_NAME, TransitionLog
 
 log = logging.getLogger(__name__)
 
@@ -69,14 +77,18 @@ class Trainer:
         self.history: list[EpisodeMetrics] = []
         self.best: tuple[float, float] | None = None  # (success, reward) of checkpoints/best.pt
         self._stats_acc: dict[str, list[float]] = {}
+        self._log_offset: int | None = None  # the transition log's length at the checkpoint resumed from
         if c.resume is not None:
             self.rundir = RunDir(c.resume)
             self._check_resume_config(self.rundir.config())
             self._load(self.rundir.checkpoints / "last.pt")
         else:
+            if c.demos is not None:  # before the run directory: a dataset refused leaves none behind
+                self._prefill_demos(obs_shape, act_dim)
             path = c.run_dir or c.runs_root / run_name(
                 f"s{c.scenario}" if c.scenario.isdigit() else Path(c.scenario).stem, c.algo, c.seed)
             self.rundir = RunDir(path).create(c)
+        self.translog = self._open_transition_log() if c.transitions else None
         self.rundir.record_start("hiril.train", episode=self.episode, env_steps=self.total_steps)
         if c.tensorboard:
             # Resumed: events written after the checkpoint (by a run that was killed) are hidden.
@@ -147,6 +159,9 @@ class Trainer:
             step = self.interventions.record(delta, float(reward))  # Eq. (25)
             self.replay.add(Transition(obs, action, step.reward_shaped, next_obs, terminated, truncated,
                                        st.delta, st.a_rl, st.a_h, st.du_rl, st.du_h))
+            if self.translog is not None:
+                self._log_step(rec.steps, obs, next_obs, st, float(reward), step.reward_shaped, terminated,
+                               truncated, info)
             rec.step(float(reward), step.shaping, delta, info)
             self.total_steps += 1
             if self.total_steps >= c.learn.learning_starts:
@@ -160,6 +175,45 @@ class Trainer:
                 break
         self.episode += 1
         return rec.finish(seed=seed, du_rl_last=float(d.du_rl[0]), human_at_end=delta)
+
+    def _log_step(self, t: int, obs: np.ndarray, next_obs: np.ndarray, st: Any, reward: float, reward_shaped: float,
+                  terminated: bool, truncated: bool, info: dict[str, Any]) -> None:
+        """Step t of this episode into transitions.log, as the gate sends it to hiril.learner: worker "",
+        the station is the simulated operator's name, the weight version the agent's update count."""
+        assert self.translog is not None
+        o, shape = obs_to_bytes(obs)
+        human = st.source == "human"
+        self.translog.append(encode(LoggedTransition(
+            sender="hiril.train", worker="", episode=self.episode, step=t, obs=o, next_obs=obs_to_bytes(next_obs)[0],
+            obs_shape=shape, action=st.action.tolist(), action_rl=st.a_rl.tolist(),
+            action_h=st.a_h.tolist() if human else None, reward=reward, reward_shaped=float(reward_shaped),
+            terminated=bool(terminated), truncated=bool(truncated), du_rl=st.du_rl, du_h=st.du_h if human else None,
+            delta=int(st.delta), source=st.source, station=self.config.operator if human else "",
+            weight_version=self.agent.n_updates, info=step_info(info))))
+
+    def _open_transition_log(self) -> TransitionLog:
+        """transitions.log, cut back to the checkpoint resumed from: the steps a killed run logged after
+        it are taken again, and logged again, by this one."""
+        path = self.rundir.path / LOG_NAME
+        if self.config.resume is not None and path.exists():
+            if self._log_offset is None:
+                log.warning("--resume: the checkpoint records no length of %s; it is kept whole and goes on", path)
+            elif path.stat().st_size > self._log_offset:
+                os.truncate(path, self._log_offset)
+        elif self.config.resume is not None:
+            log.info("--resume: the run kept no transitions.log; it starts now, at episode %d", self.episode)
+        return TransitionLog(path, fsync_every=4096)  # fsynced at each checkpoint (save)
+
+    def _prefill_demos(self, obs_shape: tuple[int, ...], act_dim: int) -> None:
+        """--demos: the dataset's human steps into the replay's human part (D2), before any step."""
+        from hiril.train.demos import prefill, read_demos
+
+        c = self.config
+        demos = read_demos(c.demos, c.demos_path)
+        demos.check(obs_shape, act_dim, {"obs": c.obs, "obs_gaps": c.obs_gaps, "obs_slots": c.obs_slots})
+        kept = prefill(self.replay, demos)
+        log.info("--demos %s: %d human steps of %d episodes pre-filled the replay (D2)%s", c.demos, kept,
+                 demos.episodes, "" if kept == len(demos) else f"; the newest {kept} of {len(demos)} (replay capacity)")
 
     def _accumulate(self, stats: dict[str, float]) -> None:
         for k, v in stats.items():
@@ -201,6 +255,7 @@ class Trainer:
             "takeover_rng": self.gate.rng.bit_generator.state,
             "best": self.best,
             "config": dataclasses.asdict(self.config),
+            "log_offset": self._synced_log_offset(),
         }
         self.rundir.checkpoints.mkdir(parents=True, exist_ok=True)
         path = self.rundir.checkpoints / f"ckpt_{self.episode:05d}.pt"
@@ -209,6 +264,13 @@ class Trainer:
         torch.save(state, tmp)
         tmp.replace(self.rundir.checkpoints / "last.pt")
         return path
+
+    def _synced_log_offset(self) -> int | None:
+        """transitions.log's length, fsynced, for the checkpoint (None without a log)."""
+        if self.translog is None:
+            return None
+        self.translog.sync()
+        return self.translog.offset
 
     #: Options that may change when a run is resumed; everything else must match config.json.
     RESUMABLE = ("episodes", "max_steps", "eval_every", "eval_episodes", "resume", "run_dir", "runs_root", "progress",
@@ -249,6 +311,7 @@ class Trainer:
         self.episode, self.total_steps = int(state["episode"]), int(state["total_steps"])
         self._update_debt = float(state.get("update_debt", 0.0))
         self.best = tuple(state["best"]) if state.get("best") is not None else None
+        self._log_offset = state.get("log_offset")  # None: a checkpoint from before transitions.log
         if "threshold" in state:
             self.gate.threshold.load_state_dict(state["threshold"])
         if "takeover_rng" in state:
@@ -270,6 +333,8 @@ class Trainer:
 
     def close(self) -> None:
         self.env.close()
+        if self.translog is not None:
+            self.translog.close()
         self.rundir.close()
 
 
@@ -296,11 +361,12 @@ def main(argv: list[str] | None = None) -> None:
         # not today's default; one given that differs is refused by the Trainer (unless resumable).
         base = dataclasses.replace(config_from_json(RunDir(config.resume).config()), resume=config.resume)
         config = tyro.cli(TrainConfig, args=argv, description=__doc__, default=base)
+    from hiril.train.demos import DemosError
     from hiril.train.tensorboard import TensorBoardError
 
     try:
         trainer = Trainer(config)
-    except TensorBoardError as e:  # one line and exit 2, as for a bad option
+    except (TensorBoardError, DemosError) as e:  # one line and exit 2, as for a bad option
         print(f"hiril.train: {e}", file=sys.stderr)
         raise SystemExit(2) from None
     try:

@@ -6,6 +6,8 @@ Layout (``runs/{scenario}__{algo}__{seed}__{time}/``)::
     episodes.jsonl       one EpisodeMetrics per line, appended as episodes finish
     train_stats.jsonl    one update-stats record per logging interval
     eval.jsonl           one periodic greedy evaluation per line
+    transitions.log      every transition with its labels (hiril.transport.translog; hiril.learner's, and
+                         hiril.train's unless --no-transitions): what hiril.experiments.export reads
     starts.jsonl         one line per start or resume of the run: code version, machine, command
                          (RunDir.record_start), so a result says what code made it
     tb/                  TensorBoard event files of the same records (hiril.train.tensorboard;

@@ -4,7 +4,9 @@ File layout: the 8-byte magic ``HIRILTL1``, then records ``<u32 length><u32 crc3
 (little-endian), one per message received on ``transitions/<worker>``. The payload is
 the message exactly as it came off the wire (MessagePack, already validated), so the
 log is readable with any MessagePack library and decodes with
-``hiril.transport.codec.Decoder(TransitionMessage)``.
+``hiril.transport.codec.Decoder(TransitionMessage)``. The embedded trainer (hiril.train)
+writes the same records, a ``Transition`` per env step, into its run directory; both are
+what ``python -m hiril.experiments.export`` turns into a Minari dataset.
 
 The learner appends a record *before* it adds the transition to replay; a restarted
 learner loads its checkpoint (which stores the log offset it had reached) and re-adds
@@ -24,6 +26,8 @@ from pathlib import Path
 log = logging.getLogger(__name__)
 
 MAGIC = b"HIRILTL1"
+LOG_NAME = "transitions.log"
+"""The log's file name in a run directory (hiril.learner's and hiril.train's)."""
 _HEAD = struct.Struct("<II")
 
 

@@ -35,7 +35,7 @@ from hiril.env.training_view import ViewConfig
 from hiril.gate.intervention import InterventionConfig
 from hiril.learner.service import LearnerConfig
 from hiril.metrics import EpisodeMetrics, summarize
-from hiril.train.config import TrainConfig
+from hiril.train.config import TrainConfig, check_demos
 from hiril.train.rundir import RunDir, jsonable
 from hiril.transport.keys import Keys
 from hiril.transport.service import check_spin_us, cli_flags, parse_cli, setup_logging, stop_on_signals
@@ -92,6 +92,10 @@ class UpConfig:
     """Greedy episodes per periodic evaluation."""
     tensorboard: bool = TrainConfig.tensorboard
     """The learner's TensorBoard event files in <run-dir>/tb/ (hiril.train's; --no-tensorboard: none)."""
+    demos: str | None = TrainConfig.demos
+    """The learner's --demos: a Minari dataset whose human steps pre-fill the replay's human part (hiril.train's)."""
+    demos_path: Path | None = TrainConfig.demos_path
+    """Where --demos is looked up (hiril.train's)."""
     time_limit_s: float | None = None
     """Override the scenario's episode time limit (s)."""
     seconds: float | None = None
@@ -133,6 +137,7 @@ class UpConfig:
         if bad or not self.model:
             raise ValueError(f"--model must name expert, erroneous or novice (one, or one per station), got {bad}")
         self.agent.agent_config(self.algo, self.seed)  # refuses an option the algorithm does not have
+        check_demos(self.demos, self.algo)
 
     def station_model(self, j: int) -> str:
         """The operator model of station j."""
@@ -145,7 +150,8 @@ class UpConfig:
                            operator=self.model[0] if self.operators else "none",  # type: ignore[arg-type]
                            intervention=self.intervention, agent=self.agent, view=self.view, learn=self.learn,
                            time_limit_s=self.time_limit_s, run_dir=self.run_dir, eval_every=self.eval_every,
-                           eval_episodes=self.eval_episodes, tensorboard=self.tensorboard)
+                           eval_episodes=self.eval_episodes, tensorboard=self.tensorboard, demos=self.demos,
+                           demos_path=self.demos_path)
 
 
 def child_args(cfg: UpConfig) -> list[tuple[str, list[str]]]:
@@ -156,7 +162,8 @@ def child_args(cfg: UpConfig) -> list[tuple[str, list[str]]]:
     spin = ["--spin-us", str(cfg.spin_us)] if cfg.spin_us else []
     agent = ["--algo", cfg.algo, "--seed", str(cfg.seed), *cli_flags(cfg.agent)]
     learner = ["--run-dir", str(cfg.run_dir), "--scenario", cfg.scenario, *cli_flags(cfg.learn),
-               *cli_flags(cfg, ("utd_slack", "episodes", "eval_every", "eval_episodes", "tensorboard"))]
+               *cli_flags(cfg, ("utd_slack", "episodes", "eval_every", "eval_episodes", "tensorboard", "demos",
+                                "demos_path"))]
     out = [("hiril.learner", common + agent + learner),
            ("hiril.gate", common + agent + cli_flags(cfg.intervention) + ["--hold-dir", str(cfg.run_dir / "gate")]
             + spin)]
