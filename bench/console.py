@@ -165,6 +165,10 @@ def main(cfg: BenchConfig) -> dict[str, Any]:
                     continue
                 samples.append((hit[0][0] - t_key, nxt[0] - t_key, hit[0][1]))
             page.keyboard.up("Space")
+            fps = []
+            for _ in range(3):  # the page counts its redraws per second (window.hiril.fps)
+                time.sleep(1.0)
+                fps.append(float(page.evaluate("window.hiril.fps")))
             browser.close()
         late_inputs = _late_inputs(node)
         tap.stop.set()
@@ -188,6 +192,7 @@ def main(cfg: BenchConfig) -> dict[str, Any]:
     result = {"key_to_action_p50_ms": round(pct(total, .5), 2), "key_to_action_p99_ms": round(pct(total, .99), 2),
               "key_to_frame_p50_ms": round(pct(frame, .5), 2), "key_to_frame_p99_ms": round(pct(frame, .99), 2),
               "via_update": round(via_update, 3), "worker_late_inputs": late_inputs,
+              "view_fps_median": float(np.median(fps)),  # redraws per second of the live view, 3 one-second reads
               "presses": len(samples), "missed": missed,
               "config": {k: str(v) if isinstance(v, Path) else v for k, v in asdict(cfg).items()}}
     line = json.dumps(result)
