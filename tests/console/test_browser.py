@@ -131,7 +131,12 @@ def test_two_consoles_only_the_holder_moves_the_ego(browser: Any, stack: Console
         holder, other = (alice, bob) if alice.evaluate("window.hiril.state") == "leased" else (bob, alice)
         other.wait_for_function("window.hiril.state === 'watching'", timeout=5000)  # sees it as taken
         assert "sim-0" in other.inner_text("#state")
-        assert other.get_attribute(f"#roster tr[data-station='{holder.station}']", "data-worker") == "sim-0"
+        # Its roster (published every roster period, so it may lag the lease by one) names a console as
+        # sim-0's holder; on a loaded machine the lease may already have changed hands, hence either console.
+        holders = f"['{alice.station}', '{bob.station}']"
+        other.wait_for_function(
+            f"[...document.querySelectorAll('#roster tr')].some(r => r.dataset.worker === 'sim-0' && "
+            f"{holders}.includes(r.dataset.station))", timeout=10_000)
         t1 = time.monotonic()
         # Both keep their keys down: the lease may change hands (a new epoch) after this point, e.g.
         # when the holder misses its input window on a loaded machine, so count either station's.
