@@ -31,14 +31,16 @@ def measure(algo: str, steps: int, seed: int = 0, extra: list[str] | None = None
         try:
             while trainer.total_steps < cfg.learn.learning_starts:
                 trainer.run_episode()
-            start_steps, t0 = trainer.total_steps, time.perf_counter()
+            start_steps, start_eps, t0 = trainer.total_steps, trainer.episode, time.perf_counter()
             while trainer.total_steps - start_steps < steps:
                 trainer.run_episode()
             wall = time.perf_counter() - t0
-            done = trainer.total_steps - start_steps
+            done, episodes = trainer.total_steps - start_steps, trainer.episode - start_eps
         finally:
             trainer.close()
-    return {"algo": algo, "steps": done, "wall_s": round(wall, 3), "s_per_200_steps": 200 * wall / done}
+    return {"algo": algo, "steps": done, "episodes": episodes, "wall_s": round(wall, 3),
+            "s_per_200_steps": 200 * wall / done}
+
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -548,6 +548,7 @@ def run_cost(c: PaperConfig, argv: list[str]) -> dict:
 
     algos = ("hiril", "hula", "iarl", "td3")
     per_round: dict[str, list[float]] = {a: [] for a in algos}
+    steps_per_episode: dict[str, list[float]] = {a: [] for a in algos}
     half = max(c.cost_steps // c.cost_rounds, 200)
     order = [a for rnd in range(c.cost_rounds) for a in (algos if rnd % 2 == 0 else algos[::-1])]
     for a in tqdm(order, unit="probe"):  # every other round reversed: drift in the machine's load hits all alike
@@ -556,7 +557,9 @@ def run_cost(c: PaperConfig, argv: list[str]) -> dict:
                               capture_output=True, text=True, timeout=3600)
         if proc.returncode != 0:
             raise RuntimeError(f"cost probe of {a} failed: {proc.stderr[-2000:]}")
-        per_round[a].append(json.loads(proc.stdout.strip().splitlines()[-1])["s_per_200_steps"])
+        probe = json.loads(proc.stdout.strip().splitlines()[-1])
+        per_round[a].append(probe["s_per_200_steps"])
+        steps_per_episode[a].append(probe["steps"] / max(probe["episodes"], 1))
     table = {a: float(np.median(v)) for a, v in per_round.items()}
     prov = provenance(argv)
     c.out_dir.mkdir(parents=True, exist_ok=True)
@@ -566,17 +569,20 @@ def run_cost(c: PaperConfig, argv: list[str]) -> dict:
                     f"{half} timed steps per algorithm and round, {c.cost_rounds} rounds in turn (every other one "
                     "reversed), the median. "
                     f"Probe: `python -m hiril.experiments.cost --algo A --steps {half}` ({cost.__name__}).")
-    lines += ["| algo | s / 200 steps (ours) | ratio to TD3 (ours) | rounds | paper s / 200 steps | paper ratio |",
-              "|---|---|---|---|---|---|"]
+    lines += ["| algo | s / 200 steps (ours) | ratio to TD3 (ours) | rounds | steps per episode | paper s / 200 steps "
+              "| paper ratio |", "|---|---|---|---|---|---|---|"]
     for a in algos:
         lines.append(f"| {a} | {table[a]:.2f} | {table[a] / table['td3']:.2f} | "
-                     f"{', '.join(f'{x:.2f}' for x in per_round[a])} | {PAPER_TABLE_A3[a]:.2f} | "
-                     f"{PAPER_TABLE_A3[a] / PAPER_TABLE_A3['td3']:.2f} |")
+                     f"{', '.join(f'{x:.2f}' for x in per_round[a])} | {np.mean(steps_per_episode[a]):.0f} | "
+                     f"{PAPER_TABLE_A3[a]:.2f} | {PAPER_TABLE_A3[a] / PAPER_TABLE_A3['td3']:.2f} |")
     lines += ["", "The paper's seconds are CARLA on their GPU machine, ours SUMO on this CPU: compare the ratios. "
-              "Where ours is larger, the BIQN critic (K_theta x K_tau samples per update and per gate decision) "
-              "costs more next to a SUMO step than next to a CARLA step.", ""]
+              "Each figure is the whole loop early in training (right after learning starts), so an algorithm whose "
+              "episodes end sooner (TD3 collides more: fewer steps per episode) also pays more episode starts "
+              "(SUMO reset, operator and view reset, episode bookkeeping). The update alone is bench/biqn.py's "
+              "figure (docs/benchmarks.md).", ""]
     (c.out_dir / "README.md").write_text("\n".join(lines))
-    out = {"s_per_200_steps": table, "rounds": per_round, "paper": PAPER_TABLE_A3, "provenance": prov}
+    out = {"s_per_200_steps": table, "rounds": per_round, "steps_per_episode": steps_per_episode,
+           "paper": PAPER_TABLE_A3, "provenance": prov}
     (c.out_dir / "summary.json").write_text(json.dumps(out, indent=2))
     print(json.dumps({"ratio_to_td3": {a: round(table[a] / table["td3"], 3) for a in algos}}))
     return out
