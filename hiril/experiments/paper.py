@@ -580,6 +580,12 @@ def run_cost(c: PaperConfig, argv: list[str]) -> dict:
               "episodes end sooner (TD3 collides more: fewer steps per episode) also pays more episode starts "
               "(SUMO reset, operator and view reset, episode bookkeeping). The update alone is bench/biqn.py's "
               "figure (docs/benchmarks.md).", ""]
+    noise = max(max(v) / min(v) - 1 for v in per_round.values())
+    gaps = max(abs(table[a] / table["td3"] - 1) for a in algos)
+    if noise > gaps:
+        lines += [f"**Not resolved on this machine:** one algorithm's rounds differ by up to {100 * noise:.0f}% "
+                  f"(max / min), more than the largest difference between algorithms ({100 * gaps:.0f}%), so this "
+                  "table does not rank them; run it longer (`--cost-steps`, `--cost-rounds`) on a quiet machine.", ""]
     (c.out_dir / "README.md").write_text("\n".join(lines))
     out = {"s_per_200_steps": table, "rounds": per_round, "steps_per_episode": steps_per_episode,
            "paper": PAPER_TABLE_A3, "provenance": prov}
