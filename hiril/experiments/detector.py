@@ -21,6 +21,35 @@ from pathlib import Path
 import numpy as np
 
 
+def auroc(score: np.ndarray, label: np.ndarray) -> float:
+    """Area under the ROC curve of ``score`` for the binary ``label`` (the Mann-Whitney U statistic,
+    ties counted half); NaN when one class is absent."""
+    s, y = np.asarray(score, dtype=np.float64), np.asarray(label, dtype=bool)
+    n_pos, n_neg = int(y.sum()), int((~y).sum())
+    if n_pos == 0 or n_neg == 0:
+        return float("nan")
+    order = np.argsort(s, kind="mergesort")
+    ranks = np.empty(len(s))
+    sorted_s = s[order]
+    i = 0
+    while i < len(s):  # average ranks over ties
+        j = i
+        while j + 1 < len(s) and sorted_s[j + 1] == sorted_s[i]:
+            j += 1
+        ranks[order[i:j + 1]] = (i + j) / 2 + 1
+        i = j + 1
+    return float((ranks[y].sum() - n_pos * (n_pos + 1) / 2) / (n_pos * n_neg))
+
+
+def event_within(events: np.ndarray, k: int) -> np.ndarray:
+    """label[t] = an event (bool [T], at the step it happens) at any of steps t .. t+k-1 of the episode."""
+    e = np.asarray(events, dtype=bool)
+    out = np.zeros_like(e)
+    for t in np.flatnonzero(e):
+        out[max(0, t - k + 1):t + 1] = True
+    return out
+
+
 def _episodes(run: Path, checkpoint: str, scenario: str, n: int, seed: int, score_name: str) -> list[dict]:
     import torch
 
@@ -73,15 +102,11 @@ def collect(hiril_runs: list[Path], td3_runs: list[Path], checkpoints: tuple[str
 
 
 def labels(rows: list[dict], k: int) -> np.ndarray:
-    from hiril.experiments.paper import event_within
-
     return np.concatenate([event_within(np.array(r["events"]), k) for r in rows]) if rows else np.zeros(0, bool)
 
 
 def score(rows: list[dict], horizons: tuple[int, ...], seed: int = 0) -> dict:
     """AUROC per score and horizon, with the random score on the same steps as each."""
-    from hiril.experiments.paper import auroc
-
     rng = np.random.default_rng(seed)
     out: dict = {"auroc": {}, "positives": {}, "steps": 0, "events": 0}
     for name in ("du", "twin_q"):

@@ -37,7 +37,6 @@ from __future__ import annotations
 import datetime as dt
 import json
 import os
-import platform
 import shlex
 import subprocess
 import sys
@@ -49,7 +48,7 @@ import numpy as np
 import tyro
 
 from hiril.experiments.compare import CompareConfig, run_batch, summarise, to_markdown
-from hiril.train.rundir import RunDir, code_version
+from hiril.train.rundir import RunDir, code_version, machine
 
 Figure = Literal["random", "fig5", "fig6", "fig7a", "fig7b", "fig8", "cost", "detector"]
 TRAINING_FIGURES = ("random", "fig5", "fig6", "fig7a", "fig8")
@@ -166,8 +165,7 @@ def provenance(argv: list[str]) -> dict:
     """Command, date, machine and commit for the page."""
     return {"command": "python -m hiril.experiments.paper " + shlex.join(argv),
             "date": dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
-            "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, {platform.python_implementation()} "
-                       f"{platform.python_version()}, load {os.getloadavg()[0]:.1f}",
+            "machine": f"{machine()}, load {os.getloadavg()[0]:.1f}",
             "commit": code_version()}
 
 
@@ -595,35 +593,6 @@ def run_cost(c: PaperConfig, argv: list[str]) -> dict:
 
 
 # ----------------------------------------------------------------------------- detector
-def auroc(score: np.ndarray, label: np.ndarray) -> float:
-    """Area under the ROC curve of ``score`` for the binary ``label`` (the Mann-Whitney U statistic,
-    ties counted half); NaN when one class is absent."""
-    s, y = np.asarray(score, dtype=np.float64), np.asarray(label, dtype=bool)
-    n_pos, n_neg = int(y.sum()), int((~y).sum())
-    if n_pos == 0 or n_neg == 0:
-        return float("nan")
-    order = np.argsort(s, kind="mergesort")
-    ranks = np.empty(len(s))
-    sorted_s = s[order]
-    i = 0
-    while i < len(s):  # average ranks over ties
-        j = i
-        while j + 1 < len(s) and sorted_s[j + 1] == sorted_s[i]:
-            j += 1
-        ranks[order[i:j + 1]] = (i + j) / 2 + 1
-        i = j + 1
-    return float((ranks[y].sum() - n_pos * (n_pos + 1) / 2) / (n_pos * n_neg))
-
-
-def event_within(events: np.ndarray, k: int) -> np.ndarray:
-    """label[t] = an event (bool [T], at the step it happens) at any of steps t .. t+k-1 of the episode."""
-    e = np.asarray(events, dtype=bool)
-    out = np.zeros_like(e)
-    for t in np.flatnonzero(e):
-        out[max(0, t - k + 1):t + 1] = True
-    return out
-
-
 def run_detector(c: PaperConfig, argv: list[str]) -> dict:
     from hiril.experiments import detector
 

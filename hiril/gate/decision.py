@@ -83,15 +83,6 @@ class Gate:
         # The control's draws: a generator of their own, so that the policy's and the operator's stay as they are.
         self.rng = np.random.default_rng([seed, 0x7A4E])
 
-    def state_dict(self) -> dict:
-        """The threshold rule's state and the random control's generator (for a resumed run)."""
-        return {"threshold": self.threshold.state_dict(), "rng": self.rng.bit_generator.state}
-
-    def load_state_dict(self, state: dict) -> None:
-        self.threshold.load_state_dict(state["threshold"])
-        if "rng" in state:
-            self.rng.bit_generator.state = state["rng"]
-
     @property
     def tau_risk(self) -> float:
         """The threshold Eq. (23) uses now (fixed, or the budget rule's current value)."""

@@ -23,7 +23,6 @@ from pathlib import Path
 
 import matplotlib.image as mpimg
 import numpy as np
-import pytest
 
 REPO = Path(__file__).resolve().parents[2]
 BUILD_INPUTS = ("pyproject.toml", "README.md", "LICENSE", "hiril")
@@ -68,8 +67,8 @@ def _files(root: Path) -> set[str]:
 
 
 def test_the_wheel_alone_runs_the_demo_and_finds_scenarios_and_console_page(tmp_path: Path) -> None:
-    if int(version("setuptools").split(".")[0]) < 77:
-        pytest.skip(f"setuptools {version('setuptools')} here; the build needs >= 77 (the [dev] extra installs it)")
+    assert int(version("setuptools").split(".")[0]) >= 77, (
+        f"setuptools {version('setuptools')} here; the wheel build needs >= 77: install the [dev] extra")
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME", "HIRIL_SCENARIO_DIR")}
     env.update(PIP_DISABLE_PIP_VERSION_CHECK="1", PIP_NO_INPUT="1", MPLCONFIGDIR=str(tmp_path / "mpl"))
     src, work, venv = tmp_path / "src", tmp_path / "work", tmp_path / "venv"

@@ -11,13 +11,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from hiril.experiments.detector import auroc, event_within
 from hiril.experiments.paper import (
     TRAINING_FIGURES,
     PaperConfig,
     arms,
-    auroc,
     compare_config,
-    event_within,
     intervention_intervals,
     pareto_front,
 )
