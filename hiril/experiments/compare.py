@@ -398,11 +398,12 @@ def run_batch(c: CompareConfig) -> None:
     arms = c.arm_list()
     c.out.mkdir(parents=True, exist_ok=True)
     c.runs_root.mkdir(parents=True, exist_ok=True)
-    trains = [_train_cmd(c, a, s) for a in arms for s in c.seeds]
+    # Seed-major: a batch cut off part-way has every arm at its first seeds rather than some arms at all.
+    jobs = [(a, sd) for sd in c.seeds for a in arms]
+    trains = [_train_cmd(c, a, sd) for a, sd in jobs]
     (c.out / "commands.txt").write_text("\n".join(shlex.join(x) for x in trains) + "\n")
     logs = c.runs_root / "logs"
     logs.mkdir(parents=True, exist_ok=True)
-    jobs = [(a, sd) for a in arms for sd in c.seeds]
     todo = [(_train_cmd(c, a, sd), _done_mark(c, a.name, sd)) for a, sd in jobs
             if not _done_mark(c, a.name, sd).exists()]
     if len(todo) < len(jobs):
