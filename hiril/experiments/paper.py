@@ -175,6 +175,9 @@ def _header(title: str, prov: dict, c: PaperConfig, what: str) -> list[str]:
         written += (f" Seeds {', '.join(map(str, c.seeds))} ({len(c.seeds)} per arm; the paper uses four), "
                     f"{c.episodes} training episodes, greedy evaluation {c.eval_episodes} episodes per scenario. "
                     f"Runs: `{c.runs_dir}` (not in git).")
+        written += (" Runtime: distributed (hiril.up per run)." if c.runtime == "distributed" else
+                    " Runtime: embedded (hiril.train) only; the distributed runtime trains the same arms with "
+                    "`--runtime distributed --parallel 1` and has not been run for this page.")
     return [f"# {title}", "", what, "", "```", prov["command"], "```", "", written, ""]
 
 
