@@ -6,14 +6,15 @@
 #   docker compose up -d --scale sim=3 --scale operator=2
 #
 # Networking: host networking (no NAT on the step loop; scaling needs no ports).
-# Only the router listens, on $HIRIL_BIND:$HIRIL_PORT (default 0.0.0.0:7447), and
-# other machines attach to it, e.g.
-#   python -m hiril.learner --zenoh tcp/THIS_HOST:7447 --run default ...
-# Tests and CI (services/compose-smoke.sh) set HIRIL_BIND=127.0.0.1: loopback only.
+# Only the router listens, on $HIRIL_BIND:$HIRIL_PORT (default 127.0.0.1:7447: this machine
+# only). For other machines to attach (python -m hiril.learner --zenoh tls/THIS_HOST:7447 ...),
+# add services/compose.secure.yaml (TLS + users + ACL) and set HIRIL_BIND=0.0.0.0; a plain
+# router on a non-loopback address is refused (anyone who reaches it could drive a car)
+# unless HIRIL_INSECURE=1 says the network is trusted.
 # Overrides (add with -f): services/compose.bridge.yaml (own network namespace, port
 # published), services/compose.secure.yaml (TLS + user/password + ACL).
 # Settings come from the environment or an .env file: HIRIL_IMAGE, HIRIL_BASE_IMAGE,
-# HIRIL_BIND, HIRIL_PORT, HIRIL_RUN, HIRIL_ZENOH_MODE (peer | client), HIRIL_ALGO, HIRIL_SCENARIO,
+# HIRIL_BIND, HIRIL_PORT, HIRIL_INSECURE, HIRIL_RUN, HIRIL_ZENOH_MODE (peer | client), HIRIL_ALGO, HIRIL_SCENARIO,
 # HIRIL_OPERATOR_MODEL. The method's options are the library defaults, the same as
 # `python -m hiril.train`'s and `python -m hiril.up`'s (one source: hiril.gate.intervention,
 # hiril.agents.options); set one for gate and learner alike in an override file's
@@ -33,7 +34,8 @@ x-hiril: &hiril
   stop_grace_period: 15s     # every service exits 0 on SIGTERM after undeclaring
   environment:
     HIRIL_ZENOH: tcp/127.0.0.1:${HIRIL_PORT:-7447}
-    HIRIL_LISTEN: tcp/${HIRIL_BIND:-0.0.0.0}:${HIRIL_PORT:-7447}
+    HIRIL_LISTEN: tcp/${HIRIL_BIND:-127.0.0.1}:${HIRIL_PORT:-7447}
+    HIRIL_INSECURE: ${HIRIL_INSECURE:-0}
     HIRIL_RUN: ${HIRIL_RUN:-default}
     # peer: sim, gate, learner and stations also link to each other directly (the step loop
     # skips the router hop); client: everything through the router.

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import tyro
 import zenoh
 
-from hiril.transport.session import check_endpoint, router_config
+from hiril.transport.session import check_endpoint, check_exposure, router_config
 
 log = logging.getLogger("hiril.router")
 
@@ -35,15 +35,22 @@ class RouterArgs:
     """Run a Zenoh router for a HiRIL run."""
 
     listen: tuple[str, ...] = ("tcp/127.0.0.1:7447",)
-    """Endpoint(s) to listen on, PROTO/HOST:PORT. Use tcp/0.0.0.0:7447 to accept other machines."""
+    """Endpoint(s) to listen on, PROTO/HOST:PORT. Other machines need a reachable address (tls/0.0.0.0:7447
+    with $HIRIL_ZENOH_CONFIG, or --insecure for plain tcp)."""
     log_level: str = "INFO"
     """Python logging level."""
+    insecure: bool = False
+    """Allow a listen other machines can reach with no TLS and credentials (anyone who reaches it can join the
+    run as a station). Without it such a listen is refused: use TLS + users + ACL (docs/deployment.md)."""
+    exposed_on: str = ""
+    """The host address the port is reachable on from outside when that differs from the listen address
+    (a Docker bridge's published port, e.g. 127.0.0.1); the exposure check uses it."""
 
     def __post_init__(self) -> None:
         if not self.listen:
             raise ValueError("--listen needs at least one endpoint, e.g. tcp/127.0.0.1:7447")
         for e in self.listen:
-            check_endpoint(e)
+            check_exposure(check_endpoint(e), self.insecure, self.exposed_on)
 
 
 def serve(args: RouterArgs, stop: threading.Event) -> int:

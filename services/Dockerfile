@@ -1,6 +1,6 @@
 # One image for every Python service of the stack: router, sim, gate, learner,
 # operator (and hiril.train / hiril.up). The first argument picks the process:
-#   docker run --rm hiril:local router --listen tcp/0.0.0.0:7447
+#   docker run --rm --network host hiril:local router --listen tcp/127.0.0.1:7447
 #   docker run --rm hiril:local train --episodes 1 --max-steps 50
 #
 # Builds with no network inside: Python packages come from the wheelhouse that

@@ -4,7 +4,9 @@
 # ROLE: router | sim | gate | learner | operator | console | train | up | evaluate,
 #       or `python ...` / `sh ...` to run something else in the image.
 # Fills in the flags a compose deployment shares, unless ARGS already give them:
-#   router:              --listen  $HIRIL_LISTEN  (default tcp/0.0.0.0:7447)
+#   router:              --listen  $HIRIL_LISTEN  (default tcp/127.0.0.1:7447: this machine only),
+#                        --insecure when HIRIL_INSECURE=1 (an open router on a non-loopback address),
+#                        --exposed-on $HIRIL_EXPOSED_ON when set (a bridge's published host address)
 #   sim gate learner operator console:
 #                        --zenoh   $HIRIL_ZENOH   (default tcp/127.0.0.1:7447)
 #                        --run     $HIRIL_RUN     (default "default")
@@ -47,7 +49,13 @@ case "$role" in
   python|python3) exec python "$@" ;;
   sh|bash) exec /bin/sh "$@" ;;
   router)
-    has_flag --listen "$@" || set -- --listen "${HIRIL_LISTEN:-tcp/0.0.0.0:7447}" "$@"
+    has_flag --listen "$@" || set -- --listen "${HIRIL_LISTEN:-tcp/127.0.0.1:7447}" "$@"
+    if [ "${HIRIL_INSECURE:-0}" = 1 ] && ! has_flag --insecure "$@"; then
+      set -- --insecure "$@"
+    fi
+    if [ -n "${HIRIL_EXPOSED_ON:-}" ] && ! has_flag --exposed-on "$@"; then
+      set -- --exposed-on "$HIRIL_EXPOSED_ON" "$@"
+    fi
     ;;
   sim|gate|learner|operator|console)
     has_flag --zenoh "$@" || set -- --zenoh "${HIRIL_ZENOH:-tcp/127.0.0.1:7447}" "$@"

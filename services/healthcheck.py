@@ -78,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--timeout-s", type=float, default=5.0)
     a = p.parse_args(argv)
     if a.role == "router":
-        ok = router_up(os.environ.get("HIRIL_LISTEN", "tcp/0.0.0.0:7447"), a.timeout_s)
+        ok = router_up(os.environ.get("HIRIL_LISTEN", "tcp/127.0.0.1:7447"), a.timeout_s)
     else:
         ident = own_ident() if a.role in ("sim", "operator") else None
         ok = token_present(os.environ.get("HIRIL_ZENOH", "tcp/127.0.0.1:7447"), os.environ.get("HIRIL_RUN", "default"),

@@ -56,6 +56,45 @@ def check_endpoint(endpoint: str) -> str:
 
 CONFIG_ENV = "HIRIL_ZENOH_CONFIG"
 
+SECURE_PROTOS = ("tls", "quic")
+"""Listen protocols that carry TLS; with $HIRIL_ZENOH_CONFIG (certificates, users, ACL) they may face a network."""
+
+
+def endpoint_host(endpoint: str) -> str:
+    """The HOST of ``PROTO/HOST:PORT`` (brackets of an IPv6 address kept)."""
+    return check_endpoint(endpoint).split("/", 1)[1].rsplit(":", 1)[0]
+
+
+def is_loopback(host: str) -> bool:
+    """Whether ``host`` (an endpoint's HOST) is this machine only: 127.0.0.0/8, ::1 or localhost."""
+    return host in ("localhost", "[::1]", "::1") or host.startswith("127.")
+
+
+def check_exposure(listen: str, insecure: bool = False, exposed_on: str = "") -> str:
+    """Refuse a router listen that other machines can reach without TLS and credentials.
+
+    Anyone who reaches a plain router can declare a station and drive a car, publish worker
+    commands or read the run, so a non-loopback ``listen`` needs a TLS protocol (tls/quic) with
+    $HIRIL_ZENOH_CONFIG naming the certificates, users and ACL (services/compose.secure.yaml), or
+    ``insecure`` (the user's explicit choice, e.g. a private network). ``exposed_on``: the host
+    address the port is reachable on from outside when that differs from the listen address (a
+    Docker bridge's published port); the check uses it instead. Returns ``listen``; ValueError
+    with what to do otherwise."""
+    host = endpoint_host(listen)
+    reach = exposed_on or host
+    if insecure or is_loopback(reach):
+        return listen
+    proto = listen.split("/", 1)[0]
+    if proto in SECURE_PROTOS and os.environ.get(CONFIG_ENV):
+        return listen
+    why = (f"${CONFIG_ENV} is not set" if proto in SECURE_PROTOS else f"{proto}/ carries no TLS")
+    raise ValueError(
+        f"refusing to listen on {listen}" + (f" (reachable on {exposed_on})" if exposed_on else "")
+        + f" without TLS and credentials ({why}): anyone who reaches it can join the run as a station and "
+        "drive a car. Listen on 127.0.0.1, or use TLS + users + ACL (a tls/ endpoint with $HIRIL_ZENOH_CONFIG; "
+        "services/compose.secure.yaml, docs/deployment.md), or pass --insecure (HIRIL_INSECURE=1 in compose) "
+        "to accept an open router on a network you trust")
+
 
 def _base_config(mode: str) -> zenoh.Config:
     """Zenoh config to start from: the JSON5 file named by $HIRIL_ZENOH_CONFIG (TLS, user/password,
@@ -88,9 +127,7 @@ def default_peer_listen(endpoint: str) -> str:
     """Where a peer listens when not told: an OS-chosen port on loopback when the router is on
     loopback (one machine: nothing is exposed), else on every interface (other machines' peers
     must reach it)."""
-    host = check_endpoint(endpoint).split("/", 1)[1].rsplit(":", 1)[0]
-    loop = host in ("localhost", "[::1]") or host.startswith("127.")
-    return f"tcp/{'127.0.0.1' if loop else '0.0.0.0'}:0"
+    return f"tcp/{'127.0.0.1' if is_loopback(endpoint_host(endpoint)) else '0.0.0.0'}:0"
 
 
 def peer_config(endpoint: str, listen: str = "") -> zenoh.Config:

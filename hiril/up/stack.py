@@ -39,7 +39,7 @@ from hiril.train.config import TrainConfig, check_demos
 from hiril.train.rundir import RunDir, jsonable
 from hiril.transport.keys import Keys
 from hiril.transport.service import check_spin_us, cli_flags, parse_cli, setup_logging, stop_on_signals
-from hiril.transport.session import MODES, check_endpoint, router_config
+from hiril.transport.session import MODES, check_endpoint, check_exposure, router_config
 from hiril.up.procs import ServiceProcess, start
 
 log = logging.getLogger("hiril.up")
@@ -101,7 +101,11 @@ class UpConfig:
     seconds: float | None = None
     """Run this long, then stop (None: until --episodes, SIGTERM or Ctrl-C)."""
     listen: str = "tcp/127.0.0.1:7447"
-    """The embedded router's endpoint (children connect to it)."""
+    """The embedded router's endpoint (children connect to it). One other machines can reach needs TLS and
+    credentials (a tls/ endpoint with $HIRIL_ZENOH_CONFIG) or --insecure."""
+    insecure: bool = False
+    """Allow --listen on an address other machines can reach with no TLS and credentials (anyone who
+    reaches it can join the run as a station and drive a car)."""
     zenoh_mode: str = "peer"
     """Children's session mode: peer (they also link to each other on loopback, so the step loop
     skips the router) or client (everything through the router)."""
@@ -118,7 +122,7 @@ class UpConfig:
     log_level: str = "INFO"
 
     def __post_init__(self) -> None:
-        check_endpoint(self.listen)
+        check_exposure(check_endpoint(self.listen), self.insecure)
         if self.zenoh_mode not in MODES:
             raise ValueError(f"--zenoh-mode must be one of {', '.join(MODES)}, got {self.zenoh_mode!r}")
         Keys(self.run)
