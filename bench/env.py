@@ -1,8 +1,9 @@
-"""Env speed: raw libsumo stepping of the same traffic vs DriveEnv.step (kinematic, bev), and reset.
+"""Env speed: raw libsumo stepping of the same traffic vs DriveEnv.step (kinematic, bev), and reset,
+on both SUMO backends (EnvConfig.backend: libsumo in-process, traci over a loopback socket).
 
     python bench/env.py [--steps 3000] [--scenario s0]
 
-All in one process, one after the other (libsumo runs one simulation per process):
+All in one process, one after the other, so each variant has the machine alone:
 
 1. raw libsumo: the scenario's seed-0 vehicles, simulationStep only (SUMO drives the ego);
 2. raw libsumo + ego: the env's own SUMO layer (SumoSim) on the same placements: ego
@@ -12,10 +13,14 @@ All in one process, one after the other (libsumo runs one simulation per process
 4. DriveEnv.step with obs="kinematic" and obs="bev" (ego_placement "moveToXY", the
    default, then "moveTo"), replaying the expert's seed-0
    actions open loop (recorded untimed first; replay is deterministic, so the traffic is
-   the same), resets excluded; DriveEnv.reset timed separately.
+   the same), resets excluded; DriveEnv.reset timed separately;
+5. the same on backend="traci" (a sumo child process per env, one socket round trip per
+   SUMO call): SumoSim's floor, DriveEnv.step kinematic and bev (moveToXY), DriveEnv.reset.
 
 Prints a side-by-side table, then ONE final JSON line with raw_steps_per_s,
-kinematic_steps_per_s, bev_steps_per_s, reset_ms (and the rest).
+kinematic_steps_per_s, bev_steps_per_s, reset_ms, the traci figures
+(kinematic_traci_steps_per_s, ..., and the ratios traci_over_libsumo_kinematic / _bev)
+and the rest.
 """
 
 from __future__ import annotations
@@ -92,7 +97,9 @@ def bench_raw(spec, steps: int, poses: list[tuple]) -> dict[str, float]:
         ls.close()
     raw_ego = bench_sim_floor(spec, road, ego, others, vtypes, steps, poses, "moveToXY")
     raw_moveto = bench_sim_floor(spec, road, ego, others, vtypes, steps, poses, "moveTo")
+    raw_traci = bench_sim_floor(spec, road, ego, others, vtypes, steps, poses, "moveToXY", "traci")
     return {"raw_steps_per_s": raw, "raw_ego_steps_per_s": raw_ego, "raw_ego_moveto_steps_per_s": raw_moveto,
+            "raw_ego_traci_steps_per_s": raw_traci,
             "reset_readd_ms": readd_ms, "reset_loadstate_ms": load_state_ms, "reset_load_ms": load_ms}
 
 
@@ -100,11 +107,12 @@ def spec_edge(spec) -> str:
     return load_additional(spec.additional)[1][spec.route][0]
 
 
-def bench_sim_floor(spec, road, ego, others, vtypes, steps: int, poses: list[tuple], placement: str) -> float:
+def bench_sim_floor(spec, road, ego, others, vtypes, steps: int, poses: list[tuple], placement: str,
+                    backend: str = "libsumo") -> float:
     """SumoSim (the env's SUMO layer: ego placement + setSpeed + step + context read), the ego
     replaying the expert's collision-free poses."""
     episode = len(poses)
-    sim = SumoSim(spec, 0.1, EnvConfig().context_range_m)
+    sim = SumoSim(spec, 0.1, EnvConfig().context_range_m, backend)
     lengths = {k: v.length for k, v in vtypes.items()}
     try:
         sim.reset(ego, vtypes["ego"].length, others, lengths)
@@ -127,7 +135,7 @@ def bench_sim_floor(spec, road, ego, others, vtypes, steps: int, poses: list[tup
 
 def expert_actions(scenario: str) -> tuple[list[np.ndarray], list[tuple]]:
     """The expert's seed-0 actions and the ego poses (x, y, heading, speed, s, lane) they produce."""
-    env = DriveEnv(scenario)
+    env = DriveEnv(scenario, backend="libsumo")
     try:
         env.reset(seed=0)
         expert, actions, poses = ExpertDriver(), [], []
@@ -144,8 +152,8 @@ def expert_actions(scenario: str) -> tuple[list[np.ndarray], list[tuple]]:
 
 
 def bench_env(scenario: str, obs: str, actions: list[np.ndarray], steps: int,
-              placement: str = "moveToXY") -> tuple[float, float]:
-    env = DriveEnv(scenario, obs=obs, config=EnvConfig(ego_placement=placement))
+              placement: str = "moveToXY", backend: str = "libsumo") -> tuple[float, float]:
+    env = DriveEnv(scenario, obs=obs, config=EnvConfig(ego_placement=placement, backend=backend))
     try:
         done, elapsed = 0, 0.0
         while done < steps:
@@ -176,15 +184,19 @@ def main() -> int:
     actions, poses = expert_actions(args.scenario)
     rounds: dict[str, list] = {}
     for _ in range(args.repeats):  # interleaved, so a noisy moment hits every variant alike
-        for name, obs, placement in (("kin", "kinematic", "moveToXY"), ("bev", "bev", "moveToXY"),
-                                     ("kin_mt", "kinematic", "moveTo"), ("bev_mt", "bev", "moveTo")):
-            rounds.setdefault(name, []).append(bench_env(args.scenario, obs, actions, args.steps, placement))
+        for name, obs, placement, backend in (
+                ("kin", "kinematic", "moveToXY", "libsumo"), ("bev", "bev", "moveToXY", "libsumo"),
+                ("kin_mt", "kinematic", "moveTo", "libsumo"), ("bev_mt", "bev", "moveTo", "libsumo"),
+                ("kin_traci", "kinematic", "moveToXY", "traci"), ("bev_traci", "bev", "moveToXY", "traci")):
+            rounds.setdefault(name, []).append(bench_env(args.scenario, obs, actions, args.steps, placement, backend))
         rounds.setdefault("raw", []).append(bench_raw(spec, args.steps, poses))
     med = lambda xs: float(np.median(xs))  # noqa: E731
     raw = {k: med([r[k] for r in rounds["raw"]]) for k in rounds["raw"][0]}
     kin, reset_kin = med([r[0] for r in rounds["kin"]]), med([r[1] for r in rounds["kin"]])
     bev, reset_bev = med([r[0] for r in rounds["bev"]]), med([r[1] for r in rounds["bev"]])
     kin_mt, bev_mt = med([r[0] for r in rounds["kin_mt"]]), med([r[0] for r in rounds["bev_mt"]])
+    kin_tr, reset_tr = med([r[0] for r in rounds["kin_traci"]]), med([r[1] for r in rounds["kin_traci"]])
+    bev_tr = med([r[0] for r in rounds["bev_traci"]])
     rows = [
         ("raw libsumo simulationStep", raw["raw_steps_per_s"], "steps/s"),
         ("raw libsumo + ego moveTo + setSpeed + context", raw["raw_ego_moveto_steps_per_s"], "steps/s"),
@@ -198,20 +210,29 @@ def main() -> int:
         ("reset: remove + re-add vehicles", raw["reset_readd_ms"], "ms"),
         ("DriveEnv.reset kinematic (target <= 20)", reset_kin, "ms"),
         ("DriveEnv.reset bev", reset_bev, "ms"),
+        ("traci: SumoSim + ego moveToXY + setSpeed + context", raw["raw_ego_traci_steps_per_s"], "steps/s"),
+        ("traci: DriveEnv.step kinematic", kin_tr, "steps/s"),
+        ("traci: DriveEnv.step bev", bev_tr, "steps/s"),
+        ("traci: DriveEnv.reset kinematic", reset_tr, "ms"),
     ]
     print(f"medians of {args.repeats} interleaved rounds; scenario {args.scenario}, {args.steps} steps each, "
           f"episode of {len(actions)} expert actions, {os.cpu_count()} CPUs")
     for name, value, unit in rows:
-        print(f"  {name:<48s} {value:10.1f} {unit}")
+        print(f"  {name:<52s} {value:10.1f} {unit}")
     print(f"  default (moveToXY) / raw+moveToXY floor: kinematic {kin / raw['raw_ego_steps_per_s']:.2f}, "
           f"bev {bev / raw['raw_ego_steps_per_s']:.2f}")
     print(f"  moveTo variants / raw+moveTo floor: kinematic {kin_mt / raw['raw_ego_moveto_steps_per_s']:.2f}, "
           f"bev {bev_mt / raw['raw_ego_moveto_steps_per_s']:.2f}")
+    print(f"  traci / libsumo steps/s: kinematic {kin_tr / kin:.2f}, bev {bev_tr / bev:.2f}, "
+          f"SumoSim floor {raw['raw_ego_traci_steps_per_s'] / raw['raw_ego_steps_per_s']:.2f}")
     result = {"scenario": args.scenario, "steps": args.steps, "repeats": args.repeats,
               **{k: round(v, 3) for k, v in raw.items()},
               "kinematic_steps_per_s": round(kin, 1), "bev_steps_per_s": round(bev, 1),
               "kinematic_moveto_steps_per_s": round(kin_mt, 1), "bev_moveto_steps_per_s": round(bev_mt, 1),
-              "reset_ms": round(reset_kin, 3), "reset_bev_ms": round(reset_bev, 3)}
+              "reset_ms": round(reset_kin, 3), "reset_bev_ms": round(reset_bev, 3),
+              "kinematic_traci_steps_per_s": round(kin_tr, 1), "bev_traci_steps_per_s": round(bev_tr, 1),
+              "reset_traci_ms": round(reset_tr, 3), "traci_over_libsumo_kinematic": round(kin_tr / kin, 3),
+              "traci_over_libsumo_bev": round(bev_tr / bev, 3)}
     print(json.dumps(result))
     return 0
 

@@ -1,6 +1,6 @@
 """The SUMO driving environment (paper §6.1): ``import hiril.env`` registers the gymnasium ids.
 
-libsumo is imported only when the first DriveEnv is constructed.
+SUMO's Python modules (libsumo, traci) are imported only when a DriveEnv is constructed.
 """
 
 from hiril.env.drive_env import DriveEnv, EnvConfig

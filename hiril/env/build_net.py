@@ -1,4 +1,4 @@
-"""Rebuild the scenario road network with netconvert (eclipse-sumo, the project's ``tools`` extra).
+"""Rebuild the scenario road network with netconvert (from the eclipse-sumo wheel, a hiril dependency).
 
     python -m hiril.env.build_net       # writes hiril/sumo_scenarios/net/road.{nod,edg}.xml and road.net.xml
 
@@ -82,7 +82,7 @@ def write_sources(pts: list[tuple[float, float]]) -> None:
 def main() -> int:
     netconvert = shutil.which("netconvert") or str(pathlib.Path(sys.executable).with_name("netconvert"))
     if not pathlib.Path(netconvert).exists():
-        sys.stderr.write("netconvert not found: pip install eclipse-sumo (the project's 'tools' extra)\n")
+        sys.stderr.write("netconvert not found: pip install eclipse-sumo (a hiril dependency)\n")
         return 2
     write_sources(centre_line())
     cmd = [

@@ -1,4 +1,4 @@
-"""DriveEnv: the ego drives ~100 m through IDM traffic on SUMO (libsumo), paper §6.1.
+"""DriveEnv: the ego drives ~100 m through IDM traffic on SUMO, paper §6.1.
 
 Action Box([-1, 1]^2) = (steer, accel), see hiril.env.kinematics.  Each step: clip the
 action (NaN/inf -> ValueError), integrate the bicycle model in Python, place the ego
@@ -11,6 +11,12 @@ through one context subscription, then check termination:
   or before the route start / past its end;
 * goal_reached: the ego's centre crossed the goal line (success if neither of the above);
 * truncation (info["timeout"]) when the scenario's time limit is reached.
+
+SUMO runs on one of two backends (EnvConfig.backend, hiril.env.sumo_sim): libsumo, linked
+into this process, fast but one simulation per process; or traci, a ``sumo`` child process
+over a loopback socket, any number per process at a round trip per call. The default
+"auto" gives the first live env of a process libsumo and every further one traci, so
+gymnasium's check_env and SyncVectorEnv work; same seed, same trajectory on either.
 """
 
 from __future__ import annotations
@@ -40,7 +46,7 @@ from hiril.env.reward import TERMS, RewardConfig, reward_terms
 from hiril.env.road import load_additional, load_road
 from hiril.env.scenario import ScenarioError, load_scenario
 from hiril.env.scene import EgoState, RoadInfo, Scene, VehicleState
-from hiril.env.sumo_sim import EGO_ID, SumoSim, base_type
+from hiril.env.sumo_sim import BACKENDS, EGO_ID, SumoSim, base_type
 from hiril.env.traffic import sample_placements
 
 log = logging.getLogger(__name__)
@@ -82,6 +88,12 @@ class EnvConfig:
     the lateral offset inside the lane, which SUMO's lane-based IDM and collision check do
     not use; single-edge routes only; ~30-100 us cheaper per step (bench/env.py). The env's
     own oriented-box test uses the true pose in both."""
+    backend: str = "auto"
+    """Which SUMO runs the env (hiril.env.sumo_sim). "auto" (default): libsumo if no other live
+    env of this process holds it (libsumo runs one simulation per process), else traci.
+    "libsumo": in-process, the fast one; a second live libsumo env raises RuntimeError.
+    "traci": a ``sumo`` child process over a loopback TCP connection, any number per process,
+    slower by a socket round trip per SUMO call (bench/env.py). Same seed, same trajectory on both."""
     vehicle: VehicleModel = field(default_factory=VehicleModel)
     reward: RewardConfig = field(default_factory=RewardConfig)
 
@@ -101,24 +113,32 @@ class EnvConfig:
             raise ValueError("EnvConfig.bev_size must be >= 8 and bev_resolution > 0")
         if self.ego_placement not in ("moveToXY", "moveTo"):
             raise ValueError(f"EnvConfig.ego_placement must be 'moveToXY' or 'moveTo', got {self.ego_placement!r}")
+        if self.backend not in BACKENDS:
+            raise ValueError(f"EnvConfig.backend must be one of {BACKENDS}, got {self.backend!r}")
         if self.time_limit_s is not None and self.time_limit_s <= 0:
             raise ValueError(f"EnvConfig.time_limit_s must be > 0 or None, got {self.time_limit_s}")
 
 
 class DriveEnv(gym.Env):
-    """SUMO driving task; see the module docstring.  One live instance per process."""
+    """SUMO driving task; see the module docstring.
+
+    ``time_limit_s`` and ``backend`` override the config's fields when given (gymnasium.make
+    passes them as keyword arguments); :attr:`backend` is the backend this env got.
+    """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
     def __init__(self, scenario: str | int = "s0", obs: str = "kinematic", render_mode: str | None = None,
-                 config: EnvConfig | None = None, time_limit_s: float | None = None) -> None:
+                 config: EnvConfig | None = None, time_limit_s: float | None = None,
+                 backend: str | None = None) -> None:
         if obs not in OBS_MODES:
             raise ValueError(f"obs must be one of {OBS_MODES}, got {obs!r}")
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         cfg = config or EnvConfig()
-        if time_limit_s is not None:
-            cfg = EnvConfig(**{**cfg.__dict__, "time_limit_s": time_limit_s})
+        overrides = {k: v for k, v in (("time_limit_s", time_limit_s), ("backend", backend)) if v is not None}
+        if overrides:
+            cfg = EnvConfig(**{**cfg.__dict__, **overrides})
         self.cfg, self.obs_mode, self.render_mode = cfg, obs, render_mode
         self.spec_ = spec = load_scenario(scenario)
         self.vtypes, routes = load_additional(spec.additional)
@@ -142,7 +162,8 @@ class DriveEnv(gym.Env):
             self.observation_space = gym.spaces.Box(*OBS_BOUNDS["bev"], self._bev.shape, np.float32)
         self._renderer: TopDownRenderer | None = None
         self._lengths = {k: v.length for k, v in self.vtypes.items()}
-        self._sim: SumoSim | None = SumoSim(spec, cfg.step_length, cfg.context_range_m)
+        self._sim: SumoSim | None = SumoSim(spec, cfg.step_length, cfg.context_range_m, cfg.backend)
+        self.backend = self._sim.backend  # "libsumo" or "traci"
         self._reset_done = False
 
     def _check_spec(self, routes: dict[str, list[str]]) -> None:
@@ -415,7 +436,7 @@ class DriveEnv(gym.Env):
             self._sim = None
         super().close()
 
-    def __del__(self) -> None:  # free the process-wide libsumo slot if the user forgot close()
+    def __del__(self) -> None:  # free the libsumo slot / stop the sumo child if the user forgot close()
         try:
             self.close()
         except Exception:  # noqa: BLE001 - interpreter shutdown

@@ -1,6 +1,7 @@
 """gymnasium ids: hiril/Drive-S0-v0 .. hiril/Drive-S5-v0 and hiril/Drive-v0 (scenario=PATH_OR_NAME).
 
-String entry points, so registering imports neither libsumo nor the env module.
+String entry points, so registering imports neither SUMO (libsumo, traci) nor the env module.
+Keyword arguments of gymnasium.make go to DriveEnv, e.g. ``backend="traci"`` (EnvConfig.backend).
 """
 
 from __future__ import annotations

@@ -1,4 +1,5 @@
-"""Shared helpers for the env tests: one live DriveEnv per process, so every env is closed."""
+"""Shared helpers for the env tests: every env is closed, so each test starts with libsumo free
+(the first live env of a process gets libsumo, further ones traci)."""
 
 from __future__ import annotations
 
@@ -19,7 +20,7 @@ torch.set_num_threads(1)
 
 @pytest.fixture
 def make_env() -> Iterator[Callable[..., DriveEnv]]:
-    """Factory that closes every env it made, so the libsumo slot is free for the next test."""
+    """Factory that closes every env it made (freeing libsumo, stopping sumo children) after the test."""
     made: list[DriveEnv] = []
 
     def factory(*args: Any, **kwargs: Any) -> DriveEnv:

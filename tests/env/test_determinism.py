@@ -1,5 +1,5 @@
-"""Seeded resets are deterministic: two envs (one after the other, one libsumo per process) and
-re-seeding the same env reproduce the trajectory exactly."""
+"""Seeded resets are deterministic: two libsumo envs (one after the other) and re-seeding the same
+env reproduce the trajectory exactly (libsumo against traci: tests/env/test_backends.py)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Gymnasium contract of DriveEnv on real libsumo: check_env on every id, spaces, info, errors."""
+"""Gymnasium contract of DriveEnv on real SUMO: check_env on every id, spaces, info, errors."""
 
 from __future__ import annotations
 
@@ -22,9 +22,9 @@ STEP_KEYS = {"distance_travelled", "success", "collision", "collision_with", "of
 
 
 def _check(env: gym.Env) -> None:
-    # check_env's render-mode and close checks build a second env from env.spec while this one
-    # is live, which libsumo (one simulation per process) cannot do; both are tested below.
-    check_env(env.unwrapped, skip_render_check=True, skip_close_check=True)
+    # Default arguments: the render-mode and close checks build further envs from env.spec while
+    # this one is live; backend "auto" runs those on traci (tests/env/test_backends.py).
+    check_env(env.unwrapped)
 
 
 @pytest.mark.parametrize("env_id", IDS)
@@ -67,15 +67,6 @@ def test_bev_channels_show_road_and_vehicles(make_env):
     assert veh[48, 32] == pytest.approx(0.25 + 0.75 * env.scene().ego.speed / 10.0, abs=1e-6)
     ego_px = int((veh[40:56, 28:37] > 0).sum())
     assert (veh > 0).sum() > ego_px + 10  # other vehicles drawn besides the ego
-
-
-def test_second_env_in_process_raises_then_close_frees(make_env):
-    first = make_env("s1")
-    with pytest.raises(RuntimeError, match="AsyncVectorEnv.*spawn"):
-        DriveEnv("s0")
-    first.close()
-    second = make_env("s0")
-    second.reset(seed=0)
 
 
 def test_bad_actions(make_env):
