@@ -1,15 +1,22 @@
 """Evaluate a trained policy alone (no human) on test scenarios (paper §6.3).
 
     python -m hiril.evaluate --run runs/s0__hiril__0__... --scenarios 1-5 --episodes 30 [--control-noise 0.05]
+    python -m hiril.evaluate --run runs/<run> --scenarios 0-5 --episodes 1 --video videos/   # and watch them
 
 Greedy actor (no exploration noise), the same seed sequence in every scenario. Prints a
 table and writes ``eval[_noise{std}].json`` (+ .md) into the run directory (or --out).
+``--video DIR`` films the first ``--video-episodes`` episodes of each scenario (one MP4 each, or
+GIF where no ffmpeg is found; hiril.env.video) with who drives (always the policy here: no human)
+and its risk score (HiRIL's DU, HULA's Var Z; TD3 and IARL have none) on a gauge centred on the
+tau_risk the run had reached at the checkpoint; filming does not change the episodes.
 """
 
 from __future__ import annotations
 
 import json
 import logging
+import math
+import sys
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,6 +25,7 @@ import numpy as np
 import torch
 
 from hiril.agents import agent_from_state
+from hiril.env.video import EpisodeVideo, VideoError, outcome, prepare_video_dir, video_format, video_name
 from hiril.metrics import EpisodeMetrics, EpisodeRecorder, summarize
 from hiril.train.rundir import RunDir
 
@@ -61,6 +69,13 @@ class EvalConfig:
     """First evaluation seed (kept apart from the training seeds)."""
     out: Path | None = None
     """Output JSON path (default: run/eval[_noise{std}].json)."""
+    video: Path | None = None
+    """Folder (created if missing) for one video per filmed episode: the top-down view with who drives,
+    the risk score's gauge, step and speed drawn on; MP4, or GIF where no ffmpeg is found. Needs
+    pip install 'hiril[video]'."""
+    video_episodes: int = 1
+    """With --video: how many episodes of each scenario are filmed (the first ones; rendering slows
+    the evaluation)."""
     progress: bool = True
 
     def __post_init__(self) -> None:
@@ -68,10 +83,19 @@ class EvalConfig:
             raise ValueError(f"episodes must be >= 1, got {self.episodes}")
         if not 0.0 <= self.control_noise <= 1.0:
             raise ValueError(f"control_noise is a fraction of the control range in [0, 1], got {self.control_noise}")
+        if self.video_episodes < 1:
+            raise ValueError(f"video_episodes must be >= 1 (episodes filmed per scenario), got {self.video_episodes}")
+        if self.video is None and self.video_episodes != type(self).__dataclass_fields__["video_episodes"].default:
+            raise ValueError(f"--video-episodes {self.video_episodes} applies only with --video DIR: add it or drop "
+                             "--video-episodes")
+        if self.video is not None and self.video_episodes > self.episodes:
+            raise ValueError(f"--video-episodes {self.video_episodes} exceeds --episodes {self.episodes}: only "
+                             "evaluated episodes are filmed; lower it or raise --episodes")
 
 
 def load_policy(run: Path, checkpoint: str, obs_shape: tuple[int, ...], act_dim: int, info: dict | None = None):
-    """The agent of ``run`` with its checkpoint loaded; ``info`` (if given) gets the checkpoint's episode."""
+    """The agent of ``run`` with its checkpoint loaded; ``info`` (if given) gets the checkpoint's
+    episode and its ``tau_risk`` (:func:`checkpoint_tau`)."""
     rd = RunDir(run)
     ckpt = rd.checkpoints / checkpoint
     if not ckpt.exists():
@@ -80,35 +104,66 @@ def load_policy(run: Path, checkpoint: str, obs_shape: tuple[int, ...], act_dim:
     state = torch.load(ckpt, weights_only=False)
     if info is not None:
         info["episode"] = int(state.get("episode", -1))
+        info["tau_risk"] = checkpoint_tau(state)
     return agent_from_state(state["agent"], obs_shape, act_dim)
 
 
-def env_for_run(run_cfg: dict, scenario: str):
+def checkpoint_tau(state: dict) -> float | None:
+    """tau_risk of Eq. (23) as the run had it at a checkpoint: the fixed value, or the budget rule's
+    adapted one (hiril.gate.intervention.RiskThreshold.tau = exp(log_tau)); None where the checkpoint
+    holds neither (best.pt of a budget run keeps no threshold)."""
+    iv = (state.get("config") or {}).get("intervention") or {}
+    if iv.get("threshold") == "fixed" and "tau_risk" in iv:
+        return float(iv["tau_risk"])
+    if "threshold" in state:
+        return math.exp(float(state["threshold"]["log_tau"]))
+    return None
+
+
+RISK_NAMES = {"hiril": "DU", "hula": "Var Z"}
+"""The name of each agent's risk score on a video (agent.risk: DU of Eq. (16)-(20), HULA's return
+variance); TD3 and IARL have none."""
+
+
+def env_for_run(run_cfg: dict, scenario: str, render_mode: str | None = None):
     """A DriveEnv on ``scenario`` with the observation the run trained on (its config.json): a
     config from before ``obs_gaps`` existed means centre offsets, the observation of those runs."""
     from hiril.env import DriveEnv, EnvConfig
 
-    return DriveEnv(scenario, obs=run_cfg.get("obs", "kinematic"),
+    return DriveEnv(scenario, obs=run_cfg.get("obs", "kinematic"), render_mode=render_mode,
                     config=EnvConfig(obs_gaps=run_cfg.get("obs_gaps", False),
                                       obs_slots=run_cfg.get("obs_slots", "nearest")))
 
 
+def greedy_episode(env, agent, seed: int, k: int = 0, video: EpisodeVideo | None = None) -> EpisodeMetrics:
+    """One episode of the agent's greedy actor (no exploration, no human) from ``env.reset(seed)``,
+    numbered ``k``. With ``video`` every state is filmed with the risk score of the action taken from it
+    (the env must render rgb_array); scoring draws only on the agent's risk generators, so the episode
+    is the one run without a video."""
+    obs, _ = env.reset(seed=int(seed))
+    rec = EpisodeRecorder(k)
+    scored = video is not None and agent.name in RISK_NAMES
+    done, info = False, {}
+    while not done:
+        a = agent.act(obs[None], explore=False)[0]
+        if video is not None:
+            video.add(env, "rl", float(agent.risk(obs[None], a[None])[0]) if scored else None)
+        obs, r, term, trunc, info = env.step(a)
+        rec.step(float(r), 0.0, False, info)
+        done = term or trunc
+    if video is not None:
+        video.add(env, None, None, outcome=outcome(info))
+    return rec.finish(seed=int(seed))
+
+
 def greedy_episodes(env, agent, seeds: Iterable[int], stop: Callable[[], bool] | None = None) -> list[EpisodeMetrics]:
-    """Run the agent's greedy actor (no exploration, no human) for one episode per seed; ``stop()``
-    true before an episode ends the evaluation there (a service asked to shut down)."""
+    """:func:`greedy_episode` once per seed; ``stop()`` true before an episode ends the evaluation
+    there (a service asked to shut down)."""
     eps = []
     for k, seed in enumerate(seeds):
         if stop is not None and stop():
             break
-        obs, _ = env.reset(seed=int(seed))
-        rec = EpisodeRecorder(k)
-        done = False
-        while not done:
-            a = agent.act(obs[None], explore=False)[0]
-            obs, r, term, trunc, info = env.step(a)
-            rec.step(float(r), 0.0, False, info)
-            done = term or trunc
-        eps.append(rec.finish(seed=int(seed)))
+        eps.append(greedy_episode(env, agent, int(seed), k))
     return eps
 
 
@@ -147,18 +202,23 @@ def summary_row(eps: list[EpisodeMetrics]) -> dict[str, float]:
 
 
 def evaluate(config: EvalConfig) -> dict:
+    """Evaluate ``config.run`` (see the module docstring); returns what it writes to the JSON.
+    A --video that cannot be written (no imageio, a file in the way) raises VideoError before any episode."""
     from tqdm.auto import tqdm
 
     from hiril.env import ControlNoise
 
+    fmt = video_format() if config.video is not None else None
+    video_dir = prepare_video_dir(config.video) if config.video is not None else None
     run_cfg = RunDir(config.run).config()
     results: dict[str, dict] = {}
+    videos: list[dict] = []
     agent = None
     ck_info: dict = {}
     scenarios = parse_scenarios(config.scenarios)
     bar = tqdm(total=len(scenarios) * config.episodes, disable=not config.progress, unit="ep")
     for scen in scenarios:
-        env = env_for_run(run_cfg, scen)
+        env = env_for_run(run_cfg, scen, render_mode="rgb_array" if video_dir is not None else None)
         if config.control_noise > 0:
             env = ControlNoise(env, config.control_noise)
         try:
@@ -167,7 +227,19 @@ def evaluate(config: EvalConfig) -> dict:
                                     int(env.action_space.shape[0]), ck_info)
             eps = []
             for k in range(config.episodes):
-                eps += greedy_episodes(env, agent, [config.seed + k])
+                seed = config.seed + k
+                if video_dir is None or k >= config.video_episodes:
+                    eps.append(greedy_episode(env, agent, seed, k))
+                else:
+                    name = env.unwrapped.spec_.name
+                    path = video_dir / video_name(name, k, seed, fmt)
+                    risk_name = RISK_NAMES.get(agent.name)
+                    with EpisodeVideo(path, fmt, env.metadata["render_fps"], scenario=name, episode=k, seed=seed,
+                                      risk_name=risk_name, tau=ck_info["tau_risk"] if risk_name else None) as video:
+                        eps.append(greedy_episode(env, agent, seed, k, video))
+                    videos.append({"scenario": scen, "episode": k, "seed": seed, "path": str(path),
+                                   "frames": video.frames, "steps": eps[-1].steps, "risk": risk_name,
+                                   "risk_max": video.risk_max, "steps_over_tau": video.over_tau})
                 bar.update(1)
             results[scen] = summary_row(eps)
         finally:
@@ -176,6 +248,8 @@ def evaluate(config: EvalConfig) -> dict:
     out = {"run": str(config.run), "checkpoint": config.checkpoint, "checkpoint_episode": ck_info.get("episode", -1),
            "control_noise": config.control_noise,
            "episodes_per_scenario": config.episodes, "first_seed": config.seed, "scenarios": results}
+    if videos:
+        out["videos"] = videos
     path = config.out or Path(config.run) / (f"eval_noise{config.control_noise:g}.json" if config.control_noise
                                              else "eval.json")
     path.write_text(json.dumps(out, indent=2))
@@ -199,7 +273,12 @@ def main(argv: list[str] | None = None) -> None:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     cfg = tyro.cli(EvalConfig, args=argv, description=__doc__)
     torch.set_num_threads(2)
-    print(format_table(evaluate(cfg)))
+    try:
+        result = evaluate(cfg)
+    except VideoError as e:  # one line and exit 2, as for a bad option
+        print(f"hiril.evaluate: {e}", file=sys.stderr)
+        raise SystemExit(2) from None
+    print(format_table(result))
 
 
 if __name__ == "__main__":
