@@ -85,7 +85,7 @@ class GateService:
         self.obs_dec = Decoder(StepObs, counter=self.counter, is_known_sender=self.alive["sim"].__contains__)
         self.meta_dec = Decoder(WeightsMeta, counter=self.counter, is_known_sender=self.alive["learner"].__contains__)
         self.fetcher = WeightFetcher(node)
-        self.metrics = MetricsTicker(node, cfg.metrics_every_s)
+        self.metrics = MetricsTicker(node, cfg.metrics_every_s, cfg.router_lost_warn_s)
         self.books: dict[str, WorkerBook] = {}
         self.next_episode: dict[str, int] = {}
         self.monitors: dict[str, Any] = {}

@@ -177,7 +177,7 @@ class LearnerService:
         self.tq = node.subscribe(self.keys.transitions_all, capacity=65536)
         self.dec = Decoder(TransitionMessage, counter=self.counter, is_known_sender=self.gates.__contains__)
         self.blob_q = node.serve(self.keys.weights_blob)
-        self.metrics = MetricsTicker(node, cfg.metrics_every_s)
+        self.metrics = MetricsTicker(node, cfg.metrics_every_s, cfg.router_lost_warn_s)
         self._blob: bytes | None = None
         self._meta: WeightsMeta | None = None
         self._since_publish = 0

@@ -120,7 +120,7 @@ class SimWorker:
         self.gates: set[str] = set()
         self.presence = node.watch_alive("gate")
         self.dec = Decoder(ActionCmd, is_known_sender=self.gates.__contains__)
-        self.metrics = MetricsTicker(node, cfg.metrics_every_s)
+        self.metrics = MetricsTicker(node, cfg.metrics_every_s, cfg.router_lost_warn_s)
         self.episode, self.step, self.done = -1, 0, False
         self.last_obs: StepObs | None = None
         self.last_pub = 0.0

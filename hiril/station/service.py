@@ -82,7 +82,7 @@ class SimulatedStation:
         self.roads: dict[tuple[str, int], dict[str, Any]] = {}
         self.answered: tuple[str, int, int] | None = None  # (worker, episode, step) last acted on
         self.episode_of_model: tuple[str, int] | None = None
-        self.metrics = MetricsTicker(node, cfg.metrics_every_s)
+        self.metrics = MetricsTicker(node, cfg.metrics_every_s, cfg.router_lost_warn_s)
         self.counts = {"grants": 0, "revokes": 0, "preempted": 0, "actions": 0, "scene_queries": 0}
 
     def start(self) -> None:

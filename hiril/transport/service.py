@@ -50,6 +50,10 @@ class ServiceConfig:
     """Give up when no router answers within this many seconds."""
     metrics_every_s: float = 1.0
     """Publish this process's Metrics this often (s)."""
+    router_lost_warn_s: float = 5.0
+    """Say so (a WARNING in the log; zenoh/router_lost_s in the metrics) once no Zenoh router has been
+    reachable for this long (s). The process keeps its state meanwhile; zenoh reconnects by itself
+    when a router listens on the endpoint again (docs/distributed.md, fault table)."""
     log_level: str = "INFO"
     """Python logging level (DEBUG, INFO, WARNING, ...)."""
 
@@ -57,8 +61,8 @@ class ServiceConfig:
         check_endpoint(self.zenoh)
         session_config(self.zenoh, self.zenoh_mode, self.zenoh_listen)  # a bad --zenoh-mode / -listen fails here
         Keys(self.run)
-        if self.connect_timeout_s <= 0 or self.metrics_every_s <= 0:
-            raise ValueError("connect_timeout_s and metrics_every_s must be > 0 (seconds)")
+        if self.connect_timeout_s <= 0 or self.metrics_every_s <= 0 or self.router_lost_warn_s <= 0:
+            raise ValueError("connect_timeout_s, metrics_every_s and router_lost_warn_s must be > 0 (seconds)")
         if not isinstance(logging.getLevelName(self.log_level.upper()), int):
             raise ValueError(f"log_level {self.log_level!r} is not a logging level; use DEBUG, INFO, WARNING or ERROR")
 
@@ -146,13 +150,79 @@ def announce_ready(role: str, ident: str, endpoint: str) -> None:
     print(f"hiril.{role} {READY} {ident} {endpoint}", flush=True)
 
 
-class MetricsTicker:
-    """Publishes ``Metrics`` on ``metrics/<role>/<id>`` at most every ``period_s``."""
+class RouterLink:
+    """Whether this process's session reaches a Zenoh router, watched from a daemon thread.
 
-    def __init__(self, node: Node, period_s: float) -> None:
+    Polls ``session.info.routers_zid()`` every ``poll_s``. When it has been empty for
+    ``lost_warn_s`` the log gets one WARNING (and one more when a router is back, with the
+    outage's length); :meth:`values` gives the metrics ``zenoh/router_connected`` (0/1),
+    ``zenoh/router_lost_s`` (the current outage, 0 when connected) and ``zenoh/router_outages``
+    (outages seen). Nothing here reconnects: zenoh does that by itself, and the service keeps its
+    state while it waits."""
+
+    def __init__(self, node: Node, lost_warn_s: float, poll_s: float = 0.25) -> None:
+        if lost_warn_s <= 0 or poll_s <= 0:
+            raise ValueError(f"lost_warn_s and poll_s must be > 0, got {lost_warn_s}, {poll_s}")
+        self.node, self.lost_warn_s, self.poll_s = node, lost_warn_s, poll_s
+        self.outages = 0
+        self._lost_since: float | None = None
+        self._warned = False
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="router-link", daemon=True)
+        self._thread.start()
+
+    def _connected(self) -> bool | None:
+        try:
+            return bool(list(self.node.session.info.routers_zid()))
+        except Exception:  # the session closed under us: the process is shutting down
+            return None
+
+    def _run(self) -> None:
+        while not self._stop.wait(self.poll_s):
+            up = self._connected()
+            if up is None:
+                return
+            self.check(up, time.monotonic())
+
+    def check(self, up: bool, now: float) -> None:
+        """One observation: ``up`` = a router is reachable at monotonic time ``now``."""
+        if not up:
+            if self._lost_since is None:
+                self._lost_since, self._warned = now, False
+                self.outages += 1
+                log.info("%s %s: the Zenoh router at %s is gone; waiting for it", self.node.role,
+                         self.node.ident, self.node.endpoint)
+            elif not self._warned and now - self._lost_since >= self.lost_warn_s:
+                self._warned = True
+                log.warning("%s %s: no Zenoh router at %s for %.1f s; keeping state, zenoh reconnects when one "
+                            "listens there again", self.node.role, self.node.ident, self.node.endpoint,
+                            now - self._lost_since)
+        elif self._lost_since is not None:
+            (log.warning if self._warned else log.info)(
+                "%s %s: Zenoh router back after %.1f s", self.node.role, self.node.ident, now - self._lost_since)
+            self._lost_since = None
+
+    def values(self) -> dict[str, float]:
+        since = self._lost_since
+        lost = 0.0 if since is None else time.monotonic() - since
+        return {"zenoh/router_connected": float(since is None), "zenoh/router_lost_s": lost,
+                "zenoh/router_outages": float(self.outages)}
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(2 * self.poll_s + 1)
+
+
+class MetricsTicker:
+    """Publishes ``Metrics`` on ``metrics/<role>/<id>`` at most every ``period_s``, with the
+    :class:`RouterLink` figures of the process's session added to every set."""
+
+    def __init__(self, node: Node, period_s: float, router_lost_warn_s: float = ServiceConfig.router_lost_warn_s
+                 ) -> None:
         self.node, self.period_s = node, period_s
         self._next = time.monotonic() + period_s
         self.key = node.keys.metrics(node.role, node.ident)
+        self.link = RouterLink(node, router_lost_warn_s)
 
     def due(self) -> bool:
         return time.monotonic() >= self._next
@@ -160,5 +230,6 @@ class MetricsTicker:
     def publish(self, values: dict[str, float], step: int = 0) -> None:
         self._next = time.monotonic() + self.period_s
         self.node.publish(self.key, Metrics(sender=self.node.ident, role=self.node.role,
-                                            values={k: float(v) for k, v in values.items()},
+                                            values={**{k: float(v) for k, v in values.items()},
+                                                    **self.link.values()},
                                             step=int(step), t_ns=time.time_ns()), block=False)

@@ -296,10 +296,12 @@ class Node:
         session: an open session (e.g. from :func:`open_client`); the node owns it.
         keys: the run's key expressions.
         role, ident: this process's role and id (``sender`` of its messages).
+        endpoint: the router endpoint the session connects to (for logs).
     """
 
-    def __init__(self, session: zenoh.Session, keys: Keys, role: str, ident: str) -> None:
+    def __init__(self, session: zenoh.Session, keys: Keys, role: str, ident: str, endpoint: str = "") -> None:
         self.session = session
+        self.endpoint = endpoint or "its endpoint"
         self.keys = keys
         self.role = role
         self.ident = ident
@@ -314,7 +316,7 @@ class Node:
                 mode: str = "client", listen: str = "") -> Node:
         """Open a session (``mode`` client or peer, see :func:`session_config`) to ``endpoint`` and wrap it."""
         keys.alive(role, ident)
-        return cls(open_client(endpoint, timeout_s, mode=mode, listen=listen), keys, role, ident)
+        return cls(open_client(endpoint, timeout_s, mode=mode, listen=listen), keys, role, ident, endpoint)
 
     def _track(self, entity: Any) -> Any:
         self._declared.append(entity)

@@ -86,7 +86,8 @@ class Stack:
     link to each other directly)."""
 
     def __init__(self, run_dir: Path, sims: int = 2, stations: int = 2, tau: float = TAU,
-                 time_limit_s: float = 6.0, learner_args: tuple[str, ...] = (), mode: str = "client") -> None:
+                 time_limit_s: float = 6.0, learner_args: tuple[str, ...] = (), mode: str = "client",
+                 common_args: tuple[str, ...] = ()) -> None:
         self.time_limit_s = time_limit_s
         self.endpoint = f"tcp/127.0.0.1:{free_port()}"
         self.run_dir = run_dir
@@ -94,7 +95,7 @@ class Stack:
         self.procs: dict[str, procs.ServiceProcess] = {}
         self.mode = mode  # the services' --zenoh-mode (the test's own node stays a client)
         self.common = ["--zenoh", self.endpoint, "--zenoh-mode", mode, "--run", RUN, "--metrics-every-s", "0.1",
-                       "--log-level", "WARNING"]
+                       "--log-level", "WARNING", *common_args]
         self.learner_args = ["--run-dir", str(run_dir), "--learning-starts", "32", "--publish-every", "20",
                              "--eval-every", "0",
                              "--checkpoint-every-s", "5", *learner_args]
