@@ -415,7 +415,13 @@ def page_fig6(c: PaperConfig, s: dict, prov: dict) -> list[str]:
                               ("step_intervention_rate", "intervention rate (steps)")],
                    c.out_dir / f"fig6_{rule}.png", f"DU mode, {rule} threshold", _per_seed(cc, names))
         lines += [f"## {rule} threshold", "", *_arm_table(s, names), "", f"![{rule}](fig6_{rule}.png)", ""]
-    lines += ["The paper (Fig. 6): removing either uncertainty raises collisions and lowers the intervention rate.", ""]
+    lines += ["The paper (Fig. 6, no numbers printed): removing either uncertainty raises collisions and lowers the "
+              "intervention rate.", "",
+              "Read the fixed-threshold arms with care: dual = epistemic + aleatoric exactly (hiril/risk.py, the law "
+              "of total variance), so at one tau a single mode's score is never above dual's (up to the epistemic "
+              "estimate's noise below 0) and crosses tau less often by construction; a lower intervention rate there "
+              "says little about risk estimation. The budget arms hold the human share equal, so their collision "
+              "rates compare the modes' choice of *when* to take over.", ""]
     return lines
 
 
