@@ -21,6 +21,14 @@ and presses ArrowUp / ArrowDown alternately at random moments (np.random.Generat
   worker check    the worker's own count of applied updates (human/late_inputs metric)
                   must be > 0, or the run is reported as failed.
 
+And the gate's cost of the operator's intention view (hiril.gate.intention: a_RL rolled 2 s
+ahead with its DU, computed every step of the held worker), from the gate's own metrics,
+side by side with its per-step decision (the batched a_RL + DU call) in the same run:
+``intention_ms_p50/p99`` against ``decide_ms_p50/p99`` (the budget: intention p99 < 0.5 ms), on the
+wall clock and on the gate thread's CPU clock (``*_cpu_ms_*``: without the time a loaded machine
+gives other processes in between). Also, in this process and before the stack starts, the same
+two on one real S1 state in a loop (``hot_*``: no stack, no sleeps; the floor of what they cost).
+
 Prints them side by side (p50 / p99 / max) and ends with ONE JSON line
 (``key_to_action_p99_ms``, ...), also written to --out.
 """
@@ -114,6 +122,58 @@ def _late_inputs(node: Node, timeout_s: float = 5.0) -> int:
     return best
 
 
+def _gate_timings(node: Node, timeout_s: float = 5.0) -> dict[str, float]:
+    """The gate's gate/{intention,decide}[_cpu]_ms_{p50,p99} and _n (its latest 2000 samples of each)."""
+    q = node.subscribe(node.keys.metrics_all, 1024)
+    dec = Decoder(Metrics)
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        for it in q.drain():
+            m = dec.decode(it.payload)
+            if not isinstance(m, Rejected) and m.role == "gate" and "gate/intention_ms_p99" in m.values:
+                return {k[len("gate/"):]: float(v) for k, v in m.values.items()
+                        if k.startswith(("gate/intention", "gate/decide"))}
+        time.sleep(0.05)
+    return {}
+
+
+def _hot_loop(rounds: int = 300) -> dict[str, float]:
+    """CPU ms of one intention (IntentionPlanner.plan, the gate's defaults) and of the gate's decision
+    (Gate.propose, one row) on one real state, in a loop, side by side: hot_{intention,decide}_cpu_ms_*."""
+    from hiril.agents import make_agent
+    from hiril.env import DriveEnv
+    from hiril.gate.config import GateConfig
+    from hiril.gate.decision import Gate
+    from hiril.gate.intention import IntentionPlanner
+    from hiril.gate.intervention import InterventionConfig
+
+    g = GateConfig(zenoh="tcp/127.0.0.1:7447")
+    env = DriveEnv("s1")
+    try:
+        obs, _ = env.reset(seed=1)
+        step0 = env.scene().to_dict()
+        layout = {"obs": "kinematic", "k_nearest": env.cfg.k_nearest, "obs_gaps": env.cfg.obs_gaps,
+                  "obs_slots": env.cfg.obs_slots, "step_length": env.cfg.step_length, "vehicle": asdict(env.model)}
+        for _ in range(10):
+            obs, *_ = env.step(np.array([0.0, 0.5], np.float32))
+    finally:
+        env.close()
+    agent = make_agent("hiril", obs.shape, 2, g.agent_config())
+    gate = Gate(agent, InterventionConfig(), has_operator=True)
+    planner = IntentionPlanner(agent, g.intention_steps, g.intention_every, g.intention_du_points)
+    out: dict[str, float] = {}
+    for name, fn in (("decide", lambda: gate.propose(obs[None], explore=True)),
+                     ("intention", lambda: planner.plan("w", 0, step0["road"], layout, obs, np.zeros(2), 0.1))):
+        ts = []
+        for _ in range(rounds):
+            t = time.thread_time()
+            fn()
+            ts.append((time.thread_time() - t) * 1e3)
+        ts = ts[rounds // 10:]  # the first tenth warms up
+        out[f"hot_{name}_cpu_ms_p50"], out[f"hot_{name}_cpu_ms_p99"] = pct(ts, 0.5), pct(ts, 0.99)
+    return out
+
+
 def pct(xs: list[float], q: float) -> float:
     return float(np.percentile(np.asarray(xs), 100 * q)) if xs else float("nan")
 
@@ -122,6 +182,7 @@ def main(cfg: BenchConfig) -> dict[str, Any]:
     from playwright.sync_api import sync_playwright
 
     rng = np.random.default_rng(cfg.seed)
+    hot = _hot_loop()
     logs = Path(tempfile.mkdtemp(prefix="bench-console-"))
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     common = ["--zenoh", endpoint, "--run", "bench", "--log-level", "WARNING"]
@@ -171,6 +232,7 @@ def main(cfg: BenchConfig) -> dict[str, Any]:
                 fps.append(float(page.evaluate("window.hiril.fps")))
             browser.close()
         late_inputs = _late_inputs(node)
+        gate = _gate_timings(node)
         tap.stop.set()
         tap.t.join(5)
         node.close()
@@ -187,12 +249,26 @@ def main(cfg: BenchConfig) -> dict[str, Any]:
     print(f"  {'':14s} {'p50 ms':>8s} {'p99 ms':>8s} {'max ms':>8s}")
     for name, xs in (("key_to_action", total), ("key_to_frame", frame)):
         print(f"  {name:14s} {pct(xs, .5):8.1f} {pct(xs, .99):8.1f} {max(xs, default=float('nan')):8.1f}")
+    if gate:
+        print(f"the gate's cost per step, {int(gate.get('intention_n', 0))} intentions / "
+              f"{int(gate.get('decide_n', 0))} decisions (latest <= 2000 each):")
+        print(f"  {'':14s} {'wall p50':>9s} {'wall p99':>9s} {'cpu p50':>9s} {'cpu p99':>9s}   ms")
+        for name in ("intention", "decide"):
+            print(f"  {name:14s}" + "".join(f" {gate.get(name + suffix, float('nan')):9.3f}" for suffix in (
+                "_ms_p50", "_ms_p99", "_cpu_ms_p50", "_cpu_ms_p99")))
+        print(f"  {'in a hot loop':14s} intention {hot['hot_intention_cpu_ms_p50']:.3f} / "
+              f"{hot['hot_intention_cpu_ms_p99']:.3f}, decide {hot['hot_decide_cpu_ms_p50']:.3f} / "
+              f"{hot['hot_decide_cpu_ms_p99']:.3f} cpu ms p50 / p99")
     if not late_inputs:
         raise SystemExit("the worker applied no late input: late binding is not working")
+    if not gate.get("intention_n"):
+        raise SystemExit("the gate computed no intention for the held worker: the view is not working")
     result = {"key_to_action_p50_ms": round(pct(total, .5), 2), "key_to_action_p99_ms": round(pct(total, .99), 2),
               "key_to_frame_p50_ms": round(pct(frame, .5), 2), "key_to_frame_p99_ms": round(pct(frame, .99), 2),
               "via_update": round(via_update, 3), "worker_late_inputs": late_inputs,
               "view_fps_median": float(np.median(fps)),  # redraws per second of the live view, 3 one-second reads
+              **{f"{k}": round(v, 4) for k, v in gate.items()},  # intention_ms_p99 (budget 0.5) beside decide_ms_p99
+              **{k: round(v, 4) for k, v in hot.items()},
               "presses": len(samples), "missed": missed,
               "config": {k: str(v) if isinstance(v, Path) else v for k, v in asdict(cfg).items()}}
     line = json.dumps(result)

@@ -24,12 +24,14 @@ PURE_MODULES = [
     "hiril.gate.decision",
     "hiril.gate.intervention",
     "hiril.gate.arbitration",
+    "hiril.gate.intention",
 ]
 """The method and its world: none may import zenoh, msgspec, aiohttp, nor (outside hiril.env) libsumo."""
 
 LAYERS = [
     ("hiril.checks", "hiril.nets", "hiril.risk", "hiril.replay", "hiril.metrics", "hiril.env", "hiril.operators"),
-    ("hiril.agents", "hiril.gate.intervention", "hiril.gate.decision", "hiril.gate.arbitration", "hiril.gate"),
+    ("hiril.agents", "hiril.gate.intervention", "hiril.gate.decision", "hiril.gate.arbitration", "hiril.gate.intention",
+     "hiril.gate"),
     ("hiril.transport",),
     ("hiril.train", "hiril.gate.book", "hiril.gate.config", "hiril.gate.desk", "hiril.gate.shipper",
      "hiril.gate.service", "hiril.gate.__main__"),

@@ -8,7 +8,9 @@ latest, on the liveliness DELETE).
 
 Page -> bridge (dicts from JSON): ``input`` {steer, accel, active, t_ms}, ``handback``,
 ``ready`` {ready}, ``watch`` {worker}. Bridge -> page (via ``emit``): ``lease``,
-``request``, ``roster``, ``road``, ``scene``, ``stats`` (see docs/console.md).
+``request``, ``roster``, ``road``, ``scene``, ``intention``, ``stats`` (see docs/console.md).
+The station tells the gate which worker it shows (StationStatus.watch), and the gate sends that
+worker's Intention (the policy's path ahead, hiril.gate.intention).
 
 Dead-man: ``active`` is true only while the page reports a held key/button; when the
 page sends nothing for ``page_timeout_s`` the held control counts as released.
@@ -31,6 +33,7 @@ from hiril.console.progress import OperatorStats, RunProgress
 from hiril.transport.codec import Decoder, Rejected
 from hiril.transport.messages import (
     EpisodeAbort,
+    Intention,
     LeaseGrant,
     LeaseRevoke,
     Preemption,
@@ -84,6 +87,7 @@ class PageStation:
         self._tau: float | None = None
         self._pending: list[str] = []
         self._workers: list[str] = []
+        self._obs_scene_at = 0.0  # monotonic time a StepObs last brought the watched worker's scene
         self.node: Node | None = None
         self.client: StationClient | None = None
         self.inputs_from_page = 0
@@ -99,10 +103,12 @@ class PageStation:
         self._tr_q = node.subscribe(node.keys.transitions_all, capacity=8192)
         self._roster_q = node.subscribe(node.keys.roster, capacity=16)
         self._req_q = node.subscribe(node.keys.takeover_request, capacity=256)
+        self._int_q = node.subscribe(node.keys.intention_all, capacity=64)
         self._dec_obs = Decoder(StepObs, counter=self.client.counter)
         self._dec_tr = Decoder(TransitionMessage, counter=self.client.counter)
         self._dec_roster = Decoder(Roster, counter=self.client.counter)
         self._dec_req = Decoder(TakeoverRequest, counter=self.client.counter)
+        self._dec_int = Decoder(Intention, counter=self.client.counter)
         self.client.start()
         for target, name in ((self._run, "bridge"), (self._watch_loop, "watch")):
             t = threading.Thread(target=target, name=f"{name}-{self.id}", daemon=True)
@@ -216,7 +222,19 @@ class PageStation:
             if isinstance(msg, Rejected):
                 continue
             if "ego" in msg.scene:
+                self._obs_scene_at = time.monotonic()
                 self._show_scene(worker, msg.episode, msg.scene)
+
+    def _take_intentions(self) -> None:
+        assert self.node is not None
+        for it in self._int_q.drain():
+            if self.node.keys.chunk(it.key, 1) != self._watch:
+                continue
+            m = self._dec_int.decode(it.payload, key=it.key)
+            if not isinstance(m, Rejected):
+                self.emit({"t": "intention", "worker": m.worker, "episode": m.episode, "step": m.step, "dt": m.dt,
+                           "path": m.path, "du": m.du, "du_at": m.du_at, "tau": m.tau, "every": m.every,
+                           "end": m.end})
 
     def _take_transitions(self) -> None:
         for it in self._tr_q.drain():
@@ -263,6 +281,7 @@ class PageStation:
             self._watch = self._pending[0]
         elif self._watch not in live and live:
             self._watch = live[0]
+        self.client.set_watch(self._watch)  # the gate sends this worker's Intention
 
     def _run(self) -> None:
         next_stats = 0.0
@@ -274,6 +293,7 @@ class PageStation:
             self._pick_watch()
             self._take_transitions()
             self._take_obs()
+            self._take_intentions()
             if now >= next_stats:
                 next_stats = now + 0.25
                 self.emit({"t": "stats", "station": self.id, "operator": self.operator,
@@ -291,6 +311,8 @@ class PageStation:
                 worker = self._need_road  # one scene get brings the road (held worker included)
             elif not worker or self.client.lease is not None:
                 continue  # the held worker's StepObs carry its scene every step
+            elif time.monotonic() - self._obs_scene_at < 2 * period:
+                continue  # the gate asks for this worker's scenes itself (to go with its Intention)
             for blob in self.node.get(self.node.keys.scene(worker), timeout_s=0.5):
                 try:
                     d = msgspec.msgpack.decode(blob)

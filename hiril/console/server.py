@@ -101,7 +101,7 @@ class ConsoleServer:
         outbox: asyncio.Queue[dict[str, Any]] = asyncio.Queue(OUTBOX)
 
         def put(msg: dict[str, Any]) -> None:
-            if outbox.full() and msg.get("t") == "scene":
+            if outbox.full() and msg.get("t") in ("scene", "intention"):
                 return  # a slow page misses scene frames, never lease notices
             try:
                 outbox.put_nowait(msg)

@@ -70,6 +70,10 @@ class WorkerBook:
     seq: int = 0
     reset_sent: float = 0.0
     road: dict[str, Any] = field(default_factory=dict)
+    env: dict[str, Any] = field(default_factory=dict)
+    """The worker's observation layout and ego model (its step-0 scene's "env"), for the intention."""
+    intention_at: float = -1e9  # time.monotonic() of the last intention computed for this worker
+    intention_step: tuple[int, int] = (-1, -1)  # (episode, step) it was computed for
     takeovers: EpisodeInterventions = field(init=False)
 
     def __post_init__(self) -> None:
@@ -90,6 +94,7 @@ class WorkerBook:
         """s_t arrived: the gate owes it an action."""
         if msg.step == 0 and "road" in msg.scene:
             self.road = msg.scene["road"]
+            self.env = msg.scene.get("env", {})
         self.obs_msg, self.obs, self.proposal, self.inflight, self.state = msg, obs, None, None, "decide"
 
     def scene_dict(self) -> dict[str, Any]:

@@ -68,9 +68,29 @@ class GateConfig(ServiceConfig):
     the price of a busy core while waiting; worth it where every process has a core of its own
     (measured: docs/benchmarks.md, bench/transport.py). 0 = sleep (default)."""
 
+    intention_steps: int = 20
+    """The operator's view of what the policy would drive next: roll a_RL this many env steps
+    ahead (2 s at 0.1 s) for each worker a station watches (hiril.gate.intention, docs/console.md).
+    0 = off. A view only: the decisions do not depend on it."""
+    intention_every: int = 5
+    """Along the intention, the policy chooses its action every this many env steps and holds it
+    in between (each choice is a policy evaluation and an observation: bench/console.py times it)."""
+    intention_du_points: int = 3
+    """Rolled points scored for DU besides the current step (one batched critic call; 0 = colour
+    the whole path by the current DU)."""
+    intention_hz: float = 10.0
+    """At most this many intentions per second for a watched worker that the policy drives at
+    simulation speed (a worker a person paces or that waits for a station gets one every step)."""
+
     def __post_init__(self) -> None:
         super().__post_init__()
         check_id(self.gate_id, "--gate-id")
+        if not 0 <= self.intention_steps <= 100 or not 1 <= self.intention_every <= max(1, self.intention_steps):
+            raise ValueError(f"--intention-steps must be in [0, 100] and --intention-every in [1, intention-steps], "
+                             f"got {self.intention_steps}, {self.intention_every}")
+        if not 0 <= self.intention_du_points <= 16 or not self.intention_hz > 0:
+            raise ValueError(f"--intention-du-points must be in [0, 16] and --intention-hz > 0, got "
+                             f"{self.intention_du_points}, {self.intention_hz}")
         if self.batch_window_ms < 0:
             raise ValueError(f"--batch-window-ms must be >= 0, got {self.batch_window_ms}")
         if not self.hold_mb >= 0 or not self.hold_grace_s >= 0 or not self.resend_s >= 0:

@@ -41,6 +41,7 @@ class StationDesk:
         self.counter = counter if counter is not None else RejectionCounter()
         self._alive: set[str] = set()
         self._kinds: dict[str, str] = {}
+        self._watch: dict[str, tuple[str, float]] = {}  # station -> (worker it shows, monotonic time of that status)
         self.last_input: dict[str, OperatorInput] = {}
         """Latest accepted OperatorInput per station (its ``step`` says what it answers)."""
         keys = node.keys
@@ -75,6 +76,11 @@ class StationDesk:
         """The ``kind`` from the station's last StationStatus ("human" until one arrived)."""
         return self._kinds.get(station, "human")
 
+    def watched(self, fresh_s: float = 2.0) -> set[str]:
+        """Workers a live station showed in a StationStatus of the last ``fresh_s`` s (``watch``)."""
+        now = time.monotonic()
+        return {w for sid, (w, t) in self._watch.items() if w and sid in self._alive and now - t <= fresh_s}
+
     def is_alive(self, station: str) -> bool:
         """Whether ``station``'s liveliness token is present."""
         return station in self._alive
@@ -95,11 +101,13 @@ class StationDesk:
                 self._alive.add(sid)
             else:
                 self._alive.discard(sid)
+                self._watch.pop(sid, None)
                 events += self.arbiter.station_gone(sid)
         for item in self._status.drain():
             msg = self._status_dec.decode(item.payload, key=item.key, expected_sender=self.node.keys.chunk(item.key, 1))
             if not isinstance(msg, Rejected):
                 self._kinds[msg.sender] = msg.kind
+                self._watch[msg.sender] = (msg.watch, time.monotonic())
                 events += self.arbiter.station_seen(msg.sender, operator=msg.operator, ready=msg.ready, rank=msg.rank)
         for item in self._inputs.drain():
             msg = self._input_dec.decode(item.payload, key=item.key, expected_sender=self.node.keys.chunk(item.key, 1))

@@ -37,6 +37,7 @@ from hiril.transport.codec import Decoder, Reject, Rejected, RejectionCounter
 from hiril.transport.messages import (
     ActionCmd,
     EpisodeAbort,
+    Intention,
     LearnerProgress,
     StepObs,
     WeightsMeta,
@@ -100,6 +101,13 @@ class GateService:
         self.decide_ms: deque[float] = deque(maxlen=2000)  # the latest samples, for percentiles
         self.handoff_ms: deque[float] = deque(maxlen=2000)
         self.turnaround_ms: deque[float] = deque(maxlen=2000)  # StepObs received -> its ActionCmd out
+        self.intention_ms: deque[float] = deque(maxlen=2000)  # one intention (rollout + its DU), hiril.gate.intention
+        # The same two on this thread's CPU clock: what they cost the gate, without the time the OS gave
+        # other processes meanwhile (on a loaded machine the wall-clock figures mostly measure that).
+        self.intention_cpu_ms: deque[float] = deque(maxlen=2000)
+        self.decide_cpu_ms: deque[float] = deque(maxlen=2000)
+        self.planner: Any = None  # hiril.gate.intention.IntentionPlanner, once the agent exists (None: off)
+        self._intention_refused: dict[str, int] = {}  # worker -> episode whose refusal was logged
         self._recv_at: dict[str, float] = {}  # worker -> monotonic receipt time of the StepObs it waits on
         self._granted_at: dict[str, float] = {}  # worker -> perf_counter() of its LeaseGrant
         self._outbox: list[tuple[str, Any]] = []  # transitions completed this pass, in order
@@ -118,6 +126,11 @@ class GateService:
         self.agent = make_agent(self.cfg.algo, obs_shape, 2, self.cfg.agent_config())
         self.gate = Gate(self.agent, self.cfg.intervention, has_operator=self.cfg.algo != "td3", seed=self.cfg.seed)
         log.info("agent %s built for observations %s (weights version 0)", self.cfg.algo, obs_shape)
+        if self.cfg.intention_steps > 0:
+            from hiril.gate.intention import IntentionPlanner
+
+            self.planner = IntentionPlanner(self.agent, self.cfg.intention_steps, self.cfg.intention_every,
+                                            self.cfg.intention_du_points, seed=self.cfg.seed)
 
     def _load_weights(self) -> None:
         for item in self.meta_q.drain():
@@ -273,7 +286,7 @@ class GateService:
             self._held_since = None
         if not todo:
             return
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         obs = np.stack([b.obs for b in todo])  # [B, *obs_shape]
         def wants(i: int) -> bool:  # IARL: the operator's own danger judgement on the scene
             mon = self.monitors.setdefault(todo[i].worker, self._monitor_cls())
@@ -284,6 +297,7 @@ class GateService:
         for i, b in enumerate(todo):
             b.proposal = Proposal(d.a_rl[i], float(d.du_rl[i]), bool(d.delta[i]), self.weight_version)
         self.decide_ms.append((time.perf_counter() - t0) * 1e3)
+        self.decide_cpu_ms.append((time.thread_time() - c0) * 1e3)
         self.counts["batches"] += 1
         self.counts["batched_rows"] += len(todo)
 
@@ -293,7 +307,8 @@ class GateService:
         paced = (f.source == "human" and self.desk.kind(f.station) == "human") or (
             f.source == "fallback" and holder is not None and self.desk.kind(holder[0]) == "human")
         # Stations (and IARL's danger monitor) need the scene of every step while a human is involved.
-        scene = self.cfg.algo == "iarl" or self.desk.control(book.worker).source is not Source.RL
+        scene = (self.cfg.algo == "iarl" or self.desk.control(book.worker).source is not Source.RL
+                 or self._intention_soon(book))
         return ActionCmd(sender=self.node.ident, episode=book.episode, step=f.step, seq=f.seq, action=f.action,
                          source=f.source, station=f.station,  # type: ignore[arg-type]
                          epoch=0 if f.source != "human" else self._epoch(book),
@@ -360,6 +375,45 @@ class GateService:
                                        t_ns=time.time_ns()))
             self.counts["input_updates"] += 1
 
+    # -- the intention: a view for the operator, computed after the commands went out ------------
+    def _intention_soon(self, book: WorkerBook) -> bool:
+        """A watched worker the policy drives at simulation speed is due an intention: ask for the
+        scene of its next step, so that a console draws that scene and the intention rolled from it."""
+        return (self.planner is not None and book.worker in self.desk.watched()
+                and time.monotonic() - book.intention_at >= 1.0 / self.cfg.intention_hz)
+
+    def _intend(self) -> None:
+        """The Intention of each watched worker with a fresh proposal (hiril.gate.intention): every
+        step of a worker a person paces or that waits for a station, else at most --intention-hz,
+        on a step whose StepObs carries its scene."""
+        if self.planner is None:
+            return
+        watched = self.desk.watched()
+        now = time.monotonic()
+        for b in self.books.values():
+            p, msg = b.proposal, b.obs_msg
+            if b.worker not in watched or p is None or msg is None or (b.episode, b.step) == b.intention_step:
+                continue
+            holder = self.desk.arbiter.holder(b.worker)  # a person's lease: the worker is paced
+            every_step = (self.desk.control(b.worker).source is Source.WAITING
+                          or (holder is not None and self.desk.kind(holder[0]) == "human"))
+            if not every_step and ("ego" not in msg.scene or now - b.intention_at < 1.0 / self.cfg.intention_hz):
+                continue
+            t0, c0 = time.perf_counter(), time.thread_time()
+            it = self.planner.plan(b.worker, b.episode, b.road, b.env, b.obs, p.a_rl, p.du_rl)
+            b.intention_step, b.intention_at = (b.episode, b.step), now
+            if it is None:
+                if b.worker in self.planner.refused and self._intention_refused.get(b.worker) != b.episode:
+                    self._intention_refused[b.worker] = b.episode
+                    log.info("no intention for %s episode %d: %s", b.worker, b.episode, self.planner.refused[b.worker])
+                continue
+            self.intention_ms.append((time.perf_counter() - t0) * 1e3)
+            self.intention_cpu_ms.append((time.thread_time() - c0) * 1e3)
+            self.node.publish(self.keys.intention(b.worker), Intention(
+                sender=self.node.ident, worker=b.worker, episode=b.episode, step=b.step, dt=it.dt, path=it.path,
+                du=it.du, du_at=it.du_at, tau=float(self.gate.tau_risk), every=it.every, end=it.end,
+                weight_version=p.weight_version, t_ns=time.time_ns()), block=False)
+
     def _flush(self) -> None:
         """Publish the transitions completed so far (after the commands that were due)."""
         out, self._outbox = self._outbox, []
@@ -413,6 +467,7 @@ class GateService:
         for book in list(self.books.values()):
             if book.state == "decide" and book.proposal is not None:
                 self._act(book)
+        self._intend()  # after the commands, while the nets are still in the cache; the transitions can wait
         self._flush()
         self.shipper.drain()
         now = time.monotonic()
@@ -433,7 +488,9 @@ class GateService:
                                "gate/utd_held_s": self.held_s + (time.monotonic() - self._held_since
                                                                  if self._held_since is not None else 0.0),
                                **{f"gate/{k}": n for k, n in (self.counts | self.shipper.counts).items()}}
-        for name, xs in (("decide", self.decide_ms), ("handoff", self.handoff_ms), ("turnaround", self.turnaround_ms)):
+        for name, xs in (("decide", self.decide_ms), ("handoff", self.handoff_ms), ("turnaround", self.turnaround_ms),
+                         ("intention", self.intention_ms), ("decide_cpu", self.decide_cpu_ms),
+                         ("intention_cpu", self.intention_cpu_ms)):
             if xs:
                 arr = np.asarray(xs)
                 v[f"gate/{name}_ms_p50"], v[f"gate/{name}_ms_p99"] = np.percentile(arr, 50), np.percentile(arr, 99)

@@ -23,6 +23,7 @@ every ``republish_s`` (a gate that starts later, or restarts, picks the worker u
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import sys
 import time
@@ -131,6 +132,9 @@ class SimWorker:
         self._stash: deque[ActionCmd] = deque()  # commands met while holding a paced step
         self.inputs_late = 0  # ActionCmd updates applied within a paced step
         self._road: dict[str, Any] = {}
+        self._layout = {"obs": cfg.obs, "k_nearest": env.cfg.k_nearest, "obs_gaps": env.cfg.obs_gaps,
+                        "obs_slots": env.cfg.obs_slots, "step_length": env.cfg.step_length,
+                        "vehicle": dataclasses.asdict(env.model)}
         space = env.observation_space
         self.view = TrainingView(cfg.view.sensor_range, cfg.view.obs_noise, cfg.seed, space.low, space.high,
                                  kinematic=cfg.obs == "kinematic")
@@ -144,6 +148,7 @@ class SimWorker:
         if self.step == 0:
             light = self.env.scene().to_dict()
             self._road = light["road"]
+            light["env"] = self._layout  # what the gate needs to roll the policy forward (hiril.gate.intention)
         elif want_scene or (every > 0 and self.step % every == 0):
             light = {k: v for k, v in self.env.scene().to_dict().items() if k != "road"}
         data, shape = obs_to_bytes(obs)

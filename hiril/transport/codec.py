@@ -22,6 +22,7 @@ from hiril.checks import Reject, check_action
 from hiril.transport.messages import (
     SCHEMA_VERSION,
     ActionCmd,
+    Intention,
     LearnerProgress,
     LeaseGrant,
     Message,
@@ -152,6 +153,29 @@ def validate(msg: Message) -> tuple[Reject, str] | None:
         return _check_du(du=msg.du)
     if isinstance(msg, LearnerProgress):
         return _check_finite(behind=msg.behind)
+    if isinstance(msg, Intention):
+        return _check_intention(msg)
+    return None
+
+
+MAX_PATH_POINTS = 256
+
+
+def _check_intention(msg: Intention) -> tuple[Reject, str] | None:
+    n = len(msg.path)
+    if not 1 <= n <= MAX_PATH_POINTS or any(len(p) != 2 for p in msg.path):
+        return Reject.OUT_OF_RANGE, f"path must be 1-{MAX_PATH_POINTS} [x, y] points, got {n}"
+    if not all(math.isfinite(v) for p in msg.path for v in p):
+        return Reject.NON_FINITE, "path contains NaN/inf"
+    if len(msg.du) != len(msg.du_at) or not msg.du_at or msg.du_at[0] != 0:
+        return Reject.OUT_OF_RANGE, f"du_at must start at 0 and match du ({len(msg.du_at)} vs {len(msg.du)})"
+    if any(b <= a for a, b in zip(msg.du_at, msg.du_at[1:])) or msg.du_at[-1] >= n:
+        return Reject.OUT_OF_RANGE, f"du_at {msg.du_at} must increase strictly within the {n} path points"
+    bad = _check_du(**{f"du[{i}]": v for i, v in enumerate(msg.du)}) or _check_finite(tau=msg.tau, dt=msg.dt)
+    if bad:
+        return bad
+    if not msg.dt > 0 or msg.every < 1:
+        return Reject.OUT_OF_RANGE, f"dt = {msg.dt} must be > 0 and every = {msg.every} >= 1"
     return None
 
 

@@ -20,6 +20,7 @@ Who publishes what (one writer per key, so an ACL can pin it down)::
     hiril/<run>/v1/weights/blob              learner (queryable)      raw weights bytes (get)
     hiril/<run>/v1/metrics/<role>/<id>       any process              Metrics
     hiril/<run>/v1/roster                    gate -> consoles         Roster
+    hiril/<run>/v1/intention/<worker>        gate -> consoles         Intention
     hiril/<run>/v1/alive/<role>/<id>         liveliness tokens        (no payload)
 """
 
@@ -161,6 +162,15 @@ class Keys:
     def roster(self) -> str:
         """Roster (stations, leases, workers) published by the gate."""
         return f"{self.root}/roster"
+
+    def intention(self, worker: str) -> str:
+        """Intention (the policy's path ahead) of ``worker``, published by the gate."""
+        return f"{self.root}/intention/{check_id(worker, 'worker id')}"
+
+    @property
+    def intention_all(self) -> str:
+        """Subscription matching every worker's Intention."""
+        return f"{self.root}/intention/*"
 
     # -- presence --------------------------------------------------------------
     def alive(self, role: str, ident: str) -> str:

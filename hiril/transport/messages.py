@@ -225,6 +225,39 @@ class StationStatus(Message, tag="station_status"):
     """True when it may be assigned takeovers."""
     rank: int = 0
     """Preemption rank: a higher rank may preempt a lower one."""
+    watch: str = ""
+    """Worker whose view the station shows now ("" = none): the gate sends that worker's
+    Intention (a console sets it; simulated operators leave it empty)."""
+    t_ns: int = 0
+
+
+class Intention(Message, tag="intention"):
+    """What the policy would drive next, for the operator's view; key intention/<worker>.
+
+    The gate rolls a_RL forward from the worker's state of ``step`` (hiril.gate.intention):
+    ``path`` are the ego centres at 0, dt, 2 dt, ... s ahead (point 0 = now), world frame, and
+    ``du`` the DU of the policy's state-action pair at the points ``du_at`` (0 = the gate's own
+    DU(s, a_RL) of this step). Only for workers a station watches (StationStatus.watch)."""
+
+    worker: str
+    episode: int
+    step: int
+    """The StepObs step the path starts from."""
+    dt: float
+    """Seconds between path points (the env's step length)."""
+    path: list[list[float]]
+    """[[x, y], ...] metres, world frame (the scene's), 1-256 points."""
+    du: list[float]
+    """DU (>= 0) at the points ``du_at``."""
+    du_at: list[int]
+    """Indices into ``path``, strictly increasing, the first 0."""
+    tau: float
+    """The gate's tau_risk now (Eq. (23)): where DU switches to a takeover."""
+    every: int = 1
+    """The policy chose its action every ``every`` points and held it in between."""
+    end: Literal["horizon", "off_road", "goal"] = "horizon"
+    """Why the path stops: its horizon, the ego left the road, it crossed the goal line (hiril.gate.intention.ENDS)."""
+    weight_version: int = 0
     t_ns: int = 0
 
 
@@ -363,7 +396,7 @@ class Roster(Message, tag="roster"):
 ANY_MESSAGE = (
     StepObs | ActionCmd | TakeoverRequest | LeaseGrant | LeaseRevoke | Preemption
     | OperatorInput | Handback | PreemptRequest | StationStatus | Transition | EpisodeAbort
-    | WeightsMeta | LearnerProgress | Metrics | Roster
+    | WeightsMeta | LearnerProgress | Metrics | Roster | Intention
 )
 """Union of every message type (decoding an unknown key)."""
 

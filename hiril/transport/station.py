@@ -61,6 +61,7 @@ class StationClient:
         self._active = False
         self._step = -1
         self._ready = True
+        self._watch = ""
         self._lease: Lease | None = None
         self._seq = 0
         self._events: queue.Queue[LeaseNotice] = queue.Queue()
@@ -100,6 +101,12 @@ class StationClient:
     def set_ready(self, ready: bool) -> None:
         with self._lock:
             self._ready = bool(ready)
+
+    def set_watch(self, worker: str) -> None:
+        """The worker this station shows now ("" = none), sent with every StationStatus: the gate
+        sends a watched worker's Intention (the policy's path ahead)."""
+        with self._lock:
+            self._watch = str(worker)
 
     @property
     def lease(self) -> Lease | None:
@@ -161,10 +168,10 @@ class StationClient:
 
     def _send_status(self) -> None:
         with self._lock:
-            ready = self._ready
+            ready, watch = self._ready, self._watch
         self.node.publish(self.node.keys.station_status(self.id), StationStatus(
             sender=self.id, operator=self.operator, kind=self.kind, ready=ready,  # type: ignore[arg-type]
-            rank=self.rank, t_ns=time.time_ns()), block=False)
+            rank=self.rank, watch=watch, t_ns=time.time_ns()), block=False)
 
     def _run(self) -> None:
         # First status one period after the liveliness token, so the gate knows the token first.

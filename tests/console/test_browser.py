@@ -5,6 +5,7 @@ HIRIL_CONSOLE_SCREENSHOT to write it there)."""
 
 from __future__ import annotations
 
+import math
 import os
 import time
 from collections.abc import Iterator
@@ -98,6 +99,48 @@ def test_takeover_alert_keys_drive_the_ego_labelled_human_and_release_hands_back
     alice.wait_for_function("window.hiril.messages.some(m => m.includes('ended'))", timeout=5000)
     stats = alice.evaluate("window.hiril.stats")
     assert stats["takeovers"] >= 1 and stats["human_steps"] >= 3 and stats["seconds_in_control"] > 0.5
+
+
+def test_the_policys_intention_is_drawn_from_the_ego_and_moves_with_it(stack: ConsoleStack, alice: Any) -> None:
+    """The gate's Intention of the held worker reaches the page, which draws it from the ego's
+    position of the step it was rolled from, and redraws it as the ego moves; plus the DU sparkline."""
+    wait_leased(alice)
+    alice.keyboard.down("ArrowUp")  # drive: the ego moves, so must the path
+    try:
+        first = wait_until(lambda: alice.evaluate("window.hiril.drawn"), 15, "an intention drawn")
+        later = wait_until(lambda: (d := alice.evaluate("window.hiril.drawn"))["episode"] != first["episode"]
+                           or d["step"] >= first["step"] + 5 and d, 15, "the intention of a later step drawn")
+        egos = {(s.msg.episode, s.msg.step): s.msg.scene["ego"] for s in stack.watch.get("obs")
+                if "ego" in s.msg.scene}
+        for d in (first, later):  # point 0 is the ego's centre at the step it was rolled from
+            ego = egos[(d["episode"], d["step"])]  # (rebuilt by the gate from the policy's observation)
+            assert d["first"] == pytest.approx([ego["x"], ego["y"]], abs=0.01), (d, ego)
+            assert d["points"] >= 2 and d["du"][0] >= 0 and d["tau"] == 0.0
+        ego0, ego1 = egos[(first["episode"], first["step"])], egos[(later["episode"], later["step"])]
+        if later["episode"] == first["episode"] and math.dist((ego0["x"], ego0["y"]), (ego1["x"], ego1["y"])) > 0.05:
+            assert math.dist(later["first"], first["first"]) > 0.05  # the ego moved: so did the path
+        assert later["frames"] > first["frames"]  # redrawn every frame it matches the scene
+    finally:
+        alice.keyboard.up("ArrowUp")
+    # drawScene draws it: the same scene with and without the intention differs along the path
+    differing = alice.evaluate("""(() => {
+        const c = document.createElement('canvas'); c.width = 640; c.height = 640;
+        const ctx = c.getContext('2d'), S = window.hiril, D = window.hirilDraw;
+        D.drawScene(ctx, S.cur, S.road, {}); const a = ctx.getImageData(0, 0, 640, 640).data;
+        D.drawScene(ctx, S.cur, S.road, {intention: S.intention}); const b = ctx.getImageData(0, 0, 640, 640).data;
+        let n = 0; for (let i = 0; i < a.length; i += 4) if (a[i] !== b[i] || a[i + 1] !== b[i + 1]) n++;
+        return n; })()""")
+    assert differing > 200
+    # the colour scale switches at tau: red above it, green to yellow below it
+    assert alice.evaluate("hirilDraw.duColour(0.2, 0.1)") == "#e53935"
+    assert alice.evaluate("hirilDraw.duColour(0.0, 0.1)") == "rgb(76, 175, 80)"
+    assert alice.evaluate("hirilDraw.duAlong({path: [[0,0],[1,0],[2,0],[3,0]], du: [0, 1], du_at: [0, 2]})") == [
+        0, 0.5, 1, 1]
+    # the DU sparkline has samples of the last 10 s and drew them
+    assert alice.evaluate("window.hiril.duHist.length") >= 3
+    assert alice.evaluate("""(() => { const d = document.getElementById('spark').getContext('2d')
+        .getImageData(0, 0, 400, 48).data; let n = 0;
+        for (let i = 0; i < d.length; i += 4) if (d[i] > 60) n++; return n; })()""") > 20
 
 
 def test_hand_back_button(stack: ConsoleStack, alice: Any) -> None:

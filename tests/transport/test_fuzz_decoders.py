@@ -22,6 +22,7 @@ from hiril.transport.messages import (
     SCHEMA_VERSION,
     ActionCmd,
     EpisodeAbort,
+    Intention,
     LearnerProgress,
     LeaseNotice,
     Metrics,
@@ -50,7 +51,9 @@ VALID = [
     WeightsMeta(sender="learner-0", version=2, sha256="ab" * 32, nbytes=10),
     LearnerProgress(sender="learner-0", received=10, updates=5, behind=3.0, limit=False),
     Metrics(sender="gate-0", role="gate", values={"gate/tau": 0.1}),
-    StationStatus(sender="op-0", kind="expert", operator="expert", ready=True),
+    StationStatus(sender="op-0", kind="expert", operator="expert", ready=True, watch="sim-0"),
+    Intention(sender="gate-0", worker="sim-0", episode=1, step=2, dt=0.1, path=[[0.0, 0.0], [0.5, 0.1], [1.0, 0.3]],
+              du=[0.2, 0.4], du_at=[0, 2], tau=0.1, every=2),
 ]
 """One valid message of each kind, the seeds of the mutations."""
 
@@ -58,12 +61,13 @@ DECODERS = {
     "sim/<w>/obs": StepObs, "sim/<w>/cmd": ActionCmd, "station input": StationMessage, "station lease": LeaseNotice,
     "station status": StationStatus, "transitions": TransitionMessage, "weights/meta": WeightsMeta,
     "learner/progress": LearnerProgress, "metrics": Metrics, "roster": Roster, "takeover/request": TakeoverRequest,
+    "intention/<w>": Intention,
 }
 """Key -> the type(s) its decoder takes, as the services declare them."""
 
 TAGS = [m.__struct_config__.tag for m in
         (StepObs, ActionCmd, OperatorInput, Transition, EpisodeAbort, WeightsMeta, LearnerProgress, Metrics,
-         StationStatus, Roster, TakeoverRequest)]
+         StationStatus, Roster, TakeoverRequest, Intention)]
 
 leaf = st.one_of(st.none(), st.booleans(), st.integers(-(2**70), 2**70), st.floats(allow_nan=True),
                  st.text(max_size=12), st.binary(max_size=32))

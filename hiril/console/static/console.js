@@ -7,7 +7,9 @@ const S = window.hiril = {  // page state, read by the browser tests
   station: "", operator: "", state: "connecting", lease: null, road: null, roadKey: "",
   prev: null, cur: null, curAt: 0, du: null, tau: null, fps: 0, frames: 0, beeps: 0, alerts: 0,
   sent: 0, keyTimes: [], last: { steer: 0, accel: 0, active: false }, messages: [],
+  intention: null, intentions: 0, drawn: null, duHist: [], duWorker: "", workload: null,
 };
+const SPARK_MS = 10000;  // the DU sparkline shows the last 10 s
 const held = new Set();
 let ws = null, audio = null;
 
@@ -103,9 +105,14 @@ function onMessage(m) {
     case "scene":
       if (S.roadKey !== m.worker + "/" + m.episode) break;
       S.prev = S.cur; S.cur = m.scene; S.curAt = performance.now(); S.du = m.du; if (m.tau != null) S.tau = m.tau;
+      if (S.duWorker !== m.worker) { S.duHist = []; S.duWorker = m.worker; }
+      if (m.du != null) { S.duHist.push({ t: S.curAt, du: m.du }); spark(); }
       $("worker").textContent = m.worker + " step " + m.scene.step;
       $("speed").textContent = m.scene.ego.speed.toFixed(1); $("lat").textContent = m.scene.ego.lateral_offset.toFixed(2);
       gauge();
+      break;
+    case "intention":
+      S.intention = m; S.intentions += 1;
       break;
     case "stats": {
       const p = m.progress, pct = (x) => (100 * x).toFixed(0) + "%";
@@ -128,10 +135,29 @@ function gauge() {  // DU bar on a scale of 2 x tau (or 2 x DU when tau is unkno
   $("gauge-tau").style.left = tau == null ? "50%" : Math.min(100, (100 * tau) / top) + "%";
 }
 
+function spark() {  // DU of the watched worker over the last 10 s, tau dashed
+  const now = performance.now();
+  while (S.duHist.length && now - S.duHist[0].t > SPARK_MS) S.duHist.shift();
+  D.drawSparkline($("spark").getContext("2d"), S.duHist, S.tau, now, SPARK_MS);
+}
+
+// The intention to draw with the current scene: same worker and episode, rolled from this step or
+// one or two steps before or after it (a scene and its intention arrive a few ms apart).
+function matchedIntention() {
+  const it = S.intention, cur = S.cur;
+  if (!it || !cur || S.roadKey !== it.worker + "/" + it.episode || Math.abs(it.step - cur.step) > 2) return null;
+  return it;
+}
+
 function frame(now) {
   const ctx = $("view").getContext("2d");
   const u = S.cur && S.cur.t != null ? Math.min(1, (now - S.curAt) / 100) : 1;
-  D.drawScene(ctx, D.interpolate(S.prev, S.cur, u), S.road, { driving: S.state === "leased" });
+  const it = matchedIntention();
+  if (it) {  // what was drawn last, for the browser test
+    S.drawn = { frames: (S.drawn ? S.drawn.frames : 0) + 1, worker: it.worker, episode: it.episode, step: it.step,
+                points: it.path.length, first: it.path[0], last: it.path[it.path.length - 1], du: it.du, tau: it.tau };
+  }
+  D.drawScene(ctx, D.interpolate(S.prev, S.cur, u), S.road, { driving: S.state === "leased", intention: it });
   S.frames += 1;
   requestAnimationFrame(frame);
 }

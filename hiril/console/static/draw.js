@@ -62,7 +62,90 @@ function drawScene(ctx, scene, road, opts) {
   };
   const colours = { truck: "#8d6e63", bus: "#7e57c2", motorcycle: "#26c6da" };
   for (const o of scene.others) box(o, colours[o.vclass] || "#42a5f5");
+  const intention = opts && opts.intention;
+  if (intention) drawIntention(ctx, intention);
   box(ego, opts && opts.driving ? "#ff5252" : "#ffb300");
+  ctx.setTransform(1, 0, 0, 1, 0, 0);
+  if (intention) drawLegend(ctx, intention);
 }
 
-if (typeof window !== "undefined") window.hirilDraw = { drawScene, interpolate, PX_PER_M };
+// DU at every path point: linear between the scored points (du_at), the last one held after them.
+function duAlong(intention) {
+  const n = intention.path.length, at = intention.du_at, du = intention.du, out = new Array(n);
+  for (let i = 0; i < n; i++) {
+    let j = 0;
+    while (j + 1 < at.length && at[j + 1] <= i) j++;
+    if (j + 1 < at.length) {
+      const u = (i - at[j]) / (at[j + 1] - at[j]);
+      out[i] = du[j] + (du[j + 1] - du[j]) * u;
+    } else out[i] = du[j];
+  }
+  return out;
+}
+
+// Colour of a DU value: green (0) to yellow (just under tau), red from tau on (a takeover).
+function duColour(du, tau) {
+  if (!(tau > 0)) return du > tau ? "#e53935" : "#4caf50";
+  if (du > tau) return "#e53935";
+  const u = Math.max(0, du / tau);
+  const mix = (a, b) => Math.round(a + (b - a) * u);
+  return `rgb(${mix(76, 255)}, ${mix(175, 235)}, ${mix(80, 59)})`;
+}
+
+// The policy's path ahead (world coordinates, drawn under the current transform), one segment per point.
+function drawIntention(ctx, intention) {
+  const p = intention.path, d = duAlong(intention);
+  ctx.save();
+  ctx.lineCap = "round"; ctx.lineWidth = 0.6;
+  for (let i = 0; i + 1 < p.length; i++) {
+    ctx.strokeStyle = duColour(0.5 * (d[i] + d[i + 1]), intention.tau);
+    ctx.beginPath(); ctx.moveTo(p[i][0], p[i][1]); ctx.lineTo(p[i + 1][0], p[i + 1][1]); ctx.stroke();
+  }
+  for (let i = 0; i < p.length; i += 10) {  // a dot every second
+    ctx.fillStyle = "#fff"; ctx.beginPath(); ctx.arc(p[i][0], p[i][1], 0.3, 0, 2 * Math.PI); ctx.fill();
+  }
+  ctx.restore();
+}
+
+// Legend (canvas pixels, bottom left): the colour scale with tau as the switch point.
+function drawLegend(ctx, intention) {
+  const H = ctx.canvas.height, x = 10, y = H - 52, w = 150;
+  ctx.fillStyle = "rgba(0,0,0,.55)"; ctx.fillRect(x - 6, y - 18, w + 150, 62);
+  ctx.font = "12px sans-serif"; ctx.fillStyle = "#fff";
+  const secs = ((intention.path.length - 1) * intention.dt).toFixed(1);
+  ctx.fillText(`policy's path, next ${secs} s` + (intention.end !== "horizon" ? ` (ends: ${intention.end})` : ""), x, y - 4);
+  for (let i = 0; i < w; i++) { ctx.fillStyle = duColour((i / w) * (intention.tau || 1), intention.tau || 1); ctx.fillRect(x + i, y, 1, 10); }
+  ctx.fillStyle = "#e53935"; ctx.fillRect(x + w, y, 40, 10);
+  ctx.fillStyle = "#fff"; ctx.fillRect(x + w - 1, y - 3, 2, 16);
+  ctx.fillText("DU 0", x, y + 24); ctx.fillText(`tau ${Number(intention.tau).toFixed(3)}`, x + w - 30, y + 24);
+  ctx.fillText("takeover", x + w + 44, y + 9);
+  ctx.fillStyle = "#bbb";
+  ctx.fillText("others at constant speed along their lanes", x, y + 38);
+}
+
+// Sparkline of [{t (ms), du}] over the last windowMs, tau as a dashed line; y scale max(2 tau, max DU).
+function drawSparkline(ctx, samples, tau, nowMs, windowMs) {
+  const W = ctx.canvas.width, H = ctx.canvas.height;
+  ctx.setTransform(1, 0, 0, 1, 0, 0);
+  ctx.fillStyle = "#1d2024"; ctx.fillRect(0, 0, W, H);
+  const recent = samples.filter((s) => nowMs - s.t <= windowMs);
+  const top = Math.max(2 * (tau || 0), ...recent.map((s) => s.du), 1e-6) * 1.05;
+  const yOf = (du) => H - 2 - (H - 4) * Math.min(1, du / top);
+  if (tau != null && tau >= 0) {
+    ctx.strokeStyle = "#fff"; ctx.setLineDash([3, 3]); ctx.lineWidth = 1;
+    ctx.beginPath(); ctx.moveTo(0, yOf(tau)); ctx.lineTo(W, yOf(tau)); ctx.stroke(); ctx.setLineDash([]);
+  }
+  ctx.lineWidth = 1.5;
+  for (let i = 0; i + 1 < recent.length; i++) {
+    const a = recent[i], b = recent[i + 1];
+    ctx.strokeStyle = duColour(Math.max(a.du, b.du), tau);
+    ctx.beginPath();
+    ctx.moveTo(W - (W * (nowMs - a.t)) / windowMs, yOf(a.du)); ctx.lineTo(W - (W * (nowMs - b.t)) / windowMs, yOf(b.du));
+    ctx.stroke();
+  }
+  return recent.length;
+}
+
+if (typeof window !== "undefined") {
+  window.hirilDraw = { drawScene, interpolate, duAlong, duColour, drawSparkline, PX_PER_M };
+}

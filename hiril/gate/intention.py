@@ -1,0 +1,437 @@
+"""The agent's intention: a_RL rolled forward ~2 s for the operator's view (docs/console.md).
+
+Beside the per-step decision (hiril.gate.decision is untouched, and none of its random draws
+are used), the gate rolls the policy forward from the state it just scored, for the workers an
+operator watches or holds, and the console draws the path coloured by DU. Pure: NumPy, the
+env's own bicycle model (:func:`hiril.env.kinematics.bicycle_step`) and observation function
+(:func:`hiril.env.observation.kinematic_obs`) on the episode's road, rebuilt from the RoadInfo
+that the worker's step-0 scene carries.
+
+The intention holds under these assumptions (the page and docs/console.md say so):
+
+* the ego starts from the state the policy sees: speed, steer, lateral offset d, heading error
+  and the remaining goal distance of its observation, placed on the road (with the default
+  noise-free view this is the ego's true pose to float32 precision);
+* the first action is the gate's proposal a_RL of this step (exploration noise included: the
+  action the gate would execute); later ones are the greedy pi(s_k), re-evaluated every
+  ``every`` env steps and held in between (zero-order hold, as the env holds an action for a
+  step); the ego moves by the env's bicycle model at the env's step length;
+* the other vehicles are those the policy sees now (its view: hidden vehicles stay hidden, none
+  appear), each keeping its speed along its lane: constant velocity in the road's frame, lateral
+  offset and heading relative to the road held (on a straight road: constant velocity);
+* the rollout ends early where the env would end the episode by position: off the road or past
+  the goal line (collisions are not predicted; DU rising along the path is the warning).
+
+Only kinematic observations can be rolled (a BEV raster cannot be rebuilt from a pose); the
+DU along the path needs the agent's NumPy critic mirror (hiril.nets.fast, HiRIL).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from hiril.env.kinematics import VehicleModel, bicycle_step
+from hiril.env.observation import (
+    EGO_FEATURES,
+    LANE_ROLES,
+    SLOT_ORDERS,
+    VEHICLE_FEATURES,
+    EgoFrame,
+    Traffic,
+    kinematic_obs,
+    kinematic_size,
+)
+from hiril.env.road import Road
+from hiril.risk import DUMode, du_numpy
+
+__all__ = ["EnvLayout", "Rollout", "road_from_info", "ego_from_obs", "traffic_from_obs", "predict_traffic",
+           "roll_policy", "du_indices", "IntentionModel", "IntentionPlanner", "Intended", "fast_du_scorer", "ENDS"]
+
+ENDS = ("horizon", "off_road", "goal")
+"""Why a rollout stopped: its full horizon, the ego left the road (or the route), it crossed the goal line."""
+
+_ROLE_LANE = (0, 0, 1, 1, -1, -1)  # lane relative to the ego's of each "lanes" block (hiril.env.observation)
+
+
+@dataclass(frozen=True)
+class EnvLayout:
+    """What the rollout must know of a worker's env: the observation layout and the ego model.
+
+    A sim worker sends it in its step-0 scene (``scene["env"]``, hiril.sim.worker)."""
+
+    k_nearest: int
+    gaps: bool
+    slots: str
+    step_length: float
+    """s per env step."""
+    vehicle: VehicleModel
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> EnvLayout:
+        """From ``scene["env"]``; ValueError naming what is wrong or missing."""
+        try:
+            if d["obs"] != "kinematic":
+                raise ValueError(f"the intention rolls kinematic observations only, this worker's are {d['obs']!r}")
+            lay = cls(k_nearest=int(d["k_nearest"]), gaps=bool(d["obs_gaps"]), slots=str(d["obs_slots"]),
+                      step_length=float(d["step_length"]), vehicle=VehicleModel(**d["vehicle"]))
+        except (KeyError, TypeError) as exc:
+            raise ValueError(f"scene['env'] is not an env layout: {exc!r}") from None
+        if lay.slots not in SLOT_ORDERS or lay.k_nearest < 0 or not 0 < lay.step_length <= 1:
+            raise ValueError(f"scene['env'] has an unusable layout: {lay}")
+        if lay.slots == "lanes" and lay.k_nearest != len(LANE_ROLES):
+            raise ValueError(f"scene['env']: obs_slots 'lanes' has {len(LANE_ROLES)} blocks, got k_nearest "
+                             f"{lay.k_nearest}")
+        return lay
+
+
+def road_from_info(info: Mapping[str, Any]) -> Road:
+    """A :class:`hiril.env.road.Road` from a scene's RoadInfo dict: its centre line sampled every
+    ``centre_spacing`` m (the env's own samples, rounded to mm), tangents as hiril.env.road.load_road
+    computes them. ValueError when the dict cannot be a road."""
+    try:
+        centre = np.asarray(info["centre"], dtype=np.float64)
+        spacing, lanes, width = float(info["centre_spacing"]), int(info["num_lanes"]), float(info["lane_width"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ValueError(f"not a RoadInfo dict: {exc!r}") from None
+    if centre.ndim != 2 or centre.shape[1] != 2 or len(centre) < 2 or not np.isfinite(centre).all():
+        raise ValueError(f"RoadInfo centre must be >= 2 finite [x, y] points, got shape {centre.shape}")
+    if not (spacing > 0 and lanes >= 1 and width > 0):
+        raise ValueError(f"RoadInfo needs centre_spacing > 0, num_lanes >= 1, lane_width > 0: "
+                         f"{spacing}, {lanes}, {width}")
+    grad = np.gradient(centre, axis=0)
+    norm = np.linalg.norm(grad, axis=1, keepdims=True)
+    if not (norm > 0).all():
+        raise ValueError("RoadInfo centre has repeated points")
+    tangent = grad / norm
+    s = np.arange(len(centre)) * spacing
+    points = [tuple(p) for p in np.concatenate([centre, tangent], axis=1).tolist()]
+    return Road(centre=centre, tangent=tangent, heading=np.arctan2(tangent[:, 1], tangent[:, 0]), s=s,
+                num_lanes=lanes, lane_width=width, length=float(s[-1]), points=points)
+
+
+@dataclass
+class EgoPose:
+    """The ego as the rollout moves it (world frame, SI units; ``idx`` = nearest road sample)."""
+
+    x: float
+    y: float
+    psi: float
+    v: float
+    steer_cmd: float
+    """Last normalised steer command (the observation's [1] = steer angle / max_steer)."""
+    accel_cmd: float
+    s: float
+    d: float
+    idx: int
+
+
+def _sample(road: Road, s: float) -> int:
+    """Index of the road sample nearest to route coordinate ``s`` (Road.point_at's rule)."""
+    return min(max(int(round(s / road.s[1])), 0), len(road.s) - 1)
+
+
+def _point(road: Road, s: float, d: float) -> tuple[float, float, int]:
+    """Road.point_at on the Python floats of ``road.points`` (NumPy scalar lookups cost ~10x more)."""
+    i = _sample(road, s)
+    cx, cy, tx, ty = road.points[i]
+    ds = s - i * float(road.s[1])
+    return cx + ds * tx - d * ty, cy + ds * ty + d * tx, i
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+def ego_from_obs(obs: np.ndarray, road: Road, lay: EnvLayout, goal_s: float, goal_distance: float,
+                 headings: list[float] | None = None) -> EgoPose:
+    """The ego state a kinematic observation [12 + 9 K] encodes, placed on ``road``: speed [0],
+    steer [1], d [3], heading error [4], remaining goal distance [5] (hiril.env.observation).
+    ``headings``: ``road.heading.tolist()``, when the caller keeps it."""
+    o = np.asarray(obs[:EGO_FEATURES], dtype=np.float64).tolist()
+    s = goal_s - o[5] * goal_distance
+    d = o[3] * road.half_width
+    x, y, idx = _point(road, s, d)
+    h = headings[idx] if headings is not None else float(road.heading[idx])
+    return EgoPose(x=x, y=y, psi=_wrap(h + o[4] * 0.5), v=o[0] * lay.vehicle.max_speed, steer_cmd=o[1],
+                   accel_cmd=o[11], s=s, d=d, idx=idx)
+
+
+@dataclass(frozen=True)
+class Vehicle:
+    """Another vehicle the observation shows, in the road frame: route coordinate ``s`` and lateral
+    offset ``d`` of its centre, its heading relative to the road ``err`` (rad), speed (m/s), size (m),
+    SUMO lane index."""
+
+    s: float
+    d: float
+    err: float
+    speed: float
+    length: float
+    width: float
+    lane: int
+
+
+def traffic_from_obs(obs: np.ndarray, ego: EgoPose, road: Road, lay: EnvLayout,
+                     headings: list[float] | None = None) -> list[Vehicle]:
+    """Invert the vehicle blocks of ``obs`` (present, gx/30, gy/30, dvx/10, dvy/10, cos, sin, l/10, w/3
+    in the ego frame) and place them on the road. A bumper gap of 0 (bodies overlapping along that
+    axis) is taken as a centre offset of 0, except sideways with ``slots="lanes"``: then the vehicle
+    sits on its lane's centre line. Lanes come from the block's role with ``slots="lanes"``, else
+    from the centre's d."""
+    heads = headings if headings is not None else road.heading.tolist()
+    c, sn = math.cos(ego.psi), math.sin(ego.psi)
+    err_ego = _wrap(ego.psi - heads[ego.idx])
+    ce, se = math.cos(err_ego), math.sin(err_ego)
+    spacing, hl, hw = float(road.s[1]), 0.5 * lay.vehicle.length, 0.5 * lay.vehicle.width
+    ego_lane = road.lane_of(ego.d)
+    blocks = np.asarray(obs[EGO_FEATURES:EGO_FEATURES + VEHICLE_FEATURES * lay.k_nearest], dtype=np.float64)
+    out = []
+    for j, b in enumerate(blocks.reshape(-1, VEHICLE_FEATURES).tolist()):
+        if b[0] <= 0.5:
+            continue
+        length, width, fwd, left = b[7] * 10.0, b[8] * 3.0, b[1] * 30.0, b[2] * 30.0
+        if lay.gaps:  # gap -> centre offset: add back half of both bodies where there is a gap
+            fwd = math.copysign(abs(fwd) + hl + 0.5 * length, fwd) if fwd != 0 else 0.0
+            left = math.copysign(abs(left) + hw + 0.5 * width, left) if left != 0 else 0.0
+        x, y = ego.x + c * fwd - sn * left, ego.y + sn * fwd + c * left
+        # Start the nearest-sample walk where the offset lands along the road: a few samples to go.
+        hint = min(max(ego.idx + int(round((ce * fwd - se * left) / spacing)), 0), len(heads) - 1)
+        s, d, i = road.project(x, y, hint)
+        vx, vy = b[3] * 10.0 + ego.v, b[4] * 10.0  # its velocity in the ego frame
+        lane = ego_lane + _ROLE_LANE[j] if lay.slots == "lanes" else road.lane_of(d)
+        if lay.gaps and lay.slots == "lanes" and left == 0.0:  # side by side: somewhere across its lane,
+            d = road.lane_offset(lane)  # whose centre is a better guess than the ego's axis (on a curve)
+        out.append(Vehicle(s=s, d=d, err=_wrap(ego.psi + math.atan2(b[6], b[5]) - heads[i]),
+                           speed=math.hypot(vx, vy), length=length, width=width, lane=lane))
+    return out
+
+
+def predict_traffic(vehicles: list[Vehicle], road: Road, t: float, headings: list[float] | None = None) -> Traffic:
+    """The vehicles ``t`` s from now, each keeping its speed along the road, its lateral offset d and
+    its heading relative to the road (constant velocity in the road's frame), as the env's Traffic."""
+    heads = headings if headings is not None else road.heading.tolist()
+    xs, ys, hs = [], [], []
+    for v in vehicles:
+        x, y, i = _point(road, v.s + v.speed * math.cos(v.err) * t, v.d)
+        xs.append(x)
+        ys.append(y)
+        hs.append(heads[i] + v.err)
+    n = len(vehicles)
+    return Traffic([str(k) for k in range(n)], xs, ys, hs, [v.speed for v in vehicles],
+                   [v.length for v in vehicles], [v.width for v in vehicles], [v.lane for v in vehicles],
+                   ["passenger"] * n)
+
+
+@dataclass(frozen=True)
+class Rollout:
+    """A rolled path: points k = 0..n-1 at k env steps ahead (point 0 = now)."""
+
+    xy: np.ndarray  # [n, 2] ego centre, world frame (m)
+    heading: np.ndarray  # [n] rad
+    speed: np.ndarray  # [n] m/s
+    obs: dict[int, np.ndarray]  # point k -> the observation the policy would see there [D], at the decided points
+    actions: np.ndarray  # [n - 1, 2] the action driven from point k to k + 1
+    end: str  # one of ENDS
+
+    @property
+    def decided(self) -> list[int]:
+        """The points where an action was decided (0: the gate's proposal), in order."""
+        return sorted(self.obs)
+
+
+Policy = Callable[[np.ndarray], np.ndarray]
+"""obs [D] -> action [2] (the greedy pi)."""
+TrafficAt = Callable[[float], Traffic]
+"""t (s from now) -> the other vehicles then."""
+
+
+def roll_policy(policy: Policy, obs0: np.ndarray, a0: np.ndarray, ego: EgoPose, traffic: TrafficAt,
+                road: Road, lay: EnvLayout, goal_s: float, goal_distance: float, steps: int,
+                every: int = 1) -> Rollout:
+    """Roll ``policy`` ``steps`` env steps from ``ego`` (whose observation is ``obs0``): ``a0`` first,
+    then pi(s_k) at every ``every``-th step, held in between; the ego moves by the env's bicycle
+    model at the env's step length, and the policy sees :func:`hiril.env.observation.kinematic_obs`
+    of the rolled ego among ``traffic(k * dt)``. Stops where the env would end the episode by
+    position (off the road or the route, past the goal line)."""
+    if steps < 1 or every < 1:
+        raise ValueError(f"steps and every must be >= 1, got {steps}, {every}")
+    m, dt, hw, project = lay.vehicle, lay.step_length, road.half_width, road.project
+    x, y, psi, v, s, d, idx = ego.x, ego.y, ego.psi, ego.v, ego.s, ego.d, ego.idx
+    xy, hd, sp = [(x, y)], [psi], [v]
+    seen = {0: np.asarray(obs0, dtype=np.float32)}
+    acts: list[tuple[float, float]] = []
+    a = np.asarray(a0, dtype=np.float64).tolist()
+    end = "horizon"
+    for k in range(steps):
+        if k % every == 0:  # a decision: the proposal at k = 0, pi(s_k) after
+            if k:
+                a = np.asarray(policy(seen[k]), dtype=np.float64).tolist()
+            steer, accel = min(max(a[0], -1.0), 1.0), min(max(a[1], -1.0), 1.0)
+            delta, acc = m.steer_angle(steer), m.acceleration(accel)
+        acts.append((steer, accel))
+        x, y, psi, v = bicycle_step(x, y, psi, v, delta, acc, dt, m)
+        s, d, idx = project(x, y, idx)
+        xy.append((x, y))
+        hd.append(psi)
+        sp.append(v)
+        if abs(d) > hw or not 0.0 <= s <= road.length:
+            end = "off_road"
+            break
+        if s >= goal_s:
+            end = "goal"
+            break
+        if (k + 1) % every or k + 1 == steps:  # no decision at the next point
+            continue
+        err = _wrap(psi - float(road.heading[idx]))
+        frame = EgoFrame(x, y, psi, v, delta, accel, s, d, d - road.lane_offset(road.lane_of(d)), err, goal_s)
+        seen[k + 1] = kinematic_obs(frame, traffic((k + 1) * dt), road, lay.k_nearest, m.max_speed, m.max_steer,
+                                    goal_distance, lay.gaps, m.length, m.width, lay.slots)
+    return Rollout(xy=np.asarray(xy), heading=np.asarray(hd), speed=np.asarray(sp), obs=seen,
+                   actions=np.asarray(acts, dtype=np.float64).reshape(-1, 2), end=end)
+
+
+def du_indices(decided: list[int], points: int) -> list[int]:
+    """Up to ``points`` rolled points k >= 1 to score DU at, spread evenly over the ``decided`` ones
+    (where the policy chose its action: the state-action pairs it would really score)."""
+    cand = [k for k in decided if k >= 1]
+    if points <= 0 or not cand:
+        return []
+    if len(cand) <= points:
+        return cand
+    return sorted({cand[int(round(j * (len(cand) - 1) / (points - 1))) if points > 1 else -1]
+                   for j in range(points)})
+
+
+DUScorer = Callable[[np.ndarray, np.ndarray], np.ndarray]
+"""(obs [B, D], actions [B, 2]) -> DU [B] >= 0."""
+
+
+def fast_du_scorer(agent: Any, rng: np.random.Generator) -> DUScorer | None:
+    """DU(s, a) on the agent's NumPy mirror (hiril.nets.fast, Eq. 16-20) with ``rng``'s draws, so
+    that the gate's own draws, and with them its decisions, stay as they are; None when the agent
+    has no such mirror (hula, td3, iarl, a BEV or torch-only critic)."""
+    if getattr(agent, "name", "") != "hiril":
+        return None
+    fast = agent.fast_policy(1)
+    if fast is None or not fast.has_critic:
+        return None
+    cfg, mode = agent.config.biqn, DUMode(agent.config.du_mode)
+
+    def score(obs: np.ndarray, act: np.ndarray) -> np.ndarray:
+        f = agent.fast_policy(len(obs))  # re-fetched: a weights load may have rebuilt the mirror
+        taus = rng.random(cfg.k_tau, dtype=np.float32)
+        z = f.critic_z(obs.astype(np.float32), act.astype(np.float32), taus, f.bayes_samples(cfg.k_theta, rng))
+        return np.maximum(du_numpy(z.astype(np.float64), mode, float(cfg.sigma_z)), 0.0)
+
+    return score
+
+
+class IntentionModel:
+    """One worker-episode's road and layout, ready to roll (build with :meth:`from_scene`)."""
+
+    def __init__(self, road: Road, lay: EnvLayout, goal_s: float, start_s: float) -> None:
+        if not goal_s > start_s:
+            raise ValueError(f"goal_s {goal_s} must lie beyond start_s {start_s}")
+        self.road, self.lay, self.goal_s, self.goal_distance = road, lay, float(goal_s), float(goal_s - start_s)
+        self.headings = road.heading.tolist()
+
+    @classmethod
+    def from_scene(cls, road: Mapping[str, Any], env: Mapping[str, Any]) -> IntentionModel:
+        """From a step-0 scene's ``road`` and ``env`` entries; ValueError when either is unusable."""
+        try:
+            goal_s, start_s = float(road["goal_s"]), float(road["start_s"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"RoadInfo lacks goal_s / start_s: {exc!r}") from None
+        return cls(road_from_info(road), EnvLayout.from_dict(env), goal_s, start_s)
+
+    def check_obs(self, obs: np.ndarray) -> None:
+        want = kinematic_size(self.lay.k_nearest)
+        if obs.shape != (want,):
+            raise ValueError(f"the layout's observation has {want} values, got shape {obs.shape}")
+
+    def roll(self, policy: Policy, obs0: np.ndarray, a0: np.ndarray, steps: int, every: int) -> Rollout:
+        """The intention from observation ``obs0`` with first action ``a0`` (see :func:`roll_policy`)."""
+        self.check_obs(obs0)
+        ego = ego_from_obs(obs0, self.road, self.lay, self.goal_s, self.goal_distance, self.headings)
+        now = traffic_from_obs(obs0, ego, self.road, self.lay, self.headings)
+        return roll_policy(policy, obs0, a0, ego, lambda t: predict_traffic(now, self.road, t, self.headings),
+                           self.road, self.lay, self.goal_s, self.goal_distance, steps, every)
+
+
+@dataclass(frozen=True)
+class Intended:
+    """One intention, ready for the wire (hiril.transport.messages.Intention has the same fields)."""
+
+    path: list[list[float]]
+    """[[x, y], ...] m, world frame, point 0 = now, then every ``dt`` s."""
+    du: list[float]
+    """DU at the points ``du_at`` (0: the gate's DU(s, a_RL) of this step)."""
+    du_at: list[int]
+    end: str
+    every: int
+    dt: float
+
+
+class IntentionPlanner:
+    """Rolls the agent's policy for the gate (one per gate; see the module docstring).
+
+    Its DU draws come from its own generator (seeded apart from the agent's), and it calls only
+    the agent's side-effect-free NumPy mirror, so computing intentions changes no decision."""
+
+    def __init__(self, agent: Any, steps: int, every: int, du_points: int, seed: int = 0) -> None:
+        if steps < 1 or not 1 <= every <= steps or du_points < 0:
+            raise ValueError(f"need steps >= 1, 1 <= every <= steps, du_points >= 0; got {steps}, {every}, "
+                             f"{du_points}")
+        self.agent, self.steps, self.every, self.du_points = agent, steps, every, du_points
+        self.rng = np.random.default_rng([seed, 0x1D7E])
+        self.score = fast_du_scorer(agent, self.rng)
+        self._models: dict[str, tuple[int, IntentionModel | None]] = {}
+        self.refused: dict[str, str] = {}
+        """Worker -> why its current episode has no intention (the first reason, for the log)."""
+
+    @property
+    def du_rolled(self) -> bool:
+        """Whether DU is scored at rolled points (else the whole path carries the current DU)."""
+        return self.score is not None and self.du_points > 0
+
+    def _model(self, worker: str, episode: int, road: Mapping[str, Any],
+               env: Mapping[str, Any]) -> IntentionModel | None:
+        got = self._models.get(worker)
+        if got is not None and got[0] == episode:
+            return got[1]
+        model = None
+        try:
+            model = IntentionModel.from_scene(road, env)
+            self.refused.pop(worker, None)
+        except ValueError as exc:
+            self.refused[worker] = str(exc)
+        self._models[worker] = (episode, model)
+        return model
+
+    def plan(self, worker: str, episode: int, road: Mapping[str, Any], env: Mapping[str, Any], obs: np.ndarray,
+             a_rl: np.ndarray, du_rl: float) -> Intended | None:
+        """The intention of ``worker`` from its observation ``obs`` [D] and this step's proposal
+        ``a_rl`` [2] with its DU ``du_rl``; None when it cannot be rolled (``refused`` says why)."""
+        fast = self.agent.fast_policy(1)
+        if fast is None:
+            self.refused[worker] = "the agent has no NumPy actor mirror (hiril.nets.fast: flat obs on the CPU)"
+            return None
+        model = self._model(worker, episode, road, env)
+        if model is None:
+            return None
+        try:
+            r = model.roll(lambda o: fast.actor(o[None])[0], obs, a_rl, self.steps, self.every)
+        except ValueError as exc:
+            self.refused[worker] = str(exc)
+            return None
+        at = [0] + (du_indices(r.decided, self.du_points) if self.score is not None else [])
+        du = [max(float(du_rl), 0.0)]
+        if len(at) > 1:
+            du += self.score(np.stack([r.obs[k] for k in at[1:]]), r.actions[at[1:]]).tolist()
+        return Intended(path=np.round(r.xy, 3).tolist(), du=du, du_at=at, end=r.end, every=self.every,
+                        dt=model.lay.step_length)

@@ -1,0 +1,250 @@
+"""The agent's intention (hiril.gate.intention): the rollout is the env's bicycle model driven by the
+policy, the observation it rolls is the env's own, the traffic keeps its speed along its lane, and
+computing it leaves the gate's random draws alone. Pure: synthetic roads, no SUMO, no network;
+plus the Intention message's strict decoding."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict
+
+import msgspec
+import numpy as np
+import pytest
+
+from hiril.checks import Reject
+from hiril.env.kinematics import VehicleModel, bicycle_step
+from hiril.env.observation import EgoFrame, Traffic, kinematic_obs
+from hiril.gate.intention import (
+    EnvLayout,
+    IntentionModel,
+    IntentionPlanner,
+    du_indices,
+    ego_from_obs,
+    predict_traffic,
+    road_from_info,
+    traffic_from_obs,
+)
+from hiril.transport.codec import Decoder, Rejected, encode
+from hiril.transport.messages import Intention
+
+LANES, LANE_W, SPACING = 3, 3.2, 0.5
+MODEL = VehicleModel()
+ENV = {"obs": "kinematic", "k_nearest": 6, "obs_gaps": True, "obs_slots": "lanes", "step_length": 0.1,
+       "vehicle": asdict(MODEL)}
+
+
+def road_info(curve_radius: float | None = None, n: int = 600, start_s: float = 20.0, goal_s: float = 250.0) -> dict:
+    """A RoadInfo dict: a straight centre line along +x, or an arc of ``curve_radius`` m bending left."""
+    s = np.arange(n) * SPACING
+    if curve_radius is None:
+        centre = np.stack([s, np.zeros(n)], axis=1)
+    else:
+        a = s / curve_radius
+        centre = np.stack([curve_radius * np.sin(a), curve_radius * (1 - np.cos(a))], axis=1)
+    return {"centre": centre.tolist(), "centre_spacing": SPACING, "num_lanes": LANES, "lane_width": LANE_W,
+            "goal_s": goal_s, "start_s": start_s}
+
+
+def obs_at(model: IntentionModel, s: float, d: float, v: float, err: float = 0.0, traffic: Traffic | None = None,
+           steer: float = 0.0, accel: float = 0.0) -> np.ndarray:
+    """The env's observation of an ego at route coordinates (s, d) with heading error ``err``."""
+    road, lay = model.road, model.lay
+    x, y, _ = road.point_at(s, d)
+    i = int(round(s / SPACING))
+    psi = float(road.heading[i]) + err
+    lane = road.lane_of(d)
+    frame = EgoFrame(x, y, psi, v, steer * MODEL.max_steer, accel, s, d, d - road.lane_offset(lane), err,
+                     model.goal_s)
+    empty = Traffic([], [], [], [], [], [], [], [], [])
+    return kinematic_obs(frame, traffic or empty, road, 6, MODEL.max_speed, MODEL.max_steer, model.goal_distance,
+                         lay.gaps, MODEL.length, MODEL.width, lay.slots)
+
+
+def straight() -> IntentionModel:
+    return IntentionModel.from_scene(road_info(), ENV)
+
+
+def test_zero_steer_zero_accel_drives_a_straight_line_of_speed_times_horizon() -> None:
+    model = straight()
+    v = 6.0
+    obs = obs_at(model, s=50.0, d=model.road.lane_offset(1), v=v)
+    r = model.roll(lambda o: np.zeros(2), obs, np.zeros(2), steps=20, every=1)
+    assert r.end == "horizon" and len(r.xy) == 21
+    assert r.xy[0] == pytest.approx([50.0, model.road.lane_offset(1)], abs=1e-4)  # starts at the ego
+    assert np.allclose(r.xy[:, 1], r.xy[0, 1], atol=1e-9)  # no lateral motion
+    assert r.xy[-1, 0] - r.xy[0, 0] == pytest.approx(v * 2.0, rel=1e-6)  # speed x 2 s
+    assert np.allclose(np.diff(r.xy[:, 0]), v * 0.1)
+    assert np.allclose(r.speed, v)
+
+
+def test_the_path_follows_the_env_bicycle_model_with_the_policys_actions() -> None:
+    model = straight()
+    obs = obs_at(model, s=40.0, d=0.0, v=4.0)
+    calls: list[np.ndarray] = []
+
+    def policy(o: np.ndarray) -> np.ndarray:  # the action depends on what the policy sees: speed and offset
+        calls.append(o)
+        return np.array([0.3 - 0.2 * o[3], 0.5 - o[0]])
+
+    r = model.roll(policy, obs, np.array([0.2, 0.4]), steps=12, every=1)
+    x, y, psi, v = float(r.xy[0, 0]), float(r.xy[0, 1]), float(r.heading[0]), float(r.speed[0])
+    assert (x, y, psi, v) == pytest.approx((40.0, 0.0, 0.0, 4.0), abs=1e-5)  # the state the observation encodes
+    for k, (steer, accel) in enumerate(r.actions):
+        x, y, psi, v = bicycle_step(x, y, psi, v, MODEL.steer_angle(steer), MODEL.acceleration(accel), 0.1, MODEL)
+        assert r.xy[k + 1] == pytest.approx([x, y], abs=1e-9)
+        assert r.heading[k + 1] == pytest.approx(psi) and r.speed[k + 1] == pytest.approx(v)
+    assert r.actions[0] == pytest.approx([0.2, 0.4])  # the gate's proposal first
+    assert len(calls) == 11  # then pi at every later point but the last
+    # what the policy saw at point k is the env's observation of the rolled ego
+    s3, d3, _ = model.road.project(*r.xy[3])
+    want = obs_at(model, s3, d3, r.speed[3], err=r.heading[3], steer=r.actions[2][0], accel=r.actions[2][1])
+    assert r.obs[3] == pytest.approx(want, abs=1e-5)
+    assert r.xy[-1, 1] > 0.1  # steering left: the path bends left
+
+
+def test_held_actions_between_decisions_and_du_points_only_where_the_policy_decided() -> None:
+    model = straight()
+    obs = obs_at(model, s=40.0, d=0.0, v=5.0)
+    seen = []
+    r = model.roll(lambda o: seen.append(1) or np.array([0.0, 0.1 * len(seen)]), obs, np.zeros(2), steps=20, every=4)
+    assert len(seen) == 4 and r.decided == [0, 4, 8, 12, 16]
+    for k0 in r.decided:  # the action is held for `every` steps
+        assert np.allclose(r.actions[k0:k0 + 4], r.actions[k0])
+    assert du_indices(r.decided, 4) == [4, 8, 12, 16]
+    assert du_indices(r.decided, 2) == [4, 16] and du_indices(r.decided, 0) == []
+    assert du_indices([0, 1, 2, 3, 4, 5, 6, 7, 8, 9], 4) == [1, 4, 6, 9]
+
+
+def test_on_a_curve_the_zero_steer_path_leaves_the_lane_and_ends_off_the_road() -> None:
+    model = IntentionModel.from_scene(road_info(curve_radius=40.0), ENV)
+    obs = obs_at(model, s=60.0, d=model.road.lane_offset(2), v=10.0)  # leftmost lane, the road bends left
+    ego = ego_from_obs(obs, model.road, model.lay, model.goal_s, model.goal_distance)
+    x, y, _ = model.road.point_at(60.0, model.road.lane_offset(2))
+    assert (ego.x, ego.y, ego.v) == pytest.approx((x, y, 10.0), abs=1e-4)  # the pose the observation encodes
+    r = model.roll(lambda o: np.zeros(2), obs, np.zeros(2), steps=30, every=1)
+    assert r.end == "off_road" and len(r.xy) < 31
+    s_end, d_end, _ = model.road.project(*r.xy[-1])
+    assert abs(d_end) > model.road.half_width  # it stops at the first point off the road
+
+
+def test_the_goal_line_ends_the_path() -> None:
+    model = straight()
+    obs = obs_at(model, s=model.goal_s - 3.0, d=0.0, v=8.0)
+    r = model.roll(lambda o: np.zeros(2), obs, np.zeros(2), steps=20, every=1)
+    assert r.end == "goal" and len(r.xy) == 5  # 3 m at 0.8 m per step: the 4th step crosses
+
+
+def test_traffic_is_read_back_from_the_observation_and_keeps_its_speed_along_its_lane() -> None:
+    model = IntentionModel.from_scene(road_info(curve_radius=150.0), ENV)
+    road = model.road
+    cars = [(70.0, 1, 7.0), (45.0, 1, 8.0), (62.0, 2, 5.0)]  # (s, lane, speed): ahead, behind, left ahead
+    xs, ys, hs = [], [], []
+    for s, lane, _ in cars:
+        x, y, h = road.point_at(s, road.lane_offset(lane))
+        xs.append(x)
+        ys.append(y)
+        hs.append(h)
+    tr = Traffic(["a", "b", "c"], xs, ys, hs, [c[2] for c in cars], [4.5, 12.0, 4.5], [1.8, 2.5, 1.8],
+                 [c[1] for c in cars], ["passenger", "bus", "passenger"])
+    obs = obs_at(model, s=55.0, d=road.lane_offset(1), v=6.0, traffic=tr)
+    ego = ego_from_obs(obs, road, model.lay, model.goal_s, model.goal_distance)
+    got = traffic_from_obs(obs, ego, road, model.lay)
+    got_by_s = sorted(got, key=lambda v: v.s)
+    for v, (s, lane, speed), length in zip(got_by_s, sorted(cars), [12.0, 4.5, 4.5]):  # by s: 45, 62, 70
+        # centres from bumper gaps on a curve: the chord along the ego's heading, a few cm off the arc
+        assert (v.s, v.lane, v.speed, v.length) == pytest.approx((s, lane, speed, length), abs=0.15)
+    assert all(abs(v.d - road.lane_offset(v.lane)) < 0.05 for v in got)
+    later = predict_traffic(got, road, 2.0)
+    for i, v in enumerate(got):  # 2 s later: speed x 2 s further along the road, same lateral offset
+        s2, d2, _ = road.project(later.x[i], later.y[i])
+        assert s2 == pytest.approx(v.s + 2.0 * v.speed, abs=0.05) and d2 == pytest.approx(v.d, abs=0.02)
+
+
+def test_the_rolled_observation_sees_a_slower_leader_come_nearer() -> None:
+    model = straight()
+    lane = model.road.lane_offset(1)
+    leader = Traffic(["a"], [80.0], [lane], [0.0], [5.0], [4.5], [1.8], [1], ["passenger"])
+    obs = obs_at(model, s=60.0, d=lane, v=9.0, traffic=leader)
+    r = model.roll(lambda o: np.zeros(2), obs, np.zeros(2), steps=20, every=4)
+    gaps = [r.obs[k][12 + 1] * 30.0 for k in r.decided]  # block 0: the leader in the ego's lane, bumper gap
+    want = [20.0 - 4.5 - 4.0 * 0.1 * k for k in r.decided]  # closing at 9 - 5 = 4 m/s
+    assert gaps == pytest.approx(want, abs=1e-3)
+    assert [r.obs[k][12 + 3] * 10.0 for k in r.decided] == pytest.approx([-4.0] * 5, abs=1e-4)  # relative speed
+
+
+def test_planner_scores_du_along_the_path_without_touching_the_agents_draws() -> None:
+    from hiril.agents import make_agent
+
+    model = straight()
+    obs = obs_at(model, s=50.0, d=0.0, v=5.0)
+    agent = make_agent("hiril", obs.shape, 2)
+    before = (agent.rng_fast.bit_generator.state, agent.rng_act.bit_generator.state, agent.gen_act.get_state())
+    planner = IntentionPlanner(agent, steps=20, every=4, du_points=4, seed=0)
+    it = planner.plan("sim-0", 0, road_info(), ENV, obs, np.array([0.1, 0.2], np.float32), du_rl=0.7)
+    assert it is not None and planner.du_rolled
+    assert it.du_at == [0, 4, 8, 12, 16] and it.du[0] == 0.7 and all(d >= 0 and math.isfinite(d) for d in it.du)
+    assert len(it.path) == 21 and it.dt == 0.1 and it.every == 4
+    after = (agent.rng_fast.bit_generator.state, agent.rng_act.bit_generator.state, agent.gen_act.get_state())
+    assert before[0] == after[0] and before[1] == after[1] and bool((before[2] == after[2]).all())
+    # a worker whose env the intention cannot roll is refused with the reason, once per episode
+    bev = {**ENV, "obs": "bev"}
+    assert planner.plan("sim-1", 0, road_info(), bev, obs, np.zeros(2), 0.0) is None
+    assert "kinematic" in planner.refused["sim-1"]
+    # an agent without the critic mirror (td3): the whole path carries the gate's DU
+    td3 = IntentionPlanner(make_agent("td3", obs.shape, 2), steps=10, every=2, du_points=4)
+    got = td3.plan("sim-0", 0, road_info(), ENV, obs, np.zeros(2), du_rl=0.0)
+    assert got is not None and got.du_at == [0] and not td3.du_rolled
+
+
+@pytest.mark.parametrize("bad, what", [
+    ({"obs": "kinematic"}, "env layout"),
+    ({**ENV, "obs_slots": "lanes", "k_nearest": 4}, "k_nearest"),
+    ({**ENV, "step_length": 0.0}, "unusable"),
+])
+def test_unusable_layouts_are_refused_with_the_reason(bad: dict, what: str) -> None:
+    with pytest.raises(ValueError, match=what):
+        EnvLayout.from_dict(bad)
+
+
+def test_unusable_roads_are_refused() -> None:
+    with pytest.raises(ValueError, match="RoadInfo"):
+        road_from_info({"centre": [[0, 0]], "centre_spacing": 0.5, "num_lanes": 2, "lane_width": 3.2})
+    with pytest.raises(ValueError, match="not a RoadInfo"):
+        road_from_info({"centre": [[0, 0], [1, 0]]})
+    with pytest.raises(ValueError, match="goal_s"):
+        IntentionModel.from_scene({**road_info(), "goal_s": 10.0}, ENV)
+    model = straight()
+    with pytest.raises(ValueError, match="66 values"):
+        model.roll(lambda o: np.zeros(2), np.zeros(12, np.float32), np.zeros(2), 5, 1)
+
+
+def intention(**over: object) -> Intention:
+    d = {"sender": "gate-0", "worker": "sim-0", "episode": 1, "step": 5, "dt": 0.1, "path": [[0.0, 0.0], [1.0, 0.1]],
+         "du": [0.2, 0.3], "du_at": [0, 1], "tau": 0.1} | over
+    return Intention(**d)  # type: ignore[arg-type]
+
+
+def test_intention_message_round_trips() -> None:
+    got = Decoder(Intention).decode(encode(intention(every=4, end="goal")))
+    assert isinstance(got, Intention) and got.path == [[0.0, 0.0], [1.0, 0.1]] and got.end == "goal"
+
+
+@pytest.mark.parametrize("over, reason", [
+    ({"path": []}, Reject.OUT_OF_RANGE),
+    ({"path": [[0.0, 0.0, 0.0]]}, Reject.OUT_OF_RANGE),
+    ({"path": [[0.0, 0.0]] * 257, "du": [0.0], "du_at": [0]}, Reject.OUT_OF_RANGE),
+    ({"path": [[0.0, float("nan")], [1.0, 0.0]]}, Reject.NON_FINITE),
+    ({"du_at": [1, 0]}, Reject.OUT_OF_RANGE),
+    ({"du_at": [0, 2]}, Reject.OUT_OF_RANGE),
+    ({"du": [0.2]}, Reject.OUT_OF_RANGE),
+    ({"du": [0.2, -0.1]}, Reject.OUT_OF_RANGE),
+    ({"du": [0.2, float("inf")]}, Reject.NON_FINITE),
+    ({"tau": float("nan")}, Reject.NON_FINITE),
+    ({"dt": 0.0}, Reject.OUT_OF_RANGE),
+    ({"every": 0}, Reject.OUT_OF_RANGE),
+])
+def test_bad_intentions_are_rejected_with_the_reason(over: dict, reason: Reject) -> None:
+    got = Decoder(Intention).decode(msgspec.msgpack.encode(msgspec.structs.asdict(intention()) | over
+                                                           | {"t": "intention"}))
+    assert isinstance(got, Rejected) and got.reason is reason, got
