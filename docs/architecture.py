@@ -25,13 +25,14 @@ FLOWS: list[tuple[str, str, str, str]] = [
     ("learner", "gate", "weights_blob", "weights (get)"),
     ("learner", "gate", "learner_progress", "LearnerProgress"),
     ("gate", "station", "roster", "Roster"),
+    ("gate", "station", "intention", "Intention"),
     ("any", "any", "metrics", "Metrics"),
     ("any", "any", "alive", "liveliness"),
 ]
 """(writer, reader, Keys method, payload). Subscriptions to many keys (obs_all, ...) are the same keys."""
 
 WILDCARDS = {"all", "obs_all", "station_input_all", "station_status_all", "transitions_all", "metrics_all",
-             "alive_all"}
+             "alive_all", "intention_all"}
 """Keys methods that are subscriptions over keys already drawn, or the run's whole tree."""
 
 BOXES = {  # name: (x, y, label)
