@@ -29,6 +29,17 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from hiril.env.city import (
+    CITY_OBS_SIZE,
+    CityRoute,
+    build_city_route,
+    city_obs,
+    city_road_info,
+    city_step_state,
+    off_route,
+    signal_states,
+    static_extra,
+)
 from hiril.env.collision import box_corners, boxes_overlap
 from hiril.env.kinematics import VehicleModel, bicycle_step
 from hiril.env.observation import (
@@ -43,7 +54,7 @@ from hiril.env.observation import (
 from hiril.env.raster import build_raster
 from hiril.env.render import EGO_COLOUR, VCLASS_COLOURS, TopDownRenderer
 from hiril.env.reward import TERMS, RewardConfig, reward_terms
-from hiril.env.road import load_additional, load_road
+from hiril.env.road import VehicleType, load_additional, load_road
 from hiril.env.scenario import ScenarioError, load_scenario
 from hiril.env.scene import EgoState, RoadInfo, Scene, VehicleState
 from hiril.env.sumo_sim import BACKENDS, EGO_ID, SumoSim, base_type
@@ -141,30 +152,55 @@ class DriveEnv(gym.Env):
             cfg = EnvConfig(**{**cfg.__dict__, **overrides})
         self.cfg, self.obs_mode, self.render_mode = cfg, obs, render_mode
         self.spec_ = spec = load_scenario(scenario)
-        self.vtypes, routes = load_additional(spec.additional)
-        self._check_spec(routes)
-        self.road = load_road(spec.network, routes[spec.route])
-        self._route_edges = routes[spec.route]
+        self.city: CityRoute | None = None
+        """City specs (hiril.env.city): the route through the network; None on the paper's road."""
+        if spec.city is None:
+            self.vtypes, routes = load_additional(spec.additional)
+            self._check_spec(routes)
+            self.road = load_road(spec.network, routes[spec.route])
+            self._route_edges = routes[spec.route]
+        else:
+            self.vtypes, _ = load_additional(spec.additional)
+            self._check_spec({spec.route: []})
+            self.city = build_city_route(spec)
+            self.road = self.city.road
+            self._route_edges = list(self.city.lanes.edges)
+        self.obs_version = "paper" if spec.city is None else spec.city.observation
+        """Which observation layout this env gives: "paper" (S0-S5's) or a city version such as "city-v1"."""
         if cfg.ego_placement == "moveTo" and len(self._route_edges) != 1:
             raise ValueError(f"EnvConfig.ego_placement='moveTo' needs a single-edge route; {spec.path} route "
                              f"{spec.route!r} has {len(self._route_edges)} edges: use 'moveToXY'")
-        self._check_lanes()
+        if spec.city is None:
+            self._check_lanes()
         self.model = cfg.vehicle
         self.max_steps = int(round((cfg.time_limit_s or spec.time_limit_s) / cfg.step_length))
         self.action_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
         self._bev: BevRasteriser | None = None
         if obs == "kinematic":
-            self.observation_space = gym.spaces.Box(*OBS_BOUNDS["kinematic"], (kinematic_size(cfg.k_nearest),),
-                                                    np.float32)
+            size = kinematic_size(cfg.k_nearest) if self.city is None else CITY_OBS_SIZE
+            if self.city is not None and (cfg.obs_slots != "lanes" or not cfg.obs_gaps):
+                raise ValueError(f"{spec.path}: the city observation ({self.obs_version}) has lane-role blocks with "
+                                 "gaps only: use EnvConfig(obs_slots='lanes', obs_gaps=True) (the defaults)")
+            self.observation_space = gym.spaces.Box(*OBS_BOUNDS["kinematic"], (size,), np.float32)
         else:
-            self._bev = BevRasteriser(build_raster(self.road), cfg.bev_size, cfg.bev_resolution, cfg.bev_ego_row,
-                                      self.model.max_speed, self.model.length, self.model.width)
+            bev_cls = BevRasteriser
+            if self.city is not None:
+                from hiril.env.city_raster import CityBevRasteriser as bev_cls  # noqa: N813
+            self._bev = bev_cls(self._build_raster(), cfg.bev_size, cfg.bev_resolution, cfg.bev_ego_row,
+                                self.model.max_speed, self.model.length, self.model.width)
             self.observation_space = gym.spaces.Box(*OBS_BOUNDS["bev"], self._bev.shape, np.float32)
         self._renderer: TopDownRenderer | None = None
         self._lengths = {k: v.length for k, v in self.vtypes.items()}
         self._sim: SumoSim | None = SumoSim(spec, cfg.step_length, cfg.context_range_m, cfg.backend)
         self.backend = self._sim.backend  # "libsumo" or "traci"
         self._reset_done = False
+
+    def _build_raster(self):  # noqa: ANN202 - RoadRaster
+        if self.city is None:
+            return build_raster(self.road)
+        from hiril.env.city_raster import build_city_raster
+
+        return build_city_raster(self.city, self.spec_.network)
 
     def _check_spec(self, routes: dict[str, list[str]]) -> None:
         spec = self.spec_
@@ -195,23 +231,44 @@ class DriveEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
         sim = self._require_sim()
-        ego_p, others = sample_placements(self.spec_, self.vtypes, self.road.num_lanes, self.np_random)
-        sim.reset(ego_p, self.model.length, others, self._lengths)
-        d0 = self.road.lane_offset(ego_p.lane)
+        if self.city is None:
+            ego_p, others = sample_placements(self.spec_, self.vtypes, self.road.num_lanes, self.np_random)
+            sim.reset(ego_p, self.model.length, others, self._lengths)
+            d0 = self.road.lane_offset(ego_p.lane)
+        else:
+            d0, ego_p = self._reset_city(sim)
         self._x, self._y, self._psi = self.road.point_at(ego_p.s, d0)
         self._v, self._steer, self._steer_cmd, self._accel_cmd = ego_p.speed, 0.0, 0.0, 0.0
         self._s, self._d, self._idx = self.road.project(self._x, self._y)
         self._start_s, self._goal_s = self._s, self._s + self.spec_.goal_distance_m
         if self._goal_s > self.road.length:
             raise ScenarioError(f"{self.spec_.path}: field 'goal_distance_m' puts the goal beyond the route end")
-        self._t_step, self._clipped = 0, 0
+        self._t_step, self._clipped, self._red_runs = 0, 0, 0
         self._static_ids: list[str] | None = None
         self._traffic = self._read_traffic()
+        self._city_state = None if self.city is None else city_step_state(
+            self.city, self._require_sim().signal_state, self._idx, self._s, self._d)
         self._road_info: RoadInfo | None = None
+        self._city_extra: dict[str, Any] | None = None
         self._reset_done = True
         info = self._info(dict.fromkeys(TERMS, 0.0), False, None, False, False, False)
         info.update(scenario=self.spec_.name, seed=seed)
         return self._observe(), info
+
+    def _reset_city(self, sim: SumoSim) -> tuple[float, Any]:
+        """City reset: the ego's start from the spec, then a demand start time and a SUMO seed, both from the
+        env's generator; returns (the ego lane's offset d, the ego's placement)."""
+        assert self.city is not None
+        spec, rng = self.spec_, self.np_random
+        ego_p, _ = sample_placements(spec, self.vtypes, 1 + spec.ego.lane, rng)
+        demand = spec.city.demand
+        begin = float(rng.integers(int(demand.begin_s[0]), int(demand.begin_s[1]) + 1)) if demand else 0.0
+        sumo_seed = int(rng.integers(0, 2**31 - 1))
+        first = self.city.segments[0]
+        col = first.sumo_index.index(spec.ego.lane)
+        sim.reset_city(ego_p, self.model.length, self._route_edges, first.lanes[col], begin, sumo_seed)
+        self._episode_begin, self._sumo_seed = begin, sumo_seed
+        return float(self.city.lanes.lane_d[self.city.index(ego_p.s), col]), ego_p
 
     def _command(self, action: Any) -> tuple[float, float]:
         """(steer, accel) commands of one action: NaN/inf -> ValueError, out of range -> clipped."""
@@ -261,27 +318,39 @@ class DriveEnv(gym.Env):
         self._s, self._d, self._idx = self.road.project(self._x, self._y, self._idx)
         steer_change = steer_cmd - self._steer_cmd
         self._steer, self._steer_cmd, self._accel_cmd = delta, steer_cmd, accel_cmd
-        lane = self.road.lane_of(self._d)
-        if self.cfg.ego_placement == "moveTo":
+        if self.city is not None:
+            self._step_city_ego(sim)
+        elif self.cfg.ego_placement == "moveTo":
+            lane = self.road.lane_of(self._d)
             sim.move_ego_on_lane(self._route_edges[0], lane, self._s, self._v, m.length, self.road.length,
                                  self.cfg.step_length)
         else:
-            sim.move_ego(self._x, self._y, self._psi, self._v, m.length, lane)
+            sim.move_ego(self._x, self._y, self._psi, self._v, m.length, self.road.lane_of(self._d))
         sim.step()
         self._t_step += 1
         self._traffic = self._read_traffic()
         partner = self._collision_partner(sim)
         collision = partner is not None
-        # off the road sideways, or off either end of the route (e.g. after a U-turn)
-        off_road = abs(self._d) > self.road.half_width or not 0.0 <= self._s <= self.road.length
+        if self.city is None:
+            # off the road sideways, or off either end of the route (e.g. after a U-turn)
+            off_road = abs(self._d) > self.road.half_width or not 0.0 <= self._s <= self.road.length
+        else:
+            off_road = off_route(self.city, self._s, self._d, self._x, self._y)
+            before = self._city_state
+            self._city_state = city_step_state(self.city, self._require_sim().signal_state, self._idx, self._s, self._d)
+            sig = before["signal"]
+            if sig is not None and s_prev < sig.stop_s <= self._s and before["signal_state"] in "rRu":
+                self._red_runs += 1
         goal = self._s >= self._goal_s
         terminated = collision or off_road or goal
         truncated = (not terminated) and self._t_step >= self.max_steps
-        terms = reward_terms(self.cfg.reward, self._s - s_prev, self._lane_offset(), self.road.lane_width,
+        terms = reward_terms(self.cfg.reward, self._s - s_prev, self._lane_offset(), self._lane_width(),
                              self._heading_error(), steer_change, self.cfg.step_length, goal, collision, off_road)
         info = self._info(terms, collision, partner, off_road, goal, truncated)
         if len(pieces) > 1:
             info["applied_action"] = mean_cmd
+        if self.city is not None:
+            info["red_lights_run"] = self._red_runs
         return self._observe(), float(sum(terms.values())), terminated, truncated, info
 
     def _info(self, terms: dict[str, float], collision: bool, partner: str | None, off_road: bool, goal: bool,
@@ -305,8 +374,30 @@ class DriveEnv(gym.Env):
             raise RuntimeError("this DriveEnv is closed; create a new one")
         return self._sim
 
+    def _step_city_ego(self, sim: SumoSim) -> None:
+        """moveToXY onto the ego's route (keepRoute=1), with the SUMO lane index of its column as the hint."""
+        assert self.city is not None
+        k, col = self.city.column(self._s, self._d)
+        seg = self.city.segments[k]
+        sim.move_ego(self._x, self._y, self._psi, self._v, self.model.length, seg.sumo_index[col], keep_route=1)
+
     def _lane_offset(self) -> float:
+        if self.city is not None:
+            return self._d - float(self.city.lanes.lane_d[self._idx, self.city.lanes.column_of(self._idx, self._d)])
         return self._d - self.road.lane_offset(self.road.lane_of(self._d))
+
+    def _lane_width(self) -> float:
+        if self.city is None:
+            return self.road.lane_width
+        return self.city.lane_width(self._s, self.city.lanes.column_of(self._idx, self._d))
+
+    def _vtype(self, type_id: str) -> VehicleType:
+        """A vType by id: the spec's additional file, else (a city demand's own types) asked of SUMO once."""
+        vt = self.vtypes.get(type_id)
+        if vt is None:
+            length, width, vclass = self._require_sim().vtype_size(type_id)
+            vt = self.vtypes[type_id] = VehicleType(type_id, vclass, length, width, 0.0)
+        return vt
 
     def _heading_error(self) -> float:
         return (self._psi - float(self.road.heading[self._idx]) + math.pi) % (2 * math.pi) - math.pi
@@ -316,7 +407,7 @@ class DriveEnv(gym.Env):
         ctx.pop(EGO_ID, None)
         ids = list(ctx)
         if ids != self._static_ids:  # per-vehicle static data, rebuilt only when the set changes
-            types = [self.vtypes[base_type(v[0x4F])] for v in ctx.values()]  # sizes are the type's
+            types = [self._vtype(base_type(v[0x4F])) for v in ctx.values()]  # sizes are the type's
             self._static_ids = ids
             self._static = ([vt.length for vt in types], [vt.width for vt in types], [vt.vclass for vt in types])
         length, width, vclass = self._static
@@ -360,7 +451,17 @@ class DriveEnv(gym.Env):
 
     def _observe(self) -> np.ndarray:
         if self._bev is not None:
+            if self.city is not None:
+                return self._bev.city(self._x, self._y, self._psi, self._v, self._goal_s, self._traffic,
+                                      signal_states(self.city, self._require_sim().signal_state, self._s))
             return self._bev(self._x, self._y, self._psi, self._v, self._goal_s, self._traffic)
+        if self.city is not None:
+            arr = self._traffic.arrays()
+            sd = self.road.project_many(np.stack([arr.x, arr.y], axis=1), stride=4)
+            return city_obs(self.city, self._x, self._y, self._psi, self._v, self._steer, self._accel_cmd, self._s,
+                            self._d, self._heading_error(), self._goal_s, self.spec_.goal_distance_m, self._traffic,
+                            sd, self._city_state["signal_state"], self.model.max_speed, self.model.max_steer,
+                            self.model.length, self.model.width)
         ego = EgoFrame(self._x, self._y, self._psi, self._v, self._steer, self._accel_cmd, self._s, self._d,
                        self._lane_offset(), self._heading_error(), self._goal_s)
         return kinematic_obs(ego, self._traffic, self.road, self.cfg.k_nearest, self.model.max_speed,
@@ -374,21 +475,38 @@ class DriveEnv(gym.Env):
             raise RuntimeError("call reset() before scene()")
         tr = self._traffic
         arr = tr.arrays()
-        s_o, d_o = self.road.project_many(np.stack([arr.x, arr.y], axis=1))
+        s_o, d_o = self.road.project_many(np.stack([arr.x, arr.y], axis=1), stride=16 if self.city is None else 4)
         dist2 = (arr.x - self._x) ** 2 + (arr.y - self._y) ** 2
         others = [VehicleState(id=tr.ids[k], x=tr.x[k], y=tr.y[k], heading=tr.heading[k], speed=float(tr.speed[k]),
                                length=tr.length[k], width=tr.width[k], lane_index=int(tr.lane[k]), vclass=tr.vclass[k],
                                s=float(s_o[k]), d=float(d_o[k]))
                   for k in np.argsort(dist2, kind="stable").tolist()]
-        lane = self.road.lane_of(self._d)
+        lane = self.road.lane_of(self._d) if self.city is None else self._city_state["column"]
         ego = EgoState(x=self._x, y=self._y, heading=self._psi, speed=self._v, length=self.model.length,
                        width=self.model.width, lateral_offset=self._lane_offset(), lane_index=lane,
                        distance_along_route=self._s, steer=self._steer, d=self._d, heading_error=self._heading_error())
+        extra: dict[str, Any] = {}
+        if self.city is not None:
+            st = self._city_state
+            sig = st["signal"]
+            extra = {"city_road": self._city_road_extra(), "city": {
+                "segment": st["segment"], "column": st["column"],
+                "signal": None if sig is None else {"tls": sig.tls, "link": sig.link, "stop_s": sig.stop_s,
+                                                    "state": st["signal_state"], "junction": sig.segment},
+                "red_lights_run": self._red_runs}}
         return Scene(t=self._t_step * self.cfg.step_length, step=self._t_step, scenario=self.spec_.name, ego=ego,
                      others=others, road=self._road_info_cached(), goal_distance=self._goal_s - self._s,
-                     distance_travelled=self._s - self._start_s, dt=self.cfg.step_length)
+                     distance_travelled=self._s - self._start_s, dt=self.cfg.step_length, extra=extra)
+
+    def _city_road_extra(self) -> dict[str, Any]:
+        if self._city_extra is None:
+            assert self.city is not None
+            self._city_extra = static_extra(self.city, 0.0, self.road.length)
+        return self._city_extra
 
     def _road_info_cached(self) -> RoadInfo:
+        if self._road_info is None and self.city is not None:
+            self._road_info = city_road_info(self.city, self._start_s, self._goal_s)
         if self._road_info is None:
             r = self.road
             lo, hi = max(self._start_s - 20.0, 0.0), min(self._goal_s + 40.0, r.length)
@@ -415,7 +533,10 @@ class DriveEnv(gym.Env):
         boxes = [(tr.x[k], tr.y[k], tr.heading[k], tr.length[k], tr.width[k],
                   VCLASS_COLOURS.get(tr.vclass[k], (200, 200, 200))) for k in range(len(tr))]
         boxes.append((self._x, self._y, self._psi, self.model.length, self.model.width, EGO_COLOUR))
-        return self.renderer.draw(boxes)
+        if self.city is None:
+            return self.renderer.draw(boxes)
+        return self.renderer.draw(boxes, signal_states(self.city, self._require_sim().signal_state, self._s,
+                                                       behind_m=1e9, ahead_m=1e9))
 
     @property
     def renderer(self) -> TopDownRenderer:
@@ -424,10 +545,13 @@ class DriveEnv(gym.Env):
             raise RuntimeError("call reset() before render()")
         if self._renderer is None:
             spec = self.spec_
-            raster = self._bev.raster if self._bev is not None else build_raster(self.road)
+            raster = self._bev.raster if self._bev is not None else self._build_raster()
             lo = max(spec.ego.s[0] - 15.0, 0.0)
             hi = min(spec.ego.s[1] + spec.goal_distance_m + 15.0, self.road.length)
-            self._renderer = TopDownRenderer(self.road, raster, lo, hi, self._goal_s)
+            if self.city is not None:  # the route from its start to past the goal, and the streets around it
+                lo, hi = 0.0, min(spec.ego.s[1] + spec.goal_distance_m + 30.0, self.road.length)
+            margin = 6.0 if self.city is None else 30.0  # city: the streets around the route too
+            self._renderer = TopDownRenderer(self.road, raster, lo, hi, self._goal_s, margin_m=margin)
         return self._renderer
 
     def close(self) -> None:

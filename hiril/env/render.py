@@ -17,6 +17,9 @@ GRASS = (86, 125, 70)
 ASPHALT = (70, 70, 74)
 MARKING = (235, 235, 235)
 GOAL = (220, 40, 40)
+JUNCTION = (92, 92, 98)
+SIGNAL_COLOURS = {1: (40, 200, 60), 2: (250, 200, 30), 3: (230, 30, 30)}
+"""Stop-line colours by signal code (hiril.env.city_raster.signal_code): green, yellow, red."""
 EGO_COLOUR = (0, 150, 255)
 VCLASS_COLOURS = {"passenger": (225, 225, 225), "truck": (235, 150, 40), "bus": (240, 215, 50),
                   "motorcycle": (205, 70, 205)}
@@ -32,26 +35,44 @@ class TopDownRenderer:
         hw = road.half_width + margin_m
         lo, hi = pts.min(axis=0) - hw, pts.max(axis=0) + hw
         res = raster.resolution
-        self.r0 = int((lo[1] - raster.y0) / res)
-        self.r1 = int((hi[1] - raster.y0) / res)
-        self.c0 = int((lo[0] - raster.x0) / res)
-        self.c1 = int((hi[0] - raster.x0) / res)
+        rows, cols = raster.drivable.shape
+        self.r0 = max(int((lo[1] - raster.y0) / res), 0)  # clamped: a wide margin stays inside the raster
+        self.r1 = min(int((hi[1] - raster.y0) / res), rows)
+        self.c0 = max(int((lo[0] - raster.x0) / res), 0)
+        self.c1 = min(int((hi[0] - raster.x0) / res), cols)
         drv = raster.drivable[self.r0:self.r1, self.c0:self.c1] > 0
         mrk = raster.markings[self.r0:self.r1, self.c0:self.c1] > 0
         s_map = raster.s[self.r0:self.r1, self.c0:self.c1]
         img = np.empty(drv.shape + (3,), np.uint8)
         img[:] = GRASS
         img[drv] = ASPHALT
+        junction = getattr(raster, "junction", None)  # city rasters (hiril.env.city_raster)
+        if junction is not None:
+            img[junction[self.r0:self.r1, self.c0:self.c1] > 0] = JUNCTION
         img[mrk] = MARKING
-        img[drv & (np.abs(s_map - goal_s) < 0.4)] = GOAL
+        img[drv & (np.abs(s_map - goal_s) < max(0.4, 0.6 * res))] = GOAL
         self.background = img
         rows, cols = np.meshgrid(np.arange(img.shape[0]), np.arange(img.shape[1]), indexing="ij")
         self.wx = raster.x0 + (cols + self.c0 + 0.5) * res  # world x of each pixel centre
         self.wy = raster.y0 + (rows + self.r0 + 0.5) * res
 
-    def draw(self, boxes: list[tuple[float, float, float, float, float, tuple[int, int, int]]]) -> np.ndarray:
-        """Image with ``boxes`` = [(x, y, heading, length, width, rgb), ...] drawn; row 0 is the top (north)."""
+    def draw(self, boxes: list[tuple[float, float, float, float, float, tuple[int, int, int]]],
+             signals: dict[tuple[str, int], str] | None = None) -> np.ndarray:
+        """Image with ``boxes`` = [(x, y, heading, length, width, rgb), ...] drawn; row 0 is the top (north).
+
+        ``signals`` (city rasters): (tls, link) -> SUMO state; each stop line is painted in its signal's colour."""
         img = self.background.copy()
+        if signals is not None:
+            from hiril.env.city_raster import signal_code
+
+            cols_total = self.raster.drivable.shape[1]
+            for tls, link, cells in getattr(self.raster, "stop_lines", ()):
+                colour = SIGNAL_COLOURS.get(signal_code(signals.get((tls, link))))
+                if colour is None:
+                    continue
+                r, c = cells // cols_total - self.r0, cells % cols_total - self.c0
+                ok = (r >= 0) & (r < img.shape[0]) & (c >= 0) & (c < img.shape[1])
+                img[r[ok], c[ok]] = colour
         res = self.raster.resolution
         for x, y, heading, length, width, colour in boxes:
             ext = 0.5 * math.hypot(length, width)

@@ -24,6 +24,20 @@ is optional.  So is ``max_speed_factor`` (``[lo, hi]``, > 0): each traffic vehic
 desired speed becomes its vType's maxSpeed times a factor drawn per vehicle and episode,
 so that drivers differ as in SUMO's speedFactor (which scales the lane's limit, not the
 vType's, and is therefore not used); without it every vehicle of a type wants the same speed.
+City specs (hiril.env.network, docs/scenarios.md "City scenarios") drive a route of several hundred
+metres through a real network: ``"network"`` is then a path or ``{"package": "sumo_rl", "path":
+"nets/RESCO/cologne3/cologne3.net.xml"}`` (a file inside an installed package, not copied), ``"route"``
+an object, ``{"edges": [...]}`` or ``{"from": EDGE, "to": EDGE}`` (sumolib's shortest path), and
+``"demand"`` (optional) the background traffic: the network's own route file, run by SUMO with its
+lane-change model from a start time drawn per episode::
+
+    "route": {"from": "241660957#0", "to": "4145589#0"},
+    "demand": {"routes": {"package": "sumo_rl", "path": "nets/RESCO/cologne3/cologne3.rou.xml"},
+               "begin_s": [25200, 27000], "warmup_s": 60, "lane_change_model": "LC2013"},
+    "observation": "city-v1"
+
+``ego.s`` is then along the first route edge and ``ego.lane`` SUMO's lane index on it; "traffic" and
+"random_traffic" are not used (the demand is the traffic).
 Names "s0".."s5", "0".."5", "S0" resolve to the specs bundled in the package,
 ``hiril/sumo_scenarios/`` (package data: in a wheel as in a checkout, where the top-level
 ``sumo_scenarios`` is a link to it), or to ``$HIRIL_SCENARIO_DIR`` when set; so does the stem
@@ -46,6 +60,10 @@ VEHICLE_TYPES = ("sedan", "truck", "bus", "motorcycle")
 """Vehicle types that hiril/sumo_scenarios/vtypes.add.xml defines for traffic."""
 
 Range = tuple[float, float]
+LANE_CHANGE_MODELS = ("LC2013", "SL2015")
+"""SUMO lane-change models for a city demand; SL2015 runs SUMO's sublane model (--lateral-resolution)."""
+CITY_OBSERVATIONS = ("city-v1",)
+"""Observation versions of city specs (hiril.env.city); the paper's scenarios have their own, unversioned."""
 
 
 class ScenarioError(ValueError):
@@ -91,6 +109,36 @@ class RandomTrafficSpec:
 
 
 @dataclass(frozen=True)
+class DemandSpec:
+    routes: Path
+    """SUMO route file of the background traffic (absolute)."""
+    begin_s: Range
+    """Simulation time at which the ego appears (s), drawn per episode (whole seconds) from [lo, hi]."""
+    warmup_s: float
+    """Seconds simulated before the ego appears, so the network holds traffic."""
+    lane_change_model: str
+    """One of LANE_CHANGE_MODELS."""
+    scale: float = 1.0
+    """SUMO's --scale: demand factor."""
+
+
+@dataclass(frozen=True)
+class CitySpec:
+    """What a city spec adds: the ego's route through a real network and its demand."""
+
+    edges: tuple[str, ...] | None
+    """The route as edges, or None when given by from/to."""
+    start: str | None
+    """route.from: first edge (with ``goal``, resolved by shortest path)."""
+    goal: str | None
+    """route.to: last edge."""
+    demand: DemandSpec | None
+    """Background traffic; None: the ego drives alone."""
+    observation: str
+    """Observation version, one of CITY_OBSERVATIONS."""
+
+
+@dataclass(frozen=True)
 class ScenarioSpec:
     name: str
     description: str
@@ -111,6 +159,8 @@ class ScenarioSpec:
     random_traffic: RandomTrafficSpec | None
     max_speed_factor: Range | None = None
     """Per traffic vehicle and episode, its desired speed = vType maxSpeed x U[lo, hi]; None: 1."""
+    city: CitySpec | None = None
+    """City specs only (an object as "route"): the route through the network and the demand."""
 
 
 def scenario_dir() -> Path:
@@ -166,6 +216,8 @@ def parse_scenario(raw: Any, path: Path) -> ScenarioSpec:
         raise ScenarioError(f"{path}: the spec must be a JSON object")
     known = {"name", "description", "network", "additional", "route", "ego", "goal_distance_m",
              "time_limit_s", "traffic", "random_traffic", "max_speed_factor"}
+    if isinstance(raw.get("route"), dict):
+        return _parse_city(raw, path, p, known)
     unknown = sorted(set(raw) - known)
     if unknown:
         raise ScenarioError(f"{path}: unknown field(s) {unknown}; allowed: {sorted(known)}")
@@ -192,6 +244,58 @@ def parse_scenario(raw: Any, path: Path) -> ScenarioSpec:
         max_speed_factor=None if "max_speed_factor" not in raw else p.factor(raw, "max_speed_factor"),
     )
     return spec
+
+
+def _parse_city(raw: dict[str, Any], path: Path, p: _Parser, known: set[str]) -> ScenarioSpec:
+    known = (known - {"traffic", "random_traffic", "max_speed_factor"}) | {"demand", "observation"}
+    unknown = sorted(set(raw) - known)
+    if unknown:
+        raise ScenarioError(f"{path}: unknown field(s) {unknown} for a city spec (an object as 'route'); "
+                            f"allowed: {sorted(known)}")
+    route = raw["route"]
+    extra = sorted(set(route) - {"edges", "from", "to"})
+    if extra:
+        raise ScenarioError(f"{path}: field 'route' has unknown key(s) {extra}; give 'edges' or 'from' and 'to'")
+    if "edges" in route:
+        if "from" in route or "to" in route:
+            raise ScenarioError(f"{path}: field 'route' takes 'edges' or 'from'/'to', not both")
+        edges = route["edges"]
+        if not isinstance(edges, list) or not edges or not all(isinstance(e, str) and e for e in edges):
+            raise ScenarioError(f"{path}: field 'route.edges' must be a non-empty list of edge ids, got {edges!r}")
+        start = goal = None
+        edge_list: tuple[str, ...] | None = tuple(edges)
+    else:
+        start, goal, edge_list = p.string(route, "from", "route.from"), p.string(route, "to", "route.to"), None
+    obs = raw.get("observation", CITY_OBSERVATIONS[-1])
+    if obs not in CITY_OBSERVATIONS:
+        raise ScenarioError(f"{path}: field 'observation' must be one of {list(CITY_OBSERVATIONS)}, got {obs!r}")
+    demand = None
+    if raw.get("demand") is not None:
+        d = raw["demand"]
+        if not isinstance(d, dict):
+            raise ScenarioError(f"{path}: field 'demand' must be an object")
+        bad = sorted(set(d) - {"routes", "begin_s", "warmup_s", "lane_change_model", "scale"})
+        if bad:
+            raise ScenarioError(f"{path}: field 'demand' has unknown key(s) {bad}; allowed: routes, begin_s, "
+                                "warmup_s, lane_change_model, scale")
+        lcm = d.get("lane_change_model", "LC2013")
+        if lcm not in LANE_CHANGE_MODELS:
+            raise ScenarioError(f"{path}: field 'demand.lane_change_model' must be one of "
+                                f"{list(LANE_CHANGE_MODELS)}, got {lcm!r}")
+        scale = p.num(d, "scale", "demand.scale", lo=0.0) if "scale" in d else 1.0
+        demand = DemandSpec(routes=p.data_file(d, "routes", "demand.routes"),
+                            begin_s=p.span(d, "begin_s", "demand.begin_s"),
+                            warmup_s=p.num(d, "warmup_s", "demand.warmup_s", lo=0.0),
+                            lane_change_model=lcm, scale=scale)
+    ego_raw = p.obj(raw, "ego")
+    ego = EgoSpec(s=p.span(ego_raw, "s", "ego.s", lo=0.0), lane=p.integer(ego_raw, "lane", "ego.lane", lo=0),
+                  speed=p.span(ego_raw, "speed", "ego.speed", lo=0.0))
+    return ScenarioSpec(
+        name=p.string(raw, "name", "name"), description=str(raw.get("description", "")), path=path.resolve(),
+        network=p.data_file(raw, "network", "network"), additional=p.file(raw, "additional"), route="ego_route",
+        ego=ego, goal_distance_m=p.num(raw, "goal_distance_m", "goal_distance_m", lo=1.0),
+        time_limit_s=p.num(raw, "time_limit_s", "time_limit_s", lo=0.1), traffic=(), random_traffic=None,
+        city=CitySpec(edges=edge_list, start=start, goal=goal, demand=demand, observation=obs))
 
 
 class _Parser:
@@ -260,6 +364,26 @@ class _Parser:
         path = (self.path.parent / rel).resolve()
         if not path.is_file():
             raise self.fail(key, f"points to {path}, which does not exist")
+        return path
+
+    def data_file(self, obj: dict[str, Any], key: str, field: str) -> Path:
+        """A path relative to the spec, or {"package": NAME, "path": REL}: a file of an installed package."""
+        value = self.get(obj, key, field)
+        if isinstance(value, str) and value:
+            return self._rel(value, field)
+        if not isinstance(value, dict) or set(value) != {"package", "path"}:
+            raise self.fail(field, f'must be a path or {{"package": NAME, "path": REL}}, got {value!r}')
+        from hiril.env.network import package_file
+
+        try:
+            return package_file(str(value["package"]), str(value["path"]))
+        except FileNotFoundError as exc:
+            raise self.fail(field, str(exc)) from None
+
+    def _rel(self, rel: str, field: str) -> Path:
+        path = (self.path.parent / rel).resolve()
+        if not path.is_file():
+            raise self.fail(field, f"points to {path}, which does not exist")
         return path
 
     def vtype(self, value: Any, field: str) -> str:

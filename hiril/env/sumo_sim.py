@@ -74,6 +74,34 @@ def sumo_command(spec: ScenarioSpec, step_length: float) -> list[str]:
     ]
 
 
+CITY_TELEPORT_S = 300
+"""City demand: a background vehicle stuck this long is teleported (SUMO's default), so a gridlock of real
+demand clears; the paper's scenarios never teleport."""
+SUBLANE_RESOLUTION_M = 0.8
+CITY_CLEAR_BEHIND_M = (60.0, 150.0)
+"""Before the ego is inserted, vehicles on its lane this far behind it (and 15 m ahead) are removed; the second
+range is tried, with the demand's vehicles still waiting to depart on the ego's first edge removed too, when
+SUMO refuses the insertion (a fast follower that could not stop, a car departing into the ego's place)."""
+"""--lateral-resolution when a city demand asks for SL2015 (SUMO's sublane model)."""
+
+
+def city_command(spec: ScenarioSpec, step_length: float, begin: float = 0.0, seed: int = 0) -> list[str]:
+    """SUMO options of a city spec: its network, the ego's vType, the demand's route file (its own vTypes,
+    SUMO's lane-change model), from simulation time ``begin`` with SUMO seed ``seed``."""
+    assert spec.city is not None
+    cmd = ["sumo", "-n", str(spec.network), "-a", str(spec.additional), "--step-length", f"{step_length}",
+           "--collision.action", "warn", "--collision.mingap-factor", "0", "--collision.check-junctions", "true",
+           "--no-step-log", "true", "--no-warnings", "true", "--seed", str(int(seed)), "--begin", f"{begin:.1f}"]
+    demand = spec.city.demand
+    if demand is None:
+        return [*cmd, "--time-to-teleport", "-1"]
+    cmd += ["-r", str(demand.routes), "--time-to-teleport", str(CITY_TELEPORT_S), "--ignore-route-errors", "true",
+            "--scale", f"{demand.scale}"]
+    if demand.lane_change_model == "SL2015":
+        cmd += ["--lateral-resolution", f"{SUBLANE_RESOLUTION_M}"]
+    return cmd
+
+
 def sumo_binary() -> tuple[str, str | None]:
     """(path of the ``sumo`` executable, its SUMO_HOME or None): the eclipse-sumo wheel's, else ``sumo`` on PATH.
 
@@ -198,7 +226,8 @@ class SumoSim:
         self.label: str | None = None  # the traci connection's label (backend "traci")
         self._proc: subprocess.Popen | None = None
         self._stderr: IO[bytes] | None = None
-        cmd = sumo_command(spec, step_length)
+        self.step_length = step_length
+        cmd = sumo_command(spec, step_length) if spec.city is None else city_command(spec, step_length)
         if backend == "libsumo" or (backend == "auto" and _LIBSUMO_OWNER is None):
             import libsumo  # first env construction is where libsumo gets imported
 
@@ -242,12 +271,61 @@ class SumoSim:
         api.vehicle.setLaneChangeMode(EGO_ID, 0)
         api.vehicle.subscribeContext(EGO_ID, CMD_GET_VEHICLE_VARIABLE, self.context_range_m, CONTEXT_VARS)
 
-    def move_ego(self, x: float, y: float, heading: float, speed: float, length: float, lane: int) -> None:
-        """Place the ego (centre x, y, heading rad) with moveToXY(keepRoute=2); SUMO uses the front bumper."""
+    def reset_city(self, ego: Placement, ego_length: float, edges: list[str], lane_id: str, begin: float,
+                   seed: int) -> None:
+        """City episode: reload SUMO at ``begin - warmup`` with SUMO seed ``seed``, simulate the warm-up,
+        clear the ego's start (vehicles on its lane within 30 m behind / 15 m ahead are removed) and
+        insert the ego on route ``edges`` (lane ``lane_id`` of the first edge, centre at ``ego.s``)."""
+        spec = self.spec
+        assert spec.city is not None
+        demand = spec.city.demand
+        warmup = demand.warmup_s if demand is not None else 0.0
+        api = self._api
+        api.load(city_command(spec, self.step_length, begin - warmup, seed)[1:])
+        for _ in range(int(round(warmup / self.step_length))):
+            api.simulationStep()
+        api.route.add("hiril_ego_route", edges)
+        front = ego.s + 0.5 * ego_length
+        for behind in CITY_CLEAR_BEHIND_M:  # a follower must be able to stop behind the standing ego
+            for vid in api.lane.getLastStepVehicleIDs(lane_id):
+                if front - ego_length - behind <= api.vehicle.getLanePosition(vid) <= front + 15.0:
+                    api.vehicle.remove(vid)
+            api.vehicle.add(EGO_ID, "hiril_ego_route", EGO_ID, depart="now", departLane=lane_id.rsplit("_", 1)[1],
+                            departPos=f"{front:.3f}", departSpeed="0")
+            api.simulationStep()
+            if EGO_ID in api.vehicle.getIDList():
+                break
+            api.vehicle.remove(EGO_ID)  # still pending: drop it and clear further back
+            for vid in api.simulation.getPendingVehicles():  # and the queue that departs where the ego starts
+                if tuple(api.vehicle.getRoute(vid))[:1] == (edges[0],):
+                    api.vehicle.remove(vid)
+        else:
+            raise RuntimeError(f"{spec.path}: SUMO refused to insert the ego on {lane_id} at {front:.1f} m; "
+                               "move 'ego.s' or pick another lane")
+        api.vehicle.setPreviousSpeed(EGO_ID, ego.speed)
+        api.vehicle.setSpeedMode(EGO_ID, 32)
+        api.vehicle.setLaneChangeMode(EGO_ID, 0)
+        api.vehicle.subscribeContext(EGO_ID, CMD_GET_VEHICLE_VARIABLE, self.context_range_m, CONTEXT_VARS)
+
+    def vtype_size(self, type_id: str) -> tuple[float, float, str]:
+        """(length, width, vClass) of a vType SUMO knows (a demand's own types)."""
+        vt = self._api.vehicletype
+        return vt.getLength(type_id), vt.getWidth(type_id), vt.getVehicleClass(type_id)
+
+    def signal_state(self, tls_id: str) -> str:
+        """The traffic light's current state string, one character per link (SUMO's r/y/g/G/u/o/O/s)."""
+        return self._api.trafficlight.getRedYellowGreenState(tls_id)
+
+    def move_ego(self, x: float, y: float, heading: float, speed: float, length: float, lane: int,
+                 keep_route: int = 2) -> None:
+        """Place the ego (centre x, y, heading rad) with moveToXY; SUMO uses the front bumper.
+
+        keep_route 2 (the paper's road) maps onto any lane; 1 (city routes) onto the ego's route only, so a
+        car in a junction is never put onto a crossing street."""
         xf = x + 0.5 * length * math.cos(heading)
         yf = y + 0.5 * length * math.sin(heading)
         angle = 90.0 - math.degrees(heading)
-        self._api.vehicle.moveToXY(EGO_ID, "", lane, xf, yf, angle, 2)
+        self._api.vehicle.moveToXY(EGO_ID, "", lane, xf, yf, angle, keep_route)
         self._api.vehicle.setSpeed(EGO_ID, speed)
 
     def move_ego_on_lane(self, edge: str, lane: int, s: float, speed: float, length: float, edge_length: float,

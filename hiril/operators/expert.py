@@ -11,18 +11,22 @@ Three separate controllers, each a small pure function with its gains in a confi
   adjacent lane (left first) whose leader is farther/faster and whose gaps ahead and
   behind are safe; commit until the new lane centre is reached, then a cooldown.
 
+On city routes (scenes with ``extra["city_road"]``) hiril.operators.city_expert picks the lane
+(the one that follows the route) and adds stop lines, yielding and curve speeds to the IDM.
+
 It is deterministic (the seed is unused); erroneous/novice operators wrap it.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from hiril.env.kinematics import VehicleModel
 from hiril.env.scene import EgoState, Scene, VehicleState
+from hiril.operators.city_expert import CityConfig, CityDriver
 
 
 @dataclass(frozen=True)
@@ -91,6 +95,8 @@ class ExpertConfig:
     lane_change: LaneChangeConfig = field(default_factory=LaneChangeConfig)
     vehicle: VehicleModel = field(default_factory=VehicleModel)
     """Must match the env's EnvConfig.vehicle (steer and accel scaling)."""
+    city: CityConfig = field(default_factory=CityConfig)
+    """City routes only (hiril.operators.city_expert)."""
 
 
 def centre_point(scene: Scene, s: float, d: float) -> tuple[float, float]:
@@ -105,13 +111,14 @@ def centre_point(scene: Scene, s: float, d: float) -> tuple[float, float]:
     return x0 + ds * tx - d * ty, y0 + ds * ty + d * tx
 
 
-def pure_pursuit_steer(scene: Scene, target_d: float, cfg: LateralConfig, model: VehicleModel) -> float:
-    """Normalised steer command towards the lane at offset ``target_d``."""
+def pure_pursuit_steer(scene: Scene, target_d: float, cfg: LateralConfig, model: VehicleModel,
+                       lookahead: float | None = None) -> float:
+    """Normalised steer command towards the lane at offset ``target_d`` (``lookahead``: L_d in m, else cfg's)."""
     ego = scene.ego
     c, s = math.cos(ego.heading), math.sin(ego.heading)
     rear_back = model.wheelbase - model.rear_to_cg  # centre -> rear axle, roughly l_r
     rx, ry = ego.x - rear_back * c, ego.y - rear_back * s
-    ld = cfg.lookahead_base_m + cfg.lookahead_gain_s * ego.speed
+    ld = cfg.lookahead_base_m + cfg.lookahead_gain_s * ego.speed if lookahead is None else lookahead
     tx, ty = centre_point(scene, ego.distance_along_route + ld, target_d)
     dx, dy = tx - rx, ty - ry
     alpha = math.atan2(-s * dx + c * dy, c * dx + s * dy)
@@ -159,13 +166,17 @@ class ExpertDriver:
 
     def __init__(self, config: ExpertConfig | None = None) -> None:
         self.config = config or ExpertConfig()
+        self.city = CityDriver(self.config.city)
         self.reset()
 
     def reset(self, seed: int | None = None) -> None:
         self.target_lane: int | None = None
         self._last_change_t = -math.inf
+        self.city.reset()
 
     def act(self, scene: Scene) -> np.ndarray:
+        if "city_road" in scene.extra:
+            return self._act_city(scene)
         cfg, road, ego = self.config, scene.road, scene.ego
         if self.target_lane is None or self.target_lane >= road.num_lanes:
             self.target_lane = ego.lane_index
@@ -173,6 +184,24 @@ class ExpertDriver:
         target_d = road.lane_offsets[self.target_lane]
         steer = pure_pursuit_steer(scene, target_d, cfg.lateral, cfg.vehicle)
         accel = self._longitudinal(scene, target_d)
+        return np.array([steer, cfg.vehicle.accel_command(accel)], dtype=np.float32)
+
+    def _act_city(self, scene: Scene) -> np.ndarray:
+        """City routes: the lane that follows the route, stop lines and curves (hiril.operators.city_expert)."""
+        cfg, ego = self.config, scene.ego
+        k, col = self.city.target_lane(scene)
+        table = self.city.table(scene)
+        ld = cfg.lateral.lookahead_base_m + cfg.lateral.lookahead_gain_s * ego.speed
+        ld = min(ld, max(cfg.city.min_lookahead_m, cfg.city.lookahead_radius_frac * self.city.min_radius(scene, ld)))
+        target_d = table.d_at(k, col, ego.distance_along_route + ld)
+        steer = pure_pursuit_steer(scene, target_d, cfg.lateral, cfg.vehicle, ld)
+        v_cap, leaders = self.city.constraints(scene, (k, col))
+        lon = cfg.longitudinal
+        if v_cap < lon.desired_speed:
+            lon = replace(lon, desired_speed=max(v_cap, 1.0))
+        accel = idm_accel(ego.speed, None, 0.0, lon)
+        for gap, speed in leaders:
+            accel = min(accel, idm_accel(ego.speed, gap, speed, lon))
         return np.array([steer, cfg.vehicle.accel_command(accel)], dtype=np.float32)
 
     def _longitudinal(self, scene: Scene, target_d: float) -> float:
