@@ -8,7 +8,8 @@ latest, on the liveliness DELETE).
 
 Page -> bridge (dicts from JSON): ``input`` {steer, accel, active, t_ms}, ``handback``,
 ``ready`` {ready}, ``watch`` {worker}. Bridge -> page (via ``emit``): ``lease``,
-``request``, ``roster``, ``road``, ``scene``, ``intention``, ``stats`` (see docs/console.md).
+``request``, ``roster``, ``road``, ``scene``, ``intention``, ``stats``, ``workload`` (see
+docs/console.md).
 The station tells the gate which worker it shows (StationStatus.watch), and the gate sends that
 worker's Intention (the policy's path ahead, hiril.gate.intention).
 
@@ -36,6 +37,7 @@ from hiril.transport.messages import (
     Intention,
     LeaseGrant,
     LeaseRevoke,
+    Metrics,
     Preemption,
     Roster,
     StepObs,
@@ -66,6 +68,17 @@ def clamp_action(steer: object, accel: object) -> tuple[float, float]:
 def scene_for_page(scene: dict[str, Any]) -> dict[str, Any]:
     """The parts of a Scene dict the page draws (no road: that goes once per episode)."""
     return {k: scene[k] for k in ("t", "step", "ego", "others", "goal_distance", "distance_travelled") if k in scene}
+
+
+def workload_for_page(values: dict[str, float]) -> dict[str, Any]:
+    """The ``workload`` page message from a gate's Metrics values: ``human/station/<id>/<field>``
+    grouped by station, and the rolling success rate the effort is measured against."""
+    stations: dict[str, dict[str, float]] = {}
+    for k, v in values.items():
+        parts = k.split("/")
+        if len(parts) == 4 and parts[:2] == ["human", "station"]:
+            stations.setdefault(parts[2], {})[parts[3]] = v
+    return {"t": "workload", "stations": stations, "success_rolling": values.get("human/success_rolling")}
 
 
 class PageStation:
@@ -104,11 +117,13 @@ class PageStation:
         self._roster_q = node.subscribe(node.keys.roster, capacity=16)
         self._req_q = node.subscribe(node.keys.takeover_request, capacity=256)
         self._int_q = node.subscribe(node.keys.intention_all, capacity=64)
+        self._met_q = node.subscribe(f"{node.keys.root}/metrics/gate/*", capacity=16)
         self._dec_obs = Decoder(StepObs, counter=self.client.counter)
         self._dec_tr = Decoder(TransitionMessage, counter=self.client.counter)
         self._dec_roster = Decoder(Roster, counter=self.client.counter)
         self._dec_req = Decoder(TakeoverRequest, counter=self.client.counter)
         self._dec_int = Decoder(Intention, counter=self.client.counter)
+        self._dec_met = Decoder(Metrics, counter=self.client.counter)
         self.client.start()
         for target, name in ((self._run, "bridge"), (self._watch_loop, "watch")):
             t = threading.Thread(target=target, name=f"{name}-{self.id}", daemon=True)
@@ -269,6 +284,14 @@ class PageStation:
                 self._du[q.worker] = q.du
                 self.emit({"t": "request", "worker": q.worker, "du": q.du, "tau": q.tau})
 
+    def _take_workload(self) -> None:
+        """The gate's per-station workload (hiril.metrics.OperatorWorkload, in its Metrics) for the page."""
+        items = self._met_q.drain()
+        for it in items[-1:]:
+            m = self._dec_met.decode(it.payload, key=it.key)
+            if not isinstance(m, Rejected):
+                self.emit(workload_for_page(m.values))
+
     def _pick_watch(self) -> None:
         assert self.client is not None
         lease = self.client.lease
@@ -294,6 +317,7 @@ class PageStation:
             self._take_transitions()
             self._take_obs()
             self._take_intentions()
+            self._take_workload()
             if now >= next_stats:
                 next_stats = now + 0.25
                 self.emit({"t": "stats", "station": self.id, "operator": self.operator,

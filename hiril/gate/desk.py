@@ -14,6 +14,7 @@ import logging
 import time
 
 from hiril.gate.arbitration import Arbiter, Control, Event, FallbackEngaged, Granted, Preempted, Queued, Revoked
+from hiril.metrics import OperatorWorkload
 from hiril.transport.codec import Decoder, Reject, Rejected, RejectionCounter
 from hiril.transport.messages import (
     Handback,
@@ -44,6 +45,9 @@ class StationDesk:
         self._watch: dict[str, tuple[str, float]] = {}  # station -> (worker it shows, monotonic time of that status)
         self.last_input: dict[str, OperatorInput] = {}
         """Latest accepted OperatorInput per station (its ``step`` says what it answers)."""
+        self.workload = OperatorWorkload()
+        """Per-station takeovers, reaction times, time in control and outcomes (hiril.metrics): the
+        desk feeds it grants, ends and inputs; the gate feeds it the steps."""
         keys = node.keys
         self._inputs = node.subscribe(keys.station_input_all, capacity=4096)
         self._status = node.subscribe(keys.station_status_all, capacity=1024)
@@ -118,6 +122,7 @@ class StationDesk:
                 reason = self.arbiter.on_input(msg.sender, msg.worker, msg.epoch, msg.action, msg.active)
                 if reason is None:
                     self.last_input[msg.sender] = msg
+                    self.workload.input(msg.sender, msg.worker, time.monotonic(), msg.active)
             elif isinstance(msg, Handback):
                 reason, more = self.arbiter.on_handback(msg.sender, msg.worker, msg.epoch)
                 events += more
@@ -146,24 +151,29 @@ class StationDesk:
         self.node.publish(self.node.keys.roster, self.roster(workers), block=False)
 
     def metrics(self) -> dict[str, float]:
-        """``transport/rejected/*`` and ``human/*`` counters."""
-        return {**self.counter.as_metrics(), **self.arbiter.stats.as_metrics()}
+        """``transport/rejected/*`` and ``human/*`` counters, ``human/station/<id>/*`` workload."""
+        return {**self.counter.as_metrics(), **self.arbiter.stats.as_metrics(),
+                **self.workload.as_metrics(time.monotonic())}
 
     def _publish(self, events: list[Event]) -> None:
         keys, me, cfg, now = self.node.keys, self.node.ident, self.arbiter.config, time.time_ns()
+        t = time.monotonic()
         for e in events:
             if isinstance(e, Granted):
+                self.workload.granted(e.station, e.worker, t)
                 self.node.publish(keys.lease(e.station), LeaseGrant(
                     sender=me, station=e.station, worker=e.worker, epoch=e.epoch, request_id=e.request_id,
                     du=e.du, lease_timeout_ms=cfg.lease_timeout_s * 1e3, min_input_hz=cfg.min_input_hz,
                     preempted_from=e.preempted_from, t_ns=now))
             elif isinstance(e, Revoked):
+                self.workload.ended(e.station, e.worker, t)
                 if e.reason != "preempted" and e.station in self._alive:
                     self.node.publish(keys.lease(e.station), LeaseRevoke(
                         sender=me, station=e.station, worker=e.worker, epoch=e.epoch, reason=e.reason,  # type: ignore[arg-type]
                         t_ns=now))
                 log.info("lease %s/%s epoch %d revoked: %s", e.station, e.worker, e.epoch, e.reason)
             elif isinstance(e, Preempted):
+                self.workload.ended(e.from_station, e.worker, t)
                 note = Preemption(sender=me, worker=e.worker, from_station=e.from_station, to_station=e.to_station,
                                   old_epoch=e.old_epoch, new_epoch=e.new_epoch, t_ns=now)
                 for sid in (e.from_station, e.to_station):

@@ -194,6 +194,9 @@ class GateService:
 
     def _complete(self, book: WorkerBook, msg: StepObs, obs: np.ndarray) -> None:
         tr = make_transition(self.node.ident, book, msg)
+        self.desk.workload.step(book.worker, tr.station if tr.source == "human" else "",  # per-station outcomes
+                                bool(msg.info.get("collision")), msg.terminated or msg.truncated,
+                                bool(msg.info.get("success")))
         # Published after this pass's commands went out (_flush): the learner is not on the step's critical path.
         self._outbox.append((self.keys.transitions(book.worker), tr))
         book.delivered += 1
@@ -212,6 +215,7 @@ class GateService:
         book = self.books.pop(w, None)
         self._recv_at.pop(w, None)
         self.desk.release(w)
+        self.desk.workload.worker_gone(w)
         if book is None:
             return
         self._flush()  # this worker's finished transitions go out before its abort

@@ -1,6 +1,6 @@
 """The console in a real browser: a real stack on 127.0.0.1 (router, learner, gate with tau_risk = 0
 so every step wants a human, one sim worker, the console server) and Debian's headless Chromium
-driven by playwright. The screenshot of the first test is docs/img/console.png (set
+driven by playwright. The screenshot of the intention test is docs/img/console.png (set
 HIRIL_CONSOLE_SCREENSHOT to write it there)."""
 
 from __future__ import annotations
@@ -70,7 +70,7 @@ def test_takeover_alert_keys_drive_the_ego_labelled_human_and_release_hands_back
     alice.keyboard.down("ArrowLeft")
     alice.keyboard.down("ArrowUp")
     wait_until(lambda: len(w.human_cmds(sid, t0)) >= 8, 15, "8 human commands from this console")
-    shot = Path(os.environ.get("HIRIL_CONSOLE_SCREENSHOT", str(stack.logs / "console.png")))
+    shot = stack.logs / "console.png"
     alice.screenshot(path=str(shot))
     assert shot.stat().st_size > 10_000
     cmds = w.human_cmds(sid, t0)
@@ -120,6 +120,13 @@ def test_the_policys_intention_is_drawn_from_the_ego_and_moves_with_it(stack: Co
         if later["episode"] == first["episode"] and math.dist((ego0["x"], ego0["y"]), (ego1["x"], ego1["y"])) > 0.05:
             assert math.dist(later["first"], first["first"]) > 0.05  # the ego moved: so did the path
         assert later["frames"] > first["frames"]  # redrawn every frame it matches the scene
+        # the picture for docs/console.md: the ego at speed (up to 10 s more of throttle), its path ahead
+        deadline = time.monotonic() + 10.0  # (a slower ego, e.g. an episode ended meanwhile, is a picture too)
+        while time.monotonic() < deadline and float(alice.inner_text("#speed")) <= 6.0:
+            time.sleep(0.1)
+        shot = Path(os.environ.get("HIRIL_CONSOLE_SCREENSHOT", str(stack.logs / "intention.png")))
+        alice.screenshot(path=str(shot))
+        assert shot.stat().st_size > 10_000
     finally:
         alice.keyboard.up("ArrowUp")
     # drawScene draws it: the same scene with and without the intention differs along the path
@@ -141,6 +148,18 @@ def test_the_policys_intention_is_drawn_from_the_ego_and_moves_with_it(stack: Co
     assert alice.evaluate("""(() => { const d = document.getElementById('spark').getContext('2d')
         .getImageData(0, 0, 400, 48).data; let n = 0;
         for (let i = 0; i < d.length; i += 4) if (d[i] > 60) n++; return n; })()""") > 20
+
+
+def test_the_operators_panel_shows_this_stations_workload_from_the_gate(stack: ConsoleStack, alice: Any) -> None:
+    """Alice has been alerted, answered with held keys and driven (the tests above): the gate's books
+    (hiril.metrics.OperatorWorkload, in its Metrics) reach her page's Operators panel."""
+    sid = alice.station
+    got = wait_until(lambda: (w := alice.evaluate(f"window.hiril.workload && window.hiril.workload.stations['{sid}']"))
+                     and w.get("answered", 0) >= 1 and w, 15, "alice's workload from the gate")
+    assert got["takeovers"] >= got["answered"] >= 1 and got["steps"] >= 3 and got["held_s"] > 0.5
+    assert 0 < got["reaction_s_p50"] < 30  # alert -> first held key, on the gate's clock
+    row = alice.inner_text(f"#workload tr[data-station='{sid}']")
+    assert sid in row and " s" in row
 
 
 def test_hand_back_button(stack: ConsoleStack, alice: Any) -> None:

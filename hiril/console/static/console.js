@@ -114,6 +114,23 @@ function onMessage(m) {
     case "intention":
       S.intention = m; S.intentions += 1;
       break;
+    case "workload": {  // per station: alerts (answered), reaction p50, seconds in control, share without a
+      // collision, seconds in control per percentage point of rolling success gained (docs/console.md)
+      S.workload = m;
+      const tb = $("workload").querySelector("tbody"); tb.innerHTML = "";
+      const f = (x, d, unit) => (x == null ? "-" : x.toFixed(d) + (unit || ""));
+      for (const [sid, w] of Object.entries(m.stations)) {
+        const tr = document.createElement("tr"); if (sid === S.station) tr.className = "me"; tr.dataset.station = sid;
+        for (const v of [sid, `${w.takeovers} (${w.answered})`, f(w.reaction_s_p50, 2, " s"), f(w.held_s, 1, " s"),
+          w.collision_free == null ? "-" : (100 * w.collision_free).toFixed(0) + "% of " + w.judged,
+          f(w.effort_s_per_pp, 1)]) {
+          const td = document.createElement("td"); td.textContent = v; tr.appendChild(td);
+        }
+        tb.appendChild(tr);
+      }
+      $("succ-roll").textContent = m.success_rolling == null ? "-" : (100 * m.success_rolling).toFixed(0) + "%";
+      break;
+    }
     case "stats": {
       const p = m.progress, pct = (x) => (100 * x).toFixed(0) + "%";
       $("takeovers").textContent = m.takeovers; $("seconds").textContent = m.seconds_in_control.toFixed(1);

@@ -62,9 +62,9 @@ function drawScene(ctx, scene, road, opts) {
   };
   const colours = { truck: "#8d6e63", bus: "#7e57c2", motorcycle: "#26c6da" };
   for (const o of scene.others) box(o, colours[o.vclass] || "#42a5f5");
-  const intention = opts && opts.intention;
-  if (intention) drawIntention(ctx, intention);
   box(ego, opts && opts.driving ? "#ff5252" : "#ffb300");
+  const intention = opts && opts.intention;
+  if (intention) drawIntention(ctx, intention);  // on top: it starts at the ego's centre
   ctx.setTransform(1, 0, 0, 1, 0, 0);
   if (intention) drawLegend(ctx, intention);
 }
@@ -96,7 +96,10 @@ function duColour(du, tau) {
 function drawIntention(ctx, intention) {
   const p = intention.path, d = duAlong(intention);
   ctx.save();
-  ctx.lineCap = "round"; ctx.lineWidth = 0.6;
+  ctx.lineCap = "round";
+  ctx.strokeStyle = "rgba(0,0,0,.75)"; ctx.lineWidth = 0.9;  // a dark rim: readable on the road and the ego
+  ctx.beginPath(); p.forEach((q, i) => (i ? ctx.lineTo(q[0], q[1]) : ctx.moveTo(q[0], q[1]))); ctx.stroke();
+  ctx.lineWidth = 0.5;
   for (let i = 0; i + 1 < p.length; i++) {
     ctx.strokeStyle = duColour(0.5 * (d[i] + d[i + 1]), intention.tau);
     ctx.beginPath(); ctx.moveTo(p[i][0], p[i][1]); ctx.lineTo(p[i + 1][0], p[i + 1][1]); ctx.stroke();
