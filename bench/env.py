@@ -1,7 +1,7 @@
 """Env speed: raw libsumo stepping of the same traffic vs DriveEnv.step (kinematic, bev), and reset,
 on both SUMO backends (EnvConfig.backend: libsumo in-process, traci over a loopback socket).
 
-    python bench/env.py [--steps 3000] [--scenario s0]
+    python bench/env.py [--steps 3000] [--scenario s0] [--city c1] [--city-only]
 
 All in one process, one after the other, so each variant has the machine alone:
 
@@ -16,6 +16,16 @@ All in one process, one after the other, so each variant has the machine alone:
    the same), resets excluded; DriveEnv.reset timed separately;
 5. the same on backend="traci" (a sumo child process per env, one socket round trip per
    SUMO call): SumoSim's floor, DriveEnv.step kinematic and bev (moveToXY), DriveEnv.reset.
+
+With ``--city NAME`` (a city scenario, hiril.env.city; ``--city-only`` skips 1-5) the same run adds,
+interleaved over the rounds, on that network with its demand (the seed-0 episode's start time,
+SUMO seed and warm-up, reset excluded):
+
+6. raw libsumo: simulationStep only (SUMO drives the ego, along its route);
+7. SumoSim: the ego replaying the expert's seed-0 poses with moveToXY(keepRoute=1) + setSpeed,
+   simulationStep, one context read (the floor under a city DriveEnv.step);
+8. DriveEnv.step kinematic ("city-v1") and bev, the expert's seed-0 actions open loop; DriveEnv.reset
+   (a simulation.load plus the warm-up).
 
 Prints a side-by-side table, then ONE final JSON line with raw_steps_per_s,
 kinematic_steps_per_s, bev_steps_per_s, reset_ms, the traci figures
@@ -144,15 +154,21 @@ def expert_actions(scenario: str) -> tuple[list[np.ndarray], list[tuple]]:
             actions.append(a)
             _, _, term, trunc, _ = env.step(a)
             e = env.scene().ego
-            poses.append((e.x, e.y, e.heading, e.speed, e.distance_along_route, e.lane_index))
+            lane = e.lane_index if env.city is None else env.city.segments[e_seg(env)].sumo_index[e.lane_index]
+            poses.append((e.x, e.y, e.heading, e.speed, e.distance_along_route, lane))
             if term or trunc:
                 return actions, poses
     finally:
         env.close()
 
 
+def e_seg(env: DriveEnv) -> int:
+    """The ego's route segment (city scenarios)."""
+    return env.scene().extra["city"]["segment"]
+
+
 def bench_env(scenario: str, obs: str, actions: list[np.ndarray], steps: int,
-              placement: str = "moveToXY", backend: str = "libsumo") -> tuple[float, float]:
+              placement: str = "moveToXY", backend: str = "libsumo", resets: int = 200) -> tuple[float, float]:
     env = DriveEnv(scenario, obs=obs, config=EnvConfig(ego_placement=placement, backend=backend))
     try:
         done, elapsed = 0, 0.0
@@ -163,14 +179,55 @@ def bench_env(scenario: str, obs: str, actions: list[np.ndarray], steps: int,
                 env.step(a)
             elapsed += time.perf_counter() - t0
             done += min(len(actions), steps - done)
-        n = 200
         t0 = time.perf_counter()
-        for k in range(n):
+        for k in range(resets):
             env.reset(seed=k)
-        reset_ms = (time.perf_counter() - t0) / n * 1e3
+        reset_ms = (time.perf_counter() - t0) / max(resets, 1) * 1e3
     finally:
         env.close()
     return steps / elapsed, reset_ms
+
+
+def city_raw(scenario: str, steps: int, poses: list[tuple] | None) -> float:
+    """SumoSim on a city scenario's seed-0 episode: simulationStep alone (poses None: SUMO drives the ego) or
+    with the ego replaying ``poses`` (moveToXY keepRoute=1 + setSpeed + step + context)."""
+    env = DriveEnv(scenario, backend="libsumo")  # the seed-0 episode's start time and SUMO seed
+    env.reset(seed=0)
+    begin, seed = env._episode_begin, env._sumo_seed
+    first = env.city.segments[0]
+    lane_id, edges = first.lanes[first.sumo_index.index(env.spec_.ego.lane)], list(env.city.lanes.edges)
+    ego_p = sample_placements(env.spec_, env.vtypes, 1 + env.spec_.ego.lane, np.random.default_rng(0))[0]
+    length = env.model.length
+    env.close()
+    sim = SumoSim(env.spec_, 0.1, EnvConfig().context_range_m, "libsumo")
+    try:
+        done, elapsed = 0, 0.0
+        while done < steps:
+            sim.reset_city(ego_p, length, edges, lane_id, begin, seed)
+            n = min(steps - done, len(poses) if poses else steps)
+            t0 = time.perf_counter()
+            if poses is None:
+                sim._api.vehicle.setSpeedMode("ego", 31)  # SUMO drives it: safe speeds, signals obeyed
+                for _ in range(n):
+                    sim.step()
+            else:
+                for x, y, h, v, _, lane in poses[:n]:
+                    sim.move_ego(x, y, h, v, length, lane, keep_route=1)
+                    sim.step()
+                    sim.context()
+            elapsed += time.perf_counter() - t0
+            done += n
+        return steps / elapsed
+    finally:
+        sim.close()
+
+
+def city_rounds(scenario: str, steps: int, actions: list[np.ndarray], poses: list[tuple]) -> dict[str, float]:
+    kin, reset_ms = bench_env(scenario, "kinematic", actions, steps, resets=10)
+    bev, _ = bench_env(scenario, "bev", actions, steps, resets=0)
+    return {"city_raw_steps_per_s": city_raw(scenario, steps, None),
+            "city_sim_floor_steps_per_s": city_raw(scenario, steps, poses),
+            "city_kinematic_steps_per_s": kin, "city_bev_steps_per_s": bev, "city_reset_ms": reset_ms}
 
 
 def main() -> int:
@@ -179,7 +236,13 @@ def main() -> int:
     ap.add_argument("--scenario", default="s0")
     ap.add_argument("--repeats", type=int, default=5,
                     help="interleaved rounds of every variant; medians are reported (the machine is shared)")
+    ap.add_argument("--city", default=None, help="also time this city scenario (c1..c4) against raw SUMO on it")
+    ap.add_argument("--city-only", action="store_true", help="with --city: only the city rows")
     args = ap.parse_args()
+    if args.city_only:
+        if not args.city:
+            ap.error("--city-only needs --city NAME")
+        return city_main(args)
     spec = load_scenario(args.scenario)
     actions, poses = expert_actions(args.scenario)
     rounds: dict[str, list] = {}
@@ -233,7 +296,37 @@ def main() -> int:
               "kinematic_traci_steps_per_s": round(kin_tr, 1), "bev_traci_steps_per_s": round(bev_tr, 1),
               "reset_traci_ms": round(reset_tr, 3), "traci_over_libsumo_kinematic": round(kin_tr / kin, 3),
               "traci_over_libsumo_bev": round(bev_tr / bev, 3)}
+    if args.city:
+        result.update(city_report(args, city_medians(args)))
     print(json.dumps(result))
+    return 0
+
+
+def city_medians(args: argparse.Namespace) -> dict[str, float]:
+    actions, poses = expert_actions(args.city)
+    rounds = [city_rounds(args.city, args.steps, actions, poses) for _ in range(args.repeats)]
+    return {k: float(np.median([r[k] for r in rounds])) for k in rounds[0]} | {"city_episode_steps": len(actions)}
+
+
+def city_report(args: argparse.Namespace, med: dict[str, float]) -> dict[str, float]:
+    print(f"city scenario {args.city}: medians of {args.repeats} rounds, {args.steps} steps each "
+          f"(seed-0 episode of {med['city_episode_steps']} expert actions, reset excluded)")
+    for name, key, unit in (("raw libsumo simulationStep (SUMO drives the ego)", "city_raw_steps_per_s", "steps/s"),
+                            ("SumoSim: ego moveToXY(keepRoute=1) + setSpeed + context", "city_sim_floor_steps_per_s",
+                             "steps/s"),
+                            ("DriveEnv.step kinematic (city-v1)", "city_kinematic_steps_per_s", "steps/s"),
+                            ("DriveEnv.step bev (6 channels)", "city_bev_steps_per_s", "steps/s"),
+                            ("DriveEnv.reset (load + warm-up)", "city_reset_ms", "ms")):
+        print(f"  {name:<58s} {med[key]:10.1f} {unit}")
+    print(f"  DriveEnv.step kinematic / raw: {med['city_kinematic_steps_per_s'] / med['city_raw_steps_per_s']:.2f}, "
+          f"/ SumoSim floor: {med['city_kinematic_steps_per_s'] / med['city_sim_floor_steps_per_s']:.2f}")
+    return {"city_scenario": args.city, **{k: round(v, 3) for k, v in med.items()},
+            "city_kinematic_over_raw": round(med["city_kinematic_steps_per_s"] / med["city_raw_steps_per_s"], 3)}
+
+
+def city_main(args: argparse.Namespace) -> int:
+    result = city_report(args, city_medians(args))
+    print(json.dumps({"steps": args.steps, "repeats": args.repeats, **result}))
     return 0
 
 

@@ -245,6 +245,7 @@ class DriveEnv(gym.Env):
             raise ScenarioError(f"{self.spec_.path}: field 'goal_distance_m' puts the goal beyond the route end")
         self._t_step, self._clipped, self._red_runs = 0, 0, 0
         self._static_ids: list[str] | None = None
+        self._sd_of: Traffic | None = None
         self._traffic = self._read_traffic()
         self._city_state = None if self.city is None else city_step_state(
             self.city, self._require_sim().signal_state, self._idx, self._s, self._d)
@@ -391,6 +392,17 @@ class DriveEnv(gym.Env):
             return self.road.lane_width
         return self.city.lane_width(self._s, self.city.lanes.column_of(self._idx, self._d))
 
+    def _traffic_sd(self) -> tuple[np.ndarray, np.ndarray]:
+        """Route coordinates (s, d) of this step's traffic, computed once per step (observation and scene).
+
+        City routes turn within a few metres, so their coarse search takes every 8th sample (4 m), not every 16th."""
+        tr = self._traffic
+        if self._sd_of is not tr:
+            arr = tr.arrays()
+            self._sd = self.road.project_many(np.stack([arr.x, arr.y], axis=1), stride=16 if self.city is None else 8)
+            self._sd_of = tr
+        return self._sd
+
     def _vtype(self, type_id: str) -> VehicleType:
         """A vType by id: the spec's additional file, else (a city demand's own types) asked of SUMO once."""
         vt = self.vtypes.get(type_id)
@@ -456,8 +468,7 @@ class DriveEnv(gym.Env):
                                       signal_states(self.city, self._require_sim().signal_state, self._s))
             return self._bev(self._x, self._y, self._psi, self._v, self._goal_s, self._traffic)
         if self.city is not None:
-            arr = self._traffic.arrays()
-            sd = self.road.project_many(np.stack([arr.x, arr.y], axis=1), stride=4)
+            sd = self._traffic_sd()
             return city_obs(self.city, self._x, self._y, self._psi, self._v, self._steer, self._accel_cmd, self._s,
                             self._d, self._heading_error(), self._goal_s, self.spec_.goal_distance_m, self._traffic,
                             sd, self._city_state["signal_state"], self.model.max_speed, self.model.max_steer,
@@ -475,7 +486,7 @@ class DriveEnv(gym.Env):
             raise RuntimeError("call reset() before scene()")
         tr = self._traffic
         arr = tr.arrays()
-        s_o, d_o = self.road.project_many(np.stack([arr.x, arr.y], axis=1), stride=16 if self.city is None else 4)
+        s_o, d_o = self._traffic_sd()
         dist2 = (arr.x - self._x) ** 2 + (arr.y - self._y) ** 2
         others = [VehicleState(id=tr.ids[k], x=tr.x[k], y=tr.y[k], heading=tr.heading[k], speed=float(tr.speed[k]),
                                length=tr.length[k], width=tr.width[k], lane_index=int(tr.lane[k]), vclass=tr.vclass[k],

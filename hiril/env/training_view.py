@@ -16,7 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hiril.env.observation import EGO_FEATURES, VEHICLE_FEATURES
+from hiril.env.city import CITY_OBS_SIZE, EXTRA_BLOCKS
+from hiril.env.observation import EGO_FEATURES, LANE_ROLES, VEHICLE_FEATURES
 
 __all__ = ["TrainingView", "ViewConfig", "check_view_options", "episode_seed"]
 
@@ -96,7 +97,11 @@ class TrainingView:
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         if self.sensor_range is not None:
             obs = obs.copy()
-            slots = obs[EGO_FEATURES:].reshape(-1, VEHICLE_FEATURES)  # [present, gx/30, gy/30, ...]
+            # the vehicle blocks: the rest of the paper's observation; in the city one ("city-v1"), the
+            # lane-role and crossing-traffic blocks before its signal and junction features
+            end = EGO_FEATURES + VEHICLE_FEATURES * (len(LANE_ROLES) + EXTRA_BLOCKS) \
+                if obs.shape[-1] == CITY_OBS_SIZE else obs.shape[-1]
+            slots = obs[EGO_FEATURES:end].reshape(-1, VEHICLE_FEATURES)  # [present, gx/30, gy/30, ...]
             far = np.hypot(slots[:, 1], slots[:, 2]) * 30.0 > self.range_m
             slots[far & (slots[:, 0] > 0.5)] = 0.0  # absent, exactly as the env writes a missing vehicle
         if self.obs_noise <= 0:

@@ -202,3 +202,19 @@ def test_expert_completes_a_short_episode(make_env, tmp_path, name):
     env = make_env(_variant(tmp_path, name, **SHORT[name]))
     _, _, _, info = _drive(env, 0, env.max_steps)
     assert info["success"] and not info["collision"] and info["red_lights_run"] == 0, (name, info)
+
+
+def test_training_view_hides_far_vehicles_but_keeps_the_city_features():
+    from hiril.env.training_view import TrainingView
+
+    obs = np.zeros(CITY_OBS_SIZE, np.float32)
+    blocks = obs[EGO_FEATURES:SIG].reshape(-1, VEHICLE_FEATURES)
+    blocks[:, 0] = 1.0
+    blocks[:, 1] = np.linspace(0.1, 2.0, len(blocks))  # gaps 3 m .. 60 m ahead
+    obs[SIG:] = 1.0
+    view = TrainingView((20.0, 20.0), 0.0, 0)
+    view.reset()
+    out = view(obs)
+    seen = out[EGO_FEATURES:SIG].reshape(-1, VEHICLE_FEATURES)[:, 0]
+    assert seen.tolist() == [1.0 if g * 30.0 <= 20.0 else 0.0 for g in blocks[:, 1]]
+    np.testing.assert_array_equal(out[SIG:], 1.0)
