@@ -224,6 +224,7 @@ class SumoSim:
         self.context_range_m = context_range_m
         self.closed = False
         self.label: str | None = None  # the traci connection's label (backend "traci")
+        self._clock: tuple[float, int] | None = None  # (start time, steps) once a city reset reloaded over traci
         self._proc: subprocess.Popen | None = None
         self._stderr: IO[bytes] | None = None
         self.step_length = step_length
@@ -282,8 +283,10 @@ class SumoSim:
         warmup = demand.warmup_s if demand is not None else 0.0
         api = self._api
         api.load(city_command(spec, self.step_length, begin - warmup, seed)[1:])
+        if self.backend == "traci":  # after a load over traci, simulationStep() (target 0) no longer steps
+            self._clock = (begin - warmup, 0)
         for _ in range(int(round(warmup / self.step_length))):
-            api.simulationStep()
+            self.step()
         api.route.add("hiril_ego_route", edges)
         front = ego.s + 0.5 * ego_length
         for behind in CITY_CLEAR_BEHIND_M:  # a follower must be able to stop behind the standing ego
@@ -292,7 +295,7 @@ class SumoSim:
                     api.vehicle.remove(vid)
             api.vehicle.add(EGO_ID, "hiril_ego_route", EGO_ID, depart="now", departLane=lane_id.rsplit("_", 1)[1],
                             departPos=f"{front:.3f}", departSpeed="0")
-            api.simulationStep()
+            self.step()
             if EGO_ID in api.vehicle.getIDList():
                 break
             api.vehicle.remove(EGO_ID)  # still pending: drop it and clear further back
@@ -342,7 +345,12 @@ class SumoSim:
         self._api.vehicle.setSpeed(EGO_ID, speed)
 
     def step(self) -> None:
-        self._api.simulationStep()
+        if self._clock is None:
+            self._api.simulationStep()
+            return
+        t0, n = self._clock  # traci after a city reload: step to an explicit target time
+        self._clock = (t0, n + 1)
+        self._api.simulationStep(round(t0 + (n + 1) * self.step_length, 6))
 
     def context(self) -> dict[str, dict[int, Any]]:
         """Vehicles within context_range_m of the ego: id -> {var: value} (the ego included).

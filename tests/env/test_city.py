@@ -218,3 +218,15 @@ def test_training_view_hides_far_vehicles_but_keeps_the_city_features():
     seen = out[EGO_FEATURES:SIG].reshape(-1, VEHICLE_FEATURES)[:, 0]
     assert seen.tolist() == [1.0 if g * 30.0 <= 20.0 else 0.0 for g in blocks[:, 1]]
     np.testing.assert_array_equal(out[SIG:], 1.0)
+
+
+def test_city_traci_matches_libsumo_and_sl2015_runs(make_env, tmp_path):
+    a = _drive(make_env("c3", backend="libsumo"), 2, 60)
+    b = _drive(make_env("c3", backend="traci"), 2, 60)  # reloads over traci step to explicit times
+    np.testing.assert_array_equal(a[0], b[0])
+    assert a[2] == b[2]
+    demand = json.loads((scenario_dir() / "c3.json").read_text())["demand"]
+    demand["routes"] = str(scenario_dir() / demand["routes"])
+    env = make_env(_variant(tmp_path, "c3", demand={**demand, "lane_change_model": "SL2015"}))
+    frames, _, others, info = _drive(env, 0, 100)
+    assert len(frames) == 101 and others and not info["collision"]  # the sublane model drives the demand
