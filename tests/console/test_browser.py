@@ -64,7 +64,9 @@ def test_takeover_alert_keys_drive_the_ego_labelled_human_and_release_hands_back
     assert sid == "con-alice-0"
     lease = wait_leased(alice)
     assert lease["worker"] == "sim-0"
-    assert alice.is_visible("#alert") and alice.evaluate("window.hiril.beeps") >= 1  # visual + sound
+    # visual + sound, read in one evaluation (an idle lease ends after the 1 s dead-man grace)
+    alice.wait_for_function("window.hiril.state === 'leased' && !document.getElementById('alert').hidden"
+                            " && window.hiril.beeps >= 1", timeout=30_000)
     wait_until(lambda: alice.evaluate("window.hiril.cur !== null && window.hiril.road !== null"), 10, "a scene")
     t0 = time.monotonic()
     alice.keyboard.down("ArrowLeft")
@@ -104,8 +106,8 @@ def test_takeover_alert_keys_drive_the_ego_labelled_human_and_release_hands_back
 def test_the_policys_intention_is_drawn_from_the_ego_and_moves_with_it(stack: ConsoleStack, alice: Any) -> None:
     """The gate's Intention of the held worker reaches the page, which draws it from the ego's
     position of the step it was rolled from, and redraws it as the ego moves; plus the DU sparkline."""
-    wait_leased(alice)
     alice.keyboard.down("ArrowUp")  # drive: the ego moves, so must the path
+    wait_leased(alice)
     try:
         first = wait_until(lambda: alice.evaluate("window.hiril.drawn"), 15, "an intention drawn")
         later = wait_until(lambda: (d := alice.evaluate("window.hiril.drawn"))["episode"] != first["episode"]
@@ -129,12 +131,14 @@ def test_the_policys_intention_is_drawn_from_the_ego_and_moves_with_it(stack: Co
         assert shot.stat().st_size > 10_000
     finally:
         alice.keyboard.up("ArrowUp")
-    # drawScene draws it: the same scene with and without the intention differs along the path
+    # drawScene draws it: the current scene with and without a 10 m intention ahead of the ego differs
     differing = alice.evaluate("""(() => {
         const c = document.createElement('canvas'); c.width = 640; c.height = 640;
-        const ctx = c.getContext('2d'), S = window.hiril, D = window.hirilDraw;
+        const ctx = c.getContext('2d'), S = window.hiril, D = window.hirilDraw, e = S.cur.ego;
+        const it = {path: [[e.x, e.y], [e.x + 10 * Math.cos(e.heading), e.y + 10 * Math.sin(e.heading)]],
+                    du: [0, 1], du_at: [0, 1], tau: 0.5, dt: 0.1, end: 'horizon'};
         D.drawScene(ctx, S.cur, S.road, {}); const a = ctx.getImageData(0, 0, 640, 640).data;
-        D.drawScene(ctx, S.cur, S.road, {intention: S.intention}); const b = ctx.getImageData(0, 0, 640, 640).data;
+        D.drawScene(ctx, S.cur, S.road, {intention: it}); const b = ctx.getImageData(0, 0, 640, 640).data;
         let n = 0; for (let i = 0; i < a.length; i += 4) if (a[i] !== b[i] || a[i + 1] !== b[i + 1]) n++;
         return n; })()""")
     assert differing > 200
@@ -164,10 +168,11 @@ def test_the_operators_panel_shows_this_stations_workload_from_the_gate(stack: C
 
 def test_hand_back_button(stack: ConsoleStack, alice: Any) -> None:
     sid, w = alice.station, stack.watch
-    lease = wait_leased(alice)  # tau_risk = 0: the gate asks again at once
-    alice.keyboard.down("KeyD")  # drive right, held
     t0 = time.monotonic()
+    alice.keyboard.down("KeyD")  # drive right, held: from now on the dead-man cannot end a lease
+    wait_leased(alice)  # tau_risk = 0: the gate asks again at once
     wait_until(lambda: len(w.human_cmds(sid, t0)) >= 3, 10, "input from the held key")
+    lease = wait_leased(alice)  # the lease the button hands back (an idle one may have ended before the key)
     alice.click("#handback")
     t_click = time.monotonic()
     rev = wait_until(lambda: [r for r in w.revokes(sid, t0) if r.msg.epoch == lease["epoch"]], 5, "the revoke")[0]
