@@ -29,6 +29,7 @@ import sys
 import time
 from collections import deque
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Annotated, Any
 
 import msgspec
@@ -39,6 +40,7 @@ from hiril.env.drive_env import EnvConfig
 from hiril.env.observation import check_slots
 from hiril.env.training_view import TrainingView, ViewConfig, episode_seed
 from hiril.metrics import step_info
+from hiril.sim.ledger import StepLedger
 from hiril.transport.codec import Decoder, Rejected
 from hiril.transport.keys import check_id
 from hiril.transport.messages import ActionCmd, StepObs, obs_to_bytes
@@ -92,6 +94,10 @@ class SimConfig(ServiceConfig):
     """Poll instead of sleeping for up to this many microseconds after publishing a StepObs, while
     its ActionCmd is due: the step goes on sooner (see hiril.gate --spin-us) at the price of a busy
     core while waiting. 0 = sleep (default)."""
+    ledger: Path | None = None
+    """Append every env step taken (worker, episode, step) and how each episode ended to this file
+    (hiril.sim.ledger: JSON lines, one write per record), for the "nothing lost" check
+    python -m hiril.experiments.ledger; a restarted worker appends. None = no ledger."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -138,6 +144,7 @@ class SimWorker:
         space = env.observation_space
         self.view = TrainingView(cfg.view.sensor_range, cfg.view.obs_noise, cfg.seed, space.low, space.high,
                                  kinematic=cfg.obs == "kinematic")
+        self.ledger = StepLedger(cfg.ledger, self.worker) if cfg.ledger is not None else None
 
     # -- env side -------------------------------------------------------------------
     def _publish(self, obs: np.ndarray, reward: float, terminated: bool, truncated: bool,
@@ -169,6 +176,8 @@ class SimWorker:
         self.episode, self.step, self.done, self.ep_reward = episode, 0, False, 0.0
         seed = episode_seed(self.cfg.seed, episode)
         obs, info = self.env.reset(seed=seed)
+        if self.ledger is not None:
+            self.ledger.reset(episode)
         self.view.reset(seed)  # per episode: a restarted worker sees an episode as it did before
         self.last_step_t = time.monotonic()
         self._publish(self.view(obs), 0.0, False, False, info, -1)
@@ -215,6 +224,8 @@ class SimWorker:
         self.steps_total += 1
         self.ep_reward += float(reward)
         self.done = bool(terminated or truncated)
+        if self.ledger is not None:  # before the observation goes out: the ledger has every step the gate may see
+            self.ledger.step(self.episode, self.step - 1, bool(terminated), bool(truncated))
         self._publish(self.view(obs), reward, terminated, truncated, info, cmd.seq, cmd.scene,
                       info.get("applied_action"))
         if self.done:
@@ -284,6 +295,8 @@ class SimWorker:
             else:
                 self.apply(cmd)
         self.metrics.publish(self._values(), self.steps_total)
+        if self.ledger is not None:
+            self.ledger.close()
         return 0
 
 
