@@ -230,3 +230,15 @@ def test_city_traci_matches_libsumo_and_sl2015_runs(make_env, tmp_path):
     env = make_env(_variant(tmp_path, "c3", demand={**demand, "lane_change_model": "SL2015"}))
     frames, _, others, info = _drive(env, 0, 100)
     assert len(frames) == 101 and others and not info["collision"]  # the sublane model drives the demand
+
+
+def test_city_ids_are_registered_and_pass_check_env():
+    import gymnasium as gym
+    from gymnasium.utils.env_checker import check_env
+
+    assert all(f"hiril/Drive-C{i}-v0" in gym.registry for i in range(1, 5))
+    env = gym.make("hiril/Drive-C3-v0", render_mode="rgb_array")
+    try:
+        check_env(env.unwrapped, skip_render_check=False)  # its render and close checks make more envs (traci)
+    finally:
+        env.close()
