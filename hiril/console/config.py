@@ -1,8 +1,14 @@
-"""Configuration of ``python -m hiril.console`` and its access rules (ARCHITECTURE.md §8).
+"""Configuration of ``python -m hiril.console`` and its access rules (ARCHITECTURE.md §8,
+docs/console.md "People's access").
 
-The console binds to loopback unless told otherwise. On any other address it refuses
-to start without an operator token (``--token`` or ``$HIRIL_CONSOLE_TOKEN``), and every
-page that connects must present it (:func:`token_ok`, constant-time compare).
+The console binds to loopback unless told otherwise. On any other address it refuses to start
+(exit 2, saying what to do) unless
+
+* people must log in: each operator with their own name and password (``--users FILE``, made
+  with ``python -m hiril.console.users add``), or with one shared operator token (``--token`` or
+  ``$HIRIL_CONSOLE_TOKEN``; every page presents it, :func:`token_ok`, constant-time compare); and
+* what they send is encrypted: HTTPS (``--tls-cert`` + ``--tls-key``), or the user says a TLS
+  proxy in front does it (``--insecure-http``).
 """
 
 from __future__ import annotations
@@ -50,13 +56,15 @@ class ConsoleConfig(ServiceConfig):
     """The operator console: an HTTP + WebSocket server bridging browsers to a run."""
 
     host: str = "127.0.0.1"
-    """Address to serve the page on. Anything but loopback needs --token (or $HIRIL_CONSOLE_TOKEN)."""
+    """Address to serve the page on. Anything but loopback needs --users or --token, and HTTPS (--tls-cert,
+    --tls-key) or --insecure-http."""
     port: int = 8080
     """TCP port of the page (0: any free port; the READY line names the one bound)."""
     operator: str = ""
     """Default operator name shown in the login form (each browser still identifies itself)."""
     token: str = ""
-    """Operator token/password every page must present; default $HIRIL_CONSOLE_TOKEN."""
+    """One shared operator token every page must present; default $HIRIL_CONSOLE_TOKEN (see --users for
+    one password per operator)."""
     console_id: str = ""
     """Prefix of this console's station ids (<console-id>-<operator>-<n>); default con-<hostname>-<pid>."""
     rank: int = 0
@@ -69,6 +77,24 @@ class ConsoleConfig(ServiceConfig):
     """While holding nothing, fetch the watched worker's scene this often (0: off)."""
     max_consoles: int = 16
     """Most pages (stations) served at once."""
+    users: str = ""
+    """Users file (TOML, python -m hiril.console.users add NAME --file PATH): each operator logs in with their
+    own name and password, and that name is the roster's operator. Instead of --token."""
+    tls_cert: str = ""
+    """PEM certificate (chain) to serve HTTPS with (with --tls-key)."""
+    tls_key: str = ""
+    """PEM private key of --tls-cert."""
+    insecure_http: bool = False
+    """Serve plain HTTP on a non-loopback --host (only behind a TLS proxy, or on a network you trust:
+    passwords, tokens and session cookies cross it in the clear otherwise)."""
+    login_max_failures: int = 5
+    """Failed logins in a row (per operator name and per client address) before logins are refused for a while."""
+    login_delay_s: float = 2.0
+    """First refusal after --login-max-failures failures (s); doubles with every further failure."""
+    login_delay_max_s: float = 300.0
+    """Longest refusal (s)."""
+    session_max_s: float = 43200.0
+    """A login's session cookie is valid this long (s); a new login of the same operator ends it sooner."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -83,9 +109,7 @@ class ConsoleConfig(ServiceConfig):
         tok = self.effective_token
         if tok and len(tok) < MIN_TOKEN_CHARS:
             raise ValueError(f"the operator token must have at least {MIN_TOKEN_CHARS} characters")
-        if not is_loopback(self.host) and not tok:
-            raise ValueError(f"--host {self.host} is not a loopback address: set an operator token with "
-                             f"--token or ${TOKEN_ENV} (or serve on --host 127.0.0.1)")
+        self._check_access()
         if self.input_hz < 20:
             raise ValueError(f"--input-hz must be >= 20 (the lease heartbeat rule), got {self.input_hz}")
         if not 0.05 <= self.page_timeout_s <= 1.0:
@@ -94,6 +118,51 @@ class ConsoleConfig(ServiceConfig):
             raise ValueError(f"--watch-hz must be in [0, 20], got {self.watch_hz}")
         if self.max_consoles < 1:
             raise ValueError(f"--max-consoles must be >= 1, got {self.max_consoles}")
+
+    def _check_access(self) -> None:
+        from hiril.console.access import tls_context  # (users imports this module)
+        from hiril.console.users import load_users
+
+        if self.users:
+            if self.effective_token:
+                src = "--token" if self.token else f"${TOKEN_ENV}"
+                raise ValueError(f"--users and {src} are two ways to log in: give one (unset {src} to use --users)")
+            if not load_users(self.users):
+                raise ValueError(f"users file {self.users} has no users: add one with python -m hiril.console.users "
+                                 f"add NAME --file {self.users}")
+        if bool(self.tls_cert) != bool(self.tls_key):
+            raise ValueError("HTTPS needs both --tls-cert and --tls-key")
+        if self.tls_cert:
+            if self.insecure_http:
+                raise ValueError("--insecure-http does not go with --tls-cert: the console serves HTTPS")
+            tls_context(self.tls_cert, self.tls_key)
+        if not self.login_max_failures >= 1:
+            raise ValueError(f"--login-max-failures must be >= 1, got {self.login_max_failures}")
+        if not 0 < self.login_delay_s <= self.login_delay_max_s:
+            raise ValueError(f"need 0 < --login-delay-s <= --login-delay-max-s, got {self.login_delay_s} and "
+                             f"{self.login_delay_max_s}")
+        if self.session_max_s <= 0:
+            raise ValueError(f"--session-max-s must be > 0, got {self.session_max_s}")
+        if is_loopback(self.host):
+            return
+        if not self.users and not self.effective_token:
+            raise ValueError(f"--host {self.host} is not a loopback address: set operators' credentials with "
+                             f"--users PATH (python -m hiril.console.users add NAME --file PATH) or an operator "
+                             f"token with --token or ${TOKEN_ENV} (or serve on --host 127.0.0.1)")
+        if not self.tls_cert and not self.insecure_http:
+            raise ValueError(f"--host {self.host} is not a loopback address: serve HTTPS with --tls-cert PATH "
+                             f"--tls-key PATH, or pass --insecure-http if a TLS proxy in front encrypts it "
+                             f"(passwords and session cookies would cross the network in the clear)")
+
+    @property
+    def tls(self) -> bool:
+        """Whether the console serves HTTPS."""
+        return bool(self.tls_cert)
+
+    @property
+    def auth(self) -> str:
+        """How pages log in: "users" (--users), "token" (--token / $HIRIL_CONSOLE_TOKEN) or "none" (loopback)."""
+        return "users" if self.users else "token" if self.effective_token else "none"
 
     @property
     def effective_token(self) -> str:

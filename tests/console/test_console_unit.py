@@ -28,11 +28,12 @@ def test_loopback_addresses() -> None:
 
 def test_non_loopback_needs_a_token(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.delenv("HIRIL_CONSOLE_TOKEN", raising=False)
-    with pytest.raises(ValueError, match="not a loopback address: set an operator token"):
+    with pytest.raises(ValueError, match="not a loopback address: set .* an operator token"):
         ConsoleConfig(host="0.0.0.0")
-    assert ConsoleConfig(host="0.0.0.0", token="s3cret-token").effective_token == "s3cret-token"
+    # (plain HTTP on a public address also needs --insecure-http: tests/console/test_access.py)
+    assert ConsoleConfig(host="0.0.0.0", token="s3cret-token", insecure_http=True).effective_token == "s3cret-token"
     monkeypatch.setenv("HIRIL_CONSOLE_TOKEN", "from-the-env")
-    assert ConsoleConfig(host="192.168.1.10").effective_token == "from-the-env"
+    assert ConsoleConfig(host="192.168.1.10", insecure_http=True).effective_token == "from-the-env"
     with pytest.raises(ValueError, match="at least 8 characters"):
         ConsoleConfig(token="short")
 

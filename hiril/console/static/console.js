@@ -8,6 +8,7 @@ const S = window.hiril = {  // page state, read by the browser tests
   prev: null, cur: null, curAt: 0, du: null, tau: null, fps: 0, frames: 0, beeps: 0, alerts: 0,
   sent: 0, keyTimes: [], last: { steer: 0, accel: 0, active: false }, messages: [],
   intention: null, intentions: 0, drawn: null, duHist: [], duWorker: "", workload: null,
+  auth: "", loginStatus: 0, closeCode: 0,
 };
 const SPARK_MS = 10000;  // the DU sparkline shows the last 10 s
 const held = new Set();
@@ -180,13 +181,33 @@ function frame(now) {
 }
 setInterval(() => { S.fps = S.frames; S.frames = 0; $("fps").textContent = S.fps; }, 1000);
 
-function connect() {
-  const operator = $("operator").value.trim(), token = $("token").value;
+function openSocket(hello) {
   try { audio = audio || new (window.AudioContext || window.webkitAudioContext)(); } catch (e) { /* no sound */ }
   ws = new WebSocket((location.protocol === "https:" ? "wss://" : "ws://") + location.host + "/ws");
-  ws.onopen = () => ws.send(JSON.stringify({ t: "hello", operator, token }));
+  ws.onopen = () => ws.send(JSON.stringify(hello));
   ws.onmessage = (ev) => onMessage(JSON.parse(ev.data));
-  ws.onclose = (ev) => { setState("closed", "disconnected (" + (ev.reason || ev.code) + ")"); S.lease = null; };
+  ws.onclose = (ev) => {
+    S.closeCode = ev.code; setState("closed", "disconnected (" + (ev.reason || ev.code) + ")"); S.lease = null;
+  };
+}
+
+// --users: POST the name and password; the reply sets the session cookie (HttpOnly), then the page's
+// WebSocket says only hello (the session names the operator).
+async function login() {
+  const operator = $("operator").value.trim(), password = $("password").value;
+  $("login-error").textContent = "";
+  const r = await fetch("/login", { method: "POST", headers: { "Content-Type": "application/json" },
+    body: JSON.stringify({ operator, password }) });
+  S.loginStatus = r.status;
+  const d = await r.json().catch(() => ({ error: "HTTP " + r.status }));
+  $("password").value = "";
+  if (!r.ok) { $("login-error").textContent = d.error; say("login refused: " + d.error); return; }
+  openSocket({ t: "hello" });
+}
+
+function connect() {
+  if (S.auth === "users") { login(); return; }
+  openSocket({ t: "hello", operator: $("operator").value.trim(), token: $("token").value });
 }
 
 const isDriveKey = (code) => code in I.KEYMAP;
@@ -206,11 +227,16 @@ window.addEventListener("blur", () => { held.clear(); sendInput(); });  // a key
 document.addEventListener("visibilitychange", () => { if (document.hidden) { held.clear(); sendInput(); } });
 
 $("connect").addEventListener("click", connect);
+$("password").addEventListener("keydown", (ev) => { if (ev.key === "Enter") connect(); });
+$("logout").addEventListener("click", () => fetch("/logout", { method: "POST" }));
 $("handback").addEventListener("click", () => send({ t: "handback" }));
 $("ready").addEventListener("change", (ev) => send({ t: "ready", ready: ev.target.checked }));
 setInterval(() => sendInput(), 20);  // 50 Hz: the console's dead-man heartbeat (the gate needs >= 20 Hz)
 fetch("/config.json").then((r) => r.json()).then((c) => {
+  S.auth = c.auth;
   if (c.operator && !$("operator").value) $("operator").value = c.operator;
-  $("token-row").hidden = !c.token_required;
+  $("token-row").hidden = c.auth !== "token";
+  $("password-row").hidden = $("logout").hidden = c.auth !== "users";
+  if (c.user) { $("operator").value = c.user; openSocket({ t: "hello" }); }  // this browser's session lives on
 });
 requestAnimationFrame(frame);
