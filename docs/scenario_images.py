@@ -1,6 +1,8 @@
-"""Render docs/img/scenario_N.png: the top-down view of each scenario at reset (seed 0).
+"""Render docs/img/scenario_N.png (S0-S5) and docs/img/city_cN.png (C1-C4): the top-down view of each
+scenario at reset (seed 0); a city picture shows its route from the start to past the goal line, the
+network's streets and junctions around it, and the signals' stop lines in their colour at that moment.
 
-    python docs/scenario_images.py
+    python docs/scenario_images.py            # C1, C2 and C4 need the [city] extra (sumo-rl)
 """
 
 from __future__ import annotations
@@ -21,6 +23,13 @@ def main() -> None:
         try:
             env.reset(seed=0)
             mpimg.imsave(OUT / f"scenario_{i}.png", env.render())
+        finally:
+            env.close()
+    for name in ("c1", "c2", "c3", "c4"):
+        env = DriveEnv(name, render_mode="rgb_array")
+        try:
+            env.reset(seed=0)
+            mpimg.imsave(OUT / f"city_{name}.png", env.render())
         finally:
             env.close()
 

@@ -4,9 +4,11 @@ Used by :class:`hiril.operators.expert.ExpertDriver` on city scenes (``scene.ext
 the route's lane layout, and ``scene.extra["city"]``, where the ego is and its next signal; see
 hiril.env.city).  The paper's controllers do the driving; this module chooses their targets:
 
-* lane: the ego keeps its lane while it leads on along the route; where it does not (a turn
-  lane, a lane drop) it moves to the nearest lane that does, once the gaps there are safe (the
-  paper's gap rule), and stops before the lane's end if they never are.  No lane change inside
+* lane: the ego keeps its lane while it leads on along the route for ``plan_m`` ahead; where
+  it does not (a turn lane, a lane drop ahead) it moves, one lane at a time, towards the
+  nearest lane that leads on farthest, once the gaps there are safe (the paper's gap rule, the
+  rear gap growing with the follower's closing speed and its own speed), and stops before the
+  lane's end if they never are.  No lane change inside
   a junction, none within ``no_change_m`` of a junction's stop line (except to leave a lane
   that ends), and no overtaking: in towns a lane is chosen by where it goes.
 * lateral: pure pursuit on that lane followed through the junctions ahead, so the car turns
@@ -50,7 +52,12 @@ class CityConfig:
     """Give way unless every foe reaches the junction this much later than the ego leaves it."""
     change_front_gap_m: float = 6.0
     change_rear_gap_m: float = 5.0
-    change_rear_time_s: float = 1.5
+    change_rear_time_s: float = 3.0
+    """Rear gap: change_rear_gap_m + this x the follower's closing speed (a change takes ~3 s) ..."""
+    change_rear_headway_s: float = 0.5
+    """... + this x the follower's speed."""
+    plan_m: float = 250.0
+    """A lane that ends within this distance ahead is left early, where the gaps allow."""
     no_change_m: float = 15.0
     """No discretionary lane change this close to a stop line."""
     lane_tolerance_m: float = 0.3
@@ -81,21 +88,29 @@ class RouteTable:
         return min(cands, key=lambda c: (abs(c - col), c)) if cands else col
 
     def path(self, k: int, col: int, s_hi: float) -> list[tuple[int, int]]:
+        """(segment, column) pairs of lane (k, col) followed to s_hi, or to where it leaves the route."""
         out = [(k, col)]
         while self.segments[k]["s1"] < s_hi and k + 1 < len(self.segments):
             nxt = self.segments[k]["next_col"][col]
             if nxt is None:
-                col = self.continuing(k, col)
-                out[-1] = (k, col)
-                nxt = self.segments[k]["next_col"][col]
-                if nxt is None:
-                    break
+                break
             k, col = k + 1, nxt
             out.append((k, col))
         return out
 
+    def reach(self, k: int, col: int) -> float:
+        """How far along the route lane (k, col) leads without a lane change (m; inf: to the route end)."""
+        while True:
+            nxt = self.segments[k]["next_col"][col]
+            if nxt is None:
+                return self.segments[k]["s1"]
+            if k + 1 >= len(self.segments):
+                return math.inf
+            k, col = k + 1, nxt
+
     def d_at(self, k: int, col: int, s: float) -> float:
-        """Offset at ``s`` of lane (k, col) followed forward along the route."""
+        """Offset at ``s`` of lane (k, col) followed forward along the route (past where it leaves the
+        route: its own end, so the car is never steered into a lane it has not checked)."""
         kk, cc = k, col
         if s >= self.segments[k]["s0"]:
             for seg_k, seg_c in self.path(k, col, s):
@@ -146,13 +161,21 @@ class CityDriver:
         tk, tc = self.target
         if abs(ego.d - t.d_at(tk, tc, ego.distance_along_route)) > cfg.lane_tolerance_m and tc != col:
             return self.target  # a change is in progress
-        want = t.continuing(k, tc)
+        want = self._best_lane(t, k, tc, ego.distance_along_route)
         if want != tc:
             step = 1 if want > tc else -1
             cand = tc + step
             if self._safe(scene, t, k, cand):
                 self.target = (k, cand)
         return self.target
+
+    def _best_lane(self, t: RouteTable, k: int, col: int, s: float) -> int:
+        """The column of segment ``k`` that leads on along the route farthest (up to plan_m ahead), nearest
+        to ``col`` among those."""
+        horizon = s + self.config.plan_m
+        reach = [min(t.reach(k, c), horizon) for c in range(len(t.segments[k]["next_col"]))]
+        best = max(reach)
+        return min((c for c in range(len(reach)) if reach[c] >= best), key=lambda c: (abs(c - col), c))
 
     def _safe(self, scene: Scene, t: RouteTable, k: int, col: int) -> bool:
         cfg, ego = self.config, scene.ego
@@ -163,7 +186,8 @@ class CityDriver:
             gap = abs(ds) - 0.5 * (o.length + ego.length)
             if ds >= 0 and gap < cfg.change_front_gap_m:
                 return False
-            if ds < 0 and gap < cfg.change_rear_gap_m + cfg.change_rear_time_s * max(0.0, o.speed - ego.speed):
+            if ds < 0 and gap < (cfg.change_rear_gap_m + cfg.change_rear_time_s * max(0.0, o.speed - ego.speed)
+                                 + cfg.change_rear_headway_s * o.speed):
                 return False
         return True
 
@@ -217,11 +241,13 @@ class CityDriver:
                 stop = True
             if not stop and self._exit_blocked(scene, t, path, jk):
                 stop = True
-            if edge["next_col"][ec] is None and (ek, ec) == (k, col):
-                stop = True  # still in a lane that leaves the route
             if stop:
                 leaders.append((max(stop_gap, 0.0), 0.0))
                 break
+        last_k, last_c = path[-1]
+        end = t.segments[last_k]
+        if not end["junction"] and end["next_col"][last_c] is None and end["s1"] < s + 80.0:
+            leaders.append((max(end["s1"] - front - cfg.stop_margin_m, 0.0), 0.0))  # the lane ends: wait there
         return self._curve_speed(scene, s), leaders
 
     def _path_leader(self, scene: Scene, t: RouteTable, k: int, col: int) -> tuple[float, float] | None:
