@@ -110,8 +110,9 @@ def test_the_policys_intention_is_drawn_from_the_ego_and_moves_with_it(stack: Co
     wait_leased(alice)
     try:
         first = wait_until(lambda: alice.evaluate("window.hiril.drawn"), 15, "an intention drawn")
-        later = wait_until(lambda: (d := alice.evaluate("window.hiril.drawn"))["episode"] != first["episode"]
-                           or d["step"] >= first["step"] + 5 and d, 15, "the intention of a later step drawn")
+        later = wait_until(lambda: d if ((d := alice.evaluate("window.hiril.drawn"))["episode"] != first["episode"]
+                                         or d["step"] >= first["step"] + 5) else None,
+                           15, "the intention of a later step drawn")
         egos = {(s.msg.episode, s.msg.step): s.msg.scene["ego"] for s in stack.watch.get("obs")
                 if "ego" in s.msg.scene}
         for d in (first, later):  # point 0 is the ego's centre at the step it was rolled from
