@@ -242,3 +242,20 @@ def test_city_ids_are_registered_and_pass_check_env():
         check_env(env.unwrapped, skip_render_check=False)  # its render and close checks make more envs (traci)
     finally:
         env.close()
+
+
+@needs_sumo_rl
+def test_real_network_lanes_skip_sidewalks_and_signals_are_found():
+    spec = load_scenario("c1")  # InTAS: lane 0 of most edges is a sidewalk
+    net = read_net(str(spec.network))
+    from hiril.env.city import build_city_route
+
+    route = build_city_route(spec)
+    for seg in route.segments:
+        for lid in seg.lanes:
+            assert net.getLane(lid).allows("passenger"), (seg.id, lid)
+    edges = [seg for seg in route.segments if not seg.junction]
+    assert {len(seg.lanes) for seg in edges} >= {2, 3, 4}  # lane counts change along the corridor
+    signals = {seg.tls[0][0] for seg in edges if seg.tls and seg.tls[0] and seg.s1 < 500.0}
+    assert len(signals) >= 2  # the corridor's signalised junctions within the episode
+    assert any(None in seg.next_col for seg in edges)  # turn lanes that leave the route
