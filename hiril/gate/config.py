@@ -52,6 +52,9 @@ class GateConfig(ServiceConfig):
     hold_dir: Path | None = None
     """Also write what is held to <hold-dir>/held-<run>.log, so that a gate killed while no
     learner is alive loses none of it: the next gate of the run (same --hold-dir) sends it first.
+    The gate also keeps each worker's next episode number there (<hold-dir>/episodes-<run>.json),
+    so that a worker restarted together with the gate goes on counting instead of reusing numbers
+    the learner has logged (which it would drop as re-sent copies).
     None = memory only. hiril.up and compose.yaml set it to the run's directory."""
     resend_s: float = 5.0
     """When a learner comes back after none was alive, send again what went out in the last this

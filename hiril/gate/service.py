@@ -20,10 +20,13 @@ console drives at wall-clock pace with its latest input (ActionCmd.paced).
 
 from __future__ import annotations
 
+import json
 import logging
+import os
 import sys
 import time
 from collections import deque
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -57,6 +60,32 @@ from hiril.transport.weights import WeightFetcher
 
 log = logging.getLogger("hiril.gate")
 
+def load_next_episodes(path: Path | None) -> dict[str, int]:
+    """Per worker, the lowest episode number a new gate may hand out, as :func:`save_next_episodes` kept
+    it ({} when absent)."""
+    if path is None or not path.exists():
+        return {}
+    try:
+        data = json.loads(path.read_text())
+        if not isinstance(data, dict) or not all(isinstance(k, str) and isinstance(v, int) and v >= 0
+                                                 for k, v in data.items()):
+            raise ValueError("not an object of worker -> episode number >= 0")
+    except ValueError as exc:
+        raise ValueError(f"{path}: cannot read the workers' episode numbers ({exc}); it is written by the gate "
+                         "(atomically), so fix or delete it (deleting it lets a worker restarted with this gate "
+                         "reuse episode numbers)") from None
+    log.info("loaded the next episode numbers of %d worker(s) from %s", len(data), path)
+    return data
+
+
+def save_next_episodes(path: Path, numbers: dict[str, int]) -> None:
+    """Write ``numbers`` to ``path`` atomically (a temporary file renamed over it)."""
+    tmp = path.with_name(path.name + ".tmp")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp.write_text(json.dumps(numbers, sort_keys=True))
+    os.replace(tmp, path)
+
+
 class GateService:
     """The gate's state and loop on an open node (role "gate"); :meth:`run_once` is one pass."""
 
@@ -88,7 +117,12 @@ class GateService:
         self.fetcher = WeightFetcher(node)
         self.metrics = MetricsTicker(node, cfg.metrics_every_s, cfg.router_lost_warn_s)
         self.books: dict[str, WorkerBook] = {}
-        self.next_episode: dict[str, int] = {}
+        self._episodes_file = cfg.hold_dir / f"episodes-{cfg.run}.json" if cfg.hold_dir is not None else None
+        # Per worker, one past the highest episode number this run's gates have started: kept in --hold-dir
+        # at every reset, so a next gate never hands a restarted worker a number the learner may have logged
+        # (a number whose episode delivered nothing is skipped then, which is harmless).
+        self._reserved: dict[str, int] = load_next_episodes(self._episodes_file)
+        self.next_episode: dict[str, int] = dict(self._reserved)
         self.monitors: dict[str, Any] = {}
         self._monitor_cls, self._scene_cls = DangerMonitor, Scene
         self.agent: Any = None
@@ -152,7 +186,14 @@ class GateService:
     def _send(self, book: WorkerBook, cmd: ActionCmd) -> None:
         self.node.publish(self.keys.cmd(book.worker), cmd)
 
+    def _reserve(self, w: str, episode: int) -> None:
+        """``w`` is about to run ``episode``: keep one past it in --hold-dir (see ``_reserved``)."""
+        if self._episodes_file is not None and self._reserved.get(w, 0) <= episode:
+            self._reserved[w] = episode + 1
+            save_next_episodes(self._episodes_file, self._reserved)
+
     def _reset(self, book: WorkerBook, episode: int) -> None:
+        self._reserve(book.worker, episode)
         book.start_episode(episode)
         book.seq += 1
         self._send(book, ActionCmd(sender=self.node.ident, episode=episode, step=0, seq=book.seq, action=[0.0, 0.0],
@@ -174,6 +215,7 @@ class GateService:
             book = self.books[w] = WorkerBook(w, nxt, self.cfg.intervention)
             log.info("worker %s joined (at episode %d step %d)", w, msg.episode, msg.step)
             if msg.step == 0 and msg.episode >= nxt:
+                self._reserve(w, msg.episode)
                 book.episode = msg.episode
                 book.take_obs(msg, obs)
             else:

@@ -172,6 +172,10 @@ class RouterLink:
         self._thread.start()
 
     def _connected(self) -> bool | None:
+        """Whether a router is reachable; None once the node is closed (a closed session reports no
+        routers rather than failing, so the node's own flag ends the watch)."""
+        if self.node.closed:
+            return None
         try:
             return bool(list(self.node.session.info.routers_zid()))
         except Exception:  # the session closed under us: the process is shutting down

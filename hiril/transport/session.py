@@ -318,6 +318,11 @@ class Node:
         keys.alive(role, ident)
         return cls(open_client(endpoint, timeout_s, mode=mode, listen=listen), keys, role, ident, endpoint)
 
+    @property
+    def closed(self) -> bool:
+        """Whether :meth:`close` has begun."""
+        return self._closed
+
     def _track(self, entity: Any) -> Any:
         self._declared.append(entity)
         return entity

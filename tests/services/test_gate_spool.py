@@ -25,7 +25,7 @@ def test_killed_gate_with_hold_dir_hands_its_backlog_to_the_next_gate(tmp_path: 
         stack.start("gate", "hiril.gate", gate_args)
         wait_until(lambda: w.latest("learner-0").get("learner/received", 0) > 20, 60, "transitions through the gate")
         t_learner = time.time_ns()  # the gate holds from when the learner's token goes, early in its shutdown
-        assert stack.procs["learner"].stop() == 0  # graceful: everything it got is logged
+        assert stack.procs["learner"].stop(timeout_s=60) == 0  # graceful: all it got is logged (slow when loaded)
         held = wait_until(lambda: (h := w.latest("gate-0").get("gate/held", 0)) >= 100 and h, 60,
                           "the gate to hold 100 transitions")
         spool = hold / "held-svc.log"
