@@ -20,7 +20,7 @@ import numpy as np
 
 from hiril.env.city import RED, YELLOW, CityRoute
 from hiril.env.network import VCLASS, read_net
-from hiril.env.observation import BevRasteriser, Traffic, _clip
+from hiril.env.observation import BevRasteriser, Traffic
 from hiril.env.raster import MARKING_HALF_WIDTH_M, RoadRaster, _splat
 
 CITY_BEV_CHANNELS = 6
@@ -170,16 +170,9 @@ class CityBevRasteriser(BevRasteriser):
              traffic: Traffic, states: dict[tuple[str, int], str]) -> np.ndarray:
         """The city BEV (6, H, W) float32."""
         self.set_signals(states)
-        n, rs = self.size, self.raster
-        packed = self._packed_for(goal_s)
-        rows, cols = packed.shape
+        n = self.size
         c, s = math.cos(ego_heading), math.sin(ego_heading)
-        ci = (((ego_x - rs.x0) / rs.resolution + c * self._fwd_rows) - s * self._left_cols).astype(np.int32).ravel()
-        ri = (((ego_y - rs.y0) / rs.resolution + s * self._fwd_rows) + c * self._left_cols).astype(np.int32).ravel()
-        _clip(ci, 0, cols - 1, out=ci)
-        _clip(ri, 0, rows - 1, out=ri)
-        ri *= cols
-        ri += ci
+        packed, ri = self._cells(ego_x, ego_y, c, s, goal_s)
         out = np.empty((CITY_BEV_CHANNELS, n, n), np.float32)
         codes = packed.ravel()[ri]
         flat = out.reshape(CITY_BEV_CHANNELS, -1)

@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from hiril.env.road import SAMPLE_SPACING_M, Road, _resample
+from hiril.env.road import Road, _resample, reference_line
 
 VCLASS = "passenger"
 """The ego's vehicle class: route search and lane columns consider lanes that allow it."""
@@ -290,15 +290,7 @@ def build_route(net: Any, edges: list[str], start_lane: int) -> tuple[Road, Rout
         bounds.append(bounds[-1] + _polyline_length(p))
     line = _smooth(_dedupe(np.concatenate(raw)))
     total = _polyline_length(line)
-    n = int(total / SAMPLE_SPACING_M) + 1
-    centre = _resample(line, n)
-    s = np.linspace(0.0, total, n)
-    grad = np.gradient(centre, axis=0)
-    tangent = grad / np.linalg.norm(grad, axis=1, keepdims=True)
-    heading = np.arctan2(tangent[:, 1], tangent[:, 0])
-    for arr in (centre, tangent, heading, s):
-        arr.setflags(write=False)
-    points = [tuple(p) for p in np.concatenate([centre, tangent], axis=1).tolist()]
+    centre, tangent, heading, s, points = reference_line(line, total)
     scale = total / bounds[-1] if bounds[-1] > 0 else 1.0  # bridging makes them differ by < 1e-9 relative
     bounds = [b * scale for b in bounds]
     segments = _segments(net, objs, links, pieces, bounds)

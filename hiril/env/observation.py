@@ -215,17 +215,9 @@ class BevRasteriser:
     def __call__(self, ego_x: float, ego_y: float, ego_heading: float, ego_speed: float, goal_s: float,
                  traffic: Traffic) -> np.ndarray:
         """The BEV observation (4, H, W) float32."""
-        n, rs = self.size, self.raster
-        packed = self._packed_for(goal_s)
-        rows, cols = packed.shape
+        n = self.size
         c, s = math.cos(ego_heading), math.sin(ego_heading)
-        # World cell of each pixel, separable: (H, 1) row term + (1, W) column term.
-        ci = (((ego_x - rs.x0) / rs.resolution + c * self._fwd_rows) - s * self._left_cols).astype(np.int32).ravel()
-        ri = (((ego_y - rs.y0) / rs.resolution + s * self._fwd_rows) + c * self._left_cols).astype(np.int32).ravel()
-        _clip(ci, 0, cols - 1, out=ci)
-        _clip(ri, 0, rows - 1, out=ri)
-        ri *= cols
-        ri += ci
+        packed, ri = self._cells(ego_x, ego_y, c, s, goal_s)
         out = np.empty((BEV_CHANNELS, n, n), np.float32)
         codes = packed.ravel()[ri]  # (H*W,) uint8
         flat = out.reshape(BEV_CHANNELS, -1)
@@ -238,6 +230,21 @@ class BevRasteriser:
         if len(traffic):
             self._splat(veh, traffic, ego_x, ego_y, c, s)
         return out
+
+    def _cells(self, ego_x: float, ego_y: float, c: float, s: float, goal_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """The packed static raster for ``goal_s`` and the flat index (H*W,) int32 of the world cell
+        under each pixel of the ego-centred view (heading cos ``c``, sin ``s``), clipped to the raster."""
+        rs = self.raster
+        packed = self._packed_for(goal_s)
+        rows, cols = packed.shape
+        # World cell of each pixel, separable: (H, 1) row term + (1, W) column term.
+        ci = (((ego_x - rs.x0) / rs.resolution + c * self._fwd_rows) - s * self._left_cols).astype(np.int32).ravel()
+        ri = (((ego_y - rs.y0) / rs.resolution + s * self._fwd_rows) + c * self._left_cols).astype(np.int32).ravel()
+        _clip(ci, 0, cols - 1, out=ci)
+        _clip(ri, 0, rows - 1, out=ri)
+        ri *= cols
+        ri += ci
+        return packed, ri
 
     def _template(self, traffic: Traffic) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Body sample points (P,) along, (P,) lateral in each vehicle's frame, and their owner (P,)."""

@@ -134,6 +134,23 @@ def _parse_shape(text: str) -> np.ndarray:
     return np.array([[float(v) for v in p.split(",")[:2]] for p in text.split()], dtype=np.float64)
 
 
+def reference_line(raw: np.ndarray, total: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                                             list[tuple[float, ...]]]:
+    """A route's reference line from its raw polyline ``raw`` [P, 2] of length ``total``: the centre
+    resampled every SAMPLE_SPACING_M, unit tangents, headings, arc lengths s (all read-only) and the
+    (x, y, tx, ty) points. Resampling makes the spacing exactly total / (n - 1), so s is derived."""
+    n = int(total / SAMPLE_SPACING_M) + 1
+    centre = _resample(raw, n)
+    s = np.linspace(0.0, total, n)
+    grad = np.gradient(centre, axis=0)
+    tangent = grad / np.linalg.norm(grad, axis=1, keepdims=True)
+    heading = np.arctan2(tangent[:, 1], tangent[:, 0])
+    for arr in (centre, tangent, heading, s):
+        arr.setflags(write=False)
+    points = [tuple(p) for p in np.concatenate([centre, tangent], axis=1).tolist()]
+    return centre, tangent, heading, s, points
+
+
 def _resample(shape: np.ndarray, num: int) -> np.ndarray:
     """``num`` points spread evenly by arc length along polyline ``shape`` (M, 2)."""
     seg = np.linalg.norm(np.diff(shape, axis=0), axis=1)
@@ -164,16 +181,7 @@ def load_road(network: Path, route_edges: list[str]) -> Road:
     raw = np.concatenate(pieces)
     seg = np.linalg.norm(np.diff(raw, axis=0), axis=1)
     total = float(seg.sum())
-    n = int(total / SAMPLE_SPACING_M) + 1
-    centre = _resample(raw, n)
-    # Resampling makes the spacing exactly total / (n - 1); re-derive s from the points.
-    s = np.linspace(0.0, total, n)
-    grad = np.gradient(centre, axis=0)
-    tangent = grad / np.linalg.norm(grad, axis=1, keepdims=True)
-    heading = np.arctan2(tangent[:, 1], tangent[:, 0])
-    for arr in (centre, tangent, heading, s):
-        arr.setflags(write=False)
-    points = [tuple(p) for p in np.concatenate([centre, tangent], axis=1).tolist()]
+    centre, tangent, heading, s, points = reference_line(raw, total)
     return Road(centre=centre, tangent=tangent, heading=heading, s=s, num_lanes=num_lanes,
                 lane_width=lane_width, length=total, points=points)
 
