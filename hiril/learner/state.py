@@ -17,7 +17,7 @@ from hiril.metrics import EpisodeRecorder
 from hiril.replay.buffer import ReplayBuffer, ReplayConfig
 from hiril.replay.buffer import Transition as ReplayTransition
 from hiril.train.demos import Demos, prefill
-from hiril.train.rundir import RunDir
+from hiril.train.rundir import RunDir, save_checkpoint
 from hiril.transport.codec import Decoder, Rejected
 from hiril.transport.messages import EpisodeAbort, Transition, TransitionMessage, obs_from_bytes
 from hiril.transport.translog import LOG_NAME, TransitionLog, read_records
@@ -178,10 +178,7 @@ class LearnerState:
             "seen": {w: dict(eps) for w, eps in self.seen.items()},
         }
         self.rundir.checkpoints.mkdir(parents=True, exist_ok=True)
-        tmp = self.rundir.checkpoints / "last.pt.tmp"
-        torch.save(state, tmp)
-        tmp.replace(self.rundir.checkpoints / "last.pt")
-        return self.rundir.checkpoints / "last.pt"
+        return save_checkpoint(state, self.rundir.checkpoints / "last.pt")
 
     def _load(self, path: Path) -> int:
         from hiril.agents import agent_from_state

@@ -27,7 +27,7 @@ import torch
 from hiril.agents import agent_from_state
 from hiril.env.video import EpisodeVideo, VideoError, outcome, prepare_video_dir, video_format, video_name
 from hiril.metrics import EpisodeMetrics, EpisodeRecorder, summarize
-from hiril.train.rundir import RunDir
+from hiril.train.rundir import RunDir, save_checkpoint
 
 log = logging.getLogger(__name__)
 
@@ -185,9 +185,8 @@ def periodic_eval(rundir: RunDir, env, agent, episode: int, env_steps: int, firs
     if best is None or key >= best:
         best = key
         rundir.checkpoints.mkdir(parents=True, exist_ok=True)
-        tmp = rundir.checkpoints / "best.pt.tmp"
-        torch.save({"agent": agent.state_dict(), "episode": episode, "eval": row, "config": config}, tmp)
-        tmp.replace(rundir.checkpoints / "best.pt")
+        save_checkpoint({"agent": agent.state_dict(), "episode": episode, "eval": row, "config": config},
+                        rundir.checkpoints / "best.pt")
     log.info("greedy eval after %d episodes: success %.2f, collision %.2f", episode, row["success_rate"],
              row["collision_rate"])
     return row, best

@@ -32,7 +32,7 @@ from hiril.metrics import EpisodeMetrics, EpisodeRecorder, RollingSummary, step_
 from hiril.replay.buffer import ReplayBuffer, Transition
 from hiril.train.config import TrainConfig, config_from_json
 from hiril.train.plots import plot_eval_curves, plot_training_curves
-from hiril.train.rundir import RunDir, jsonable, run_name
+from hiril.train.rundir import RunDir, jsonable, run_name, save_checkpoint
 from hiril.transport.codec import encode
 from hiril.transport.messages import Transition as LoggedTransition
 from hiril.transport.messages import obs_to_bytes
@@ -258,11 +258,8 @@ class Trainer:
             "log_offset": self._synced_log_offset(),
         }
         self.rundir.checkpoints.mkdir(parents=True, exist_ok=True)
-        path = self.rundir.checkpoints / f"ckpt_{self.episode:05d}.pt"
-        torch.save(state, path)
-        tmp = self.rundir.checkpoints / "last.pt.tmp"
-        torch.save(state, tmp)
-        tmp.replace(self.rundir.checkpoints / "last.pt")
+        path = save_checkpoint(state, self.rundir.checkpoints / f"ckpt_{self.episode:05d}.pt")
+        save_checkpoint(state, self.rundir.checkpoints / "last.pt")
         return path
 
     def _synced_log_offset(self) -> int | None:

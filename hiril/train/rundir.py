@@ -21,6 +21,7 @@ from __future__ import annotations
 import dataclasses
 import datetime as dt
 import enum
+import errno
 import json
 import os
 import platform
@@ -88,6 +89,25 @@ def machine() -> str:
 
     return (f"{platform.node()} {platform.machine()}, {os.cpu_count()} CPUs, Python {platform.python_version()}, "
             f"torch {torch.__version__}")
+
+
+def save_checkpoint(state: Any, path: Path) -> Path:
+    """``torch.save(state, path)`` so that a kill at any moment leaves either the previous file or the
+    new one, never a torn one: written to ``path.tmp``, then renamed over ``path``. A failed write (a
+    full disk) removes the temporary file and raises OSError naming ``path``; the previous file stays."""
+    import torch
+
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        torch.save(state, tmp)
+    except (OSError, RuntimeError) as exc:  # torch reports a failed write as RuntimeError
+        tmp.unlink(missing_ok=True)
+        raise OSError(getattr(exc, "errno", None) or errno.EIO,
+                      f"cannot write the checkpoint {path} ({exc}); the previous {path.name}, if any, is untouched. "
+                      "Free space (or fix the directory) and save again") from exc
+    tmp.replace(path)
+    return path
 
 
 class RunDir:

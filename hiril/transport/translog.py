@@ -84,16 +84,35 @@ class TransitionLog:
         self._unsynced = 0
 
     def append(self, payload: bytes) -> int:
-        """Write one record (flushed to the OS at once); returns the offset after it."""
-        self._fh.write(_HEAD.pack(len(payload), zlib.crc32(payload)))
-        self._fh.write(payload)
-        self._fh.flush()
+        """Write one record (flushed to the OS at once); returns the offset after it.
+
+        A write that fails (a full disk) cuts the file back to the end of the last whole record, so
+        every record appended before stays readable and the file stays appendable, and raises OSError
+        naming the file and that offset; nothing returned earlier is lost."""
+        try:
+            self._fh.write(_HEAD.pack(len(payload), zlib.crc32(payload)))
+            self._fh.write(payload)
+            self._fh.flush()
+        except OSError as exc:
+            self._rollback()
+            raise OSError(exc.errno, f"{self.path}: cannot append a record at byte {self.offset} "
+                          f"({exc.strerror or exc}); every record before that byte is intact. Free space and retry"
+                          ) from exc
         self.offset += _HEAD.size + len(payload)
         self.records += 1
         self._unsynced += 1
         if self._unsynced >= self.fsync_every:
             self.sync()
         return self.offset
+
+    def _rollback(self) -> None:
+        """Drop what a failed append left (in the buffer and on disk) and reopen at the last whole record."""
+        try:
+            self._fh.close()  # its flush may fail again: the unwritten bytes go with it
+        except OSError:
+            pass
+        os.truncate(self.path, self.offset)
+        self._fh = open(self.path, "ab")  # noqa: SIM115
 
     def sync(self) -> None:
         """fsync: the records survive a machine crash, not just a process crash."""
