@@ -181,9 +181,5 @@ class CityBevRasteriser(BevRasteriser):
         np.bitwise_and(codes >> 2, 1, out=flat[2], casting="unsafe")
         np.bitwise_and(codes >> 3, 1, out=flat[4], casting="unsafe")
         flat[5] = SIGNAL_VALUES[self._signals[ri]]
-        veh = out[3]
-        veh.fill(0.0)
-        veh[self.ego_mask] = 0.25 + 0.75 * min(ego_speed / self.max_speed, 1.0)
-        if len(traffic):
-            self._splat(veh, traffic, ego_x, ego_y, c, s)
+        self._vehicles(out[3], ego_x, ego_y, ego_speed, c, s, traffic)
         return out

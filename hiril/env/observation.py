@@ -224,12 +224,16 @@ class BevRasteriser:
         np.bitwise_and(codes, 1, out=flat[0], casting="unsafe")
         np.bitwise_and(codes >> 1, 1, out=flat[1], casting="unsafe")
         np.right_shift(codes, 2, out=flat[2], casting="unsafe")
-        veh = out[3]
+        self._vehicles(out[3], ego_x, ego_y, ego_speed, c, s, traffic)
+        return out
+
+    def _vehicles(self, veh: np.ndarray, ego_x: float, ego_y: float, ego_speed: float, c: float, s: float,
+                  traffic: Traffic) -> None:
+        """Fill the vehicle channel ``veh`` (H, W): the ego by its speed, the traffic splatted around it."""
         veh.fill(0.0)
         veh[self.ego_mask] = 0.25 + 0.75 * min(ego_speed / self.max_speed, 1.0)
         if len(traffic):
             self._splat(veh, traffic, ego_x, ego_y, c, s)
-        return out
 
     def _cells(self, ego_x: float, ego_y: float, c: float, s: float, goal_s: float) -> tuple[np.ndarray, np.ndarray]:
         """The packed static raster for ``goal_s`` and the flat index (H*W,) int32 of the world cell
