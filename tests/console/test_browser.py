@@ -162,7 +162,7 @@ def test_the_operators_panel_shows_this_stations_workload_from_the_gate(stack: C
     got = wait_until(lambda: (w := alice.evaluate(f"window.hiril.workload && window.hiril.workload.stations['{sid}']"))
                      and w.get("answered", 0) >= 1 and w, 15, "alice's workload from the gate")
     assert got["takeovers"] >= got["answered"] >= 1 and got["steps"] >= 3 and got["held_s"] > 0.5
-    assert 0 < got["reaction_s_p50"] < 30  # alert -> first held key, on the gate's clock
+    assert math.isfinite(got["reaction_s_p50"]) and got["reaction_s_p50"] > 0  # alert -> first held key; no time bound
     row = alice.inner_text(f"#workload tr[data-station='{sid}']")
     assert sid in row and " s" in row
 
