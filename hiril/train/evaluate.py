@@ -9,6 +9,11 @@ table and writes ``eval[_noise{std}].json`` (+ .md) into the run directory (or -
 GIF where no ffmpeg is found; hiril.env.video) with who drives (always the policy here: no human)
 and its risk score (HiRIL's DU, HULA's Var Z; TD3 and IARL have none) on a gauge centred on the
 tau_risk the run had reached at the checkpoint; filming does not change the episodes.
+
+A kinematic policy is tested on scenarios of the other observation layout too: one trained on S0-S5
+("paper") on the city scenarios C1-C4 ("city-v1") and back, each observation read as the other
+(hiril.env.obs_adapt: the paper's 66 entries are the city observation's first 66); the JSON names the
+scenarios so read ("adapted").
 """
 
 from __future__ import annotations
@@ -25,6 +30,7 @@ import numpy as np
 import torch
 
 from hiril.agents import agent_from_state
+from hiril.env.obs_adapt import ObservationAdapter, obs_version_of
 from hiril.env.video import EpisodeVideo, VideoError, outcome, prepare_video_dir, video_format, video_name
 from hiril.metrics import EpisodeMetrics, EpisodeRecorder, summarize
 from hiril.train.rundir import RunDir, save_checkpoint
@@ -215,9 +221,15 @@ def evaluate(config: EvalConfig) -> dict:
     agent = None
     ck_info: dict = {}
     scenarios = parse_scenarios(config.scenarios)
+    trained_on = (obs_version_of(run_cfg["scenario"])  # which layout the policy reads
+                  if run_cfg.get("obs", "kinematic") == "kinematic" and "scenario" in run_cfg else None)
+    adapted: dict[str, str] = {}
     bar = tqdm(total=len(scenarios) * config.episodes, disable=not config.progress, unit="ep")
     for scen in scenarios:
         env = env_for_run(run_cfg, scen, render_mode="rgb_array" if video_dir is not None else None)
+        if trained_on is not None and env.obs_version != trained_on:  # the other layout: read as the run's
+            adapted[scen] = f"{env.obs_version}->{trained_on}"
+            env = ObservationAdapter(env, trained_on)
         if config.control_noise > 0:
             env = ControlNoise(env, config.control_noise)
         try:
@@ -247,6 +259,8 @@ def evaluate(config: EvalConfig) -> dict:
     out = {"run": str(config.run), "checkpoint": config.checkpoint, "checkpoint_episode": ck_info.get("episode", -1),
            "control_noise": config.control_noise,
            "episodes_per_scenario": config.episodes, "first_seed": config.seed, "scenarios": results}
+    if adapted:
+        out["adapted"] = adapted
     if videos:
         out["videos"] = videos
     path = config.out or Path(config.run) / (f"eval_noise{config.control_noise:g}.json" if config.control_noise
@@ -263,6 +277,9 @@ def format_table(result: dict) -> str:
     for scen, r in result["scenarios"].items():
         lines.append(f"| {scen} | {r['success_rate']:.1%} | {r['collision_rate']:.1%} | {r['off_road_rate']:.1%} | "
                      f"{r['mean_distance_m']:.1f} | {r['mean_reward']:.1f} |")
+    if result.get("adapted"):
+        lines += ["", "Observations read across layouts (hiril.env.obs_adapt): "
+                  + ", ".join(f"{k} {v}" for k, v in result["adapted"].items())]
     return "\n".join(lines) + "\n"
 
 
