@@ -158,7 +158,11 @@ class EpisodeRecorder:
         self._last_info = info
 
     def finish(self, **extra: Any) -> EpisodeMetrics:
+        """The episode's metrics; ``extra`` goes to its ``extra`` field, with the red lights the ego ran
+        (``red_lights_run``) on a city scenario, whose env counts them (success does not look at them)."""
         info = self._last_info
+        if "red_lights_run" in info:
+            extra = {"red_lights_run": int(info["red_lights_run"]), **extra}
         collided = (bool(info.get("collision", False)) and self.takeovers > 0
                     and self.steps - 1 - self._last_human <= COLLISION_GRACE_STEPS)
         return EpisodeMetrics(

@@ -40,6 +40,15 @@ def test_distance_and_outcome_come_from_last_info():
     assert m.collision and not m.success
 
 
+def test_red_lights_run_on_a_city_route_are_kept_with_the_episode():
+    rec = EpisodeRecorder(0)
+    rec.step(reward=1.0, shaping=0.0, human=False, info={"red_lights_run": 0})
+    rec.step(reward=1.0, shaping=0.0, human=False, info={"red_lights_run": 2, "success": True})
+    m = rec.finish(seed=7)
+    assert m.extra == {"red_lights_run": 2, "seed": 7} and m.success  # success does not look at the lights
+    assert "red_lights_run" not in _episode("rr").extra  # a road scenario counts none
+
+
 def test_summary_pools_steps_for_step_rate_and_counts_episodes_for_episode_rate():
     a = _episode("hhhh")          # 4 human of 4
     b = _episode("rrrrrrrrrrrr")  # 0 of 12

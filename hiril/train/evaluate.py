@@ -201,9 +201,13 @@ def periodic_eval(rundir: RunDir, env, agent, episode: int, env_steps: int, firs
 def summary_row(eps: list[EpisodeMetrics]) -> dict[str, float]:
     """The per-scenario figures of an evaluation (success, collision, off-road, distance, reward)."""
     s = summarize(eps)
-    return {"episodes": s.episodes, "success_rate": s.success_rate, "collision_rate": s.collision_rate,
-            "mean_distance_m": s.mean_distance_m, "mean_reward": s.mean_reward,
-            "off_road_rate": float(np.mean([e.off_road for e in eps]))}
+    row = {"episodes": s.episodes, "success_rate": s.success_rate, "collision_rate": s.collision_rate,
+           "mean_distance_m": s.mean_distance_m, "mean_reward": s.mean_reward,
+           "off_road_rate": float(np.mean([e.off_road for e in eps])),
+           "timeout_rate": float(np.mean([e.timeout for e in eps]))}
+    if all("red_lights_run" in e.extra for e in eps):  # a city scenario: signals the ego drove through on red
+        row["red_light_episode_rate"] = float(np.mean([e.extra["red_lights_run"] > 0 for e in eps]))
+    return row
 
 
 def evaluate(config: EvalConfig) -> dict:
@@ -273,10 +277,13 @@ def evaluate(config: EvalConfig) -> dict:
 def format_table(result: dict) -> str:
     lines = [f"Evaluation of {result['run']} ({result['checkpoint']}, control noise {result['control_noise']:g}, "
              f"{result['episodes_per_scenario']} episodes per scenario)", "",
-             "| scenario | success | collision | off road | distance (m) | reward |", "|---|---|---|---|---|---|"]
+             "| scenario | success | collision | off road | timeout | ran a red light | distance (m) | reward |",
+             "|---|---|---|---|---|---|---|---|"]
     for scen, r in result["scenarios"].items():
+        timeout = f"{r['timeout_rate']:.1%}" if "timeout_rate" in r else "-"  # not in results written before it
+        red = f"{r['red_light_episode_rate']:.1%}" if "red_light_episode_rate" in r else "-"  # road scenarios: none
         lines.append(f"| {scen} | {r['success_rate']:.1%} | {r['collision_rate']:.1%} | {r['off_road_rate']:.1%} | "
-                     f"{r['mean_distance_m']:.1f} | {r['mean_reward']:.1f} |")
+                     f"{timeout} | {red} | {r['mean_distance_m']:.1f} | {r['mean_reward']:.1f} |")
     if result.get("adapted"):
         lines += ["", "Observations read across layouts (hiril.env.obs_adapt): "
                   + ", ".join(f"{k} {v}" for k, v in result["adapted"].items())]

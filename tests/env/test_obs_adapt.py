@@ -104,3 +104,7 @@ def test_evaluate_drives_a_policy_on_the_other_layout_and_says_so(tmp_path: Path
     assert out["adapted"] == {tested: reads}  # the training scenario itself is read as it is
     assert out["scenarios"][tested]["episodes"] == 1 and out["scenarios"][trained]["episodes"] == 1
     assert reads in format_table(out)
+    city = "c3"  # the city scenario counts the red lights the ego ran, the road has none to count
+    assert 0.0 <= out["scenarios"][city]["red_light_episode_rate"] <= 1.0
+    assert "red_light_episode_rate" not in out["scenarios"]["0"]
+    assert all(0.0 <= r["timeout_rate"] <= 1.0 for r in out["scenarios"].values())
