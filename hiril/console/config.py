@@ -95,6 +95,20 @@ class ConsoleConfig(ServiceConfig):
     """Longest refusal (s)."""
     session_max_s: float = 43200.0
     """A login's session cookie is valid this long (s); a new login of the same operator ends it sooner."""
+    practice: bool = False
+    """Practice only: / opens the practice page, where each page drives a local env of its own with the
+    same controls and alert, and gets a score per episode; nothing reaches a run (docs/console.md)."""
+    practice_scenario: str = "0"
+    """Scenario of the practice env (0-5, s0-s5, or a scenario spec)."""
+    practice_seed: int = 0
+    """A practice page's episode k resets with this seed + k."""
+    practice_alert: str = "danger"
+    """When practice asks for the person: "danger" (time to collision with the leader under 2 s, a gap under
+    2 m, the road's edge within 0.4 m, the heading 0.35 rad off: hiril.operators.models.DangerMonitor) or
+    "always" (every step)."""
+    review: str = ""
+    """A run directory, or a folder of them, whose takeovers /review lists and plays back (exact replay of the
+    logged episodes); with it, / opens the review page."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -118,6 +132,10 @@ class ConsoleConfig(ServiceConfig):
             raise ValueError(f"--watch-hz must be in [0, 20], got {self.watch_hz}")
         if self.max_consoles < 1:
             raise ValueError(f"--max-consoles must be >= 1, got {self.max_consoles}")
+        if self.practice_alert not in ("danger", "always"):
+            raise ValueError(f"--practice-alert must be danger or always, got {self.practice_alert!r}")
+        if self.review and not os.path.isdir(self.review):
+            raise ValueError(f"--review {self.review}: no such directory (give a run directory, or a folder of them)")
 
     def _check_access(self) -> None:
         from hiril.console.access import tls_context  # (users imports this module)

@@ -28,6 +28,8 @@ from aiohttp import WSCloseCode, WSMsgType, web
 from hiril.console.access import RateLimiter, Session, Sessions
 from hiril.console.bridge import PageStation
 from hiril.console.config import ConsoleConfig, check_operator_name, token_ok
+from hiril.console.practice import PracticePages, PracticeRules
+from hiril.console.review import ReviewPages
 from hiril.console.users import MAX_PASSWORD_CHARS, UsersFile, hash_password, verify_password
 
 log = logging.getLogger(__name__)
@@ -64,8 +66,12 @@ class ConsoleServer:
                              web.get("/ws", self._ws), web.post("/login", self._login),
                              web.post("/logout", self._logout),
                              web.get("/favicon.ico", self._no_icon), web.static("/static", STATIC)])
+        self.practice, self.review = PracticePages(self, PracticeRules.from_config(cfg)), ReviewPages(cfg.review)
+        self.app.add_routes(self.practice.routes() + self.review.routes())  # /practice, /review (their modules)
 
     async def _index(self, _req: web.Request) -> web.FileResponse:
+        if self.cfg.practice or self.cfg.review:  # --practice / --review: that page is the console's
+            raise web.HTTPFound("/practice" if self.cfg.practice else "/review")
         return web.FileResponse(STATIC / "index.html")
 
     async def _no_icon(self, _req: web.Request) -> web.Response:
@@ -262,6 +268,8 @@ class ConsoleServer:
         for station in list(self.pages.values()):
             await loop.run_in_executor(None, station.close)
         self.pages.clear()
+        await self.practice.close()
+        await loop.run_in_executor(None, self.review.close)
         for ws in list(self.sockets):
             await ws.close(code=WSCloseCode.GOING_AWAY, message=b"the console is shutting down")
         self.sockets.clear()
