@@ -13,6 +13,9 @@
 The intended path is :class:`hiril.gate.intention.IntentionPlanner`'s, from the logged observation and
 a_RL of the step, with the run's **last checkpoint** (``checkpoints/last.pt``): the weights at the end of the
 run, not those that drove then (the log names the version of those, ``weight_version``; they are not kept).
+It is computed in a child process (multiprocessing, spawn) that holds torch, so that the console's own
+process never imports it: torch's start costs seconds, and so does its exit on a loaded machine, which
+would hold up the console's shutdown.
 
 Only run names listed by ``runs.json`` are opened: a query cannot name any other path. Replays run one
 at a time (libsumo holds one simulation per process), each once: the last few are kept.
@@ -23,6 +26,7 @@ from __future__ import annotations
 import asyncio
 import dataclasses
 import logging
+import multiprocessing as mp
 import threading
 from collections import OrderedDict
 from pathlib import Path
@@ -62,7 +66,7 @@ class ReviewPages:
         self.root = Path(root) if root else None
         self._lock = threading.Lock()  # one replay at a time: one env, one libsumo
         self._runs: dict[str, RunLog] = {}
-        self._agents: dict[str, tuple[Any, float | None] | None] = {}
+        self._pool: Any = None  # a child process for the intended paths: torch stays out of the console's
         self._done: OrderedDict[tuple[str, str, int], dict[str, Any]] = OrderedDict()
         self._env: Any = None
         self._env_key: Any = None
@@ -147,53 +151,30 @@ class ReviewPages:
             return body
 
     def _tau(self, run: RunLog) -> float | None:
-        """tau_risk as the run's last checkpoint has it, else the config's fixed one, else None."""
-        got = self._agent(run)
-        if got is not None and got[1] is not None:
-            return got[1]
+        """tau_risk: the config's fixed one, else the run's last checkpoint's (the budget rule's), else None."""
         iv = run.config.get("intervention") or {}
-        return float(iv["tau_risk"]) if iv.get("threshold") == "fixed" and "tau_risk" in iv else None
+        if iv.get("threshold") == "fixed" and "tau_risk" in iv:
+            return float(iv["tau_risk"])
+        return self._torch(_checkpoint_tau, str(run.path)) if _has_policy(run) else None
 
-    def _agent(self, run: RunLog) -> tuple[Any, float | None] | None:
-        """(agent, tau) of the run's last checkpoint, None without one or a usable one (logged once)."""
-        key = str(run.path)
-        if key not in self._agents:
-            self._agents[key] = None
-            ckpt = run.path / "checkpoints" / "last.pt"
-            if ckpt.exists() and run.config.get("obs", "kinematic") == "kinematic":
-                try:
-                    import torch
-
-                    from hiril.agents import agent_from_state
-                    from hiril.train.evaluate import checkpoint_tau
-
-                    state = torch.load(ckpt, weights_only=False)
-                    shape = next(iter(run.episodes.values()))[0].obs_shape
-                    self._agents[key] = (agent_from_state(state["agent"], tuple(shape), 2), checkpoint_tau(state))
-                except Exception as exc:  # noqa: BLE001 - the review goes on without intentions
-                    log.warning("%s: no intended paths (cannot load it: %s)", ckpt, exc)
-        return self._agents[key]
+    def _torch(self, fn: Any, *args: Any) -> Any:
+        """``fn(*args)`` in the child process that holds torch (started on first use)."""
+        if self._pool is None:
+            self._pool = mp.get_context("spawn").Pool(1)
+        return self._pool.apply(fn, args)
 
     def _intentions(self, name: str, run: RunLog, road: dict[str, Any], steps: list[Any]) -> list[Any] | None:
-        got = self._agent(run)
-        if got is None:
+        if not _has_policy(run):
             return None
-        from hiril.gate.intention import IntentionPlanner
-
-        agent, tau = got
         env = self._env
         layout = {"obs": "kinematic", "k_nearest": env.cfg.k_nearest, "obs_gaps": env.cfg.obs_gaps,
                   "obs_slots": env.cfg.obs_slots, "step_length": env.cfg.step_length,
                   "vehicle": dataclasses.asdict(env.model)}
-        planner = IntentionPlanner(agent, INTENTION["steps"], INTENTION["every"], INTENTION["du_points"])
-        out: list[Any] = []
-        for tr in steps:
-            it = planner.plan(name, tr.episode, road, layout, obs_from_bytes(tr.obs, tr.obs_shape),
-                              np.asarray(tr.action_rl, dtype=np.float32), tr.du_rl)
-            out.append(None if it is None else {**dataclasses.asdict(it), "tau": tau if tau is not None else 0.0,
-                                                "step": tr.step})
-        if planner.refused:
-            log.info("review %s: no intended paths for some steps: %s", name, next(iter(planner.refused.values())))
+        rows = [(tr.episode, tr.step, tr.obs, tr.obs_shape, tr.action_rl, tr.du_rl) for tr in steps]
+        tau = self._tau(run)
+        out = self._torch(_plan, str(run.path), road, layout, rows)
+        if out is not None:
+            out = [None if it is None else {**it, "tau": tau if tau is not None else 0.0} for it in out]
         return out
 
     def close(self) -> None:
@@ -201,3 +182,61 @@ class ReviewPages:
             if self._env is not None:
                 self._env.close()
                 self._env = None
+            if self._pool is not None:
+                self._pool.terminate()  # torch's own exit takes seconds on a loaded machine: not waited for
+                self._pool = None
+
+
+# -- in the child process that holds torch ---------------------------------------------------------
+_AGENTS: dict[str, Any] = {}
+
+
+def _has_policy(run: RunLog) -> bool:
+    return (run.path / "checkpoints" / "last.pt").is_file() and run.config.get("obs", "kinematic") == "kinematic"
+
+
+def _load(run_path: str, obs_shape: tuple[int, ...] | None = None) -> Any:
+    """(agent or None, tau) of the run's last.pt, loaded once per child (None: it cannot be loaded, logged)."""
+    if run_path not in _AGENTS:
+        import torch
+
+        from hiril.train.evaluate import checkpoint_tau
+
+        ckpt = Path(run_path) / "checkpoints" / "last.pt"
+        try:
+            state = torch.load(ckpt, weights_only=False)
+            _AGENTS[run_path] = (state, checkpoint_tau(state), None)
+        except Exception as exc:  # noqa: BLE001 - the review goes on without intentions
+            log.warning("%s: no intended paths (cannot load it: %s)", ckpt, exc)
+            _AGENTS[run_path] = (None, None, None)
+    state, tau, agent = _AGENTS[run_path]
+    if agent is None and state is not None and obs_shape is not None:
+        from hiril.agents import agent_from_state
+
+        agent = agent_from_state(state["agent"], obs_shape, 2)
+        _AGENTS[run_path] = (state, tau, agent)
+    return _AGENTS[run_path]
+
+
+def _checkpoint_tau(run_path: str) -> float | None:
+    return _load(run_path)[1]
+
+
+def _plan(run_path: str, road: dict[str, Any], layout: dict[str, Any], rows: list[tuple]) -> list[Any] | None:
+    """The intention of every logged step (episode, step, obs, obs_shape, a_rl, du_rl), as dicts or None."""
+    from hiril.gate.intention import IntentionPlanner
+
+    if not rows:
+        return []
+    agent = _load(run_path, tuple(rows[0][3]))[2]
+    if agent is None:
+        return None
+    planner = IntentionPlanner(agent, INTENTION["steps"], INTENTION["every"], INTENTION["du_points"])
+    out: list[Any] = []
+    for episode, step, obs, shape, a_rl, du_rl in rows:
+        it = planner.plan("review", episode, road, layout, obs_from_bytes(obs, shape),
+                          np.asarray(a_rl, dtype=np.float32), du_rl)
+        out.append(None if it is None else {**dataclasses.asdict(it), "step": step})
+    if planner.refused:
+        log.info("review: no intended paths for some steps: %s", next(iter(planner.refused.values())))
+    return out
