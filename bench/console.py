@@ -15,9 +15,20 @@ and presses ArrowUp / ArrowDown alternately at random moments (np.random.Generat
                   current 0.1 s step (late binding, docs/protocol.md), so this is
                   press -> applied. ``via_update`` = share of presses that went that way
                   (the rest arrived just before a step boundary, in a regular command).
-  key_to_frame    press -> the first StepObs published after that command: the first
-                  state a console can draw that includes the input (bounded below by the
-                  wait for the step to end; the worker publishes at 10 steps/s).
+  key_to_frame    press -> the first frame the page drew with the ego responding to it: the
+                  page predicts the held ego with its own input (hiril/console/static/predict.js,
+                  the env's bicycle model), so this is the wait for the next animation frame,
+                  read from the page (window.hiril.responses: the key event's time -> the end
+                  of the first frame drawn with it, both epoch ms on the page's clock).
+  key_to_state    press -> the first StepObs published after that command: the first
+                  authoritative state that includes the input (bounded below by the wait for
+                  the step to end; the worker publishes at 10 steps/s). This was key_to_frame
+                  before the page predicted the ego.
+  prediction      the page's reconciliation over the run: predict_error_m_* (at each state,
+                  how far the last state's prediction was from the new state's, m),
+                  predict_snap_max_m (the largest correction drawn in one frame: predict.js
+                  SNAP_M bounds it), predict_resets (states too far off to blend: a jump),
+                  predict_rate (the worker's measured pace, simulated / wall-clock time).
   worker check    the worker's own count of applied updates (human/late_inputs metric)
                   must be > 0, or the run is reported as failed.
 
@@ -188,7 +199,8 @@ def main(cfg: BenchConfig) -> dict[str, Any]:
     common = ["--zenoh", endpoint, "--run", "bench", "--log-level", "WARNING"]
     router = start_router(endpoint, timeout_s=30)
     children: list[procs.ServiceProcess] = []
-    samples: list[tuple[float, float, bool]] = []  # (key_to_action ms, key_to_frame ms, via update)
+    samples: list[tuple[float, float, bool]] = []  # (key_to_action ms, key_to_state ms, via update)
+    frames: list[float] = []  # key_to_frame ms: press -> first frame drawn with it (the page's prediction)
     missed = 0
     try:
         for module, args in [("hiril.learner", ["--run-dir", str(logs / "run"), "--no-train"]),
@@ -213,11 +225,15 @@ def main(cfg: BenchConfig) -> dict[str, Any]:
                 page.wait_for_function("window.hiril.state === 'leased'", timeout=60_000)
                 key, accel = ("ArrowUp", 1.0) if i % 2 == 0 else ("ArrowDown", -1.0)
                 n_keys = page.evaluate("window.hiril.keyTimes.length")
+                n_resp = page.evaluate("window.hiril.responses.length")
                 page.keyboard.down(key)
                 time.sleep(float(rng.uniform(0.15, 0.35)))
                 page.keyboard.up(key)
                 time.sleep(float(rng.uniform(0.10, 0.30)))
                 t_key = page.evaluate(f"window.hiril.keyTimes[{n_keys}].t_ms")
+                resp = [r for r in page.evaluate(f"window.hiril.responses.slice({n_resp})") if r["key_ms"] == t_key]
+                if resp:
+                    frames.append(resp[0]["frame_ms"] - t_key)
                 hit = [(t, c.update) for t, c in tap.cmds() if t >= t_key and c.source == "human"
                        and c.station == station and c.action[1] == accel]
                 nxt = [t for t, o in tap.obs() if hit and t >= hit[0][0]]
@@ -225,6 +241,7 @@ def main(cfg: BenchConfig) -> dict[str, Any]:
                     missed += 1
                     continue
                 samples.append((hit[0][0] - t_key, nxt[0] - t_key, hit[0][1]))
+            pred = page.evaluate("window.hiril.pred.summary()")  # every lease's reconciliation
             page.keyboard.up("Space")
             fps = []
             for _ in range(3):  # the page counts its redraws per second (window.hiril.fps)
@@ -241,14 +258,18 @@ def main(cfg: BenchConfig) -> dict[str, Any]:
             c.stop()
         router.stop()
     total = [a for a, _, _ in samples]
-    frame = [b for _, b, _ in samples]
+    state = [b for _, b, _ in samples]
+    frame = frames
     via_update = float(np.mean([u for _, _, u in samples])) if samples else float("nan")
     print(f"key press -> action applied in the simulator, {len(samples)} presses ({missed} missed), loopback, "
           f"a person's worker paced at 0.1 s/step; {100 * via_update:.0f}% applied within the step as updates, "
           f"worker counted {late_inputs} applied updates:")
     print(f"  {'':14s} {'p50 ms':>8s} {'p99 ms':>8s} {'max ms':>8s}")
-    for name, xs in (("key_to_action", total), ("key_to_frame", frame)):
+    for name, xs in (("key_to_action", total), ("key_to_frame", frame), ("key_to_state", state)):
         print(f"  {name:14s} {pct(xs, .5):8.1f} {pct(xs, .99):8.1f} {max(xs, default=float('nan')):8.1f}")
+    print(f"the page's prediction: {pred['reconciled']} states reconciled, {pred['resets']} reset; error "
+          f"p50 {pct(pred['errs'], .5):.3f} m, p99 {pct(pred['errs'], .99):.3f} m; largest correction in one frame "
+          f"{pred['maxSnapM']:.3f} m; worker pace {pred['rate']:.2f} x wall clock")
     if gate:
         print(f"the gate's cost per step, {int(gate.get('intention_n', 0))} intentions / "
               f"{int(gate.get('decide_n', 0))} decisions (latest <= 2000 each):")
@@ -265,6 +286,12 @@ def main(cfg: BenchConfig) -> dict[str, Any]:
         raise SystemExit("the gate computed no intention for the held worker: the view is not working")
     result = {"key_to_action_p50_ms": round(pct(total, .5), 2), "key_to_action_p99_ms": round(pct(total, .99), 2),
               "key_to_frame_p50_ms": round(pct(frame, .5), 2), "key_to_frame_p99_ms": round(pct(frame, .99), 2),
+              "key_to_frame_n": len(frame),  # presses with a frame drawn while the lease was held
+              "key_to_state_p50_ms": round(pct(state, .5), 2), "key_to_state_p99_ms": round(pct(state, .99), 2),
+              "predict_error_m_p50": round(pct(pred["errs"], .5), 4),
+              "predict_error_m_p99": round(pct(pred["errs"], .99), 4),
+              "predict_snap_max_m": round(pred["maxSnapM"], 4), "predict_reconciled": pred["reconciled"],
+              "predict_resets": pred["resets"], "predict_rate": round(pred["rate"], 3),
               "via_update": round(via_update, 3), "worker_late_inputs": late_inputs,
               "view_fps_median": float(np.median(fps)),  # redraws per second of the live view, 3 one-second reads
               **{f"{k}": round(v, 4) for k, v in gate.items()},  # intention_ms_p99 (budget 0.5) beside decide_ms_p99

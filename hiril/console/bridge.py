@@ -8,8 +8,10 @@ latest, on the liveliness DELETE).
 
 Page -> bridge (dicts from JSON): ``input`` {steer, accel, active, t_ms}, ``handback``,
 ``ready`` {ready}, ``watch`` {worker}. Bridge -> page (via ``emit``): ``lease``,
-``request``, ``roster``, ``road``, ``scene``, ``intention``, ``stats``, ``workload`` (see
-docs/console.md).
+``request``, ``roster``, ``road`` (version 2: with the ego's vehicle model and step for the page's
+prediction, and a city route's junctions, lanes and stop lines), ``scene`` (with signal states and
+the worker's publish time), ``intention``, ``stats``, ``workload``, and for the grid of all live
+workers ``thumb`` (and ``road`` with ``for: "grid"``) (see docs/console.md).
 The station tells the gate which worker it shows (StationStatus.watch), and the gate sends that
 worker's Intention (the policy's path ahead, hiril.gate.intention).
 
@@ -20,6 +22,7 @@ All Zenoh work happens on this object's threads; ``page()`` only sets state.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import threading
@@ -29,8 +32,10 @@ from typing import Any
 
 import msgspec
 
+from hiril.console.city_view import city_layer, signals_for_page
 from hiril.console.config import ConsoleConfig
 from hiril.console.progress import OperatorStats, RunProgress
+from hiril.env.kinematics import VehicleModel
 from hiril.transport.codec import Decoder, Rejected
 from hiril.transport.messages import (
     EpisodeAbort,
@@ -70,6 +75,24 @@ def scene_for_page(scene: dict[str, Any]) -> dict[str, Any]:
     return {k: scene[k] for k in ("t", "step", "ego", "others", "goal_distance", "distance_travelled") if k in scene}
 
 
+ROAD_MESSAGE_VERSION = 2  # 1: {worker, episode, road}; 2: + vehicle, dt, city (None off the city routes)
+
+
+def road_for_page(scene: dict[str, Any]) -> dict[str, Any]:
+    """The parts of a ``road`` page message a scene with its road gives: the road, the ego's vehicle
+    model and step length (the worker's ``env`` layout; the model's defaults for a worker that does not
+    send it) for the page's prediction, and the city layer (hiril.console.city_view) or None."""
+    env = scene.get("env") if isinstance(scene.get("env"), dict) else {}
+    vehicle = env["vehicle"] if isinstance(env.get("vehicle"), dict) else dataclasses.asdict(VehicleModel())
+    try:
+        city = city_layer(scene["road"], scene)
+    except ValueError as exc:
+        log.warning("city layer not drawn: %s", exc)
+        city = None
+    return {"v": ROAD_MESSAGE_VERSION, "road": scene["road"], "vehicle": vehicle,
+            "dt": float(env.get("step_length", scene.get("dt", 0.1))), "city": city}
+
+
 def workload_for_page(values: dict[str, float]) -> dict[str, Any]:
     """The ``workload`` page message from a gate's Metrics values: ``human/station/<id>/<field>``
     grouped by station, and the rolling success rate the effort is measured against."""
@@ -93,7 +116,8 @@ class PageStation:
         self._threads: list[threading.Thread] = []
         self._watch: str = ""  # worker whose scene the page shows
         self._chosen: str = ""  # worker the page asked to watch
-        self._roads: dict[tuple[str, int], dict[str, Any]] = {}
+        self._roads: dict[tuple[str, int], dict[str, Any]] = {}  # (worker, episode) -> road_for_page
+        self._page_roads: set[tuple[str, int]] = set()  # the roads the page has (view or grid)
         self._sent_road: tuple[str, int] | None = None
         self._need_road: str = ""  # a worker whose scenes arrive without this episode's road yet
         self._du: dict[str, float] = {}
@@ -125,7 +149,7 @@ class PageStation:
         self._dec_int = Decoder(Intention, counter=self.client.counter)
         self._dec_met = Decoder(Metrics, counter=self.client.counter)
         self.client.start()
-        for target, name in ((self._run, "bridge"), (self._watch_loop, "watch")):
+        for target, name in ((self._run, "bridge"), (self._watch_loop, "watch"), (self._grid_loop, "grid")):
             t = threading.Thread(target=target, name=f"{name}-{self.id}", daemon=True)
             t.start()
             self._threads.append(t)
@@ -208,24 +232,47 @@ class PageStation:
             self.client.set_input(action, active=False)
             self.client.push()
 
-    def _show_scene(self, worker: str, episode: int, scene: dict[str, Any]) -> None:
-        with self._scene_lock:  # the bridge and the watch thread both show scenes
-            self._show_scene_locked(worker, episode, scene)
+    def _show_scene(self, worker: str, episode: int, scene: dict[str, Any], t_ns: int | None = None) -> None:
+        with self._scene_lock:  # the bridge, the watch and the grid threads all show scenes
+            self._show_scene_locked(worker, episode, scene, t_ns)
 
-    def _show_scene_locked(self, worker: str, episode: int, scene: dict[str, Any]) -> None:
-        if "road" in scene:
-            self._roads[(worker, episode)] = scene["road"]
-        road = self._roads.get((worker, episode))
+    def _keep_road(self, worker: str, episode: int, scene: dict[str, Any]) -> dict[str, Any] | None:
+        """The page's road of this worker-episode, built from the first scene with a road (under _scene_lock);
+        older episodes of the worker are forgotten."""
+        key = (worker, episode)
+        if key not in self._roads and "road" in scene:
+            for old in [k for k in self._roads if k[0] == worker and k[1] < episode]:
+                del self._roads[old]
+                self._page_roads.discard(old)
+            self._roads[key] = road_for_page(scene)
+        return self._roads.get(key)
+
+    def _show_scene_locked(self, worker: str, episode: int, scene: dict[str, Any], t_ns: int | None) -> None:
+        road = self._keep_road(worker, episode, scene)
         if road is None:  # e.g. leased mid-episode: the road came at step 0; the watch thread fetches it
             self._need_road = worker
             return
         if self._need_road == worker:
             self._need_road = ""
         if self._sent_road != (worker, episode):
-            self.emit({"t": "road", "worker": worker, "episode": episode, "road": road})
+            self.emit({"t": "road", "for": "view", "worker": worker, "episode": episode, **road})
             self._sent_road = (worker, episode)
+            self._page_roads.add((worker, episode))
         self.emit({"t": "scene", "worker": worker, "episode": episode, "du": self._du.get(worker), "tau": self._tau,
-                   "scene": scene_for_page(scene)})
+                   "scene": scene_for_page(scene), "signals": signals_for_page(scene), "t_ns": t_ns})
+
+    def _show_thumb(self, worker: str, episode: int, scene: dict[str, Any]) -> None:
+        """One grid thumbnail: the worker's scene, its DU, and its road once per episode (``road`` with
+        ``for: "grid"``, unless the main view's ``road`` of that episode went already)."""
+        with self._scene_lock:
+            road = self._keep_road(worker, episode, scene)
+            if road is None or "ego" not in scene:
+                return
+            if (worker, episode) not in self._page_roads:
+                self.emit({"t": "road", "for": "grid", "worker": worker, "episode": episode, **road})
+                self._page_roads.add((worker, episode))
+        self.emit({"t": "thumb", "worker": worker, "episode": episode, "du": self._du.get(worker), "tau": self._tau,
+                   "scene": scene_for_page(scene), "signals": signals_for_page(scene)})
 
     def _take_obs(self) -> None:
         assert self.node is not None
@@ -238,7 +285,7 @@ class PageStation:
                 continue
             if "ego" in msg.scene:
                 self._obs_scene_at = time.monotonic()
-                self._show_scene(worker, msg.episode, msg.scene)
+                self._show_scene(worker, msg.episode, msg.scene, msg.t_ns)
 
     def _take_intentions(self) -> None:
         assert self.node is not None
@@ -346,3 +393,22 @@ class PageStation:
                     continue
                 if worker == self._need_road or (self.client.lease is None and worker == self._watch):
                     self._show_scene(worker, episode, d)
+
+    # -- grid thread: a thumbnail of every live worker ------------------------------------
+    def _grid_loop(self) -> None:
+        assert self.node is not None
+        if self.cfg.grid_hz <= 0:
+            return
+        period = 1.0 / self.cfg.grid_hz
+        while not self._stop.wait(period):
+            for worker in list(self._workers):
+                if self._stop.is_set():
+                    return
+                for blob in self.node.get(self.node.keys.scene(worker), timeout_s=0.5):
+                    try:
+                        d = msgspec.msgpack.decode(blob)
+                        episode = int(d["episode"])
+                    except (msgspec.DecodeError, KeyError, TypeError, ValueError) as exc:
+                        log.warning("bad scene reply from %s: %s", worker, exc)
+                        continue
+                    self._show_thumb(worker, episode, d)

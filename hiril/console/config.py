@@ -75,6 +75,9 @@ class ConsoleConfig(ServiceConfig):
     """A held control counts as released when the page has sent nothing for this long (s)."""
     watch_hz: float = 4.0
     """While holding nothing, fetch the watched worker's scene this often (0: off)."""
+    grid_hz: float = 1.0
+    """Refresh the page's grid of all live workers (a thumbnail each, with its DU) this often: one scene
+    get per worker and page each time, which costs the worker about a SUMO step (0: no grid)."""
     max_consoles: int = 16
     """Most pages (stations) served at once."""
     users: str = ""
@@ -130,6 +133,8 @@ class ConsoleConfig(ServiceConfig):
             raise ValueError(f"--page-timeout-s must be in [0.05, 1.0] s, got {self.page_timeout_s}")
         if self.watch_hz < 0 or self.watch_hz > 20:
             raise ValueError(f"--watch-hz must be in [0, 20], got {self.watch_hz}")
+        if self.grid_hz < 0 or self.grid_hz > 10:
+            raise ValueError(f"--grid-hz must be in [0, 10], got {self.grid_hz}")
         if self.max_consoles < 1:
             raise ValueError(f"--max-consoles must be >= 1, got {self.max_consoles}")
         if self.practice_alert not in ("danger", "always"):

@@ -267,7 +267,7 @@ def static_extra(route: CityRoute, s_lo: float, s_hi: float, spacing_m: float = 
     "s": sample positions (m, every ``spacing_m`` in [s_lo, s_hi]); "lane_d": per sample the
     columns' centre offsets (rightmost first); "segments": per segment its s range, whether it is a
     junction, per column where it leads ("next_col", None: leaves the route), its signal
-    ([tls, link] or None) and SUMO link state.
+    ([tls, link] or None) and SUMO link state, and a junction's shape ("polygon", world metres, or None).
     """
     i0, i1 = route.index(s_lo), route.index(s_hi)
     step = max(int(round(spacing_m / route.spacing)), 1)
@@ -279,7 +279,8 @@ def static_extra(route: CityRoute, s_lo: float, s_hi: float, spacing_m: float = 
         "segments": [{"id": seg.id, "junction": seg.junction, "s0": round(seg.s0, 3), "s1": round(seg.s1, 3),
                       "next_col": list(seg.next_col), "tls": [list(t) if t else None for t in seg.tls],
                       "link_state": list(seg.link_state),
-                      "lane_width": [round(float(w), 3) for w in _seg_widths(route, seg)]}
+                      "lane_width": [round(float(w), 3) for w in _seg_widths(route, seg)],
+                      "polygon": None if seg.polygon is None else np.round(seg.polygon, 2).tolist()}
                      for seg in route.segments],
     }
 

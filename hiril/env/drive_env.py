@@ -504,7 +504,10 @@ class DriveEnv(gym.Env):
                 "segment": st["segment"], "column": st["column"],
                 "signal": None if sig is None else {"tls": sig.tls, "link": sig.link, "stop_s": sig.stop_s,
                                                     "state": st["signal_state"], "junction": sig.segment},
-                "red_lights_run": self._red_runs}}
+                "red_lights_run": self._red_runs,
+                # every route signal near the ego, [tls, link, state] (the console draws them)
+                "signals": [[t, k, c] for (t, k), c in signal_states(self.city, self._require_sim().signal_state,
+                                                                      self._s).items()]}}
         return Scene(t=self._t_step * self.cfg.step_length, step=self._t_step, scenario=self.spec_.name, ego=ego,
                      others=others, road=self._road_info_cached(), goal_distance=self._goal_s - self._s,
                      distance_travelled=self._s - self._start_s, dt=self.cfg.step_length, extra=extra)

@@ -15,7 +15,7 @@ builds it only when an operator looks) ``StepObs.scene`` is filled on step 0 (wi
 road, static within an episode), when the command asked for it (``ActionCmd.scene``: the
 gate sets it while a takeover is pending or held) and every ``scene_every`` steps;
 otherwise it is empty. The queryable ``sim/<worker>/scene`` answers a get with the
-current full scene (MessagePack map with road, ``episode`` and ``step``), e.g. for a
+current full scene (MessagePack map with road, ``episode``, ``step`` and the ``env`` layout), e.g. for a
 station granted a worker whose last StepObs had no scene, or a console watching.
 While a StepObs stays unanswered the worker re-publishes it
 every ``republish_s`` (a gate that starts later, or restarts, picks the worker up).
@@ -254,7 +254,8 @@ class SimWorker:
     def _serve_scene(self) -> None:
         while (q := self.scene_q.try_recv()) is not None:
             with q:
-                q.reply(q.key_expr, msgspec.msgpack.encode({**self.env.scene().to_dict(), "episode": self.episode}))
+                q.reply(q.key_expr, msgspec.msgpack.encode({**self.env.scene().to_dict(), "episode": self.episode,
+                                                             "env": self._layout}))
 
     def _accept(self, cmd: ActionCmd) -> bool:
         if cmd.reset:

@@ -9,12 +9,14 @@ import math
 import os
 import time
 from collections.abc import Iterator
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
 import pytest
 from console_helpers import ConsoleStack, login, wait_until
 
+from hiril.env.kinematics import VehicleModel, bicycle_step
 from hiril.transport.messages import LeaseGrant
 
 pytestmark = [pytest.mark.browser, pytest.mark.timeout(240)]
@@ -165,6 +167,69 @@ def test_the_operators_panel_shows_this_stations_workload_from_the_gate(stack: C
     assert math.isfinite(got["reaction_s_p50"]) and got["reaction_s_p50"] > 0  # alert -> first held key; no time bound
     row = alice.inner_text(f"#workload tr[data-station='{sid}']")
     assert sid in row and " s" in row
+
+
+def _predict_py(ego: dict, t0: float, t1: float, cmds: list[dict], model: VehicleModel, dt: float) -> list[float]:
+    """The env's model over [t0, t1] ms with the page's command timeline, split as DriveEnv.step splits a
+    paced step: at every step boundary t0 + k dt and at every command change."""
+    cuts = sorted({t1, *[t0 + k * 1000 * dt for k in range(1, int((t1 - t0) / (1000 * dt)) + 1)],
+                   *[c["t"] for c in cmds if t0 < c["t"] < t1]})
+    x, y, psi, v = ego["x"], ego["y"], ego["heading"], ego["speed"]
+    t = t0
+    for end in cuts:
+        if end <= t:
+            continue
+        cmd = [c for c in cmds if c["t"] <= t][-1]
+        x, y, psi, v = bicycle_step(x, y, psi, v, model.steer_angle(cmd["steer"]), model.acceleration(cmd["accel"]),
+                                    (end - t) / 1000, model)
+        t = end
+    return [x, y, psi, v]
+
+
+def test_a_key_press_moves_the_ego_before_the_next_state_arrives(stack: ConsoleStack, alice: Any) -> None:
+    """Client-side prediction: the page drives the held ego with the env's bicycle model and the
+    operator's input at once; a key press shows in a frame drawn before the next state message; the
+    drawn ego never moves more than the documented snap (predict.js SNAP_M, SNAP_RAD) beyond its own
+    motion between two frames when a state arrives."""
+    model = VehicleModel()
+    # the page's model is the env's: same Euler step, same pieces (step boundaries, input changes)
+    ego = {"x": 3.0, "y": -2.0, "heading": 3.1, "speed": 4.0, "steer": 0.0}
+    cmds = [{"t": -5.0, "steer": 0.0, "accel": 1.0}, {"t": 37.0, "steer": 1.0, "accel": 0.5},
+            {"t": 160.0, "steer": -0.3, "accel": -1.0}, {"t": 161.5, "steer": 0.2, "accel": 0.0}]
+    for t1 in (20.0, 100.0, 250.0, 730.0):
+        got = alice.evaluate(f"(() => {{ const p = hirilPredict.predict({ego}, 0, {t1}, {cmds}, {asdict(model)}, 0.1);"
+                             " return [p.x, p.y, p.heading, p.speed]; })()".replace("True", "true"))
+        assert got == pytest.approx(_predict_py(ego, 0.0, t1, cmds, model, 0.1), abs=1e-9), t1
+    alice.keyboard.down("ArrowUp")  # at speed, so that a steering key turns the ego at once
+    try:
+        wait_leased(alice)
+        wait_until(lambda: alice.evaluate("window.hiril.predicting && window.hiril.cur.ego.speed > 2"), 20,
+                   "the held ego predicted, at speed")
+        found = None
+        for _ in range(12):  # a frame between the press and the next state: most presses have several
+            n = alice.evaluate("window.hiril.responses.length")
+            alice.keyboard.down("ArrowLeft")
+            time.sleep(0.25)
+            alice.keyboard.up("ArrowLeft")
+            time.sleep(0.15)
+            rs = alice.evaluate(f"window.hiril.responses.slice({n})")
+            left = [r for r in rs if r["code"] == "ArrowLeft" and r["states_between"] == 0]
+            if left:
+                found = left[0]
+                break
+        assert found, "no frame drew a key press before the next state arrived"
+        assert found["frame_ms"] >= found["key_ms"]
+        assert found["steer"] == pytest.approx(model.max_steer)  # the wheels drawn at full left
+        assert found["pose"]["heading_gain"] > 1e-5  # turned left of where it would be without the key
+        stats = alice.evaluate("window.hiril.pred.stats")
+        log = alice.evaluate("window.hiril.pred.log")
+    finally:
+        alice.keyboard.up("ArrowUp")
+    snap_m, snap_rad = alice.evaluate("[hirilPredict.SNAP_M, hirilPredict.SNAP_RAD]")
+    assert stats["reconciled"] >= 5 and len(log) >= 10, stats  # states came and were reconciled
+    for f in log:  # drawn vs where the previous frame's prediction puts the ego at this frame's time
+        assert math.hypot(f["x"] - f["cx"], f["y"] - f["cy"]) <= snap_m + 1e-9, f
+        assert abs(math.remainder(f["h"] - f["ch"], 2 * math.pi)) <= snap_rad + 1e-9, f
 
 
 def test_hand_back_button(stack: ConsoleStack, alice: Any) -> None:

@@ -2,13 +2,17 @@
 "use strict";
 
 const $ = (id) => document.getElementById(id);
-const I = window.hirilInput, D = window.hirilDraw;
+const I = window.hirilInput, D = window.hirilDraw, P = window.hirilPredict;
 const S = window.hiril = {  // page state, read by the browser tests
   station: "", operator: "", state: "connecting", lease: null, road: null, roadKey: "",
   prev: null, cur: null, curAt: 0, du: null, tau: null, fps: 0, frames: 0, beeps: 0, alerts: 0,
   sent: 0, keyTimes: [], last: { steer: 0, accel: 0, active: false }, messages: [],
   intention: null, intentions: 0, drawn: null, duHist: [], duWorker: "", workload: null,
   auth: "", loginStatus: 0, closeCode: 0,
+  // prediction (predict.js) of the held ego; responses: per key press, the first frame drawn with it
+  pred: new P.Predictor(), vehicle: null, dt: 0.1, city: null, signals: null, scenes: 0, curT: 0,
+  predicting: false, responses: [], pendingKeys: [], drawnCity: null,
+  roads: {}, grid: {}, thumbs: 0, requests: {}, alertText: "",
 };
 const SPARK_MS = 10000;  // the DU sparkline shows the last 10 s
 const held = new Set();
@@ -49,9 +53,10 @@ function currentInput() {
   return I.combine(I.keysToAction(held), pad);
 }
 
-function sendInput(tMs) {
+function sendInput(tMs, tPage) {
   const a = currentInput();
   S.last = a;
+  S.pred.input(tPage == null ? performance.now() : tPage, a);  // the ego's command from now on
   $("in-steer").textContent = a.steer.toFixed(2); $("in-accel").textContent = a.accel.toFixed(2);
   $("in-active").textContent = a.active ? "HELD" : "released";
   if (send({ t: "input", steer: a.steer, accel: a.accel, active: a.active, t_ms: tMs || Date.now() })) S.sent += 1;
@@ -71,16 +76,18 @@ function onMessage(m) {
     case "lease":
       if (m.event === "grant") {
         S.lease = { worker: m.worker, epoch: m.epoch }; S.alerts += 1;
-        setState("leased", "TAKEOVER: you drive " + m.worker); beep();
+        S.alertText = "TAKEOVER: " + m.worker + " needs you"; $("alert").textContent = S.alertText;
+        setState("leased", "TAKEOVER: you drive " + m.worker); beep(); renderGrid();
         say(`takeover granted: ${m.worker} epoch ${m.epoch} (DU ${m.du.toFixed(3)})`);
       } else if (m.event === "revoke" || m.event === "preempted") {
-        if (S.lease && S.lease.worker === m.worker) S.lease = null;
+        if (S.lease && S.lease.worker === m.worker) { S.lease = null; S.pred.reset(); }
         setState("free", "free (last lease ended: " + (m.reason || "preempted") + ")");
         say(`lease on ${m.worker} ended: ${m.reason || "preempted by " + m.to}`);
       }
       break;
     case "request":
       S.tau = m.tau; say(`takeover requested: ${m.worker} DU ${m.du.toFixed(3)} > tau ${m.tau.toFixed(3)}`);
+      S.requests[m.worker] = { du: m.du, tau: m.tau, at: performance.now() }; renderQueue();
       break;
     case "roster": {
       const tb = $("roster").querySelector("tbody"); tb.innerHTML = "";
@@ -98,14 +105,33 @@ function onMessage(m) {
       const taken = m.stations.filter((s) => s.worker && s.station !== m.me).map((s) => `${s.worker} by ${s.operator}`);
       if (!mine && taken.length) setState("watching", "taken: " + taken.join(", "));
       else if (!mine && S.state === "watching") setState("free", "free: waiting for a takeover");
+      for (const w of Object.keys(S.grid)) if (!m.workers.includes(w)) delete S.grid[w];
+      for (const w of m.workers) S.grid[w] = S.grid[w] || { worker: w, scene: null, du: null, episode: -1, frames: 0 };
+      renderGrid(); renderQueue();
       break;
     }
-    case "road":
+    case "road":  // v2: + vehicle, dt (the prediction), city (a city route's layer, or null)
+      for (const k of Object.keys(S.roads)) if (k.startsWith(m.worker + "/") && k !== m.worker + "/" + m.episode) delete S.roads[k];
+      S.roads[m.worker + "/" + m.episode] = m;
+      if (m.for === "grid") break;  // a grid thumbnail's road, not the view's
       S.road = m.road; S.roadKey = m.worker + "/" + m.episode; S.prev = null; S.cur = null;
+      S.vehicle = m.vehicle || null; S.dt = m.dt || 0.1; S.city = m.city || null; S.signals = null;
       break;
+    case "thumb": {
+      const g = S.grid[m.worker] = S.grid[m.worker] || { worker: m.worker, frames: 0 };
+      Object.assign(g, { scene: m.scene, du: m.du, tau: m.tau, episode: m.episode, signals: m.signals }); S.thumbs += 1;
+      drawThumb(g);
+      break;
+    }
     case "scene":
       if (S.roadKey !== m.worker + "/" + m.episode) break;
       S.prev = S.cur; S.cur = m.scene; S.curAt = performance.now(); S.du = m.du; if (m.tau != null) S.tau = m.tau;
+      S.signals = m.signals || null; S.scenes += 1;
+      S.curT = S.pred.stateTime(m.t_ns, S.curAt);  // when the worker published it, on this page's clock
+      if (S.lease && S.lease.worker === m.worker && S.vehicle) {
+        S.pred.state(m.scene.ego, S.curT, m.worker + "/" + m.episode, S.vehicle, S.dt, m.scene.step);
+      }
+      if (S.grid[m.worker]) Object.assign(S.grid[m.worker], { du: m.du });
       if (S.duWorker !== m.worker) { S.duHist = []; S.duWorker = m.worker; }
       if (m.du != null) { S.duHist.push({ t: S.curAt, du: m.du }); spark(); }
       $("worker").textContent = m.worker + " step " + m.scene.step;
@@ -167,19 +193,115 @@ function matchedIntention() {
   return it;
 }
 
+// The scene to draw now. Held: the ego predicted with this page's input (predict.js), the others carried
+// on at their speed along their heading from the state's time (at most 0.3 s: the ego and the others at
+// the same moment). Otherwise: interpolated between the last two scenes (one step behind).
+function sceneNow(t, now) {
+  const held = S.lease && S.cur && S.roadKey.split("/")[0] === S.lease.worker;
+  const e = held ? S.pred.frame(t) : null;
+  S.predicting = false;
+  if (!e || S.pred.key !== S.roadKey) {
+    const u = S.cur && S.cur.t != null ? Math.min(1, (now - S.curAt) / 100) : 1;
+    return D.interpolate(S.prev, S.cur, u);
+  }
+  S.predicting = true;
+  const ahead = Math.min(0.3, Math.max(0, (t - S.curT) / 1000));
+  const others = S.cur.others.map((o) => ({ ...o, x: o.x + o.speed * ahead * Math.cos(o.heading),
+                                             y: o.y + o.speed * ahead * Math.sin(o.heading) }));
+  const last = S.pred.cmds[S.pred.cmds.length - 1];
+  S.predicted = { steer: e.steer, braking: !!last && last.accel < 0, speed: e.speed };
+  return { ...S.cur, ego: { ...S.cur.ego, x: e.x, y: e.y, heading: e.heading, speed: e.speed, steer: e.steer },
+           others };
+}
+
 function frame(now) {
   const ctx = $("view").getContext("2d");
-  const u = S.cur && S.cur.t != null ? Math.min(1, (now - S.curAt) / 100) : 1;
+  const t = performance.now();
+  const scene = sceneNow(t, now);
   const it = matchedIntention();
   if (it) {  // what was drawn last, for the browser test
     S.drawn = { frames: (S.drawn ? S.drawn.frames : 0) + 1, worker: it.worker, episode: it.episode, step: it.step,
                 points: it.path.length, first: it.path[0], last: it.path[it.path.length - 1], du: it.du, tau: it.tau };
   }
-  D.drawScene(ctx, D.interpolate(S.prev, S.cur, u), S.road, { driving: S.state === "leased", intention: it });
+  const drawn = D.drawScene(ctx, scene, S.road, { driving: S.state === "leased", intention: it, city: S.city,
+                                                 signals: S.signals, predicted: S.predicting ? S.predicted : null });
+  if (S.city && drawn) S.drawnCity = { ...drawn, worker: S.roadKey, frames: (S.drawnCity ? S.drawnCity.frames : 0) + 1 };
+  if (S.predicting) {
+    $("speed").textContent = scene.ego.speed.toFixed(1);
+    const painted = performance.now();  // the frame that shows the ego with these keys (the benchmark reads it)
+    while (S.pendingKeys.length && S.pendingKeys[0].t <= t) {
+      const k = S.pendingKeys.shift(), pr = S.pred;  // and the pose the ego would have without this key
+      const raw = pr.raw(t), cmds = pr.cmds;
+      pr.cmds = cmds.filter((c) => c.t < k.t); const without = pr.raw(t); pr.cmds = cmds;
+      S.responses.push({ code: k.code, key_ms: k.t_ms, frame_ms: performance.timeOrigin + painted,
+                         states_between: S.scenes - k.scenes, steer: scene.ego.steer,
+                         pose: { x: scene.ego.x, y: scene.ego.y, heading: scene.ego.heading,
+                                 moved_m: Math.hypot(raw.x - without.x, raw.y - without.y),
+                                 heading_gain: P.wrap(raw.heading - without.heading) } });
+      if (S.responses.length > 500) S.responses.shift();
+    }
+  } else S.pendingKeys = [];
   S.frames += 1;
   requestAnimationFrame(frame);
 }
 setInterval(() => { S.fps = S.frames; S.frames = 0; $("fps").textContent = S.fps; }, 1000);
+
+// The grid: a thumbnail of every live worker (the bridge's ``thumb`` messages), its DU and who drives it;
+// click one to show it in the view. Pending workers (waiting for a human) are marked.
+function workerStatus(w) {
+  const r = S.roster;
+  if (S.lease && S.lease.worker === w) return { text: "you drive", cls: "mine" };
+  const st = r && r.stations.find((s) => s.worker === w);
+  if (st) return { text: "held by " + st.operator, cls: "taken" };
+  if (r && r.pending.includes(w)) return { text: "needs a human", cls: "pending" };
+  if (r && r.fallback.includes(w)) return { text: "fallback (braking)", cls: "pending" };
+  return { text: "policy", cls: "" };
+}
+
+function renderGrid() {
+  const box = $("grid");
+  for (const el of [...box.children]) if (!S.grid[el.dataset.worker]) el.remove();
+  for (const w of Object.keys(S.grid).sort()) {
+    let el = box.querySelector(`[data-worker="${CSS.escape(w)}"]`);
+    if (!el) {
+      el = document.createElement("div"); el.className = "cell"; el.dataset.worker = w;
+      el.innerHTML = '<canvas width="150" height="150"></canvas><div class="label"></div>';
+      el.addEventListener("click", () => { send({ t: "watch", worker: w }); say("watching " + w); });
+      box.appendChild(el);
+    }
+    const g = S.grid[w], st = workerStatus(w);
+    el.className = "cell " + st.cls + (S.roadKey.startsWith(w + "/") ? " shown" : "");
+    el.querySelector(".label").textContent = `${w} DU ${g.du == null ? "-" : g.du.toFixed(3)} ${st.text}`;
+  }
+}
+
+function drawThumb(g) {
+  renderGrid();
+  const el = $("grid").querySelector(`[data-worker="${CSS.escape(g.worker)}"]`);
+  const road = S.roads[g.worker + "/" + g.episode];
+  if (!el || !road) return;
+  D.drawScene(el.querySelector("canvas").getContext("2d"), g.scene, road.road,
+              { pxPerM: 2.5, city: road.city, signals: g.signals, driving: S.lease && S.lease.worker === g.worker });
+  g.frames += 1;
+}
+
+// The pending takeover queue (the gate's roster: waiting for a station, then driven by the fallback), with
+// DU at the request; a banner names the worker that needs a human while this page holds nothing.
+function renderQueue() {
+  const r = S.roster, tb = $("queue").querySelector("tbody"); tb.innerHTML = "";
+  const rows = r ? r.pending.map((w) => [w, "waiting"]).concat(r.fallback.map((w) => [w, "fallback"])) : [];
+  for (const [w, what] of rows) {
+    const q = S.requests[w], tr = document.createElement("tr"); tr.dataset.worker = w;
+    for (const v of [w, what, q ? q.du.toFixed(3) : "-", q ? ((performance.now() - q.at) / 1000).toFixed(1) + " s" : "-"]) {
+      const td = document.createElement("td"); td.textContent = v; tr.appendChild(td);
+    }
+    tb.appendChild(tr);
+  }
+  const need = r ? r.pending.concat(r.fallback) : [];
+  const el = $("needs");
+  el.hidden = !!S.lease || !need.length;
+  el.textContent = need.length ? "needs a human: " + need.join(", ") : "";
+}
 
 function openSocket(hello) {
   try { audio = audio || new (window.AudioContext || window.webkitAudioContext)(); } catch (e) { /* no sound */ }
@@ -220,9 +342,10 @@ window.addEventListener("keydown", (ev) => {
   held.add(ev.code);
   const t = performance.timeOrigin + ev.timeStamp;  // epoch ms of the key press (the benchmark reads it)
   S.keyTimes.push({ code: ev.code, t_ms: t });
-  sendInput(t);
+  if (S.lease) S.pendingKeys.push({ code: ev.code, t_ms: t, t: ev.timeStamp, scenes: S.scenes });
+  sendInput(t, ev.timeStamp);
 });
-window.addEventListener("keyup", (ev) => { if (held.delete(ev.code)) sendInput(); });
+window.addEventListener("keyup", (ev) => { if (held.delete(ev.code)) sendInput(undefined, ev.timeStamp); });
 window.addEventListener("blur", () => { held.clear(); sendInput(); });  // a key released elsewhere never comes back
 document.addEventListener("visibilitychange", () => { if (document.hidden) { held.clear(); sendInput(); } });
 

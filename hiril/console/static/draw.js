@@ -20,20 +20,53 @@ function interpolate(prev, cur, u) {
   return { ...cur, ego: mix(prev.ego, cur.ego), others: cur.others.map((o) => (byId.has(o.id) ? mix(byId.get(o.id), o) : o)) };
 }
 
+// SUMO signal state characters -> colour of a stop line (r red, y yellow, g/G green, o/O off, u red-yellow).
+function signalColour(c) {
+  if (c === "r" || c === "R" || c === "s") return "#ff1744";
+  if (c === "y" || c === "Y") return "#ffea00";
+  if (c === "g" || c === "G") return "#00e676";
+  if (c === "u") return "#ff9100";
+  return "#9e9e9e";  // off, blinking or unknown
+}
+
+// A city route's junction shapes, lane lines and stop lines (hiril/console/city_view.py), world metres;
+// returns what was drawn: {junctions, lane_lines, stops: [{key, state, colour}]}.
+function drawCity(ctx, city, signals) {
+  const poly = (pts) => { ctx.beginPath(); pts.forEach((p, i) => (i ? ctx.lineTo(p[0], p[1]) : ctx.moveTo(p[0], p[1]))); };
+  for (const j of city.junctions) {
+    poly(j.polygon); ctx.closePath(); ctx.fillStyle = "#4b4b4b"; ctx.fill();
+    ctx.lineWidth = 0.12; ctx.strokeStyle = "#9e9e9e"; ctx.stroke();
+  }
+  ctx.setLineDash([1.5, 1.5]); ctx.strokeStyle = "#eee"; ctx.lineWidth = 0.12;
+  for (const l of city.lane_lines) { poly(l); ctx.stroke(); }
+  ctx.setLineDash([]);
+  const stops = [];
+  for (const st of city.stops) {
+    const state = signals ? signals[st.key] : undefined, colour = signalColour(state);
+    ctx.strokeStyle = colour; ctx.lineWidth = 0.5; poly(st.line); ctx.stroke();
+    const [a, b] = st.line;  // the signal head: a dot beyond the stop line's left end
+    ctx.fillStyle = colour; ctx.beginPath(); ctx.arc(b[0] + 0.3 * (b[0] - a[0]), b[1] + 0.3 * (b[1] - a[1]), 0.6, 0, 2 * Math.PI);
+    ctx.fill();
+    stops.push({ key: st.key, state: state === undefined ? null : state, colour });
+  }
+  return { junctions: city.junctions.length, lane_lines: city.lane_lines.length, stops };
+}
+
 function drawScene(ctx, scene, road, opts) {
-  const W = ctx.canvas.width, H = ctx.canvas.height;
+  const W = ctx.canvas.width, H = ctx.canvas.height, px = (opts && opts.pxPerM) || PX_PER_M;
+  let drawn = null;
   ctx.setTransform(1, 0, 0, 1, 0, 0);
   ctx.fillStyle = "#3a5a3a";
   ctx.fillRect(0, 0, W, H);
   if (!scene || !road) {
-    ctx.fillStyle = "#ddd"; ctx.font = "18px sans-serif";
-    ctx.fillText(opts && opts.waiting ? opts.waiting : "waiting for a scene...", 20, 30);
-    return;
+    ctx.fillStyle = "#ddd"; ctx.font = W < 300 ? "11px sans-serif" : "18px sans-serif";
+    ctx.fillText(opts && opts.waiting ? opts.waiting : "waiting for a scene...", W < 300 ? 6 : 20, W < 300 ? 16 : 30);
+    return null;
   }
   const ego = scene.ego;
   // world -> canvas: translate ego to (W/2, 0.65 H), rotate so the ego heading points up, y up.
   ctx.translate(W / 2, H * 0.65);
-  ctx.scale(PX_PER_M, -PX_PER_M);
+  ctx.scale(px, -px);
   ctx.rotate(Math.PI / 2 - ego.heading);
   ctx.translate(-ego.x, -ego.y);
   const poly = (pts) => { ctx.beginPath(); pts.forEach((p, i) => (i ? ctx.lineTo(p[0], p[1]) : ctx.moveTo(p[0], p[1]))); };
@@ -42,9 +75,11 @@ function drawScene(ctx, scene, road, opts) {
   ctx.closePath(); ctx.fillStyle = "#555"; ctx.fill();
   ctx.lineWidth = 0.15; ctx.strokeStyle = "#fff";
   poly(road.left_edge); ctx.stroke(); poly(road.right_edge); ctx.stroke();
-  // lane separators: midway between neighbouring lane centres, dashed
+  // lane separators: midway between neighbouring lane centres, dashed (a city route: its own layer)
+  const city = opts && opts.city;
+  if (city) drawn = drawCity(ctx, city, opts.signals);
   ctx.setLineDash([1.5, 1.5]); ctx.strokeStyle = "#eee"; ctx.lineWidth = 0.12;
-  for (let i = 0; i + 1 < road.lane_centres.length; i++) {
+  for (let i = 0; !city && i + 1 < road.lane_centres.length; i++) {
     const a = road.lane_centres[i], b = road.lane_centres[i + 1], n = Math.min(a.length, b.length);
     const mid = [];
     for (let k = 0; k < n; k++) mid.push([(a[k][0] + b[k][0]) / 2, (a[k][1] + b[k][1]) / 2]);
@@ -63,10 +98,25 @@ function drawScene(ctx, scene, road, opts) {
   const colours = { truck: "#8d6e63", bus: "#7e57c2", motorcycle: "#26c6da" };
   for (const o of scene.others) box(o, colours[o.vclass] || "#42a5f5");
   box(ego, opts && opts.driving ? "#ff5252" : "#ffb300");
+  if (opts && opts.predicted) drawControls(ctx, ego, opts.predicted);
   const intention = opts && opts.intention;
   if (intention) drawIntention(ctx, intention);  // on top: it starts at the ego's centre
   ctx.setTransform(1, 0, 0, 1, 0, 0);
   if (intention) drawLegend(ctx, intention);
+  return drawn;
+}
+
+// The predicted ego's controls, on its box: front wheels at the commanded steering angle, brake lights
+// while it brakes (the first frames after a key show these before the pose has moved far).
+function drawControls(ctx, ego, p) {
+  ctx.save(); ctx.translate(ego.x, ego.y); ctx.rotate(ego.heading);
+  const fx = (ego.length / 2) * 0.62, wy = ego.width / 2 - 0.15;
+  ctx.fillStyle = "#111";
+  for (const y of [-wy, wy]) {
+    ctx.save(); ctx.translate(fx, y); ctx.rotate(p.steer || 0); ctx.fillRect(-0.4, -0.12, 0.8, 0.24); ctx.restore();
+  }
+  if (p.braking) { ctx.fillStyle = "#ff1744"; ctx.fillRect(-ego.length / 2, -ego.width / 2, 0.35, ego.width); }
+  ctx.restore();
 }
 
 // DU at every path point: linear between the scored points (du_at), the last one held after them.
@@ -150,5 +200,5 @@ function drawSparkline(ctx, samples, tau, nowMs, windowMs) {
 }
 
 if (typeof window !== "undefined") {
-  window.hirilDraw = { drawScene, interpolate, duAlong, duColour, drawSparkline, PX_PER_M };
+  window.hirilDraw = { drawScene, interpolate, duAlong, duColour, drawSparkline, signalColour, PX_PER_M };
 }
