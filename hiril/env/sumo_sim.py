@@ -78,10 +78,13 @@ CITY_TELEPORT_S = 300
 """City demand: a background vehicle stuck this long is teleported (SUMO's default), so a gridlock of real
 demand clears; the paper's scenarios never teleport."""
 SUBLANE_RESOLUTION_M = 0.8
-CITY_CLEAR_BEHIND_M = (60.0, 150.0)
-"""Before the ego is inserted, vehicles on its lane this far behind it (and 15 m ahead) are removed; the second
-range is tried, with the demand's vehicles still waiting to depart on the ego's first edge removed too, when
-SUMO refuses the insertion (a fast follower that could not stop, a car departing into the ego's place)."""
+CITY_CLEAR_BEHIND_M = (60.0, 150.0, 150.0, 150.0, 150.0)
+"""Before the ego is inserted, vehicles on its lane this far behind it (and 15 m ahead) are removed; the later
+ranges are tried, with the demand's vehicles still waiting to depart on the ego's first edge removed too, when
+SUMO refuses the insertion (a fast follower that could not stop, a car departing into the ego's place). Where
+the ego's first edge is the network's boundary, a demand car can depart there in the very step the ego is
+inserted (C1, seed 10025: refused twice), so a few attempts, each one step later; an insertion that works the
+first time is unchanged."""
 """--lateral-resolution when a city demand asks for SL2015 (SUMO's sublane model)."""
 
 

@@ -235,14 +235,14 @@ def summarise(c: CompareConfig) -> dict:
         per_seed, evals, best, val = [], [], [], []
         for seed in c.seeds:
             rd = RunDir(c.runs_root / f"{algo}__{seed}")
-            eps = list(rd.read("episodes.jsonl"))
+            eps = rd.episodes()
             per_seed.append(eps)
             ev = json.loads((rd.path / "eval.json").read_text())["scenarios"]
             evals.append(ev)
             best_path = rd.path / "eval_best.json"
             if best_path.exists():
                 best.append(json.loads(best_path.read_text()))
-            val.append(list(rd.read("eval.jsonl")))
+            val.append(rd.evals())
         curves[algo] = per_seed
         val_curves[algo] = val
         train = {

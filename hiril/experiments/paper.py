@@ -264,7 +264,7 @@ def _arm_table(s: dict, names: list[str] | None = None) -> list[str]:
 
 
 def _runs_of(c: CompareConfig, name: str) -> list[list[dict]]:
-    return [list(RunDir(c.runs_root / f"{name}__{seed}").read("episodes.jsonl")) for seed in c.seeds]
+    return [RunDir(c.runs_root / f"{name}__{seed}").episodes() for seed in c.seeds]
 
 
 def _plot_bars(s: dict, names: list[str], metrics: list[tuple[str, str]], path: Path, title: str,
@@ -512,7 +512,7 @@ def run_fig7b(c: PaperConfig, argv: list[str]) -> dict:
         raise FileNotFoundError(f"fig7b reads finished runs; no episodes.jsonl in {', '.join(missing)} "
                                 "(train them first, e.g. `python -m hiril.experiments.paper random`, "
                                 "or give --from-runs)")
-    per_run = {str(r): intervention_intervals(list(RunDir(r).read("episodes.jsonl"))) for r in runs}
+    per_run = {str(r): intervention_intervals(RunDir(r).episodes()) for r in runs}
     c.out_dir.mkdir(parents=True, exist_ok=True)
     plot_intervention_intervals({Path(r).name: [v] for r, v in per_run.items()}, c.out_dir / "fig7b.png",
                                 f"HiRIL, {len(runs)} runs: human intervention rate over training")

@@ -317,8 +317,12 @@ class Trainer:
             self.operator.rng.bit_generator.state = state["operator_rng"]
         if state.get("obs_rng"):
             self.view.rng.bit_generator.state = state["obs_rng"]
+        dropped = self.rundir.cut_back(self.episode)  # a killed run's rows after the checkpoint: taken again now
+        if dropped:
+            log.info("--resume: from episode %d; dropped what the run logged after that checkpoint: %s", self.episode,
+                     ", ".join(f"{n} {k} rows" for n, k in dropped.items()))
         self.history = [EpisodeMetrics(**{k: v for k, v in r.items() if k in EpisodeMetrics.__dataclass_fields__})
-                        for r in self.rundir.read("episodes.jsonl")][: self.episode]
+                        for r in self.rundir.episodes()][: self.episode]
 
     def plot(self) -> Path:
         label = f"{self.config.algo} seed {self.config.seed}"

@@ -28,7 +28,7 @@ import platform
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -171,6 +171,44 @@ class RunDir:
         if not p.exists():
             return iter(())
         return (json.loads(line) for line in p.read_text().splitlines() if line.strip())
+
+    def episodes(self) -> list[dict[str, Any]]:
+        """episodes.jsonl, one row per (worker, episode) in episode order: where a run killed after its
+        last checkpoint logged episodes that its resume ran again, the later row counts (files written
+        before :meth:`cut_back` existed hold both)."""
+        return self._last_by("episodes.jsonl", lambda r: (int(r["episode"]), str(r.get("worker", ""))))
+
+    def evals(self) -> list[dict[str, Any]]:
+        """eval.jsonl, one row per evaluation (its ``episode``) in order, the later row counting as in
+        :meth:`episodes`."""
+        return self._last_by("eval.jsonl", lambda r: (int(r["episode"]),))
+
+    def _last_by(self, name: str, key: Callable[[dict[str, Any]], tuple]) -> list[dict[str, Any]]:
+        rows = {key(r): r for r in self.read(name)}
+        return [rows[k] for k in sorted(rows)]
+
+    def cut_back(self, episode: int) -> dict[str, int]:
+        """Drop what a killed run logged after the checkpoint a resume starts from (``episode`` episodes
+        done): episodes.jsonl rows numbered >= ``episode``, eval.jsonl and train_stats.jsonl rows taken after
+        it (their ``episode`` > ``episode``; the evaluation at a checkpoint's episode precedes it). Each file
+        is rewritten whole and replaced atomically. Returns the rows dropped per file."""
+        keep = {"episodes.jsonl": lambda r: int(r["episode"]) < episode,
+                "eval.jsonl": lambda r: int(r.get("episode", -1)) <= episode,
+                "train_stats.jsonl": lambda r: int(r.get("episode", -1)) <= episode}
+        dropped: dict[str, int] = {}
+        for name, ok in keep.items():
+            p = self.path / name
+            if not p.exists():
+                continue
+            lines = [ln for ln in p.read_text(encoding="utf-8").splitlines() if ln.strip()]
+            kept = [ln for ln in lines if ok(json.loads(ln))]
+            if len(kept) == len(lines):
+                continue
+            tmp = p.with_name(p.name + ".tmp")
+            tmp.write_text("".join(ln + "\n" for ln in kept), encoding="utf-8")
+            tmp.replace(p)
+            dropped[name] = len(lines) - len(kept)
+        return dropped
 
     def config(self) -> dict[str, Any]:
         p = self.path / "config.json"

@@ -137,6 +137,16 @@ def test_seeded_city_episode_is_deterministic_and_seeds_differ(make_env):
     np.testing.assert_array_equal(a[0], d[0])
 
 
+def test_the_ego_is_inserted_where_demand_departs_into_its_start(make_env):
+    """C1's first edge is the network's boundary: with seed 10025 a demand car departs there in the step
+    the ego is inserted, twice; the reset tries again a step later and the ego starts where its spec says."""
+    env = make_env("c1")
+    obs, _ = env.reset(seed=10025)
+    (lo, hi), (v_lo, v_hi) = env.spec_.ego.s, env.spec_.ego.speed
+    assert obs.shape == (94,) and lo - 1.0 <= env._s <= hi + 1.0
+    assert v_lo - 1e-6 <= env.scene().ego.speed <= v_hi + 1e-6
+
+
 def test_red_light_is_observed_before_the_stop_line_and_the_expert_stops(make_env):
     env = make_env("c3")
     obs, _ = env.reset(seed=0)
