@@ -2,6 +2,8 @@
 
     python -m hiril.console --zenoh tcp/HOST:7447 [--host 127.0.0.1 --port 8080 --operator NAME]
     python -m hiril.console --zenoh tcp/HOST:7447 --host 0.0.0.0 --users users.toml --tls-cert C --tls-key K
+    python -m hiril.console --practice                 # practice on a local env: no run, nothing trains
+    python -m hiril.console --review runs/RUN          # a run's takeovers, played back (exact replay)
 
 Serves the page on --host:--port (loopback by default; any other address needs logins,
 --users or --token, and HTTPS, --tls-cert/--tls-key, or --insecure-http behind a TLS proxy)

@@ -5,6 +5,7 @@ loads, the alert comes, held keys drive the car, the episode ends with a score."
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -144,6 +145,8 @@ def test_practice_runs_with_no_stack_keys_drive_and_the_episode_ends_with_a_scor
         assert last["d"] > before["d"] + 1.0  # it went left, across the lanes
         assert page.is_visible("#score") and "off road" in page.inner_text("#sc-end")
         assert "collisions" in page.inner_text("#sc-table")
+        if shot := os.environ.get("HIRIL_PRACTICE_SCREENSHOT"):  # docs/img/console_practice.png
+            page.screenshot(path=shot)
         page.click("#next")
         page.wait_for_function("window.hirilPractice.episode === 1 && window.hirilPractice.cur !== null",
                                timeout=60_000)

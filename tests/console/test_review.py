@@ -1,10 +1,12 @@
 """Review a run takeover by takeover (docs/console.md, "Review a run"): the takeover list from a
 transitions.log, the exact replay of logged episodes through a fresh libsumo env (a short real
 ``python -m hiril.train`` run into a tmp dir), and a real console process with --review in headless
-Chromium: the page lists the run's takeovers and plays one (the timeline advances, the canvas changes)."""
+Chromium: the page lists the run's takeovers and plays one (the timeline advances, the canvas changes).
+HIRIL_REVIEW_SCREENSHOT=docs/img/console_review.png writes the screenshot of docs/console.md."""
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from collections.abc import Iterator
@@ -110,7 +112,7 @@ def canvas(page: Any, cid: str) -> str:
 @pytest.mark.timeout(300)
 def test_review_page_lists_the_takeovers_and_plays_one(browser: Any, review_console: str, run_dir: Path) -> None:
     want = RunLog.read(run_dir).takeovers()
-    page = browser.new_context(viewport={"width": 1200, "height": 900}).new_page()
+    page = browser.new_context(viewport={"width": 1200, "height": 1000}).new_page()
     try:
         page.goto(review_console)
         assert "/review" in page.url
@@ -135,6 +137,9 @@ def test_review_page_lists_the_takeovers_and_plays_one(browser: Any, review_cons
             "(window.hirilReview.drawn.source === 'human') ? {who: document.getElementById('who').textContent,"
             " intention: window.hirilReview.drawn.intention} : null", timeout=60_000).json_value()
         assert "expert drives" in shown["who"]
+        if shot := os.environ.get("HIRIL_REVIEW_SCREENSHOT"):  # docs/img/console_review.png
+            page.evaluate("document.getElementById('play').click()")  # pause on a takeover step
+            page.screenshot(path=shot)
         assert shown["intention"]  # the run has last.pt: the intended path is drawn
     finally:
         page.context.close()

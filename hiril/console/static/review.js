@@ -62,6 +62,7 @@ async function playTakeover(t) {
     $("intention-note").textContent = e.intention_from ? `intended path: the policy of ${e.intention_from} (the run's last weights)`
       : "no intended path (no checkpoint)";
     $("seek").max = e.frames.length; $("steps").textContent = e.frames.length;
+    say(`episode ${t.episode} replayed: ${rp.exact ? "exactly as logged" : "it differs from the log"}`);
   }
   R.step = Math.max(0, t.start - LEAD);
   $("seek").disabled = $("play").disabled = false;
