@@ -40,6 +40,9 @@ x-hiril: &hiril
     # peer: sim, gate, learner and stations also link to each other directly (the step loop
     # skips the router hop); client: everything through the router.
     HIRIL_ZENOH_MODE: ${HIRIL_ZENOH_MODE:-peer}
+    # Where the sims' a_RL and DU are computed (hiril.sim --inference gate | local); empty: the
+    # library's default (hiril.sim.worker.SimConfig.inference, docs/distributed.md).
+    HIRIL_INFERENCE: ${HIRIL_INFERENCE:-}
   volumes:
     - runs:/app/runs         # run directories, checkpoints, the durable transition log
 

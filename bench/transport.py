@@ -15,12 +15,16 @@ services' default: a process waiting for its answer sleeps) and "spin" (gate and
                two_worker_scaling): summed env steps/s
   handoff      gate (tau ~ median DU) + 1 sim + 1 expert station: the gate's takeover decision
                (LeaseGrant) -> the station's action goes out to the worker (gate's clock)
+  local        the 1 worker, learner off and handoff phases again with hiril.sim --inference local
+               (the worker computes a_RL and DU; only takeover requests wait for the gate), on the
+               sleep setting's gates (a gate serves both kinds of worker); in every round, right after
+               the sleep phases, so each ratio has its gate-mode twin measured minutes apart
 Every phase but handoff repeats in --rounds interleaved rounds (the sims restart each phase; the
 gates and learners stay, one run per setting) and every figure is the median over the rounds, the
 ratios of each round's back-to-back pair: this shared machine drifts by 1.5x within minutes.
 The services run in --zenoh-mode peer (as hiril.up and compose.yaml start them) unless told
 --zenoh-mode client. Ends with one JSON line: the sleep figures under the issue's keys, the
-spin figures under the same keys + "_spin".
+spin figures under the same keys + "_spin", the local-inference figures as local_* (issue 17).
 """
 
 from __future__ import annotations
@@ -140,6 +144,8 @@ def main() -> int:
     sim_args = ["--scene-every", str(a.scene_every)]
     gate_args = ["--batch-window-ms", str(a.batch_window_ms)]
     spin = {"sleep": [], "spin": ["--spin-us", str(a.spin_us)]}
+    # Settings of the sims: the lockstep ones (gate inference) and local inference on the sleep gates.
+    sims = {"sleep": ("sleep", []), "local": ("sleep", ["--inference", "local"]), "spin": ("spin", spin["spin"])}
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     router = start_router(endpoint, timeout_s=30)
@@ -174,23 +180,24 @@ def main() -> int:
                   *(["--hold-mb", "0"] if ln == "off" else []))
         for r in range(a.rounds):  # interleaved, so that the machine's drift hits every phase alike
             row = {"embedded": embedded_rate(a.seconds)}  # no sim runs meanwhile: the services are idle
-            for st in spin:
-                run, m = runs[st, "ingest"], obs[runs[st, "ingest"]]
-                s0 = start(run, "hiril.sim", "--worker-id", "w0", "--seed", str(2 * r), *sim_args, *spin[st])
+            for st, (gs, extra) in sims.items():
+                run, m = runs[gs, "ingest"], obs[runs[gs, "ingest"]]
+                s0 = start(run, "hiril.sim", "--worker-id", "w0", "--seed", str(2 * r), *sim_args, *extra)
                 row[f"one_{st}"] = m.rate(["w0"], a.seconds, a.warmup)
                 v, g = m.latest("w0"), m.latest("gate-0")
                 row.update({f"rtt50_{st}": nan(v, "transport/step_rtt_p50_ms"),
                             f"rtt99_{st}": nan(v, "transport/step_rtt_p99_ms"),
                             f"dec50_{st}": nan(g, "gate/decide_ms_p50"), f"dec99_{st}": nan(g, "gate/decide_ms_p99"),
                             f"turn50_{st}": nan(g, "gate/turnaround_ms_p50"),
-                            f"turn99_{st}": nan(g, "gate/turnaround_ms_p99")})
+                            f"turn99_{st}": nan(g, "gate/turnaround_ms_p99"),
+                            f"infer50_{st}": nan(v, "sim/infer_ms_p50"), f"infer99_{st}": nan(v, "sim/infer_ms_p99")})
                 stop(s0)
-                run, m = runs[st, "off"], obs[runs[st, "off"]]
-                s0 = start(run, "hiril.sim", "--worker-id", "w0", "--seed", str(2 * r), *sim_args, *spin[st])
+                run, m = runs[gs, "off"], obs[runs[gs, "off"]]
+                s0 = start(run, "hiril.sim", "--worker-id", "w0", "--seed", str(2 * r), *sim_args, *extra)
                 row[f"one_off_{st}"] = m.rate(["w0"], a.seconds, a.warmup)
                 g = m.latest("gate-0")
                 b0 = (g.get("gate/batches", 0), g.get("gate/batched_rows", 0))
-                s1 = start(run, "hiril.sim", "--worker-id", "w1", "--seed", str(2 * r + 1), *sim_args, *spin[st])
+                s1 = start(run, "hiril.sim", "--worker-id", "w1", "--seed", str(2 * r + 1), *sim_args, *extra)
                 row[f"two_off_{st}"] = m.rate(["w0", "w1"], a.seconds, a.warmup)
                 g2 = m.latest("gate-0")
                 row[f"rows_{st}"] = (g2.get("gate/batched_rows", 0) - b0[1]) / max(g2.get("gate/batches", 0) - b0[0], 1)
@@ -200,8 +207,9 @@ def main() -> int:
             print(f"round {r + 1}/{a.rounds}: embedded {row['embedded']:.0f} steps/s; 1 worker (learner ingesting) "
                   f"{row['one_sleep']:.0f} / spinning {row['one_spin']:.0f}; learner off: 1 worker "
                   f"{row['one_off_sleep']:.0f} / {row['one_off_spin']:.0f}, 2 workers {row['two_off_sleep']:.0f} / "
-                  f"{row['two_off_spin']:.0f}; step RTT p99 {row['rtt99_sleep']:.2f} / {row['rtt99_spin']:.2f} ms",
-                  flush=True)
+                  f"{row['two_off_spin']:.0f}; step RTT p99 {row['rtt99_sleep']:.2f} / {row['rtt99_spin']:.2f} ms; "
+                  f"local inference: 1 worker {row['one_local']:.0f}, learner off 1 / 2 workers "
+                  f"{row['one_off_local']:.0f} / {row['two_off_local']:.0f}", flush=True)
 
         def med(f) -> float:  # median over the rounds
             return float(statistics.median(f(x) for x in rounds))
@@ -225,17 +233,34 @@ def main() -> int:
                 f"rows_per_gate_batch_2w{sfx}": round(med(lambda x, st=st: x[f"rows_{st}"]), 2),
             })
         res["embedded_steps_per_s"] = round(med(lambda x: x["embedded"]), 1)
+        res.update({  # local inference (issue 17): the same phases, the worker computing a_RL and DU
+            "local_distributed_1w_steps_per_s": round(med(lambda x: x["one_local"]), 1),
+            "local_distributed_1w_learner_off_steps_per_s": round(med(lambda x: x["one_off_local"]), 1),
+            "local_distributed_2w_learner_off_steps_per_s": round(med(lambda x: x["two_off_local"]), 1),
+            "local_distributed_vs_embedded": round(med(lambda x: x["one_local"] / x["embedded"]), 3),
+            "local_two_worker_scaling": round(med(lambda x: x["two_off_local"] / x["one_off_local"]), 3),
+            "local_infer_p50_ms": round(med(lambda x: x["infer50_local"]), 3),
+            "local_infer_p99_ms": round(med(lambda x: x["infer99_local"]), 3),
+        })
         hrun = runs["sleep", "ingest"]
-        stop(next(p for p in running if p.module == "hiril.gate" and hrun in p.args))
-        start(hrun, "hiril.gate", "--threshold", "fixed", "--tau-risk", "0.00503", *gate_args)
-        start(hrun, "hiril.sim", "--worker-id", "w0", "--seed", "0", *sim_args)
-        start(hrun, "hiril.operator", "--station-id", "op-0", "--model", "expert")
-        obs[hrun].wait_stepping(["w0"], 60.0)
-        time.sleep(a.warmup + a.seconds)
-        h = obs[hrun].latest("gate-0")
-        res.update(handoff_p50_ms=round(h.get("gate/handoff_ms_p50", float("nan")), 3),
-                   handoff_p99_ms=round(h.get("gate/handoff_ms_p99", float("nan")), 3),
-                   handoff_samples=int(h.get("gate/handoff_n", 0)))
+        for pre, extra in (("", []), ("local_", ["--inference", "local"])):  # a fresh gate each: its own window
+            stop(next(p for p in running if p.module == "hiril.gate" and hrun in p.args))
+            start(hrun, "hiril.gate", "--threshold", "fixed", "--tau-risk", "0.00503", *gate_args)
+            sim = start(hrun, "hiril.sim", "--worker-id", "w0", "--seed", "0", *sim_args, *extra)
+            op = start(hrun, "hiril.operator", "--station-id", "op-0", "--model", "expert")
+            obs[hrun].wait_stepping(["w0"], 60.0)
+            time.sleep(a.warmup + a.seconds)
+            h, v = obs[hrun].latest("gate-0"), obs[hrun].latest("w0")
+            res.update({f"{pre}handoff_p50_ms": round(h.get("gate/handoff_ms_p50", float("nan")), 3),
+                        f"{pre}handoff_p99_ms": round(h.get("gate/handoff_ms_p99", float("nan")), 3),
+                        f"{pre}handoff_samples": int(h.get("gate/handoff_n", 0))})
+            if pre:  # the worker's wait on the steps it asks the gate about (takeover requests)
+                res.update(local_request_rtt_p50_ms=round(v.get("sim/request_rtt_ms_p50", float("nan")), 3),
+                           local_request_rtt_p99_ms=round(v.get("sim/request_rtt_ms_p99", float("nan")), 3),
+                           local_requests_share=round(v.get("sim/requests", 0)
+                                                      / max(v.get("rollout/env_steps", 1), 1), 3))
+            stop(op)
+            stop(sim)
     finally:
         for m in obs.values():
             m.close()
@@ -254,6 +279,13 @@ def main() -> int:
         print(f"{k:40s}{res[k]!s:>10s}{res[k + '_spin']!s:>10s}{t:>10s}")
     print(f"{'embedded_steps_per_s':40s}{res['embedded_steps_per_s']!s:>10s}")
     print(f"{'handoff_p99_ms':40s}{res['handoff_p99_ms']!s:>10s}{'':>10s}{'<= 20':>10s}")
+    print(f"{'local inference':40s}{'local':>10s}{'gate':>10s}{'target':>10s}")
+    for k, g, t in [("local_distributed_vs_embedded", "distributed_vs_embedded", ">= 0.85"),
+                    ("local_two_worker_scaling", "two_worker_scaling", ">= 1.6"),
+                    ("local_handoff_p99_ms", "handoff_p99_ms", "<= 20"),
+                    ("local_distributed_1w_steps_per_s", "distributed_1w_steps_per_s", ""),
+                    ("local_request_rtt_p99_ms", "step_rtt_p99_ms", "")]:
+        print(f"{k:40s}{res[k]!s:>10s}{res[g]!s:>10s}{t:>10s}")
     a.out.parent.mkdir(parents=True, exist_ok=True)
     a.out.write_text(json.dumps(res, indent=1) + "\n")
     print(json.dumps(res))

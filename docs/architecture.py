@@ -15,6 +15,8 @@ from pathlib import Path
 FLOWS: list[tuple[str, str, str, str]] = [
     ("sim", "gate", "obs", "StepObs"),
     ("gate", "sim", "cmd", "ActionCmd"),
+    ("sim", "gate", "steps", "Transition (local inference)"),
+    ("gate", "sim", "tau", "TauState"),
     ("sim", "station", "scene", "scene (get)"),
     ("gate", "station", "takeover_request", "TakeoverRequest"),
     ("gate", "station", "lease", "LeaseGrant / Revoke"),
@@ -31,7 +33,7 @@ FLOWS: list[tuple[str, str, str, str]] = [
 ]
 """(writer, reader, Keys method, payload). Subscriptions to many keys (obs_all, ...) are the same keys."""
 
-WILDCARDS = {"all", "obs_all", "station_input_all", "station_status_all", "transitions_all", "metrics_all",
+WILDCARDS = {"all", "obs_all", "steps_all", "station_input_all", "station_status_all", "transitions_all", "metrics_all",
              "alive_all", "intention_all"}
 """Keys methods that are subscriptions over keys already drawn, or the run's whole tree."""
 

@@ -11,7 +11,8 @@
 #                        --zenoh   $HIRIL_ZENOH   (default tcp/127.0.0.1:7447)
 #                        --run     $HIRIL_RUN     (default "default")
 #                        --zenoh-mode $HIRIL_ZENOH_MODE (when set: client or peer)
-#   sim:                 --worker-id sim-<container id>, --seed <from the container id>
+#   sim:                 --worker-id sim-<container id>, --seed <from the container id>,
+#                        --inference $HIRIL_INFERENCE (when set: gate or local)
 #   operator:            --station-id op-<container id>
 #   console:             --console-id console-<container id> (its page: --host/--port, default 127.0.0.1:8080)
 # An id made here is also written to $HIRIL_IDENT_FILE (default /tmp/hiril-ident), which
@@ -68,6 +69,9 @@ case "$role" in
       has_flag --worker-id "$@" || { set -- --worker-id "sim-$cid" "$@"; echo "sim-$cid" > "$ident_file"; }
       # 7 hex digits fit a positive 32-bit int.
       has_flag --seed "$@" || set -- --seed "$(printf '%d' "0x$(echo "$cid" | cut -c1-7)")" "$@"
+      if [ -n "${HIRIL_INFERENCE:-}" ] && ! has_flag --inference "$@"; then
+        set -- --inference "$HIRIL_INFERENCE" "$@"
+      fi
     elif [ "$role" = operator ]; then
       has_flag --station-id "$@" || { set -- --station-id "op-$cid" "$@"; echo "op-$cid" > "$ident_file"; }
     elif [ "$role" = console ]; then

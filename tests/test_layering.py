@@ -33,7 +33,7 @@ LAYERS = [
     ("hiril.agents", "hiril.gate.intervention", "hiril.gate.decision", "hiril.gate.arbitration", "hiril.gate.intention",
      "hiril.gate"),
     ("hiril.transport",),
-    ("hiril.train", "hiril.gate.book", "hiril.gate.config", "hiril.gate.desk", "hiril.gate.shipper",
+    ("hiril.train", "hiril.gate.book", "hiril.gate.config", "hiril.gate.desk", "hiril.gate.shipper", "hiril.gate.local",
      "hiril.gate.service", "hiril.gate.__main__"),
     ("hiril.learner", "hiril.sim", "hiril.station"),
     ("hiril.up", "hiril.console", "hiril.experiments", "hiril.router", "hiril.demo", "hiril.operator",

@@ -5,7 +5,10 @@ A worker is in one of three states:
 * ``decide``    the gate holds its StepObs s_t and owes it an ActionCmd;
 * ``inflight``  an ActionCmd for s_t is out; the StepObs of s_{t+1} that echoes its
                 ``seq`` completes the Eq. (24) transition;
-* ``resetting`` a reset command is out; the StepObs of step 0 of ``episode`` starts it.
+* ``resetting`` a reset command is out; the StepObs of step 0 of ``episode`` starts it;
+* ``local``     (a worker that infers locally, hiril.gate.local) it steps on its own and sends
+                Transitions; a takeover request puts it in ``decide``, the answer in ``inflight``
+                until the Transition of that step arrives.
 
 :func:`make_transition` builds the labelled Transition message from the step that was
 in flight and the StepObs that answered it, with the Eq. (25) onset shaping from the
@@ -74,6 +77,10 @@ class WorkerBook:
     """The worker's observation layout and ego model (its step-0 scene's "env"), for the intention."""
     intention_at: float = -1e9  # time.monotonic() of the last intention computed for this worker
     intention_step: tuple[int, int] = (-1, -1)  # (episode, step) it was computed for
+    local: bool = False
+    """The worker infers locally (hiril.gate.local): the gate decides only its takeover requests."""
+    relayed: int = -1  # local: the last step of this episode taken for shipping (its Transition)
+    counted: int = -1  # local: the last step of this episode the budget rule has counted
     takeovers: EpisodeInterventions = field(init=False)
 
     def __post_init__(self) -> None:
@@ -85,7 +92,7 @@ class WorkerBook:
 
     def start_episode(self, episode: int) -> None:
         """Expect step 0 of ``episode`` (after sending a reset)."""
-        self.episode, self.state, self.delivered = episode, "resetting", 0
+        self.episode, self.state, self.delivered, self.relayed, self.counted = episode, "resetting", 0, -1, -1
         self.obs_msg = self.obs = self.proposal = self.inflight = None
         self.takeovers.reset()
         self.reset_sent = time.monotonic()

@@ -71,6 +71,12 @@ class GateConfig(ServiceConfig):
     the price of a busy core while waiting; worth it where every process has a core of its own
     (measured: docs/benchmarks.md, bench/transport.py). 0 = sleep (default)."""
 
+    tau_every_ms: float = 20.0
+    """Publish TauState (the threshold, the rate limit's hold, what was counted and taken per worker)
+    this often while workers that infer locally are joined (hiril.gate.local); at once when the hold
+    changes. A worker replays its own uncounted steps on it, so this paces only other workers' share
+    of the budget and the acknowledgements of its Transitions."""
+
     intention_steps: int = 20
     """The operator's view of what the policy would drive next: roll a_RL this many env steps
     ahead (2 s at 0.1 s) for each worker a station watches (hiril.gate.intention, docs/console.md).
@@ -94,6 +100,8 @@ class GateConfig(ServiceConfig):
         if not 0 <= self.intention_du_points <= 16 or not self.intention_hz > 0:
             raise ValueError(f"--intention-du-points must be in [0, 16] and --intention-hz > 0, got "
                              f"{self.intention_du_points}, {self.intention_hz}")
+        if not self.tau_every_ms > 0:
+            raise ValueError(f"--tau-every-ms must be > 0, got {self.tau_every_ms}")
         if self.batch_window_ms < 0:
             raise ValueError(f"--batch-window-ms must be >= 0, got {self.batch_window_ms}")
         if not self.hold_mb >= 0 or not self.hold_grace_s >= 0 or not self.resend_s >= 0:

@@ -35,6 +35,7 @@ from hiril.gate.arbitration import Arbiter, Granted, Source
 from hiril.gate.book import InFlight, Proposal, WorkerBook, make_transition
 from hiril.gate.config import GateConfig
 from hiril.gate.desk import StationDesk
+from hiril.gate.local import LocalInference
 from hiril.gate.shipper import TransitionShipper
 from hiril.transport.codec import Decoder, Reject, Rejected, RejectionCounter
 from hiril.transport.messages import (
@@ -43,6 +44,7 @@ from hiril.transport.messages import (
     Intention,
     LearnerProgress,
     StepObs,
+    Transition,
     WeightsMeta,
     obs_from_bytes,
 )
@@ -86,7 +88,7 @@ def save_next_episodes(path: Path, numbers: dict[str, int]) -> None:
     os.replace(tmp, path)
 
 
-class GateService:
+class GateService(LocalInference):
     """The gate's state and loop on an open node (role "gate"); :meth:`run_once` is one pass."""
 
     def __init__(self, cfg: GateConfig, node: Node) -> None:
@@ -104,6 +106,8 @@ class GateService:
         self.alive: dict[str, set[str]] = {"sim": set(), "learner": set()}
         self.presence = node.watch_alive(None)
         self.obs_q = node.subscribe(self.keys.obs_all, capacity=4096)
+        # Local workers' Transitions into the same queue: in the order the worker put them among its StepObs.
+        node.subscribe(self.keys.steps_all, into=self.obs_q)
         self.meta_q = node.subscribe(self.keys.weights_meta, capacity=64)
         self.progress_q = node.subscribe(self.keys.learner_progress, capacity=256)
         self.progress_dec = Decoder(LearnerProgress, counter=self.counter,
@@ -113,6 +117,7 @@ class GateService:
         self._held_since: float | None = None
         self.held_s = 0.0  # seconds the rate limit held the policy's steps
         self.obs_dec = Decoder(StepObs, counter=self.counter, is_known_sender=self.alive["sim"].__contains__)
+        self.steps_dec = Decoder(Transition, counter=self.counter, is_known_sender=self.alive["sim"].__contains__)
         self.meta_dec = Decoder(WeightsMeta, counter=self.counter, is_known_sender=self.alive["learner"].__contains__)
         self.fetcher = WeightFetcher(node)
         self.metrics = MetricsTicker(node, cfg.metrics_every_s, cfg.router_lost_warn_s)
@@ -131,7 +136,7 @@ class GateService:
         self._asked_version = 0
         self._next_roster = 0.0
         self.counts = {"transitions": 0, "human": 0, "fallback": 0, "rl": 0, "aborts": 0, "batches": 0,
-                       "batched_rows": 0, "weight_loads": 0, "input_updates": 0}
+                       "batched_rows": 0, "weight_loads": 0, "input_updates": 0, "local_steps": 0}
         self.decide_ms: deque[float] = deque(maxlen=2000)  # the latest samples, for percentiles
         self.handoff_ms: deque[float] = deque(maxlen=2000)
         self.turnaround_ms: deque[float] = deque(maxlen=2000)  # StepObs received -> its ActionCmd out
@@ -208,6 +213,9 @@ class GateService:
             self.counter.add(Rejected(Reject.BAD_SHAPE, f"obs shape {list(obs.shape)}, the agent takes "
                                       f"{list(self.agent.obs_shape)}", self.keys.obs(w), w))
             return
+        if msg.local:
+            self._on_local_obs(msg, obs)
+            return
         book = self.books.get(w)
         if book is None:
             # A worker met mid-episode (this gate restarted) starts over at its next episode number.
@@ -273,6 +281,11 @@ class GateService:
         if items:
             self._presence()  # a new worker's token may have come in while we waited
         for item in items:
+            if item.key.endswith("/steps"):  # a local worker's Transition (hiril.gate.local)
+                tr = self.steps_dec.decode(item.payload, key=item.key, expected_sender=self.keys.chunk(item.key, 1))
+                if not isinstance(tr, Rejected):
+                    self._on_step(tr)
+                continue
             msg = self.obs_dec.decode(item.payload, key=item.key, expected_sender=self.keys.chunk(item.key, 1))
             if not isinstance(msg, Rejected):
                 self._on_obs(msg, item.t_recv)
@@ -382,6 +395,7 @@ class GateService:
         source = c.source.value  # "rl" | "human" | "fallback" (hiril.gate.decision.SOURCES)
         st = self.gate.settle(book.obs, p.a_rl, p.du_rl, source, c.action)  # Eq. (22), labels, the budget
         self.desk.tau = self.gate.tau_risk
+        book.counted = book.step  # a local worker's request: counted now (hiril.gate.local)
         a_rl = [float(x) for x in st.a_rl]
         a_h = [float(x) for x in st.a_h] if source != "rl" else None
         du_h = st.du_h if source != "rl" else None
@@ -510,11 +524,15 @@ class GateService:
         self._note(self.desk.poll())
         self._forward_inputs()
         self._propose()
+        held = self._holding_back()
         for book in list(self.books.values()):
             if book.state == "decide" and book.proposal is not None:
+                if book.local and held and (held == "done" or not self._paced_by_person(book)):
+                    continue  # the rate limit holds a local worker's request as it holds the policy's steps
                 self._act(book)
         self._intend()  # after the commands, while the nets are still in the cache; the transitions can wait
         self._flush()
+        self._publish_tau()
         self.shipper.drain()
         now = time.monotonic()
         if now >= self._next_roster:
@@ -527,6 +545,7 @@ class GateService:
         v: dict[str, float] = {**self.desk.metrics(), "weights/version": self.weight_version,
                                "gate/held": len(self.shipper.held), "gate/workers": len(self.books),
                                "gate/tau": self.desk.tau,
+                               "gate/local_workers": sum(b.local for b in self.books.values()),
                                "gate/budget": self.gate.threshold.budget() if self.gate is not None else -1.0,
                                "gate/min_hold_steps": self.cfg.intervention.min_hold_steps,
                                "gate/threshold_budget": float(self.cfg.intervention.threshold == "budget"),

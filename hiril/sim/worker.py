@@ -30,7 +30,7 @@ import time
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 import msgspec
 import numpy as np
@@ -94,6 +94,11 @@ class SimConfig(ServiceConfig):
     """Poll instead of sleeping for up to this many microseconds after publishing a StepObs, while
     its ActionCmd is due: the step goes on sooner (see hiril.gate --spin-us) at the price of a busy
     core while waiting. 0 = sleep (default)."""
+    inference: Literal["gate", "local"] = "gate"
+    """Where a_RL and DU are computed. "gate": the gate, batched over all workers, every step a
+    round trip (StepObs -> ActionCmd); right where many workers share one accelerator. "local": this
+    worker, with the gate's agent and the learner's weights (NumPy mirror); only steps that may need
+    a human wait for the gate (hiril.sim.local, docs/distributed.md). The gate serves both kinds."""
     ledger: Path | None = None
     """Append every env step taken (worker, episode, step) and how each episode ended to this file
     (hiril.sim.ledger: JSON lines, one write per record), for the "nothing lost" check
@@ -111,6 +116,8 @@ class SimConfig(ServiceConfig):
         if self.republish_s <= 0:
             raise ValueError(f"--republish-s must be > 0, got {self.republish_s}")
         check_spin_us(self.spin_us)
+        if self.inference not in ("gate", "local"):
+            raise ValueError(f"--inference must be gate or local, got {self.inference!r}")
         if self.max_episodes is not None and self.max_episodes < 1:
             raise ValueError(f"--max-episodes must be >= 1 or omitted, got {self.max_episodes}")
 
@@ -149,7 +156,7 @@ class SimWorker:
     # -- env side -------------------------------------------------------------------
     def _publish(self, obs: np.ndarray, reward: float, terminated: bool, truncated: bool,
                  info: dict[str, Any], seq: int, want_scene: bool = False,
-                 applied: list[float] | None = None) -> None:
+                 applied: list[float] | None = None, proposal: dict[str, Any] | None = None) -> None:
         every = self.cfg.scene_every
         light: dict[str, Any] = {}
         if self.step == 0:
@@ -162,7 +169,8 @@ class SimWorker:
         self.last_obs = StepObs(sender=self.worker, episode=self.episode, step=self.step, obs=data, obs_shape=shape,
                                 reward=float(reward), terminated=bool(terminated), truncated=bool(truncated),
                                 scene=light, info=step_info(info), action_seq=seq,
-                                applied=[float(x) for x in applied] if applied else [], t_ns=time.time_ns())
+                                applied=[float(x) for x in applied] if applied else [],
+                                local=self.cfg.inference == "local", **(proposal or {}), t_ns=time.time_ns())
         self._send()
 
     def _send(self) -> None:
@@ -312,7 +320,12 @@ def main(argv: list[str] | None = None) -> int:
     ident = cfg.worker_id or default_id("sim")
     node = connect(cfg, "sim", ident)
     try:
-        worker = SimWorker(cfg, node, env)
+        if cfg.inference == "local":
+            from hiril.sim.local_worker import LocalWorker
+
+            worker: SimWorker = LocalWorker(cfg, node, env)
+        else:
+            worker = SimWorker(cfg, node, env)
         node.announce()
         announce_ready("sim", ident, cfg.zenoh)
         return worker.run(stop)

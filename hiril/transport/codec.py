@@ -29,6 +29,7 @@ from hiril.transport.messages import (
     OperatorInput,
     StepObs,
     TakeoverRequest,
+    TauState,
     Transition,
 )
 
@@ -137,7 +138,8 @@ def validate(msg: Message) -> tuple[Reject, str] | None:
         return None if msg.reset else check_action(msg.action)
     if isinstance(msg, StepObs):
         return (_check_finite(reward=msg.reward) or _check_obs(msg.obs, msg.obs_shape, "obs")
-                or (check_action(msg.applied, "applied") if msg.applied else None))
+                or (check_action(msg.applied, "applied") if msg.applied else None)
+                or (check_action(msg.a_rl, "a_rl") if msg.a_rl else None) or _check_du(du_rl=msg.du_rl))
     if isinstance(msg, Transition):
         return (
             check_action(msg.action, "action")
@@ -151,6 +153,8 @@ def validate(msg: Message) -> tuple[Reject, str] | None:
         )
     if isinstance(msg, (TakeoverRequest, LeaseGrant)):
         return _check_du(du=msg.du)
+    if isinstance(msg, TauState):
+        return _check_finite(tau=msg.tau, log_tau=msg.log_tau)
     if isinstance(msg, LearnerProgress):
         return _check_finite(behind=msg.behind)
     if isinstance(msg, Intention):

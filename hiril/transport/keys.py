@@ -11,6 +11,8 @@ Who publishes what (one writer per key, so an ACL can pin it down)::
     hiril/<run>/v1/sim/<worker>/obs          sim worker -> gate       StepObs
     hiril/<run>/v1/sim/<worker>/cmd          gate -> sim worker       ActionCmd
     hiril/<run>/v1/sim/<worker>/scene        sim worker (queryable)   full Scene dict (msgpack) with road
+    hiril/<run>/v1/sim/<worker>/steps        sim worker -> gate       Transition (--inference local)
+    hiril/<run>/v1/tau                       gate -> sim workers      TauState (--inference local)
     hiril/<run>/v1/takeover/request          gate -> all stations     TakeoverRequest
     hiril/<run>/v1/station/<station>/lease   gate -> one station      LeaseGrant | LeaseRevoke | Preemption
     hiril/<run>/v1/station/<station>/input   station -> gate          OperatorInput | Handback | PreemptRequest
@@ -90,6 +92,20 @@ class Keys:
     def cmd(self, worker: str) -> str:
         """ActionCmd from the gate to sim worker ``worker``."""
         return f"{self.root}/sim/{check_id(worker, 'worker id')}/cmd"
+
+    def steps(self, worker: str) -> str:
+        """Transitions of sim worker ``worker`` that inferred locally, to the gate (which ships them)."""
+        return f"{self.root}/sim/{check_id(worker, 'worker id')}/steps"
+
+    @property
+    def steps_all(self) -> str:
+        """Subscription matching every worker's locally inferred Transitions."""
+        return f"{self.root}/sim/*/steps"
+
+    @property
+    def tau(self) -> str:
+        """TauState (threshold, hold, what was counted) from the gate to workers that infer locally."""
+        return f"{self.root}/tau"
 
     def scene(self, worker: str) -> str:
         """Queryable of sim worker ``worker``: a get returns its latest full scene (with road)."""

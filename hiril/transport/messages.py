@@ -69,6 +69,21 @@ class StepObs(Message, tag="step_obs"):
     """When ActionCmd updates changed the input within the step (a person driving, paced):
     the time-weighted mean [steer, accel] the ego was driven with, which the transition
     records as its action; empty when the command's action was applied for the whole step."""
+    local: bool = False
+    """The worker computes a_RL and DU itself (``hiril.sim --inference local``): the gate decides
+    for it only on the steps whose StepObs carries a proposal (``a_rl``), its takeover requests;
+    every other step arrives as a Transition on sim/<worker>/steps."""
+    a_rl: list[float] = []
+    """Local inference: the worker's a_RL for this step, which makes this StepObs a takeover
+    request (its DU exceeds tau_risk, its takeover is within the minimum hold, or a station or
+    the fallback drove its previous step); empty: no request."""
+    du_rl: float = 0.0
+    """Local inference: DU(s, a_RL) of the proposal (the priority of the takeover it asks for)."""
+    delta: bool = False
+    """Local inference: Eq. (23) with the minimum hold, as the worker decided it: a human should
+    drive. False with a proposal: the previous step was not the policy's, so the gate releases."""
+    weight_version: int = 0
+    """Local inference: the weights version of the proposal."""
     t_ns: int = 0
     """Sender's time.time_ns() when published."""
 
@@ -354,6 +369,37 @@ class LearnerProgress(Message, tag="learner_progress"):
     """behind > the learner's --utd-slack: the gate holds the policy's steps."""
     done: bool = False
     """The run finished (--episodes reached)."""
+    t_ns: int = 0
+
+
+class TauState(Message, tag="tau_state"):
+    """The gate's takeover rule for workers that infer locally; key tau, at most every
+    ``--tau-every-ms`` while such a worker is joined, and at once when ``hold`` changes.
+
+    The gate stays the authority: its threshold counts every worker's steps (Eq. (23) with the
+    budget rule, hiril.gate.intervention.RiskThreshold). A worker takes ``log_tau``/``steps``
+    and re-applies its own steps that ``workers`` says the gate has not counted yet, so that
+    with one worker it decides exactly as the embedded loop does."""
+
+    tau: float
+    """tau_risk in force at the gate now."""
+    log_tau: float
+    """The budget rule's state (RiskThreshold.state_dict): log tau ..."""
+    steps: int
+    """... and the steps it has counted, all workers together."""
+    hold: Literal["", "utd", "done"] = ""
+    """Why the policy's steps wait: "utd" (the learner is behind, LearnerProgress.limit), "done"
+    (the run reached its episodes), "" (they go on)."""
+    workers: dict[str, list[int]] = {}
+    """worker -> [episode, counted, relayed]: the last step of ``episode`` the threshold has
+    counted, and the last one the gate has taken for shipping to the learner (-1: none); a worker
+    re-sends its Transitions after ``relayed``."""
+    spec: dict[str, Any] = {}
+    """What a worker needs to build the gate's agent and rule: ``algo``, ``seed`` (of the
+    version-0 networks), ``explore``, ``agent`` (AgentOptions fields), ``intervention``
+    (InterventionConfig fields)."""
+    weight_version: int = 0
+    """The gate's weights version (informational)."""
     t_ns: int = 0
 
 

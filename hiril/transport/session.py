@@ -345,9 +345,10 @@ class Node:
         except zenoh.ZError as exc:
             log.debug("undeclaring the liveliness token failed: %s", exc)
 
-    def subscribe(self, key_expr: str, capacity: int = 1024) -> QueueSubscriber:
-        """Subscribe ``key_expr`` into a bounded queue."""
-        q = QueueSubscriber(capacity)
+    def subscribe(self, key_expr: str, capacity: int = 1024, into: QueueSubscriber | None = None) -> QueueSubscriber:
+        """Subscribe ``key_expr`` into a bounded queue (``into``: an existing one, so that samples of
+        several keys from one publisher stay in the order they were put)."""
+        q = into if into is not None else QueueSubscriber(capacity)
         self._track(self.session.declare_subscriber(key_expr, q._callback))
         return q
 

@@ -35,6 +35,7 @@ from hiril.env.training_view import ViewConfig
 from hiril.gate.intervention import InterventionConfig
 from hiril.learner.service import LearnerConfig
 from hiril.metrics import EpisodeMetrics, summarize
+from hiril.sim.worker import SimConfig
 from hiril.train.config import TrainConfig, check_demos
 from hiril.train.rundir import RunDir, jsonable
 from hiril.transport.keys import Keys
@@ -114,6 +115,10 @@ class UpConfig:
     run_dir: Path = Path("runs/up")
     """The run directory (hiril.train's layout, written by the learner; logs of every process
     under <run-dir>/logs)."""
+    inference: Literal["gate", "local"] = SimConfig.inference
+    """Where a_RL and DU are computed (the workers' --inference): "gate" (batched at the gate, a round
+    trip every step) or "local" (each worker, with the learner's weights; only steps that may need a
+    human go to the gate). docs/distributed.md has the measurements behind the default."""
     spin_us: float = 0.0
     """The gate's and workers' --spin-us: poll instead of sleeping for this long while an answer is
     due (faster steps, a busy core while waiting; for machines with a core per process). 0 = sleep."""
@@ -172,7 +177,7 @@ def child_args(cfg: UpConfig) -> list[tuple[str, list[str]]]:
            ("hiril.gate", common + agent + cli_flags(cfg.intervention) + ["--hold-dir", str(cfg.run_dir / "gate")]
             + spin)]
     out += [("hiril.sim", common + ["--worker-id", f"sim-{i}", "--scenario", cfg.scenario, "--seed", str(cfg.seed + i)]
-             + cli_flags(cfg.view) + limit + spin) for i in range(cfg.workers)]
+             + cli_flags(cfg.view) + cli_flags(cfg, ("inference",)) + limit + spin) for i in range(cfg.workers)]
     out += [("hiril.operator", common + ["--station-id", f"op-{j}", "--model", cfg.station_model(j),
                                          "--seed", str(cfg.seed + j)]) for j in range(cfg.operators)]
     out += [("hiril.console", common + ["--console-id", f"con-{k}", "--host", "127.0.0.1",

@@ -83,12 +83,13 @@ class Stack:
     """router + learner + gate + ``sims`` workers + ``stations`` expert stations + a test client.
 
     ``mode``: the services' Zenoh session mode (client: all through the router; peer: they also
-    link to each other directly)."""
+    link to each other directly). ``inference``: the workers' --inference (gate: the gate computes
+    a_RL and DU every step; local: each worker does, asking the gate only about takeovers)."""
 
     def __init__(self, run_dir: Path, sims: int = 2, stations: int = 2, tau: float = TAU,
                  time_limit_s: float = 6.0, learner_args: tuple[str, ...] = (), mode: str = "client",
-                 common_args: tuple[str, ...] = ()) -> None:
-        self.time_limit_s = time_limit_s
+                 common_args: tuple[str, ...] = (), inference: str = "gate") -> None:
+        self.time_limit_s, self.inference = time_limit_s, inference
         self.endpoint = f"tcp/127.0.0.1:{free_port()}"
         self.run_dir = run_dir
         self.router = start_router(self.endpoint, timeout_s=30)
@@ -115,7 +116,7 @@ class Stack:
 
     def start_sim(self, wid: str) -> procs.ServiceProcess:
         return self.start(wid, "hiril.sim", ["--worker-id", wid, "--scenario", "0", "--seed", wid[-1],
-                                             "--time-limit-s", str(self.time_limit_s)])
+                                             "--time-limit-s", str(self.time_limit_s), "--inference", self.inference])
 
     def log_tails(self, lines: int = 40) -> dict[str, str]:
         """The last ``lines`` lines of each service's log (for failure reports)."""

@@ -43,7 +43,7 @@ def _embedded(run_dir: Path, steps: int, learning_starts: int) -> dict[str, np.n
         tr.close()
 
 
-def _distributed(tmp: Path, steps: int, learning_starts: int) -> list[Transition]:
+def _distributed(tmp: Path, steps: int, learning_starts: int, inference: str = "gate") -> list[Transition]:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     router = start_router(endpoint, timeout_s=30)
     common = ["--zenoh", endpoint, "--run", "parity", "--log-level", "WARNING"]
@@ -58,7 +58,8 @@ def _distributed(tmp: Path, steps: int, learning_starts: int) -> list[Transition
                                            "--learning-starts", str(learning_starts), "--checkpoint-every-s", "3"])
         start("gate", "hiril.gate", ["--seed", str(SEED), "--max-wait-s", "10"])  # no fallback: the station answers
         start("op-0", "hiril.operator", ["--station-id", "op-0", "--model", "expert", "--seed", str(SEED)])
-        start("sim-0", "hiril.sim", ["--worker-id", "sim-0", "--scenario", "0", "--seed", str(SEED)])
+        start("sim-0", "hiril.sim", ["--worker-id", "sim-0", "--scenario", "0", "--seed", str(SEED),
+                                     "--inference", inference])
         log = run_dir / "transitions.log"
         wait_until(lambda: log.exists() and sum(isinstance(t, Transition) for t in decode_log(log)) >= steps,
                    300, f"{steps} transitions in the learner's log")
@@ -96,9 +97,12 @@ def _handed_back(delta: np.ndarray, ends: list[bool]) -> list[int]:
     return out
 
 
-def test_embedded_and_distributed_make_the_same_decisions_step_for_step(tmp_path: Path) -> None:
+@pytest.mark.parametrize("inference", ["gate", "local"])
+def test_embedded_and_distributed_make_the_same_decisions_step_for_step(tmp_path: Path, inference: str) -> None:
+    """In both placements of a_RL and DU (hiril.sim --inference): the gate's batched call, or the
+    worker's own with the gate's threshold state (hiril.sim.local)."""
     emb = _embedded(tmp_path / "emb", STEPS, 10**6)
-    dist = _distributed(tmp_path, STEPS, 10**6)
+    dist = _distributed(tmp_path, STEPS, 10**6, inference)
     assert len(dist) == STEPS and len(emb["delta"]) == STEPS
     assert all(t.weight_version == 0 for t in dist)
     assert [t.source for t in dist].count("fallback") == 0

@@ -1,6 +1,7 @@
 """The distributed stack end to end over a real router on 127.0.0.1 (see conftest.Stack):
 2 sim workers + 2 simulated stations + gate + learner. Tests run in file order on one
-stack (starting it costs most of the time); each wait is bounded."""
+stack (starting it costs most of the time); each wait is bounded. The whole file runs twice,
+once per placement of a_RL and DU (hiril.sim --inference gate | local)."""
 
 from __future__ import annotations
 
@@ -19,6 +20,12 @@ from hiril.transport.messages import SCHEMA_VERSION, EpisodeAbort, OperatorInput
 from hiril.transport.session import Node
 
 pytestmark = pytest.mark.timeout(400)
+
+
+@pytest.fixture(scope="module", params=["gate", "local"])
+def stack(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory):
+    with Stack(tmp_path_factory.mktemp("stack") / "run", inference=request.param) as s:
+        yield s
 
 
 def transitions(stack: Stack) -> list[Transition]:
@@ -144,19 +151,21 @@ def test_episode_metrics_match_embedded_definitions_and_sim_view(stack: Stack) -
             assert m[k] == pytest.approx(e[k]), (k, e)
         assert e["shaped_reward"] == pytest.approx(e["reward"] - 1.0 * e["takeovers"])  # Eq. (25), r_p = -1
     # ... and they agree with what each sim worker itself counted for its finished episodes.
-    matched = 0
-    for wid in ("sim-0", "sim-1"):
-        for m in stack.watch.history(wid):
-            v = m.values
-            if "rollout/last_episode" not in v:
-                continue
-            row = [e for e in eps if e["worker"] == wid and e["episode"] == int(v["rollout/last_episode"])]
-            if row:
-                matched += 1
-                assert row[0]["steps"] == int(v["rollout/last_steps"])
-                assert row[0]["reward"] == pytest.approx(v["rollout/last_reward"], rel=1e-6, abs=1e-6)
-                assert row[0]["distance_m"] == pytest.approx(v["rollout/last_distance_m"], rel=1e-6, abs=1e-6)
-    assert matched >= 3
+    def matched() -> int:
+        n, eps = 0, episodes(stack)
+        for wid in ("sim-0", "sim-1"):
+            for m in stack.watch.history(wid):
+                v = m.values
+                if "rollout/last_episode" not in v:
+                    continue
+                row = [e for e in eps if e["worker"] == wid and e["episode"] == int(v["rollout/last_episode"])]
+                if row:
+                    n += 1
+                    assert row[0]["steps"] == int(v["rollout/last_steps"])
+                    assert row[0]["reward"] == pytest.approx(v["rollout/last_reward"], rel=1e-6, abs=1e-6)
+                    assert row[0]["distance_m"] == pytest.approx(v["rollout/last_distance_m"], rel=1e-6, abs=1e-6)
+        return n
+    wait_until(lambda: matched() >= 3, 60, "3 finished episodes counted by both the workers and the learner")
 
 
 def test_killing_and_restarting_a_sim_worker(stack: Stack) -> None:
@@ -207,6 +216,9 @@ def test_killed_gate_restarts_and_the_workers_go_on(stack: Stack) -> None:
         return all(sum(1 for t in new if t.worker == wid) >= 10 for wid in ("sim-0", "sim-1"))
     wait_until(both_back, 60, "both workers to deliver through the new gate")
     new = [t for t in transitions(stack) if t.t_ns > t_kill]
+    if stack.inference == "local":
+        _local_episodes_survive_the_gate(stack, t_kill, new)
+        return
     for wid in ("sim-0", "sim-1"):
         mine = [t for t in new if t.worker == wid]
         assert min(t.episode for t in mine) > last_ep[wid]  # no episode number is reused
@@ -225,6 +237,22 @@ def test_killed_gate_restarts_and_the_workers_go_on(stack: Stack) -> None:
         assert rows[k]["steps"] == sum(1 for t in old if (t.worker, t.episode) == k)
     wait_until(lambda: stack.watch.latest("learner-0").get("learner/episodes_cut", 0) >= len(cut), 10,
                "the learner's metrics to count the cut episodes")
+
+
+def _local_episodes_survive_the_gate(stack: Stack, t_kill: int, new: list[Transition]) -> None:
+    """A worker that infers locally keeps its episode: the new gate takes it on where the worker is
+    (the Transitions the old one had not acknowledged come again, the learner drops what it had), so
+    the episode the kill met is whole, every step once, and nothing is cut."""
+    for wid in ("sim-0", "sim-1"):
+        met = min(t.episode for t in new if t.worker == wid)  # the episode going on at the kill (or the next)
+        wait_until(lambda wid=wid, met=met: (wid, met) in {(r["worker"], r["episode"]) for r in episodes(stack)},
+                   60, f"the row of {wid}'s episode {met}", poll_s=0.5)
+        rows = {(r["worker"], r["episode"]): r for r in episodes(stack)}
+        steps = [t.step for t in transitions(stack) if t.worker == wid and t.episode == met]
+        assert steps == list(range(len(steps))), (wid, met, steps[:5], len(steps))  # from 0, no gap, none twice
+        assert rows[wid, met].get("extra", {}).get("end") != "gate_lost", rows[wid, met]
+        assert rows[wid, met]["steps"] == len(steps)
+    assert stack.watch.latest("learner-0").get("learner/episodes_cut", 0) == 0
 
 
 def test_killed_learner_restarts_from_checkpoint_and_log(stack: Stack) -> None:

@@ -1,5 +1,6 @@
 """bench/transport.py runs end to end on a tiny budget (real router, gates, learners, sims,
-a station) and ends with one JSON line holding the issue's figures for both wait settings."""
+a station) and ends with one JSON line holding the issue's figures for both wait settings and for
+local inference (hiril.sim --inference local)."""
 
 from __future__ import annotations
 
@@ -33,3 +34,7 @@ def test_transport_bench_measures_both_wait_settings(tmp_path: Path) -> None:
         assert last["step_rtt_p50_ms" + sfx] <= last["step_rtt_p99_ms" + sfx]
         assert last["rows_per_gate_batch_2w" + sfx] >= 1.0
     assert last["embedded_steps_per_s"] > 0 and last["handoff_samples"] > 0
+    for key in ("local_distributed_vs_embedded", "local_two_worker_scaling", "local_distributed_1w_steps_per_s",
+                "local_distributed_2w_learner_off_steps_per_s"):  # local inference moved steps too
+        assert last[key] > 0, key
+    assert last["local_handoff_samples"] > 0 and last["local_handoff_p50_ms"] <= last["local_handoff_p99_ms"]

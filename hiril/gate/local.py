@@ -1,0 +1,148 @@
+"""The gate's side of workers that infer locally (``hiril.sim --inference local``; hiril.sim.local).
+
+Such a worker proposes a_RL and DU itself and sends the gate only what involves a human or the
+budget:
+
+* its step-0 notice after each reset (a StepObs with ``local``, no proposal), which starts the
+  episode the gate handed out (the gate stays the authority for episode numbers);
+* a *takeover request* (a StepObs with the proposal ``a_rl``/``du_rl``/``delta``) when Eq. (23)
+  with the minimum hold says a human, or when a station or the fallback drove its previous step.
+  The book takes it as the gate's own proposal, and the unchanged :meth:`GateService._act`
+  arbitrates (stations, leases, hold times, the fallback) and answers with the ActionCmd;
+* every finished step as a labelled Transition on ``sim/<worker>/steps`` (in one queue with
+  its StepObs, so they stay in the order the worker put them). The gate counts the policy's
+  steps for the budget rule (the ones it decided are counted when it settles them), ships each
+  Transition on as its own (sender = the gate), with the hold / re-send / spool rules of
+  hiril.gate.shipper, and resets the worker after a terminal one.
+
+:meth:`LocalInference._publish_tau` sends the threshold's state, the hold of the rate limiter and,
+per worker, what was counted and taken (TauState on ``tau``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+from typing import Any
+
+import msgspec
+import numpy as np
+
+from hiril.gate.book import Proposal, WorkerBook
+from hiril.transport.codec import Reject, Rejected
+from hiril.transport.messages import StepObs, TauState, Transition
+
+log = logging.getLogger("hiril.gate")
+
+
+class LocalInference:
+    """Mixin of GateService: local workers' notices, requests and Transitions, and TauState."""
+
+    books: dict[str, WorkerBook]
+    _next_tau: float = 0.0
+    _tau_hold: str = ""
+
+    def _spec(self) -> dict[str, Any]:
+        c = self.cfg
+        return {"algo": c.algo, "seed": c.seed, "explore": c.explore, "agent": dataclasses.asdict(c.agent),
+                "intervention": dataclasses.asdict(c.intervention)}
+
+    def _new_local(self, w: str, episode: int) -> WorkerBook:
+        book = self.books[w] = WorkerBook(w, episode, self.cfg.intervention)
+        book.local = True
+        return book
+
+    def _adopt(self, book: WorkerBook, episode: int) -> None:
+        """A worker met mid-episode (this gate started later): its episode goes on here. The worker
+        sends its unacknowledged Transitions again, oldest first, when it sees this gate's token (and
+        takes no step while no gate is alive), so they come in order; the learner drops the ones it has."""
+        self._reserve(book.worker, episode)
+        book.episode, book.state, book.relayed, book.counted, book.delivered = episode, "local", -1, -1, 0
+        log.info("worker %s (local inference) joined in episode %d", book.worker, episode)
+
+    def _on_local_obs(self, msg: StepObs, obs: np.ndarray) -> None:
+        w = msg.sender
+        book = self.books.get(w)
+        if book is None:
+            nxt = max(self.next_episode.get(w, 0), msg.episode + (1 if msg.step > 0 else 0))
+            book = self._new_local(w, nxt)
+            if not msg.a_rl:  # a worker that starts: it runs the episode number the gate gives
+                log.info("worker %s joined (local inference)", w)
+                self._reset(book, nxt)
+                self._publish_tau(force=True)
+                return
+            self._adopt(book, msg.episode)
+        book.local = True
+        if not msg.a_rl:  # a step-0 notice
+            if book.state == "resetting" and msg.episode == book.episode and msg.step == 0:
+                book.take_obs(msg, obs)
+                book.state = "local"
+            elif book.state == "resetting" and time.monotonic() - book.reset_sent > 1.0:
+                self._reset(book, book.episode)
+            return
+        if msg.episode != book.episode:
+            return  # a request of an episode this gate has moved the worker on from
+        if book.is_repeat_of_inflight(msg):
+            f = book.inflight
+            assert f is not None
+            if time.monotonic() - f.sent > 0.5:  # the decision may have been lost: send it again
+                self._send(book, self._cmd(book, f))
+            return
+        if book.state not in ("local", "resetting"):
+            return
+        book.take_obs(msg, obs)  # state "decide": _act arbitrates it as it does the gate's own proposals
+        book.proposal = Proposal(np.asarray(msg.a_rl, dtype=np.float32), float(msg.du_rl), bool(msg.delta),
+                                 msg.weight_version)
+
+    def _on_step(self, tr: Transition) -> None:
+        w = tr.sender
+        if tr.worker != w:
+            self.counter.add(Rejected(Reject.SENDER_MISMATCH, f"transition of {tr.worker!r} sent by {w!r}",
+                                      self.keys.steps(w), w))
+            return
+        self._ensure_agent(tuple(tr.obs_shape))
+        book = self.books.get(w)
+        if book is None:
+            book = self._new_local(w, tr.episode)
+            self._adopt(book, tr.episode)
+        if tr.episode != book.episode or tr.step <= book.relayed:
+            return  # a re-send of what was taken, or of an episode the worker was moved on from
+        f = book.inflight
+        decided = book.state == "inflight" and f is not None and f.step == tr.step
+        if not decided:  # the policy's step: the budget counts it here (the gate's own when it settled them)
+            self.gate.observe(np.array([tr.source != "rl"]))
+            self.desk.tau = self.gate.tau_risk
+            self.counts["local_steps"] += 1
+        book.counted = book.relayed = tr.step
+        out = msgspec.structs.replace(tr, sender=self.node.ident, t_ns=time.time_ns())
+        self.desk.workload.step(w, tr.station if tr.source == "human" else "",
+                                bool(tr.info.get("collision")), tr.terminated or tr.truncated,
+                                bool(tr.info.get("success")))
+        self._outbox.append((self.keys.transitions(w), out))
+        book.delivered += 1
+        self.counts["transitions"] += 1
+        self.counts[tr.source] += 1
+        if decided:
+            book.inflight, book.state = None, "local"
+        if tr.terminated or tr.truncated:
+            self.desk.release(w)
+            self.next_episode[w] = book.episode + 1
+            if w in self.monitors:
+                self.monitors[w].reset()
+            self._reset(book, book.episode + 1)
+
+    def _publish_tau(self, force: bool = False) -> None:
+        """TauState for the local workers: every --tau-every-ms, and at once when the hold changes."""
+        if self.gate is None or not any(b.local for b in self.books.values()):
+            return
+        now = time.monotonic()
+        hold = self._holding_back() or ""
+        if not force and hold == self._tau_hold and now < self._next_tau:
+            return
+        self._next_tau, self._tau_hold = now + self.cfg.tau_every_ms / 1e3, hold
+        th = self.gate.threshold
+        self.node.publish(self.keys.tau, TauState(
+            sender=self.node.ident, tau=float(th.tau), log_tau=float(th.log_tau), steps=int(th.steps),
+            hold=hold, workers={b.worker: [b.episode, b.counted, b.relayed] for b in self.books.values() if b.local},
+            spec=self._spec(), weight_version=self.weight_version, t_ns=time.time_ns()), block=False)

@@ -1,0 +1,257 @@
+"""``hiril.sim --inference local``: the worker computes a_RL and DU itself; the gate decides only
+when a human may be involved.
+
+The worker holds the gate's agent (built from the spec in the gate's :class:`TauState`, with the
+weights the learner publishes, fetched by version as the gate fetches them) and runs
+:class:`hiril.gate.decision.Gate` on its own observation (the NumPy mirror, hiril.nets.fast, as
+the gate does for a batch). A step whose Eq. (23) says "the policy" and whose previous step the
+policy drove is taken at once and shipped as a Transition on ``sim/<worker>/steps`` (the gate
+ships it on to the learner with the same hold / re-send / spool rules); nothing waits. A step
+that needs a human (DU above tau_risk, within the minimum hold, or right after a station or the
+fallback drove) is a *takeover request*: its StepObs carries the proposal, and the worker waits
+for the gate's ActionCmd (who drives, a_H, paced), exactly the command of the lockstep design.
+
+The threshold stays the gate's: TauState carries its budget rule's state and, per worker, the
+last step it has counted; the worker takes that state and re-applies its own steps the gate has
+not counted yet (:meth:`LocalPolicy.rebase`), so one worker decides exactly as the embedded loop
+and as ``--inference gate`` do (tests/services/test_parity.py), and several workers share one
+budget. A Transition stays in the worker's window until TauState says the gate has taken it;
+older than ``republish_s`` it is sent again, and a full window (:data:`MAX_UNACKED`) stops the
+worker, as a lockstep worker stops without a gate.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+from collections import deque
+from typing import Any
+
+import numpy as np
+
+from hiril.gate.intervention import EpisodeInterventions, InterventionConfig, RiskThreshold
+from hiril.metrics import step_info
+from hiril.transport.codec import Decoder, Rejected, encode
+from hiril.transport.messages import ActionCmd, TauState, Transition, WeightsMeta, obs_to_bytes
+from hiril.transport.session import Node
+
+log = logging.getLogger("hiril.sim")
+
+MAX_UNACKED = 512
+"""Transitions a worker runs ahead of the gate's acknowledgement before it stops and waits (about
+half a second of steps; a lockstep worker stops at one)."""
+
+
+def _fields(cls: type, d: dict[str, Any]) -> dict[str, Any]:
+    names = {f.name for f in dataclasses.fields(cls)}
+    return {k: v for k, v in d.items() if k in names}
+
+
+class LocalPolicy:
+    """The gate's agent and takeover rule inside one worker."""
+
+    def __init__(self, node: Node, worker: str, seed: int, obs_shape: tuple[int, ...],
+                 gates: set[str]) -> None:
+        self.node, self.worker, self.seed, self.obs_shape = node, worker, seed, obs_shape
+        self.learners: set[str] = set()
+        self.presence = node.watch_alive("learner")
+        self.tau_q = node.subscribe(node.keys.tau, capacity=64)
+        self.meta_q = node.subscribe(node.keys.weights_meta, capacity=64)
+        self.tau_dec = Decoder(TauState, is_known_sender=gates.__contains__)
+        self.meta_dec = Decoder(WeightsMeta, is_known_sender=self.learners.__contains__)
+        from hiril.transport.weights import WeightFetcher
+
+        self.fetcher = WeightFetcher(node)
+        self.agent: Any = None
+        self.gate: Any = None
+        self.spec: dict[str, Any] = {}
+        self.state: TauState | None = None
+        self.uncounted: deque[tuple[int, int, bool]] = deque()  # (episode, step, not the policy's) of own steps
+        self.takeovers = EpisodeInterventions(InterventionConfig())
+        self.monitor: Any = None  # IARL: the operator's danger judgement, on this worker's scene
+        self.weight_version, self._asked = 0, 0
+        self.infer_ms: deque[float] = deque(maxlen=2000)
+
+    @property
+    def ready(self) -> bool:
+        return self.gate is not None
+
+    @property
+    def hold(self) -> str:
+        return self.state.hold if self.state is not None else ""
+
+    @property
+    def algo(self) -> str:
+        return str(self.spec.get("algo", ""))
+
+    def relayed(self) -> tuple[int, int] | None:
+        """(episode, step) of this worker's last Transition the gate has taken, or None."""
+        w = self.state.workers.get(self.worker) if self.state is not None else None
+        return (w[0], w[2]) if w and len(w) == 3 else None
+
+    # -- the gate's spec and state -------------------------------------------------------
+    def poll(self) -> bool:
+        """Take in liveliness, TauState and weights; True when a TauState arrived."""
+        for item in self.presence.drain():
+            lid = item.key.rsplit("/", 1)[-1]
+            (self.learners.add if item.kind == "put" else self.learners.discard)(lid)
+        fresh = False
+        for item in self.tau_q.drain():
+            msg = self.tau_dec.decode(item.payload, key=item.key)
+            if isinstance(msg, Rejected):
+                continue
+            if self.gate is None:
+                self._build(msg.spec)
+            self.state, fresh = msg, True
+        if fresh:
+            self.rebase()
+        self._load_weights()
+        return fresh
+
+    def _build(self, spec: dict[str, Any]) -> None:
+        from hiril.agents import make_agent
+        from hiril.agents.options import AgentOptions
+        from hiril.gate.decision import Gate
+
+        self.spec = dict(spec)
+        inter = InterventionConfig(**_fields(InterventionConfig, spec.get("intervention", {})))
+        opts = AgentOptions(**_fields(AgentOptions, spec.get("agent", {})))
+        gate_seed = int(spec.get("seed", 0))
+        self.agent = make_agent(self.algo, self.obs_shape, 2, opts.agent_config(self.algo, gate_seed))
+        if self.seed != gate_seed:  # the gate's version-0 networks, this worker's own exploration draws
+            s = np.random.SeedSequence(self.seed).generate_state(5)
+            self.agent.rng_act = np.random.default_rng(int(s[1]))
+            self.agent.rng_fast = np.random.default_rng([int(s[3]), 1])
+        self.gate = Gate(self.agent, inter, has_operator=self.algo != "td3", seed=self.seed)
+        self.takeovers = EpisodeInterventions(inter)
+        if self.algo == "iarl":
+            from hiril.operators.models import DangerMonitor
+
+            self.monitor = DangerMonitor()
+        log.info("local inference: agent %s built from the gate's spec (version-0 seed %d)", self.algo, gate_seed)
+
+    def rebase(self) -> None:
+        """The gate's threshold, plus this worker's steps it has not counted yet (in order)."""
+        if self.gate is None or self.state is None:
+            return
+        w = self.state.workers.get(self.worker)
+        if w and len(w) == 3:
+            counted = (w[0], w[1])
+            while self.uncounted and self.uncounted[0][:2] <= counted:
+                self.uncounted.popleft()
+        th = RiskThreshold(self.gate.config)
+        th.load_state_dict({"log_tau": self.state.log_tau, "steps": self.state.steps})
+        if self.uncounted and self.gate.has_operator and self.algo in ("hiril", "hula"):
+            th.observe(np.array([h for _, _, h in self.uncounted]))
+        self.gate.threshold = th
+
+    def _load_weights(self) -> None:
+        for item in self.meta_q.drain():
+            meta = self.meta_dec.decode(item.payload, key=item.key)
+            if not isinstance(meta, Rejected) and meta.version > max(self.weight_version, self._asked):
+                self._asked = meta.version
+                self.fetcher.request(meta)
+        for meta, state in self.fetcher.results():
+            if self.agent is None or meta.version <= self.weight_version:
+                continue
+            local_steps = self.agent.env_steps
+            self.agent.load_policy_state(state)
+            self.agent.env_steps = max(local_steps, self.agent.env_steps)
+            self.weight_version = meta.version
+            log.info("loaded weights version %d (learner step %d)", meta.version, meta.learner_step)
+
+    # -- one step ------------------------------------------------------------------------
+    def propose(self, obs: np.ndarray, scene: Any) -> tuple[np.ndarray, float, bool, int]:
+        """a_RL, DU(s, a_RL), Delta (Eq. 21-23 with the minimum hold) and the weights version."""
+        t0 = time.perf_counter()
+        wants = (lambda i: self.monitor.wants_control(scene())) if self.algo == "iarl" else None
+        d = self.gate.propose(obs[None], explore=bool(self.spec.get("explore", True)), wants_control=wants,
+                              holding=np.array([self.takeovers.holding]))
+        self.infer_ms.append((time.perf_counter() - t0) * 1e3)
+        return d.a_rl[0], float(d.du_rl[0]), bool(d.delta[0]), self.weight_version
+
+    def settle(self, episode: int, step: int, obs: np.ndarray, a_rl: np.ndarray, du_rl: float, source: str,
+               a_h: list[float] | None) -> Any:
+        """Gate.settle (Eq. 22, DU(s, a_H), labels, the threshold's count), remembered until the gate counts it."""
+        st = self.gate.settle(obs, a_rl, du_rl, source, None if a_h is None else np.asarray(a_h, dtype=np.float32))
+        self.uncounted.append((episode, step, source != "rl"))
+        return st
+
+    def close(self) -> None:
+        self.fetcher.close()
+
+
+def make_transition(worker: str, episode: int, step: int, obs: np.ndarray, nxt: np.ndarray, st: Any,
+                    reward: float, shaped: float, terminated: bool, truncated: bool, info: dict[str, Any],
+                    station: str, version: int) -> Transition:
+    """The labelled Eq. (24) tuple of a step the worker settled: the fields the gate's
+    hiril.gate.book.make_transition gives a step it settled."""
+    o, shape = obs_to_bytes(obs)
+    n, _ = obs_to_bytes(nxt)
+    human = st.source != "rl"
+    action = [float(x) for x in st.action]
+    a_h = [float(x) for x in st.a_h] if human else None
+    applied = info.get("applied_action")
+    if applied and a_h is not None:  # a person's inputs changed within the step: what the ego was driven with
+        action = a_h = [float(x) for x in applied]
+    return Transition(
+        sender=worker, worker=worker, episode=episode, step=step, obs=o, next_obs=n, obs_shape=shape,
+        action=action, action_rl=[float(x) for x in st.a_rl], action_h=a_h, reward=float(reward),
+        reward_shaped=float(shaped), terminated=bool(terminated), truncated=bool(truncated), du_rl=st.du_rl,
+        du_h=st.du_h if human else None, delta=int(st.delta), source=st.source,
+        station=station if st.delta else "", weight_version=version, info=step_info(info), t_ns=time.time_ns())
+
+
+class Window:
+    """This worker's Transitions the gate has not taken yet (encoded once, re-sent in order)."""
+
+    def __init__(self, node: Node, key: str, republish_s: float) -> None:
+        self.node, self.key, self.republish_s = node, key, republish_s
+        self.items: deque[tuple[int, int, bytes]] = deque()
+        self.sent_at = 0.0
+        self.resent = 0
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+    def send(self, tr: Transition) -> None:
+        data = encode(tr)
+        if not self.items:
+            self.sent_at = time.monotonic()
+        self.items.append((tr.episode, tr.step, data))
+        self.node.publish(self.key, data)
+
+    def ack(self, upto: tuple[int, int] | None) -> None:
+        if upto is None:
+            return
+        n = len(self.items)
+        while self.items and self.items[0][:2] <= upto:
+            self.items.popleft()
+        if len(self.items) < n:
+            self.sent_at = time.monotonic()
+
+    def drop_before(self, episode: int) -> int:
+        n = 0
+        while self.items and self.items[0][0] < episode:
+            self.items.popleft()
+            n += 1
+        return n
+
+    def resend_due(self, now: bool = False) -> None:
+        """Send the whole window again, oldest first, when its oldest has waited republish_s (or
+        ``now``): a gate that started later, or lost them, takes them; the learner drops what it has
+        logged."""
+        if self.items and (now or time.monotonic() - self.sent_at > self.republish_s):
+            for _, _, data in self.items:
+                self.node.publish(self.key, data)
+            self.resent += len(self.items)
+            self.sent_at = time.monotonic()
+
+
+def decode_cmd(dec: Decoder, item: Any) -> ActionCmd | None:
+    cmd = dec.decode(item.payload, key=item.key)
+    return None if isinstance(cmd, Rejected) else cmd
+
+
+__all__ = ["LocalPolicy", "Window", "make_transition", "MAX_UNACKED", "decode_cmd"]
