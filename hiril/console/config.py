@@ -107,8 +107,11 @@ class ConsoleConfig(ServiceConfig):
     """A practice page's episode k resets with this seed + k."""
     practice_alert: str = "danger"
     """When practice asks for the person: "danger" (time to collision with the leader under 2 s, a gap under
-    2 m, the road's edge within 0.4 m, the heading 0.35 rad off: hiril.operators.models.DangerMonitor) or
-    "always" (every step)."""
+    2 m, the road's edge within 0.4 m, the heading 0.35 rad off: hiril.operators.models.DangerMonitor),
+    "always" (every step) or "du" (DU(s, pi(s)) of --practice-checkpoint's policy above its tau_risk)."""
+    practice_checkpoint: str = ""
+    """A run's checkpoint (runs/RUN/checkpoints/last.pt) whose greedy policy drives the practice car instead of
+    the autopilot (with --practice-alert du: the gate's rule on that policy)."""
     review: str = ""
     """A run directory, or a folder of them, whose takeovers /review lists and plays back (exact replay of the
     logged episodes); with it, / opens the review page."""
@@ -137,8 +140,13 @@ class ConsoleConfig(ServiceConfig):
             raise ValueError(f"--grid-hz must be in [0, 10], got {self.grid_hz}")
         if self.max_consoles < 1:
             raise ValueError(f"--max-consoles must be >= 1, got {self.max_consoles}")
-        if self.practice_alert not in ("danger", "always"):
-            raise ValueError(f"--practice-alert must be danger or always, got {self.practice_alert!r}")
+        if self.practice_alert not in ("danger", "always", "du"):
+            raise ValueError(f"--practice-alert must be danger, always or du, got {self.practice_alert!r}")
+        if self.practice_alert == "du" and not self.practice_checkpoint:
+            raise ValueError("--practice-alert du needs a policy to score: give --practice-checkpoint PATH")
+        if self.practice_checkpoint and not os.path.isfile(self.practice_checkpoint):
+            raise ValueError(f"--practice-checkpoint {self.practice_checkpoint}: no such file (a run's "
+                             "checkpoints/last.pt)")
         if self.review and not os.path.isdir(self.review):
             raise ValueError(f"--review {self.review}: no such directory (give a run directory, or a folder of them)")
 

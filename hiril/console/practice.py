@@ -5,15 +5,19 @@
 a thread of its own. Nothing of it reaches a run: practice opens no Zenoh session and writes no
 transition, so its steps cannot reach any learner.
 
-The car drives itself (the *autopilot*, a stand-in for a policy that needs help: it keeps its
-lane's centre and the expert's desired speed, and does not look at the traffic) until the alert
-rule fires, then asks the person, as the gate does:
+The car drives itself until the alert rule fires, then asks the person, as the gate does. It is
+driven by the *autopilot*, a stand-in for a policy that needs help (it keeps its lane's centre and
+the expert's desired speed, and does not look at the traffic), or with ``--practice-checkpoint PATH``
+by that checkpoint's greedy policy pi(s) (in a child process that holds torch,
+hiril.console.policy_child). The rules (``--practice-alert``):
 
 * ``--practice-alert danger`` (default): the rule of the simulated IARL operator
   (:meth:`hiril.operators.models.DangerMonitor.danger`): time to collision with the leader in the
   ego's lane under ``ttc_s`` (2 s), or a bumper gap under 2 m, or the ego's edge within 0.4 m of
   the road's, or the heading 0.35 rad off the road's;
-* ``always``: every step asks (as a gate with tau_risk = 0 does; the browser test uses it).
+* ``always``: every step asks (as a gate with tau_risk = 0 does; the browser test uses it);
+* ``du`` (needs ``--practice-checkpoint``): DU(s, pi(s)) of the checkpoint's agent (Eq. (16), its NumPy
+  critic mirror) above the checkpoint's tau_risk, the gate's rule (Eq. (23)).
 
 Then the controls are the console's: driving keys or a gamepad drive while held (dead-man);
 released, the fallback brakes ([0, -1]); released for ``release_s`` (1 s, the gate's lease timeout
@@ -45,7 +49,7 @@ from hiril.operators.models import DangerMonitor
 
 log = logging.getLogger(__name__)
 
-ALERTS = ("danger", "always")
+ALERTS = ("danger", "always", "du")
 FALLBACK = (0.0, -1.0)
 """What the car does while the alert is up and nothing is held: the gate's safe fallback, full brake."""
 LANE_KEPT_M = 0.5
@@ -61,6 +65,8 @@ class PracticeRules:
     """Episode k of a page resets with seed + k."""
     alert: str
     """One of :data:`ALERTS` (the module docstring)."""
+    checkpoint: str = ""
+    """A checkpoint whose greedy policy drives instead of the autopilot ("" = the autopilot)."""
     release_s: float = ArbitrationConfig.deadman_grace_s
     """Released this long during a takeover: the autopilot takes the car back (the gate's dead-man revoke)."""
     input_timeout_s: float = ConsoleConfig.page_timeout_s
@@ -69,10 +75,13 @@ class PracticeRules:
     def __post_init__(self) -> None:
         if self.alert not in ALERTS:
             raise ValueError(f"--practice-alert must be one of {ALERTS}, got {self.alert!r}")
+        if self.alert == "du" and not self.checkpoint:
+            raise ValueError("--practice-alert du needs a policy to score: give --practice-checkpoint PATH")
 
     @classmethod
     def from_config(cls, cfg: ConsoleConfig) -> PracticeRules:
-        return cls(cfg.practice_scenario, cfg.practice_seed, cfg.practice_alert, input_timeout_s=cfg.page_timeout_s)
+        return cls(cfg.practice_scenario, cfg.practice_seed, cfg.practice_alert, cfg.practice_checkpoint,
+                   input_timeout_s=cfg.page_timeout_s)
 
 
 @dataclass
@@ -105,6 +114,10 @@ class Score:
         return asdict(self)
 
 
+Policy = Callable[[np.ndarray], tuple[list[float], float, "float | None"]]
+"""obs -> (greedy pi(s), DU(s, pi(s)), tau_risk): a checkpoint's policy (hiril.console.policy_child.act)."""
+
+
 def autopilot(scene: Any, cfg: ExpertConfig) -> list[float]:
     """The practice car's own driving: the lane centre and the desired speed, blind to the traffic."""
     road, ego = scene.road, scene.ego
@@ -129,8 +142,12 @@ class PracticeSession:
     (the caller paces it); ``emit`` gets the page messages (road, scene, lease, score)."""
 
     def __init__(self, rules: PracticeRules, emit: Callable[[dict[str, Any]], None],
-                 env_factory: Callable[[], Any] | None = None) -> None:
-        self.rules, self.emit = rules, emit
+                 env_factory: Callable[[], Any] | None = None, policy: Policy | None = None) -> None:
+        self.rules, self.emit, self.policy = rules, emit, policy
+        self.du: float | None = None
+        self.tau: float | None = None
+        self.decisions: list[tuple[int, float, float, bool]] = []
+        """(step, DU, tau, asked) of every step the policy drove or was asked to (with a policy)."""
         self._env_factory = env_factory
         self.env: Any = None
         self.expert = ExpertConfig()
@@ -165,7 +182,7 @@ class PracticeSession:
         self.open()
         self.episode += 1
         seed = self.rules.seed + self.episode
-        self.env.reset(seed=seed)
+        self.obs, _ = self.env.reset(seed=seed)
         self.seed, self.done, self.t0 = seed, False, now
         self.driver = "auto"  # auto | you (the alert is up: the person drives, or the fallback brakes)
         self.alert_t = self.released_t = 0.0
@@ -180,6 +197,11 @@ class PracticeSession:
     def _wants_human(self, scene: Any) -> str | None:
         if self.rules.alert == "always":
             return "always"
+        if self.rules.alert == "du":
+            if self.tau is None:
+                raise ValueError(f"{self.rules.checkpoint} holds no tau_risk (e.g. best.pt of a budget run): use "
+                                 "last.pt, or --practice-alert danger")
+            return "du" if self.du > self.tau else None
         return "danger" if self.monitor.danger(scene) else None
 
     def step(self, now: float) -> None:
@@ -193,7 +215,12 @@ class PracticeSession:
                        "reason": "handback" if self.handback else "deadman"})
             self.driver = "auto"
         self.handback = False
+        a_pi = None
+        if self.policy is not None:
+            a_pi, self.du, self.tau = self.policy(self.obs)
         why = self._wants_human(scene) if self.driver == "auto" else None
+        if self.policy is not None and self.driver == "auto":
+            self.decisions.append((scene.step, self.du, self.tau, why is not None))
         if why is not None:
             self.driver, self.alert_t, self.released_t, self.reacted = "you", now, now, False
             tl.alerts += 1
@@ -213,8 +240,8 @@ class PracticeSession:
                 action = list(FALLBACK)
                 tl.fallback_steps += 1
         else:
-            action = autopilot(scene, self.expert)
-        _, _, terminated, truncated, info = self.env.step(np.asarray(action, dtype=np.float32))
+            action = a_pi if a_pi is not None else autopilot(scene, self.expert)
+        self.obs, _, terminated, truncated, info = self.env.step(np.asarray(action, dtype=np.float32))
         self.scene = self.env.scene()
         self._send_scene(action)
         if terminated or truncated:
@@ -222,7 +249,7 @@ class PracticeSession:
             self._finish(info)
 
     def _send_scene(self, action: list[float] | None) -> None:
-        self.emit({"t": "scene", "worker": "practice", "episode": self.episode, "du": None, "tau": None,
+        self.emit({"t": "scene", "worker": "practice", "episode": self.episode, "du": self.du, "tau": self.tau,
                    "driver": self.driver,
                    "action": action, "scene": scene_for_page(self.scene.to_dict())})
 
@@ -310,6 +337,19 @@ class PracticePages:
     def __init__(self, server: Any, rules: PracticeRules) -> None:
         self.server, self.rules = server, rules
         self.runners: dict[int, PracticeRunner] = {}
+        self.child: Any = None
+        if rules.checkpoint:  # the policy runs in a child process that holds torch (hiril.console.policy_child)
+            from hiril.console.policy_child import TorchChild
+
+            self.child = TorchChild()
+
+    def _policy(self) -> Policy | None:
+        if self.child is None:
+            return None
+        from hiril.console.policy_child import act
+
+        child, ckpt = self.child, self.rules.checkpoint
+        return lambda obs: child.call(act, ckpt, np.asarray(obs, dtype=np.float32).tolist())
 
     def routes(self) -> list[web.RouteDef]:
         return [web.get("/practice", self._page), web.get("/practice/ws", self._ws)]
@@ -339,7 +379,8 @@ class PracticePages:
                 return  # a slow page misses frames, never a lease notice or its score
             outbox.put_nowait(msg)
 
-        runner = PracticeRunner(PracticeSession(self.rules, lambda m: loop.call_soon_threadsafe(put, m)))
+        runner = PracticeRunner(PracticeSession(self.rules, lambda m: loop.call_soon_threadsafe(put, m),
+                                                policy=self._policy()))
         try:
             await loop.run_in_executor(None, runner.begin)
         except Exception as exc:  # noqa: BLE001 - the env could not start: the page says why
@@ -377,3 +418,5 @@ class PracticePages:
         for runner in list(self.runners.values()):
             await loop.run_in_executor(None, runner.close)
         self.runners.clear()
+        if self.child is not None:
+            self.child.close()

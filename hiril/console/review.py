@@ -13,7 +13,7 @@
 The intended path is :class:`hiril.gate.intention.IntentionPlanner`'s, from the logged observation and
 a_RL of the step, with the run's **last checkpoint** (``checkpoints/last.pt``): the weights at the end of the
 run, not those that drove then (the log names the version of those, ``weight_version``; they are not kept).
-It is computed in a child process (multiprocessing, spawn) that holds torch, so that the console's own
+It is computed in a child process that holds torch (hiril.console.policy_child), so that the console's own
 process never imports it: torch's start costs seconds, and so does its exit on a loaded machine, which
 would hold up the console's shutdown.
 
@@ -26,18 +26,16 @@ from __future__ import annotations
 import asyncio
 import dataclasses
 import logging
-import multiprocessing as mp
 import threading
 from collections import OrderedDict
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 from aiohttp import web
 
+from hiril.console import policy_child
 from hiril.console.bridge import scene_for_page
 from hiril.console.replay import RunLog, env_options, replay_episode
-from hiril.transport.messages import obs_from_bytes
 from hiril.transport.translog import LOG_NAME
 
 log = logging.getLogger(__name__)
@@ -45,6 +43,7 @@ log = logging.getLogger(__name__)
 REVIEW_HTML = Path(__file__).parent / "static" / "review.html"
 KEEP = 8
 """Replayed episodes kept in memory."""
+LAST = Path("checkpoints") / "last.pt"
 INTENTION = {"steps": 20, "every": 5, "du_points": 3}
 """The path drawn: 2 s at 0.1 s, the policy re-chosen every 0.5 s, DU at 3 rolled points (the gate's defaults)."""
 
@@ -66,7 +65,7 @@ class ReviewPages:
         self.root = Path(root) if root else None
         self._lock = threading.Lock()  # one replay at a time: one env, one libsumo
         self._runs: dict[str, RunLog] = {}
-        self._pool: Any = None  # a child process for the intended paths: torch stays out of the console's
+        self.child = policy_child.TorchChild()  # the intended paths: torch stays out of the console's process
         self._done: OrderedDict[tuple[str, str, int], dict[str, Any]] = OrderedDict()
         self._env: Any = None
         self._env_key: Any = None
@@ -155,13 +154,7 @@ class ReviewPages:
         iv = run.config.get("intervention") or {}
         if iv.get("threshold") == "fixed" and "tau_risk" in iv:
             return float(iv["tau_risk"])
-        return self._torch(_checkpoint_tau, str(run.path)) if _has_policy(run) else None
-
-    def _torch(self, fn: Any, *args: Any) -> Any:
-        """``fn(*args)`` in the child process that holds torch (started on first use)."""
-        if self._pool is None:
-            self._pool = mp.get_context("spawn").Pool(1)
-        return self._pool.apply(fn, args)
+        return self.child.call(policy_child.tau_of, str(run.path / LAST)) if _has_policy(run) else None
 
     def _intentions(self, name: str, run: RunLog, road: dict[str, Any], steps: list[Any]) -> list[Any] | None:
         if not _has_policy(run):
@@ -172,7 +165,7 @@ class ReviewPages:
                   "vehicle": dataclasses.asdict(env.model)}
         rows = [(tr.episode, tr.step, tr.obs, tr.obs_shape, tr.action_rl, tr.du_rl) for tr in steps]
         tau = self._tau(run)
-        out = self._torch(_plan, str(run.path), road, layout, rows)
+        out = self.child.call(policy_child.plan, str(run.path / LAST), road, layout, rows, INTENTION)
         if out is not None:
             out = [None if it is None else {**it, "tau": tau if tau is not None else 0.0} for it in out]
         return out
@@ -182,61 +175,8 @@ class ReviewPages:
             if self._env is not None:
                 self._env.close()
                 self._env = None
-            if self._pool is not None:
-                self._pool.terminate()  # torch's own exit takes seconds on a loaded machine: not waited for
-                self._pool = None
-
-
-# -- in the child process that holds torch ---------------------------------------------------------
-_AGENTS: dict[str, Any] = {}
+            self.child.close()
 
 
 def _has_policy(run: RunLog) -> bool:
-    return (run.path / "checkpoints" / "last.pt").is_file() and run.config.get("obs", "kinematic") == "kinematic"
-
-
-def _load(run_path: str, obs_shape: tuple[int, ...] | None = None) -> Any:
-    """(agent or None, tau) of the run's last.pt, loaded once per child (None: it cannot be loaded, logged)."""
-    if run_path not in _AGENTS:
-        import torch
-
-        from hiril.train.evaluate import checkpoint_tau
-
-        ckpt = Path(run_path) / "checkpoints" / "last.pt"
-        try:
-            state = torch.load(ckpt, weights_only=False)
-            _AGENTS[run_path] = (state, checkpoint_tau(state), None)
-        except Exception as exc:  # noqa: BLE001 - the review goes on without intentions
-            log.warning("%s: no intended paths (cannot load it: %s)", ckpt, exc)
-            _AGENTS[run_path] = (None, None, None)
-    state, tau, agent = _AGENTS[run_path]
-    if agent is None and state is not None and obs_shape is not None:
-        from hiril.agents import agent_from_state
-
-        agent = agent_from_state(state["agent"], obs_shape, 2)
-        _AGENTS[run_path] = (state, tau, agent)
-    return _AGENTS[run_path]
-
-
-def _checkpoint_tau(run_path: str) -> float | None:
-    return _load(run_path)[1]
-
-
-def _plan(run_path: str, road: dict[str, Any], layout: dict[str, Any], rows: list[tuple]) -> list[Any] | None:
-    """The intention of every logged step (episode, step, obs, obs_shape, a_rl, du_rl), as dicts or None."""
-    from hiril.gate.intention import IntentionPlanner
-
-    if not rows:
-        return []
-    agent = _load(run_path, tuple(rows[0][3]))[2]
-    if agent is None:
-        return None
-    planner = IntentionPlanner(agent, INTENTION["steps"], INTENTION["every"], INTENTION["du_points"])
-    out: list[Any] = []
-    for episode, step, obs, shape, a_rl, du_rl in rows:
-        it = planner.plan("review", episode, road, layout, obs_from_bytes(obs, shape),
-                          np.asarray(a_rl, dtype=np.float32), du_rl)
-        out.append(None if it is None else {**dataclasses.asdict(it), "step": step})
-    if planner.refused:
-        log.info("review: no intended paths for some steps: %s", next(iter(planner.refused.values())))
-    return out
+    return (run.path / LAST).is_file() and run.config.get("obs", "kinematic") == "kinematic"

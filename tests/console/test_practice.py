@@ -6,6 +6,8 @@ loads, the alert comes, held keys drive the car, the episode ends with a score."
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -154,3 +156,55 @@ def test_practice_runs_with_no_stack_keys_drive_and_the_episode_ends_with_a_scor
     finally:
         page.context.close()
     assert not list(logs.rglob("transitions.log"))  # practice writes no transition
+
+
+# -- --practice-checkpoint: a run's policy drives, its DU asks ------------------------------------------
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    d = tmp_path_factory.mktemp("ckpt") / "run"
+    subprocess.run([sys.executable, "-m", "hiril.train", "--episodes", "1", "--max-steps", "50", "--threshold",
+                    "fixed", "--tau-risk", "0.004", "--no-tensorboard", "--no-progress", "--run-dir", str(d)],
+                   check=True, timeout=300, capture_output=True)
+    return d / "checkpoints" / "last.pt"
+
+
+def test_a_checkpoints_policy_drives_and_its_du_over_tau_asks(checkpoint: Path) -> None:
+    import torch
+
+    from hiril.agents import agent_from_state
+    from hiril.console.policy_child import TorchChild, act
+
+    child, seen = TorchChild(), []
+
+    def policy(obs: Any) -> Any:
+        out = child.call(act, str(checkpoint), obs.tolist())
+        seen.append((obs.copy(), out))
+        return out
+
+    msgs: list[dict[str, Any]] = []
+    s = PracticeSession(rules(alert="du", checkpoint=str(checkpoint)), msgs.append, policy=policy)
+    try:
+        now = 0.0
+        s.start(now)
+        for _ in range(40):
+            now += 0.1
+            s.step(now)
+            if s.done:
+                break
+    finally:
+        s.close()
+        child.close()
+    agent = agent_from_state(torch.load(checkpoint, weights_only=False)["agent"], seen[0][0].shape, 2)
+    for obs, (a, du, tau) in seen:  # the child's answer is the checkpoint's greedy policy, and its tau
+        assert a == pytest.approx(agent.fast_policy(1).actor(obs[None])[0].tolist(), abs=1e-6)
+        assert du >= 0 and tau == pytest.approx(0.004)
+    asked = [d[3] for d in s.decisions]
+    assert all(a == (du > tau) for _, du, tau, a in s.decisions)  # the gate's rule, Eq. (23)
+    assert any(asked) and not all(asked)  # both sides of tau were met
+    grants = [m for m in msgs if m["t"] == "lease" and m["event"] == "grant"]
+    assert grants and all(g["reason"] == "du" for g in grants)
+    scenes = [m for m in msgs if m["t"] == "scene" and m["action"] is not None]
+    assert all(m["du"] is not None and m["tau"] == pytest.approx(0.004) for m in scenes)
+    assert len(scenes) == len(seen)  # the policy is asked every step, whoever drives
+    driven = [(m["action"], out[0]) for m, (_, out) in zip(scenes, seen) if m["driver"] == "auto"]
+    assert driven and all(a == pytest.approx(p) for a, p in driven)  # it drove some steps, with its actions

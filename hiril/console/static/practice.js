@@ -91,6 +91,7 @@ function onMessage(m) {
       if (m.episode !== P.episode) break;
       P.prev = P.cur; P.cur = m.scene; P.curAt = performance.now(); P.scenes += 1;
       $("speed").textContent = m.scene.ego.speed.toFixed(1); $("lat").textContent = m.scene.ego.lateral_offset.toFixed(2);
+      $("du").textContent = m.du == null ? "-" : m.du.toFixed(4); $("tau").textContent = m.tau == null ? "-" : m.tau.toFixed(4);
       break;
     case "lease":
       if (m.event === "grant") {
