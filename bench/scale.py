@@ -34,10 +34,19 @@ this process:
            ends by waiting until the learner has logged everything sent (``lost`` must be 0).
 
 Every figure is measured over --seconds after --warmup; every wait is bounded; every process this
-script starts is stopped at the end (SIGTERM, then SIGKILL). Ends with ONE JSON line (also written to
---out): ``gate_decisions_per_s`` and ``gate_decide_p99_ms`` (worker count -> figure, the first of
---rates), ``learner_ingest_per_s`` and ``learner_updates_per_s_ingesting`` (gate count -> figure), the
-details under ``gate`` and ``learner``. --quick: small counts and short windows (the test's setting).
+script starts is stopped at the end (SIGTERM, then SIGKILL). Beside each wall-clock rate goes what the
+service's process used of a CPU meanwhile (/proc/<pid>/stat) and the rate per CPU-second it used: on a
+machine shared with other work, the wall-clock rates follow the share of a core the service got, the
+per-CPU-second figures much less (what one core given to it alone would do, roughly).
+
+Ends with ONE JSON line (also written to --out): ``gate_decisions_per_s`` and ``gate_decide_p99_ms``
+(worker count -> figure, the first of --rates), ``learner_ingest_per_s`` and
+``learner_updates_per_s_ingesting`` (gate count -> figure), the same per CPU-second
+(``gate_decisions_per_cpu_s``, ``learner_ingest_per_cpu_s``, ``learner_updates_per_cpu_s``), the
+details under ``gate`` and ``learner``. The gate-side percentiles in the details (``gate_call_ms_*``,
+``gate_turnaround_ms_*``) are the gate's own, over its latest 2,000 samples, which at low rates
+reach back into earlier phases; the decision latency (``decide_*``) is the workers', per window.
+--quick: small counts and short windows (the test's setting).
 """
 
 from __future__ import annotations
@@ -197,6 +206,12 @@ class Observer:
         self.node.close()
 
 
+def cpu_s(pid: int) -> float:
+    """User + system CPU seconds process ``pid`` has used (/proc): what it cost, whatever else ran."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def percentiles(xs: list[float]) -> tuple[float, float]:
     if not xs:
         return float("nan"), float("nan")
@@ -292,7 +307,8 @@ class Workers:
             node.close()
 
 
-def gate_phase(endpoint: str, mode: str, obs: Observer, canned: Canned, n: int, rate: float, args: Any) -> dict:
+def gate_phase(endpoint: str, mode: str, obs: Observer, canned: Canned, n: int, rate: float, pid: int,
+               args: Any) -> dict:
     ids = [f"r{int(rate)}n{n}-w{i}" for i in range(n)]
     ws = Workers(endpoint, mode, ids, canned, rate, args.episode_steps, obs.gates)
     try:
@@ -310,10 +326,10 @@ def gate_phase(endpoint: str, mode: str, obs: Observer, canned: Canned, n: int, 
             ws.run_until(time.perf_counter() + dt)
 
         t0_m, m0 = obs.fresh("gate-0", serve)
-        tr0, t0 = obs.transitions, time.perf_counter()
+        tr0, c0, t0 = obs.transitions, (cpu_s(pid), time.process_time()), time.perf_counter()
         ws.run_until(t0 + args.seconds)
         t1 = time.perf_counter()
-        tr1 = obs.transitions
+        tr1, c1 = obs.transitions, (cpu_s(pid), time.process_time())
         t1_m, m1 = obs.fresh("gate-0", serve)
         window = [d for d in ws.decisions if t0 <= d[0] < t1]
         per_worker = np.bincount([d[1] for d in window], minlength=n)
@@ -323,6 +339,9 @@ def gate_phase(endpoint: str, mode: str, obs: Observer, canned: Canned, n: int, 
         return {
             "workers": n, "rate_per_worker": rate, "offered_per_s": n * rate if rate > 0 else None,
             "decisions_per_s": len(window) / (t1 - t0), "decide_p50_ms": p50, "decide_p99_ms": p99,
+            "gate_cpu_share": (c1[0] - c0[0]) / (t1 - t0),  # of one core
+            "decisions_per_gate_cpu_s": len(window) / max(1e-9, c1[0] - c0[0]),
+            "load_cpu_share": (c1[1] - c0[1]) / (t1 - t0),  # this process: the synthetic workers
             "decisions_min_per_worker": int(per_worker.min()), "decisions_max_per_worker": int(per_worker.max()),
             "workers_answered": int(len({d[1] for d in ws.decisions})),
             "batch_rows_mean": rows / batches if batches else float("nan"),
@@ -388,7 +407,7 @@ class Gates:
 
 
 def learner_phase(endpoint: str, mode: str, obs: Observer, canned: Canned, lid: str, tally: dict[str, int],
-                  g: int, window: int, train: bool, args: Any) -> dict:
+                  g: int, window: int, train: bool, pid: int, args: Any) -> dict:
     gs = Gates(endpoint, mode, f"{lid[:1]}{g}", g, args.gate_workers, canned, args.episode_steps, seed=g)
     try:
         time.sleep(args.hold_grace_s)  # the learner sees the new gates' tokens (it drops unknown senders)
@@ -426,13 +445,15 @@ def learner_phase(endpoint: str, mode: str, obs: Observer, canned: Canned, lid: 
             ship_until(time.perf_counter() + dt)
 
         t0_m, m0 = obs.fresh(lid, ship)
-        s0, held0 = tally["sent"], held_s
+        s0, held0, c0 = tally["sent"], held_s, cpu_s(pid)
         t0 = time.perf_counter()
         ship_until(t0 + args.seconds)
-        t1 = time.perf_counter()
+        t1, c1 = time.perf_counter(), cpu_s(pid)
         sent_window = tally["sent"] - s0
         t1_m, m1 = obs.fresh(lid, ship)
         dt = max(1e-9, t1_m - t0_m)
+        ingested = m1.get("learner/received", 0) - m0.get("learner/received", 0)
+        updates = m1.get("train/updates", 0) - m0.get("train/updates", 0)
         # Everything sent must be logged: wait for the learner's count to catch up (bounded).
         drain_end = time.monotonic() + args.drain_timeout_s
         while time.monotonic() < drain_end:
@@ -444,8 +465,10 @@ def learner_phase(endpoint: str, mode: str, obs: Observer, canned: Canned, lid: 
         _, m2 = obs.fresh(lid)
         return {
             "gates": g, "workers_per_gate": args.gate_workers, "sent": gs.sent,
-            "ingest_per_s": (m1.get("learner/received", 0) - m0.get("learner/received", 0)) / dt,
-            "updates_per_s": (m1.get("train/updates", 0) - m0.get("train/updates", 0)) / dt,
+            "ingest_per_s": ingested / dt, "updates_per_s": updates / dt,
+            "learner_cpu_share": (c1 - c0) / (t1 - t0),  # of one core; per CPU-second (the window's):
+            "ingest_per_learner_cpu_s": ingested * (t1 - t0) / dt / max(1e-9, c1 - c0),
+            "updates_per_learner_cpu_s": updates * (t1 - t0) / dt / max(1e-9, c1 - c0),
             "sent_per_s": sent_window / (t1 - t0), "held_share": (held_s - held0) / (t1 - t0),
             "utd": m1.get("learner/utd"), "replay_size": m1.get("replay/size"),
             "lost": max(0, tally["sent"] - received), "duplicates": m2.get("learner/duplicates", 0.0),
@@ -533,7 +556,7 @@ def main(argv: list[str] | None = None) -> int:
             time.sleep(0.02)
         for rate in args.rates:
             for n in args.workers:
-                r = gate_phase(endpoint, args.zenoh_mode, obs, canned, n, rate, args)
+                r = gate_phase(endpoint, args.zenoh_mode, obs, canned, n, rate, g.pid, args)
                 gate.setdefault(rate_key(rate), {})[str(n)] = r
                 print(f"gate {rate_key(rate)} {n:3d} workers: {r['decisions_per_s']:8.0f} decisions/s, "
                       f"p50 {r['decide_p50_ms']:.2f} p99 {r['decide_p99_ms']:.2f} ms, "
@@ -545,7 +568,8 @@ def main(argv: list[str] | None = None) -> int:
             p = start(lid, "hiril.learner", ["--learner-id", lid, "--run-dir", str(logs / lid), "--no-tensorboard",
                                              "--eval-every", "0", "--checkpoint-every-s", "3600", *extra])
             for n in args.gates:
-                r = learner_phase(endpoint, args.zenoh_mode, obs, canned, lid, tally, n, window, mode == "train", args)
+                r = learner_phase(endpoint, args.zenoh_mode, obs, canned, lid, tally, n, window, mode == "train",
+                                  p.pid, args)
                 learner.setdefault(mode, {})[str(n)] = r
                 print(f"learner {mode} {n} gates: {r['ingest_per_s']:8.0f} transitions/s, "
                       f"{r['updates_per_s']:6.0f} updates/s, lost {r['lost']}", file=sys.stderr, flush=True)
@@ -568,12 +592,15 @@ def main(argv: list[str] | None = None) -> int:
         "gate_decide_p50_ms": {n: r["decide_p50_ms"] for n, r in head.items()},
         "gate_decide_p99_ms": {n: r["decide_p99_ms"] for n, r in head.items()},
         "gate_batch_rows_mean": {n: r["batch_rows_mean"] for n, r in head.items()},
+        "gate_decisions_per_cpu_s": {n: r["decisions_per_gate_cpu_s"] for n, r in head.items()},
         "gate_headline_rate": rate_key(args.rates[0]),
         "gate_every_worker_decided": all(r["decisions_min_per_worker"] > 0 and r["workers_answered"] == r["workers"]
                                          for rs in gate.values() for r in rs.values()),
         "learner_ingest_per_s": {n: r["ingest_per_s"] for n, r in learner["no_train"].items()},
         "learner_updates_per_s_ingesting": {n: r["updates_per_s"] for n, r in learner["train"].items()},
         "learner_ingest_per_s_training": {n: r["ingest_per_s"] for n, r in learner["train"].items()},
+        "learner_ingest_per_cpu_s": {n: r["ingest_per_learner_cpu_s"] for n, r in learner["no_train"].items()},
+        "learner_updates_per_cpu_s": {n: r["updates_per_learner_cpu_s"] for n, r in learner["train"].items()},
         "learner_lost": sum(r["lost"] for rs in learner.values() for r in rs.values()),
         "gate": gate, "learner": learner,
         "settings": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()},
