@@ -11,7 +11,8 @@ Page -> bridge (dicts from JSON): ``input`` {steer, accel, active, t_ms}, ``hand
 ``request``, ``roster``, ``road`` (version 2: with the ego's vehicle model and step for the page's
 prediction, and a city route's junctions, lanes and stop lines), ``scene`` (with signal states and
 the worker's publish time), ``intention``, ``stats``, ``workload``, and for the grid of all live
-workers ``thumb`` (and ``road`` with ``for: "grid"``) (see docs/console.md).
+workers ``thumb`` and ``grid_road`` (a thumbnail's road: a page of version 1 ignores both) (see
+docs/console.md).
 The station tells the gate which worker it shows (StationStatus.watch), and the gate sends that
 worker's Intention (the policy's path ahead, hiril.gate.intention).
 
@@ -255,21 +256,21 @@ class PageStation:
         if self._need_road == worker:
             self._need_road = ""
         if self._sent_road != (worker, episode):
-            self.emit({"t": "road", "for": "view", "worker": worker, "episode": episode, **road})
+            self.emit({"t": "road", "worker": worker, "episode": episode, **road})
             self._sent_road = (worker, episode)
             self._page_roads.add((worker, episode))
         self.emit({"t": "scene", "worker": worker, "episode": episode, "du": self._du.get(worker), "tau": self._tau,
                    "scene": scene_for_page(scene), "signals": signals_for_page(scene), "t_ns": t_ns})
 
     def _show_thumb(self, worker: str, episode: int, scene: dict[str, Any]) -> None:
-        """One grid thumbnail: the worker's scene, its DU, and its road once per episode (``road`` with
-        ``for: "grid"``, unless the main view's ``road`` of that episode went already)."""
+        """One grid thumbnail: the worker's scene, its DU, and its road once per episode (``grid_road``,
+        unless the main view's ``road`` of that episode went already)."""
         with self._scene_lock:
             road = self._keep_road(worker, episode, scene)
             if road is None or "ego" not in scene:
                 return
             if (worker, episode) not in self._page_roads:
-                self.emit({"t": "road", "for": "grid", "worker": worker, "episode": episode, **road})
+                self.emit({"t": "grid_road", "worker": worker, "episode": episode, **road})
                 self._page_roads.add((worker, episode))
         self.emit({"t": "thumb", "worker": worker, "episode": episode, "du": self._du.get(worker), "tau": self._tau,
                    "scene": scene_for_page(scene), "signals": signals_for_page(scene)})

@@ -203,8 +203,8 @@ def test_a_key_press_moves_the_ego_before_the_next_state_arrives(stack: ConsoleS
     alice.keyboard.down("ArrowUp")  # at speed, so that a steering key turns the ego at once
     try:
         wait_leased(alice)
-        wait_until(lambda: alice.evaluate("window.hiril.predicting && window.hiril.cur.ego.speed > 2"), 20,
-                   "the held ego predicted, at speed")
+        wait_until(lambda: alice.evaluate("!!(window.hiril.predicting && window.hiril.cur"
+                                          " && window.hiril.cur.ego.speed > 2)"), 20, "the held ego predicted at speed")
         found = None
         for _ in range(12):  # a frame between the press and the next state: most presses have several
             n = alice.evaluate("window.hiril.responses.length")

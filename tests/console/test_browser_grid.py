@@ -89,9 +89,10 @@ def test_the_grid_shows_every_worker_the_queue_and_which_worker_needs_you(stack:
                                 f".includes('pending')", timeout=15_000)
         shot = Path(os.environ.get("HIRIL_CONSOLE_GRID_SCREENSHOT", str(stack.logs / "grid.png")))
         carol.keyboard.down("ArrowUp")  # drive: the predicted ego, the grid and the queue in one picture
-        deadline = time.monotonic() + 20.0  # at speed if it gets there (a lease may end and the next one
-        while time.monotonic() < deadline and not carol.evaluate(  # start at rest: a picture too)
-                "window.hiril.predicting && window.hiril.cur.ego.speed > 4"):
+        deadline = time.monotonic() + 40.0  # at speed and junction A in sight if it gets there (a lease may
+        while time.monotonic() < deadline and not carol.evaluate(  # end, the next start at rest: a picture too)
+                "!!(window.hiril.predicting && window.hiril.cur && window.hiril.cur.ego.speed > 4"
+                " && window.hiril.cur.ego.distance_along_route > 100)"):
             time.sleep(0.1)
         carol.screenshot(path=str(shot), full_page=True)
         assert shot.stat().st_size > 20_000

@@ -119,7 +119,7 @@ def test_the_bridge_sends_the_city_road_once_and_signals_with_every_scene(c3: An
     page._show_scene("sim-1", 3, light, t_ns=456)
     road = [m for m in sent if m["t"] == "road"]
     scenes = [m for m in sent if m["t"] == "scene"]
-    assert len(road) == 1 and road[0]["for"] == "view" and road[0]["v"] == 2
+    assert len(road) == 1 and road[0]["v"] == 2
     assert road[0]["city"]["stops"] and road[0]["city"]["junctions"]
     assert [m["t_ns"] for m in scenes] == [123, 456]
     sig = step0["extra"]["city"]["signal"]
@@ -128,4 +128,4 @@ def test_the_bridge_sends_the_city_road_once_and_signals_with_every_scene(c3: An
     page._show_thumb("sim-1", 3, {**light, "episode": 3})
     assert [m["t"] for m in sent[len(road) + len(scenes):]] == ["thumb"]
     page._show_thumb("sim-2", 0, step0)  # another worker: its road goes once, for the grid
-    assert [(m["t"], m.get("for")) for m in sent[-2:]] == [("road", "grid"), ("thumb", None)]
+    assert [m["t"] for m in sent[-2:]] == ["grid_road", "thumb"]

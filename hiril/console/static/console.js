@@ -110,10 +110,11 @@ function onMessage(m) {
       renderGrid(); renderQueue();
       break;
     }
+    case "grid_road":  // a grid thumbnail's road (as a road message), not the view's
     case "road":  // v2: + vehicle, dt (the prediction), city (a city route's layer, or null)
       for (const k of Object.keys(S.roads)) if (k.startsWith(m.worker + "/") && k !== m.worker + "/" + m.episode) delete S.roads[k];
       S.roads[m.worker + "/" + m.episode] = m;
-      if (m.for === "grid") break;  // a grid thumbnail's road, not the view's
+      if (m.t === "grid_road") break;
       S.road = m.road; S.roadKey = m.worker + "/" + m.episode; S.prev = null; S.cur = null;
       S.vehicle = m.vehicle || null; S.dt = m.dt || 0.1; S.city = m.city || null; S.signals = null;
       break;
@@ -289,7 +290,8 @@ function drawThumb(g) {
 // DU at the request; a banner names the worker that needs a human while this page holds nothing.
 function renderQueue() {
   const r = S.roster, tb = $("queue").querySelector("tbody"); tb.innerHTML = "";
-  const rows = r ? r.pending.map((w) => [w, "waiting"]).concat(r.fallback.map((w) => [w, "fallback"])) : [];
+  const need = r ? [...new Set(r.pending.concat(r.fallback))] : [];  // (a fallback worker is still pending)
+  const rows = need.map((w) => [w, r.fallback.includes(w) ? "fallback" : "waiting"]);
   for (const [w, what] of rows) {
     const q = S.requests[w], tr = document.createElement("tr"); tr.dataset.worker = w;
     for (const v of [w, what, q ? q.du.toFixed(3) : "-", q ? ((performance.now() - q.at) / 1000).toFixed(1) + " s" : "-"]) {
@@ -297,7 +299,6 @@ function renderQueue() {
     }
     tb.appendChild(tr);
   }
-  const need = r ? r.pending.concat(r.fallback) : [];
   const el = $("needs");
   el.hidden = !!S.lease || !need.length;
   el.textContent = need.length ? "needs a human: " + need.join(", ") : "";
