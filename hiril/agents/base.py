@@ -106,9 +106,17 @@ class CriticStep:
 @torch.no_grad()
 def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
     """theta' <- tau theta + (1 - tau) theta' for every parameter and buffer."""
-    for t, s in zip(target.parameters(), source.parameters()):
-        t.lerp_(s, tau)
-    for t, s in zip(target.buffers(), source.buffers()):
+    _lerp_all(list(target.parameters()), list(source.parameters()), list(target.buffers()), list(source.buffers()),
+              tau)
+
+
+@torch.no_grad()
+def _lerp_all(target: list[Tensor], source: list[Tensor], target_buffers: list[Tensor], source_buffers: list[Tensor],
+              tau: float) -> None:
+    """soft_update on parameter lists: one foreach lerp (the same lerp per tensor, bitwise, in one call)."""
+    if target:
+        torch._foreach_lerp_(target, source, tau)
+    for t, s in zip(target_buffers, source_buffers):
         t.copy_(s)
 
 
@@ -125,8 +133,12 @@ def _plain(x: Any) -> Any:
 
 
 def _grad_step(opt: torch.optim.Optimizer, loss: Tensor, params: list[Tensor], max_norm: float | None) -> float:
-    """Backward, the total gradient norm (reported), clipping when ``max_norm`` is set, optimizer step."""
-    opt.zero_grad(set_to_none=True)
+    """Backward, the total gradient norm (reported), clipping when ``max_norm`` is set, optimizer step.
+
+    ``params`` are all the parameters ``opt`` steps (their grads are reset here, as
+    ``opt.zero_grad(set_to_none=True)`` would, without its per-call profiler record)."""
+    for p in params:
+        p.grad = None
     loss.backward()
     if max_norm is not None:
         norm = torch.nn.utils.clip_grad_norm_(params, max_norm)
@@ -167,6 +179,11 @@ class BaseAgent:
         fused = self.device.type in ("cpu", "cuda")
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=config.actor_lr, fused=fused)
         self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=config.critic_lr, fused=fused)
+        # Parameter lists, taken once (the optimizers hold these same tensors): the update walks
+        # them several times per step, and a module-tree walk costs more than the list.
+        self._params = {name: (list(net.parameters()), list(net.buffers())) for name, net in (
+            ("actor", self.actor), ("critic", self.critic), ("actor_target", self.actor_target),
+            ("critic_target", self.critic_target))}
         self.env_steps = 0  # exploratory actions taken (drives the Eq. (21) schedule)
         self.n_updates = 0  # critic updates done
 
@@ -269,27 +286,47 @@ class BaseAgent:
             out[k] = t.float() if t.dtype not in (torch.bool,) else t
         return out
 
+    # The update in phases (each a method, so bench/update.py times the real code path part by part).
+    def _sample(self, replay: ReplayBuffer, batch_size: int) -> tuple[ReplayBatch, dict[str, Tensor]]:
+        """Draw the batch (Eq. 26 sampling, IS weights) and move it to torch."""
+        batch = replay.sample(batch_size, self.rng_learn)
+        return batch, self._batch_tensors(batch)
+
+    @torch.no_grad()
+    def _target_action(self, b: dict[str, Tensor]) -> Tensor:
+        """a' = pi'(s') with TD3 target policy smoothing."""
+        c = self.config
+        return smoothed_target_action(self.actor_target(b["next_obs"]), c.target_noise, c.target_noise_clip,
+                                      self.gen_learn)
+
+    def _write_priorities(self, replay: ReplayBuffer, batch: ReplayBatch, td_error: Tensor) -> tuple[np.ndarray,
+                                                                                                     np.ndarray]:
+        """New k_i (Eq. 27/28) of the sampled rows into the sum tree; returns (td, k) as float64 [B]."""
+        td = td_error.cpu().numpy().astype(np.float64)
+        k = self._priorities(td, batch, replay.config.eps)
+        replay.update_priorities(batch.indices, k)
+        return td, k
+
+    def _soft_updates(self) -> None:
+        """Polyak step of both target networks (soft_update, on the lists taken at construction)."""
+        for name in ("critic", "actor"):
+            (tp, tb), (sp, sb) = self._params[name + "_target"], self._params[name]
+            _lerp_all(tp, sp, tb, sb, self.config.target_tau)
+
     def update(self, replay: ReplayBuffer, batch_size: int | None = None) -> UpdateStats:
         """One critic step (+ delayed actor and target step), then new priorities for the batch."""
         c = self.config
         bs = c.batch_size if batch_size is None else batch_size
-        batch = replay.sample(bs, self.rng_learn)
-        b = self._batch_tensors(batch)
-        with torch.no_grad():
-            next_act = smoothed_target_action(
-                self.actor_target(b["next_obs"]), c.target_noise, c.target_noise_clip, self.gen_learn
-            )
+        batch, b = self._sample(replay, bs)
+        next_act = self._target_action(b)
         step = self._critic_step(b, next_act)
-        critic_norm = _grad_step(self.critic_opt, step.loss, list(self.critic.parameters()), c.max_grad_norm)
-        td = step.td_error.cpu().numpy().astype(np.float64)
-        k = self._priorities(td, batch, replay.config.eps)
-        replay.update_priorities(batch.indices, k)
+        critic_norm = _grad_step(self.critic_opt, step.loss, self._params["critic"][0], c.max_grad_norm)
+        td, k = self._write_priorities(replay, batch, step.td_error)
         self.n_updates += 1
         actor = {}
         if self.n_updates % c.policy_delay == 0:
             actor = self._actor_step(b)
-            soft_update(self.critic_target, self.critic, c.target_tau)
-            soft_update(self.actor_target, self.actor, c.target_tau)
+            self._soft_updates()
         return UpdateStats(
             n_updates=self.n_updates,
             critic_loss=float(step.loss.detach()),
@@ -308,14 +345,17 @@ class BaseAgent:
     def _actor_step(self, b: dict[str, Tensor]) -> dict[str, float | None]:
         """Eq. (32) via hiril.nets.losses.hiril_actor_loss; the critic is not stepped here."""
         pi = self.actor(b["obs"])  # [B, A]
-        self.critic.requires_grad_(False)
+        critic_params = self._params["critic"][0]
+        for p in critic_params:  # critic.requires_grad_(False) without the module walk
+            p.requires_grad_(False)
         try:
             q_pi = self._q_for_actor(b["obs"], pi)  # [B]
         finally:
-            self.critic.requires_grad_(True)
+            for p in critic_params:
+                p.requires_grad_(True)
         human = self._bc_mask(b["delta"])  # [B] bool
         loss = hiril_actor_loss(q_pi, pi, b["a_h"], human, self.bc_weight, self.q_normalize)
-        norm = _grad_step(self.actor_opt, loss, list(self.actor.parameters()), self.config.max_grad_norm)
+        norm = _grad_step(self.actor_opt, loss, self._params["actor"][0], self.config.max_grad_norm)
         bc = None
         if self.bc_weight > 0 and bool(human.any()):
             with torch.no_grad():

@@ -64,15 +64,16 @@ class SumTree:
             raise ValueError("cannot sample from a sum tree whose total mass is 0; add priorities first")
         if np.any(~np.isfinite(v)) or np.any(v < 0):
             raise ValueError("values must be finite and >= 0")
+        nodes = self.nodes
         node = np.ones(v.shape[0], dtype=np.int64)  # [B], start at the root
         for _ in range(self.depth):
-            left = 2 * node
-            left_mass = self.nodes[left]
+            left = node << 1
+            left_mass = nodes[left]
             go_right = v >= left_mass
             # Never descend into an empty right subtree because of round-off.
-            go_right &= self.nodes[left + 1] > 0.0
-            v = np.where(go_right, v - left_mass, v)
-            node = np.where(go_right, left + 1, left)
+            go_right &= nodes[left | 1] > 0.0
+            v -= left_mass * go_right  # v - left_mass where going right, v - 0.0 = v (exactly) elsewhere
+            node = left | go_right
         return node - self.n_leaves
 
     # ------------------------------------------------------------------ updates
@@ -91,9 +92,11 @@ class SumTree:
         # One level at a time, bottom up. A parent shared by several updated leaves is written once per
         # leaf, each time with the same sum of its (already final) children, so no de-duplication is
         # needed: cheaper than np.unique per level, and the same sums.
+        nodes = self.nodes
         parents = node >> 1
         for _ in range(self.depth):
-            self.nodes[parents] = self.nodes[2 * parents] + self.nodes[2 * parents + 1]
+            left = parents << 1
+            nodes[parents] = nodes[left] + nodes[left | 1]
             parents >>= 1
 
     def state_dict(self) -> dict:

@@ -91,3 +91,47 @@ def test_bad_input_is_rejected_with_clear_errors():
         t.update(4, 1.0)
     with pytest.raises(TypeError, match="integers"):
         t.get(np.array([0.5]))
+
+
+def _reference_update(nodes, n_leaves, index, mass):
+    """The textbook sum tree, one row at a time: set the leaf, then re-add each ancestor's children."""
+    for i, m in zip(np.atleast_1d(index), np.broadcast_to(mass, np.shape(np.atleast_1d(index)))):
+        j = int(i) + n_leaves
+        nodes[j] = m
+        j //= 2
+        while j >= 1:
+            nodes[j] = nodes[2 * j] + nodes[2 * j + 1]
+            j //= 2
+
+
+def _reference_find(nodes, n_leaves, value):
+    j = 1
+    while j < n_leaves:
+        left = nodes[2 * j]
+        if value >= left and nodes[2 * j + 1] > 0.0:
+            value, j = value - left, 2 * j + 1
+        else:
+            j = 2 * j
+    return j - n_leaves
+
+
+@pytest.mark.parametrize("capacity", [1, 2, 5, 64, 1000])
+def test_vectorised_update_and_find_equal_the_row_by_row_tree_bitwise(capacity):
+    # The batched NumPy update / search must be the per-row algorithm exactly (same sums in the same
+    # order), so that sampling, and hence training, does not change with the batch implementation.
+    rng = np.random.default_rng(capacity)
+    t = SumTree(capacity)
+    ref = np.zeros_like(t.nodes)
+    for _ in range(60):
+        n = int(rng.integers(1, 40))
+        idx = rng.integers(0, capacity, n)  # duplicates included: the last one wins in both
+        mass = rng.random(n) * 10.0 ** rng.uniform(-4, 4, n) * (rng.random(n) > 0.2)  # some zero-mass leaves
+        t.update(idx, mass)
+        _reference_update(ref, t.n_leaves, idx, mass)
+        np.testing.assert_array_equal(t.nodes, ref)
+        if t.total > 0:
+            values = np.concatenate([rng.random(50) * t.total, [0.0, t.total, np.nextafter(t.total, 0.0)]])
+            expect = [_reference_find(ref, t.n_leaves, v) for v in values]
+            got = t.find(values)
+            np.testing.assert_array_equal(got, expect)
+            assert np.all(t.get(got) > 0)  # never a zero-mass leaf

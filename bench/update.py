@@ -1,0 +1,252 @@
+"""One learner update of the real agents, part by part (issue 23). Run: python bench/update.py
+
+Times ``agent.update(replay)`` of HiRILAgent and TD3Agent (their library defaults: batch 128,
+BIQN 8 x 8 samples, Table A1 widths) on a full replay (38,400 synthetic transitions, 30%
+human rows, flat observations of --obs-dim), everything from the sum-tree sampling to the
+priority write-back. The two agents run in alternating blocks so background load hits both
+alike; each block's figure is its mean per update (critic-only and critic+actor steps, policy
+delay 2), the headline is the median over blocks, as wall clock and as this thread's CPU time
+(``time.thread_time``: the time the update computed, without the time the OS ran someone
+else; on a loaded machine the figure to compare).
+
+Parts, from extra blocks in which the agent's phase methods are wrapped with timers (each
+part's own time, nested parts excluded), as CPU ms per update:
+
+    sample          replay.sample (sum-tree find, IS weights, row gather) + batch to torch
+    target_actor    pi'(s') + smoothing noise
+    target_critic   the target critic's forward on (s', a')
+    critic_forward  the online critic's forward and the loss (Eq. 13/15 or TD3's MSE, KL)
+    critic_backward loss.backward() + the gradient norm
+    critic_adam     the critic's Adam step
+    priorities      td error to NumPy, Eq. (27)/(28), sum-tree write-back
+    actor           Q-bar(s, pi(s)) / Q1 and Eq. (32) (every policy_delay-th update)
+    actor_backward  its backward; actor_adam: its Adam step
+    polyak          both target networks' soft update
+    other           the rest (the stats returned)
+
+``--ab-steps N`` instead runs N same-seed updates of each agent on a smaller replay
+(4,000 rows) and writes the per-step stats (critic loss, mean |TD|, mean priority, critic
+grad norm, mean IS weight, actor loss) to ``--ab-out``; with ``--ab-ref FILE`` it compares
+them to a file written by another code path (e.g. an older commit) and reports the largest
+relative difference per column.
+Ends with ONE JSON line; also writes it to --out.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import statistics
+import time
+from collections import defaultdict
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import tyro
+
+import hiril.agents.base as base
+from hiril.agents.base import BaseAgent
+from hiril.agents.hiril import HiRILAgent, HiRILConfig
+from hiril.agents.td3 import TD3Agent, TD3Config
+from hiril.replay.buffer import ReplayBuffer, ReplayConfig, Transition
+
+AB_COLUMNS = ("critic_loss", "td_abs_mean", "priority_mean", "critic_grad_norm", "is_weight_mean", "actor_loss")
+
+
+@dataclass(frozen=True)
+class BenchConfig:
+    obs_dim: int = 66
+    """Kinematic observation size D (66: the driving env's)."""
+    act_dim: int = 2
+    """Action size (steer, accel)."""
+    threads: int = 2
+    """torch.set_num_threads."""
+    blocks: int = 10
+    """Alternating timing blocks per agent (and as many with the part timers)."""
+    steps_per_block: int = 20
+    """Updates per block (even: half of them include the delayed actor update)."""
+    seed: int = 0
+    parts: bool = True
+    """Also the part-by-part blocks (--no-parts: headline only, e.g. for a code version without the
+    agent's phase methods, run with PYTHONPATH pointing at it)."""
+    ab_steps: int = 0
+    """> 0: the same-seed A/B run instead of the timing (see the module docstring)."""
+    ab_out: Path = Path("bench/results/update_ab.json")
+    """Where the A/B run writes its per-step stats."""
+    ab_ref: Path | None = None
+    """An earlier A/B file to compare the run with (same --ab-steps, --seed, --obs-dim)."""
+    out: Path = Path("bench/results/update.json")
+    """Where the final JSON line is also written."""
+
+
+def filled_replay(obs_dim: int, act_dim: int, n: int, seed: int) -> ReplayBuffer:
+    """A replay of the default config holding ``n`` synthetic transitions (30% human rows)."""
+    rng = np.random.default_rng(seed)
+    rb = ReplayBuffer((obs_dim,), act_dim, ReplayConfig())
+    for start in range(0, n, 1000):
+        m = min(1000, n - start)
+        delta = rng.random(m) < 0.3
+
+        def act(m: int = m) -> np.ndarray:
+            return rng.uniform(-1, 1, (m, act_dim)).astype(np.float32)
+
+        obs, a, reward = rng.standard_normal((m, obs_dim), dtype=np.float32), act(), rng.standard_normal(m)
+        next_obs = rng.standard_normal((m, obs_dim), dtype=np.float32)
+        rb.add(Transition(obs, a, reward.astype(np.float32), next_obs, rng.random(m) < 0.05, np.zeros(m, bool), delta,
+                          act(), act() * delta[:, None], rng.random(m).astype(np.float32),
+                          rng.random(m).astype(np.float32) * delta))
+    return rb
+
+
+def make_agents(cfg: BenchConfig) -> dict[str, BaseAgent]:
+    shape = (cfg.obs_dim,)
+    return {"hiril": HiRILAgent(shape, cfg.act_dim, HiRILConfig(seed=cfg.seed)),
+            "td3": TD3Agent(shape, cfg.act_dim, TD3Config(seed=cfg.seed))}
+
+
+class PartTimer:
+    """Own (nested parts excluded) wall and thread-CPU seconds per named part."""
+
+    def __init__(self) -> None:
+        self.cpu: dict[str, float] = defaultdict(float)
+        self.wall: dict[str, float] = defaultdict(float)
+        self._stack: list[list[float]] = []  # [cpu of nested parts, wall of nested parts]
+
+    def wrap(self, name: str | Callable[..., str], fn: Callable[..., Any]) -> Callable[..., Any]:
+        def timed(*args: Any, **kw: Any) -> Any:
+            label = name(*args) if callable(name) else name
+            self._stack.append([0.0, 0.0])
+            c0, w0 = time.thread_time(), time.perf_counter()
+            try:
+                return fn(*args, **kw)
+            finally:
+                dc, dw = time.thread_time() - c0, time.perf_counter() - w0
+                nested = self._stack.pop()
+                self.cpu[label] += dc - nested[0]
+                self.wall[label] += dw - nested[1]
+                if self._stack:
+                    self._stack[-1][0] += dc
+                    self._stack[-1][1] += dw
+        return timed
+
+
+def instrument(agent: BaseAgent, timer: PartTimer) -> Callable[[], None]:
+    """Wrap the agent's phase methods (instance attributes); returns the undo."""
+    targets: list[tuple[Any, str, str | Callable[..., str]]] = [
+        (agent, "_sample", "sample"), (agent, "_target_action", "target_actor"),
+        (agent.critic_target, "forward", "target_critic"), (agent, "_critic_step", "critic_forward"),
+        (agent, "_write_priorities", "priorities"), (agent, "_actor_step", "actor"),
+        (agent, "_soft_updates", "polyak"),
+        (agent.critic_opt, "step", "critic_adam"), (agent.actor_opt, "step", "actor_adam"),
+    ]
+    for obj, attr, name in targets:
+        setattr(obj, attr, timer.wrap(name, getattr(obj, attr)))
+    grad_step = base._grad_step
+    base._grad_step = timer.wrap(lambda opt, *a: "critic_backward" if opt is agent.critic_opt else "actor_backward",
+                                 grad_step)
+
+    def undo() -> None:
+        for obj, attr, _ in targets:
+            delattr(obj, attr)
+        base._grad_step = grad_step
+    return undo
+
+
+def time_agents(cfg: BenchConfig, agents: dict[str, BaseAgent], replays: dict[str, ReplayBuffer]) -> dict[str, Any]:
+    wall: dict[str, list[float]] = {k: [] for k in agents}
+    cpu: dict[str, list[float]] = {k: [] for k in agents}
+    parts: dict[str, PartTimer] = {k: PartTimer() for k in agents}
+    n_part_updates = {k: 0 for k in agents}
+    for blk in range(cfg.blocks + 1):  # block 0 = warm-up
+        for name, agent in agents.items():
+            rb = replays[name]
+            t0, c0 = time.perf_counter(), time.thread_time()
+            for _ in range(cfg.steps_per_block):
+                agent.update(rb)
+            if blk > 0:
+                wall[name].append((time.perf_counter() - t0) * 1e3 / cfg.steps_per_block)
+                cpu[name].append((time.thread_time() - c0) * 1e3 / cfg.steps_per_block)
+            if blk > 0 and cfg.parts:
+                undo = instrument(agent, parts[name])
+                t0, c0 = time.perf_counter(), time.thread_time()
+                try:
+                    for _ in range(cfg.steps_per_block):
+                        agent.update(rb)
+                finally:
+                    undo()
+                parts[name].cpu["total"] += time.thread_time() - c0
+                parts[name].wall["total"] += time.perf_counter() - t0
+                n_part_updates[name] += cfg.steps_per_block
+    out: dict[str, Any] = {}
+    for name in agents:
+        p, n = parts[name], n_part_updates[name]
+        own = {k: v * 1e3 / n for k, v in p.cpu.items() if k != "total"}
+        if n:
+            own["other"] = p.cpu["total"] * 1e3 / n - sum(own.values())
+        out[name] = {"wall_ms": statistics.median(wall[name]), "cpu_ms": statistics.median(cpu[name]),
+                     "parts_cpu_ms": own}
+    return out
+
+
+def ab_run(cfg: BenchConfig) -> dict[str, Any]:
+    """Per-step stats of ab_steps same-seed updates of each agent; compared with ab_ref if given."""
+    rows: dict[str, list[list[float]]] = {}
+    for name, agent in make_agents(cfg).items():
+        rb = filled_replay(cfg.obs_dim, cfg.act_dim, 4000, cfg.seed)
+        rows[name] = []
+        for _ in range(cfg.ab_steps):
+            s = agent.update(rb)
+            rows[name].append([s.critic_loss, s.td_abs_mean, s.priority_mean, s.critic_grad_norm, s.is_weight_mean,
+                               s.actor_loss or 0.0])
+    cfg.ab_out.parent.mkdir(parents=True, exist_ok=True)
+    cfg.ab_out.write_text(json.dumps({"columns": AB_COLUMNS, "rows": rows}) + "\n")
+    result: dict[str, Any] = {"ab_steps": cfg.ab_steps, "seed": cfg.seed, "threads": cfg.threads}
+    if cfg.ab_ref is not None:
+        ref = json.loads(cfg.ab_ref.read_text())["rows"]
+        for name, r in rows.items():
+            a, b = np.asarray(r), np.asarray(ref[name])
+            if a.shape != b.shape:
+                raise SystemExit(f"--ab-ref {cfg.ab_ref} has {b.shape} stats for {name}, this run {a.shape}: "
+                                 "use the same --ab-steps")
+            rel = np.abs(a - b) / np.maximum(np.abs(b), 1e-12)
+            result[f"{name}_bitwise_equal"] = bool(np.array_equal(a, b))
+            result[f"{name}_max_rel_diff"] = {c: float(rel[:, i].max()) for i, c in enumerate(AB_COLUMNS)}
+            first = np.flatnonzero(rel.max(axis=1) > 0)
+            result[f"{name}_first_differing_step"] = int(first[0]) if first.size else None
+    return result
+
+
+def main(cfg: BenchConfig) -> dict[str, Any]:
+    torch.set_num_threads(cfg.threads)
+    if cfg.ab_steps > 0:
+        result = ab_run(cfg)
+    else:
+        load = os.getloadavg()[0]
+        agents = make_agents(cfg)
+        replays = {k: filled_replay(cfg.obs_dim, cfg.act_dim, ReplayConfig().capacity, cfg.seed) for k in agents}
+        res = time_agents(cfg, agents, replays)
+        print(f"load average (1 min) at start: {load:.2f} on {os.cpu_count()} CPUs, {cfg.threads} torch threads")
+        for name, r in res.items():
+            print(f"{name:6s} update {r['wall_ms']:7.3f} ms wall, {r['cpu_ms']:7.3f} ms CPU (median of {cfg.blocks} "
+                  f"blocks of {cfg.steps_per_block}); parts, CPU ms per update:")
+            print("       " + "  ".join(f"{k} {v:.3f}" for k, v in r["parts_cpu_ms"].items()))
+        h, t = res["hiril"], res["td3"]
+        result = {"hiril_update_ms": round(h["wall_ms"], 3), "td3_update_ms": round(t["wall_ms"], 3),
+                  "hiril_update_cpu_ms": round(h["cpu_ms"], 3), "td3_update_cpu_ms": round(t["cpu_ms"], 3),
+                  "update_cost_ratio_cpu": round(h["cpu_ms"] / t["cpu_ms"], 3),
+                  "hiril_parts_cpu_ms": {k: round(v, 3) for k, v in h["parts_cpu_ms"].items()},
+                  "td3_parts_cpu_ms": {k: round(v, 3) for k, v in t["parts_cpu_ms"].items()},
+                  "load_avg_1min": round(load, 2), "threads": cfg.threads, "batch": HiRILConfig().batch_size}
+    line = json.dumps(result)
+    cfg.out.parent.mkdir(parents=True, exist_ok=True)
+    cfg.out.write_text(line + "\n")
+    print(line)
+    return result
+
+
+if __name__ == "__main__":
+    main(tyro.cli(BenchConfig))
