@@ -1,7 +1,7 @@
 """How far one gate and one learner scale, measured without SUMO in the loop (issue 17, part 3).
 
     python bench/scale.py [--workers 1 8 32 64] [--rates 0 50] [--gates 1 4] [--seconds 4]
-                          [--zenoh-mode client|peer] [--out bench/results/scale.json] [--quick]
+                          [--zenoh-mode client|peer] [--no-learner] [--out bench/results/scale.json] [--quick]
 
 One real Zenoh router (``python -m hiril.router``, as the stack tests start it); the gate and the
 learner are the real services (``python -m hiril.gate``, ``python -m hiril.learner``); the load is
@@ -308,7 +308,7 @@ class Workers:
 
 
 def gate_phase(endpoint: str, mode: str, obs: Observer, canned: Canned, n: int, rate: float, pid: int,
-               args: Any) -> dict:
+               router_pid: int, args: Any) -> dict:
     ids = [f"r{int(rate)}n{n}-w{i}" for i in range(n)]
     ws = Workers(endpoint, mode, ids, canned, rate, args.episode_steps, obs.gates)
     try:
@@ -326,10 +326,10 @@ def gate_phase(endpoint: str, mode: str, obs: Observer, canned: Canned, n: int, 
             ws.run_until(time.perf_counter() + dt)
 
         t0_m, m0 = obs.fresh("gate-0", serve)
-        tr0, c0, t0 = obs.transitions, (cpu_s(pid), time.process_time()), time.perf_counter()
+        tr0, c0, t0 = obs.transitions, (cpu_s(pid), time.process_time(), cpu_s(router_pid)), time.perf_counter()
         ws.run_until(t0 + args.seconds)
         t1 = time.perf_counter()
-        tr1, c1 = obs.transitions, (cpu_s(pid), time.process_time())
+        tr1, c1 = obs.transitions, (cpu_s(pid), time.process_time(), cpu_s(router_pid))
         t1_m, m1 = obs.fresh("gate-0", serve)
         window = [d for d in ws.decisions if t0 <= d[0] < t1]
         per_worker = np.bincount([d[1] for d in window], minlength=n)
@@ -342,6 +342,7 @@ def gate_phase(endpoint: str, mode: str, obs: Observer, canned: Canned, n: int, 
             "gate_cpu_share": (c1[0] - c0[0]) / (t1 - t0),  # of one core
             "decisions_per_gate_cpu_s": len(window) / max(1e-9, c1[0] - c0[0]),
             "load_cpu_share": (c1[1] - c0[1]) / (t1 - t0),  # this process: the synthetic workers
+            "router_cpu_share": (c1[2] - c0[2]) / (t1 - t0),
             "decisions_min_per_worker": int(per_worker.min()), "decisions_max_per_worker": int(per_worker.max()),
             "workers_answered": int(len({d[1] for d in ws.decisions})),
             "batch_rows_mean": rows / batches if batches else float("nan"),
@@ -505,6 +506,7 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--start-timeout-s", type=float, default=120.0, help="bound on each start-up (s)")
     ap.add_argument("--drain-timeout-s", type=float, default=60.0, help="bound on the learner catching up (s)")
     ap.add_argument("--out", type=Path, default=Path("bench/results/scale.json"))
+    ap.add_argument("--no-learner", action="store_true", help="the gate's phases only (learner maps empty)")
     ap.add_argument("--keep", action="store_true", help="keep the services' logs and run dirs (else removed)")
     ap.add_argument("--quick", action="store_true", help="workers 1 4, rates 0 50, gates 1 2, 1.5 s windows")
     args = ap.parse_args(argv)
@@ -556,13 +558,15 @@ def main(argv: list[str] | None = None) -> int:
             time.sleep(0.02)
         for rate in args.rates:
             for n in args.workers:
-                r = gate_phase(endpoint, args.zenoh_mode, obs, canned, n, rate, g.pid, args)
+                r = gate_phase(endpoint, args.zenoh_mode, obs, canned, n, rate, g.pid, router.proc.pid, args)
                 gate.setdefault(rate_key(rate), {})[str(n)] = r
                 print(f"gate {rate_key(rate)} {n:3d} workers: {r['decisions_per_s']:8.0f} decisions/s, "
                       f"p50 {r['decide_p50_ms']:.2f} p99 {r['decide_p99_ms']:.2f} ms, "
                       f"{r['batch_rows_mean']:.2f} rows/call", file=sys.stderr, flush=True)
         stop(g)
-        for mode, extra, window in (("no_train", ["--no-train"], args.window), ("train", [], args.train_window)):
+        learners = [] if args.no_learner else [("no_train", ["--no-train"], args.window),
+                                                ("train", [], args.train_window)]
+        for mode, extra, window in learners:
             lid = f"learner-{mode.replace('_', '-')}"
             tally = {"sent": 0}
             p = start(lid, "hiril.learner", ["--learner-id", lid, "--run-dir", str(logs / lid), "--no-tensorboard",
@@ -596,11 +600,11 @@ def main(argv: list[str] | None = None) -> int:
         "gate_headline_rate": rate_key(args.rates[0]),
         "gate_every_worker_decided": all(r["decisions_min_per_worker"] > 0 and r["workers_answered"] == r["workers"]
                                          for rs in gate.values() for r in rs.values()),
-        "learner_ingest_per_s": {n: r["ingest_per_s"] for n, r in learner["no_train"].items()},
-        "learner_updates_per_s_ingesting": {n: r["updates_per_s"] for n, r in learner["train"].items()},
-        "learner_ingest_per_s_training": {n: r["ingest_per_s"] for n, r in learner["train"].items()},
-        "learner_ingest_per_cpu_s": {n: r["ingest_per_learner_cpu_s"] for n, r in learner["no_train"].items()},
-        "learner_updates_per_cpu_s": {n: r["updates_per_learner_cpu_s"] for n, r in learner["train"].items()},
+        "learner_ingest_per_s": {n: r["ingest_per_s"] for n, r in learner.get("no_train", {}).items()},
+        "learner_updates_per_s_ingesting": {n: r["updates_per_s"] for n, r in learner.get("train", {}).items()},
+        "learner_ingest_per_s_training": {n: r["ingest_per_s"] for n, r in learner.get("train", {}).items()},
+        "learner_ingest_per_cpu_s": {n: r["ingest_per_learner_cpu_s"] for n, r in learner.get("no_train", {}).items()},
+        "learner_updates_per_cpu_s": {n: r["updates_per_learner_cpu_s"] for n, r in learner.get("train", {}).items()},
         "learner_lost": sum(r["lost"] for rs in learner.values() for r in rs.values()),
         "gate": gate, "learner": learner,
         "settings": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()},
