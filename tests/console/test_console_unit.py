@@ -134,8 +134,20 @@ def test_websocket_login_checks_token_and_name(tmp_path) -> None:
         reply, code = asyncio.run(_hello(ws_url, {"t": "hello", "operator": "alice", "token": "s3cret-token"}))
         assert "no Zenoh router answered" in reply["message"] and code == 1011
         assert p.proc.poll() is None
+        # The login page offers practice first, and that link leads to the practice page of this console.
+        page, practice = asyncio.run(_get(url, url + "practice"))
+        assert 'href="/practice"' in page and "Practice first" in page
+        assert practice[0] == 200 and "practice" in practice[1].lower()
     finally:
         assert p.stop() == 0
+
+
+async def _get(index_url: str, practice_url: str) -> tuple[str, tuple[int, str]]:
+    async with aiohttp.ClientSession() as http:
+        async with http.get(index_url) as r:
+            page = await r.text()
+        async with http.get(practice_url) as r:
+            return page, (r.status, await r.text())
 
 
 def test_up_starts_consoles_on_loopback_ports() -> None:
