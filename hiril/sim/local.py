@@ -220,7 +220,7 @@ class Window:
         if not self.items:
             self.sent_at = time.monotonic()
         self.items.append((tr.episode, tr.step, data))
-        self.node.publish(self.key, data)
+        self.node.publish(self.key, data, express=False)
 
     def ack(self, upto: tuple[int, int] | None) -> None:
         if upto is None:
@@ -244,7 +244,7 @@ class Window:
         logged."""
         if self.items and (now or time.monotonic() - self.sent_at > self.republish_s):
             for _, _, data in self.items:
-                self.node.publish(self.key, data)
+                self.node.publish(self.key, data, express=False)
             self.resent += len(self.items)
             self.sent_at = time.monotonic()
 

@@ -100,6 +100,10 @@ class LocalWorker(SimWorker):
             self._bus()
             if self.pending is not None and self.policy.ready and not self._on_reset(self.pending):
                 break
+            while self._stash:  # commands met while a paced step was held (a reset of a restarted gate)
+                cmd = self._stash.popleft()
+                if cmd.reset and not self._on_reset(cmd):
+                    return self._close()
             if self._can_step():
                 if len(self.cmds):  # a reset of a gate that restarted, or a stale command
                     cmd = decode_cmd(self.dec, self.cmds.get(timeout=0))
@@ -116,6 +120,9 @@ class LocalWorker(SimWorker):
             elif self.phase == "join" and time.monotonic() - self.last_pub > self.cfg.republish_s:
                 self._send()
             self.window.resend_due()
+        return self._close()
+
+    def _close(self) -> int:
         self.metrics.publish(self._values(), self.steps_total)
         self.policy.close()
         if self.ledger is not None:

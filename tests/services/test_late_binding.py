@@ -22,10 +22,10 @@ from hiril.transport.station import StationClient
 pytestmark = pytest.mark.timeout(240)
 
 
-@pytest.fixture(scope="module")
-def stack(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Stack]:
+@pytest.fixture(scope="module", params=["gate", "local"])  # hiril.sim --inference: a person drives either kind
+def stack(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Stack]:
     with Stack(tmp_path_factory.mktemp("late") / "run", sims=1, stations=0, tau=0.0, time_limit_s=60.0,
-               learner_args=("--no-train",), mode="peer") as s:  # peer mode: the services link directly
+               learner_args=("--no-train",), mode="peer", inference=request.param) as s:  # peer: direct links
         yield s
 
 

@@ -33,18 +33,23 @@ class LedgerStack(Stack):
     def start_sim(self, wid: str):  # noqa: ANN201 - procs.ServiceProcess
         return self.start(wid, "hiril.sim", ["--worker-id", wid, "--scenario", "0", "--seed", wid[-1],
                                              "--time-limit-s", str(self.time_limit_s),
-                                             "--ledger", str(self.ledgers / f"{wid}.ledger")])
+                                             "--ledger", str(self.ledgers / f"{wid}.ledger"),
+                                             "--inference", self.inference])
 
 
 def transitions(run_dir: Path) -> list[Transition]:
     return [m for m in decode_log(run_dir / "transitions.log") if isinstance(m, Transition)]
 
 
-def test_a_killed_learner_and_gate_lose_no_step_the_workers_took(tmp_path: Path) -> None:
+@pytest.mark.parametrize("inference", ["gate", "local"])
+def test_a_killed_learner_and_gate_lose_no_step_the_workers_took(tmp_path: Path, inference: str) -> None:
+    """In both placements of a_RL and DU (hiril.sim --inference): a local worker's Transitions go
+    through the gate too, so the same hold / re-send / spool rules keep them."""
     faults: list[dict] = []
     # --utd-slack None: the restarted learner does not hold the workers while it redoes the updates
     # since its checkpoint (the steps go on at once; the ratio is not what this test is about).
-    with LedgerStack(tmp_path / "run", tmp_path, sims=2, stations=1, learner_args=("--utd-slack", "None")) as stack:
+    with LedgerStack(tmp_path / "run", tmp_path, sims=2, stations=1, learner_args=("--utd-slack", "None"),
+                     inference=inference) as stack:
         run_dir, w = stack.run_dir, stack.watch
         wait_until(lambda: all(w.latest("learner-0").get(f"learner/from/{x}/rl", 0) >= 30 for x in SIMS),
                    90, "both workers' transitions at the learner")
@@ -90,5 +95,8 @@ def test_a_killed_learner_and_gate_lose_no_step_the_workers_took(tmp_path: Path)
     assert rep["lost"] == 0 and rep["duplicated"] == 0 and rep["not_in_ledger"] == 0 and rep["faults_checked"]
     assert rep["delivered"] == logged >= 120
     assert rep["workers"] == list(SIMS)
-    # The kill met the workers mid-episode: the new gate reset them (the ledger says so).
-    assert rep["episodes"].get("reset", 0) >= 1, rep["episodes"]
+    if inference == "gate":  # the kill met the workers mid-episode: the new gate reset them (the ledger says so)
+        assert rep["episodes"].get("reset", 0) >= 1, rep["episodes"]
+    else:  # a worker that infers locally keeps its episode: the new gate takes it on, nothing is cut
+        rows = [json.loads(x) for x in (run_dir / "episodes.jsonl").read_text().splitlines() if x.strip()]
+        assert not [r for r in rows if r.get("extra", {}).get("end") == "gate_lost"], rows
