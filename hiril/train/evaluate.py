@@ -133,12 +133,19 @@ variance); TD3 and IARL have none."""
 
 def env_for_run(run_cfg: dict, scenario: str, render_mode: str | None = None):
     """A DriveEnv on ``scenario`` with the observation the run trained on (its config.json): a
-    config from before ``obs_gaps`` existed means centre offsets, the observation of those runs."""
+    config from before ``obs_gaps`` existed means centre offsets, the observation of those runs.
+    Where the run's training scenario gave the other kinematic layout (the paper's S0-S5 vs the city
+    C1-C4), the env is wrapped to read as the run's (hiril.env.obs_adapt.ObservationAdapter)."""
     from hiril.env import DriveEnv, EnvConfig
 
-    return DriveEnv(scenario, obs=run_cfg.get("obs", "kinematic"), render_mode=render_mode,
-                    config=EnvConfig(obs_gaps=run_cfg.get("obs_gaps", False),
-                                      obs_slots=run_cfg.get("obs_slots", "nearest")))
+    env = DriveEnv(scenario, obs=run_cfg.get("obs", "kinematic"), render_mode=render_mode,
+                   config=EnvConfig(obs_gaps=run_cfg.get("obs_gaps", False),
+                                    obs_slots=run_cfg.get("obs_slots", "nearest")))
+    trained_on = (obs_version_of(run_cfg["scenario"])  # which layout the policy reads
+                  if run_cfg.get("obs", "kinematic") == "kinematic" and "scenario" in run_cfg else None)
+    if trained_on is not None and env.obs_version != trained_on:
+        return ObservationAdapter(env, trained_on)
+    return env
 
 
 def greedy_episode(env, agent, seed: int, k: int = 0, video: EpisodeVideo | None = None) -> EpisodeMetrics:
@@ -225,15 +232,12 @@ def evaluate(config: EvalConfig) -> dict:
     agent = None
     ck_info: dict = {}
     scenarios = parse_scenarios(config.scenarios)
-    trained_on = (obs_version_of(run_cfg["scenario"])  # which layout the policy reads
-                  if run_cfg.get("obs", "kinematic") == "kinematic" and "scenario" in run_cfg else None)
     adapted: dict[str, str] = {}
     bar = tqdm(total=len(scenarios) * config.episodes, disable=not config.progress, unit="ep")
     for scen in scenarios:
         env = env_for_run(run_cfg, scen, render_mode="rgb_array" if video_dir is not None else None)
-        if trained_on is not None and env.obs_version != trained_on:  # the other layout: read as the run's
-            adapted[scen] = f"{env.obs_version}->{trained_on}"
-            env = ObservationAdapter(env, trained_on)
+        if isinstance(env, ObservationAdapter):  # the other layout, read as the run's
+            adapted[scen] = f"{env.source}->{env.target}"
         if config.control_noise > 0:
             env = ControlNoise(env, config.control_noise)
         try:
