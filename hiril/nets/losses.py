@@ -55,9 +55,11 @@ class _QuantileHuber(torch.autograd.Function):
         u = target - pred  # Eq. (13) delta_ij:        N x N' x BM
         c = u.clamp(-kappa, kappa)  # Huber'(u)
         # |tau - 1{u<0}| * c  =  (1 - tau) * c + (2 tau - 1) * relu(c)   (c has the sign of u)
-        g = torch.addcmul(c * (1.0 - t), torch.relu(c), 2.0 * t - 1.0)  # N x N' x BM
+        g = c * (1.0 - t)
+        g.addcmul_(torch.relu(c), 2.0 * t - 1.0)  # N x N' x BM
         # Huber(u) = c * (u - c / 2); sum over j and i, then mean over j (1/N') and m (1/M).
-        rho_sum = (g * torch.add(u, c, alpha=-0.5)).sum(dim=(0, 1))  # BM
+        # In place on u (not needed after): the same kernels as out of place, bitwise, fewer allocations.
+        rho_sum = u.add_(c, alpha=-0.5).mul_(g).sum(dim=(0, 1))  # BM
         ctx.save_for_backward(g.sum(dim=1))  # N x BM
         ctx.shape = (b, m, n)
         ctx.scale = 1.0 / (kappa * n_target * m)
