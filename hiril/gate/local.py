@@ -64,6 +64,12 @@ class LocalInference:
     def _on_local_obs(self, msg: StepObs, obs: np.ndarray) -> None:
         w = msg.sender
         book = self.books.get(w)
+        if msg.view:  # a watched worker's step, for the intention only (_intend reads these fields)
+            if book is not None and book.state == "local" and msg.episode == book.episode and msg.a_rl:
+                book.obs_msg, book.obs = msg, obs
+                book.proposal = Proposal(np.asarray(msg.a_rl, dtype=np.float32), float(msg.du_rl), False,
+                                         msg.weight_version)
+            return
         if book is None:
             nxt = max(self.next_episode.get(w, 0), msg.episode + (1 if msg.step > 0 else 0))
             book = self._new_local(w, nxt)
@@ -145,4 +151,6 @@ class LocalInference:
         self.node.publish(self.keys.tau, TauState(
             sender=self.node.ident, tau=float(th.tau), log_tau=float(th.log_tau), steps=int(th.steps),
             hold=hold, workers={b.worker: [b.episode, b.counted, b.relayed] for b in self.books.values() if b.local},
-            spec=self._spec(), weight_version=self.weight_version, t_ns=time.time_ns()), block=False)
+            spec=self._spec(), weight_version=self.weight_version,
+            watch=sorted(w for w in self.desk.watched() if w in self.books and self.books[w].local),
+            view_hz=self.cfg.intention_hz if self.planner is not None else 0.0, t_ns=time.time_ns()), block=False)

@@ -39,8 +39,9 @@ class LocalWorker(SimWorker):
         self.want_scene = False  # the gate's last command asked for the scene of the next step
         self.pending: ActionCmd | None = None  # a reset that came before the agent could be built
         self.req_ms: deque[float] = deque(maxlen=2000)  # takeover request -> the gate's decision
-        self.counts = {"local_steps": 0, "requests": 0}
+        self.counts = {"local_steps": 0, "requests": 0, "views": 0}
         self._prev: tuple[float, dict[str, Any]] = (0.0, {})  # reward and info that led to s_t
+        self._view_at = -1e9  # time.monotonic() of the last view sent (a watched worker, _view)
 
     # -- episodes ------------------------------------------------------------------------
     def reset(self, episode: int) -> None:
@@ -162,6 +163,22 @@ class LocalWorker(SimWorker):
                 return cmd
         return None
 
+    def _view(self, a_rl: np.ndarray, du: float, version: int) -> None:
+        """A station watches this worker: now and then send the gate this step with its proposal and
+        scene, without waiting, so that it can draw the policy's intention (hiril.gate.intention)."""
+        st = self.policy.state
+        if st is None or self.worker not in st.watch or not st.view_hz > 0:
+            return
+        now = time.monotonic()
+        if now - self._view_at < 1.0 / st.view_hz:
+            return
+        self._view_at = now
+        self.counts["views"] += 1
+        reward, info = self._prev
+        self._publish(self.cur, reward, False, False, info, -1, True,
+                      proposal={"a_rl": [float(x) for x in a_rl], "du_rl": max(du, 0.0), "weight_version": version,
+                                "view": True})
+
     def _step(self, stop: Any) -> None:
         assert self.cur is not None
         ep, t, s = self.episode, self.step, self.cur
@@ -180,6 +197,7 @@ class LocalWorker(SimWorker):
             source, station, a_h = "rl", "", None
             self.want_scene = False
             self.counts["local_steps"] += 1
+            self._view(a_rl, du, version)
         st = self.policy.settle(ep, t, s, a_rl, du, source, a_h)  # Eq. (22), DU(s, a_H), labels, the budget
         obs, reward, terminated, truncated, info = self.env.step(np.asarray(st.action, dtype=np.float32), changes)
         self.last_step_t = time.monotonic()

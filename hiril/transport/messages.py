@@ -84,6 +84,9 @@ class StepObs(Message, tag="step_obs"):
     drive. False with a proposal: the previous step was not the policy's, so the gate releases."""
     weight_version: int = 0
     """Local inference: the weights version of the proposal."""
+    view: bool = False
+    """Local inference: a copy of a step the policy drove, with its proposal and scene, for the
+    operator's view of a watched worker (the gate rolls the Intention from it and decides nothing)."""
     t_ns: int = 0
     """Sender's time.time_ns() when published."""
 
@@ -400,6 +403,11 @@ class TauState(Message, tag="tau_state"):
     (InterventionConfig fields)."""
     weight_version: int = 0
     """The gate's weights version (informational)."""
+    watch: list[str] = []
+    """Local workers a station shows now: each sends a ``view`` StepObs of a step the policy drove
+    at most ``view_hz`` times a second, so that the gate can draw the console's Intention."""
+    view_hz: float = 0.0
+    """The rate of those views (the gate's --intention-hz; 0: the gate draws no intention)."""
     t_ns: int = 0
 
 

@@ -16,8 +16,17 @@ from stack_helpers import RUN, TAU, Stack, decode_log, wait_until
 from hiril.metrics import EpisodeRecorder
 from hiril.transport.codec import Decoder, Rejected
 from hiril.transport.keys import Keys
-from hiril.transport.messages import SCHEMA_VERSION, EpisodeAbort, OperatorInput, Roster, StationStatus, Transition
+from hiril.transport.messages import (
+    SCHEMA_VERSION,
+    EpisodeAbort,
+    Intention,
+    OperatorInput,
+    Roster,
+    StationStatus,
+    Transition,
+)
 from hiril.transport.session import Node
+from hiril.transport.station import StationClient
 
 pytestmark = pytest.mark.timeout(400)
 
@@ -35,6 +44,36 @@ def transitions(stack: Stack) -> list[Transition]:
 def episodes(stack: Stack) -> list[dict]:
     p = stack.run_dir / "episodes.jsonl"
     return [json.loads(x) for x in p.read_text().splitlines() if x.strip()] if p.exists() else []
+
+
+def test_a_watched_worker_gets_the_policys_intention_while_the_policy_drives(stack: Stack) -> None:
+    """The console's view (hiril.gate.intention): a station that watches sim-0 gets its Intention
+    also on steps the policy drives at simulation speed; a local worker sends the gate a view of
+    such a step now and then, since those steps never reach the gate otherwise. First in the file:
+    later, trained weights put DU above the fixed tau on most steps and the stations drive."""
+    node = Node.connect(stack.endpoint, Keys(RUN), "station", "viewer")
+    q = node.subscribe(node.keys.intention("sim-0"), capacity=4096)
+    viewer = StationClient(node, operator="viewer")
+    viewer.set_ready(False)  # it watches only: no takeover is given to it
+    viewer.set_watch("sim-0")
+    viewer.start()
+    dec, got = Decoder(Intention), []
+
+    def policy_driven() -> list[Intention]:  # of a step the policy drove
+        got.extend(m for m in (dec.decode(i.payload) for i in q.drain()) if not isinstance(m, Rejected))
+        trs = {(t.episode, t.step): t for t in transitions(stack) if t.worker == "sim-0"}
+        return [i for i in got if (i.episode, i.step) in trs and trs[i.episode, i.step].source == "rl"]
+    try:
+        try:
+            wait_until(lambda: len(policy_driven()) >= 3, 90, "intentions of steps the policy drove", poll_s=0.5)
+        except AssertionError as exc:
+            mine = {k: v for k, v in stack.watch.latest("sim-0").items() if k.startswith("sim/")}
+            raise AssertionError(f"{exc}: {len(got)} intentions of sim-0 in all, its metrics {mine}") from None
+        if stack.inference == "local":  # it sent views of steps the policy drove without asking the gate
+            assert stack.watch.latest("sim-0").get("sim/views", 0) > 0
+    finally:
+        viewer.close()
+        node.close()
 
 
 def test_rejected_messages_are_counted_in_gate_metrics(stack: Stack) -> None:
