@@ -130,11 +130,13 @@ class CompareConfig:
         return [Arm(a, a) for a in self.algos]
 
 
-def _train_cmd(c: CompareConfig, arm: Arm, seed: int) -> list[str]:
+def _train_cmd(c: CompareConfig, arm: Arm, seed: int, fresh: bool = False) -> list[str]:
+    """The command that trains (arm, seed): from scratch, or (embedded, not ``fresh``) the resume of a
+    run that has a checkpoint. commands.txt lists the ``fresh`` ones: what made each run."""
     job = f"{arm.name}__{seed}"
     run = c.runs_root / job
     operator = arm.operator or c.operator
-    if c.runtime == "embedded" and (run / "checkpoints" / "last.pt").exists():  # cut off: go on from there
+    if c.runtime == "embedded" and not fresh and (run / "checkpoints" / "last.pt").exists():  # cut off: go on
         return [sys.executable, "-m", "hiril.train", "--resume", str(run), "--episodes", str(c.episodes),
                 "--threads", "1", "--no-progress"]
     if c.runtime == "distributed":  # a learner restarted on its run directory goes on from its checkpoint
@@ -400,7 +402,7 @@ def run_batch(c: CompareConfig) -> None:
     c.runs_root.mkdir(parents=True, exist_ok=True)
     # Seed-major: a batch cut off part-way has every arm at its first seeds rather than some arms at all.
     jobs = [(a, sd) for sd in c.seeds for a in arms]
-    trains = [_train_cmd(c, a, sd) for a, sd in jobs]
+    trains = [_train_cmd(c, a, sd, fresh=True) for a, sd in jobs]
     (c.out / "commands.txt").write_text("\n".join(shlex.join(x) for x in trains) + "\n")
     logs = c.runs_root / "logs"
     logs.mkdir(parents=True, exist_ok=True)

@@ -109,6 +109,11 @@ def test_arms_name_their_runs_and_carry_their_own_operator_and_arguments(tmp_pat
     assert [(x.algo, x.operator) for x in cfgs] == [("hiril", "expert"), ("hiril", "expert"), ("hula", "novice")]
     assert cfgs[1].run_dir == tmp_path / "runs" / "random__3" and {x.intervention.tau_risk for x in cfgs} == {0.2}
     assert Arm.parse("a=td3") == Arm("a", "td3")
+    (tmp_path / "runs" / "random__3" / "checkpoints").mkdir(parents=True)  # a run cut off after a checkpoint:
+    (tmp_path / "runs" / "random__3" / "checkpoints" / "last.pt").write_bytes(b"")
+    assert "--resume" in _train_cmd(c, arms[1], 3)  # trained on from there, while commands.txt lists
+    made = tyro.cli(TrainConfig, args=_train_cmd(c, arms[1], 3, fresh=True)[3:])  # the command that made it
+    assert made.resume is None and made.run_dir == cfgs[1].run_dir and made.intervention.takeover_score == "random"
     for bad in ("hiril", "a=ppo", "a__b=hiril", "=hiril"):
         with pytest.raises(ValueError, match="NAME=ALGO"):
             Arm.parse(bad)
