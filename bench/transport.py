@@ -91,6 +91,13 @@ class Metered:
             if not isinstance(m, Rejected):
                 self.msgs.append(m)
 
+    def forget(self, senders: list[str]) -> None:
+        """Drop what earlier processes with these ids reported (the local phases reuse the sleep
+        phases' runs, so a new w0's rate must not start from the old w0's count)."""
+        time.sleep(0.3)  # the stopped process's last Metrics may still be on its way
+        self.pump()
+        self.msgs = [m for m in self.msgs if m.sender not in senders]
+
     def latest(self, sender: str) -> dict[str, float]:
         self.pump()
         ms = [m for m in self.msgs if m.sender == sender]
@@ -182,6 +189,7 @@ def main() -> int:
             row = {"embedded": embedded_rate(a.seconds)}  # no sim runs meanwhile: the services are idle
             for st, (gs, extra) in sims.items():
                 run, m = runs[gs, "ingest"], obs[runs[gs, "ingest"]]
+                m.forget(["w0", "w1"])
                 s0 = start(run, "hiril.sim", "--worker-id", "w0", "--seed", str(2 * r), *sim_args, *extra)
                 row[f"one_{st}"] = m.rate(["w0"], a.seconds, a.warmup)
                 v, g = m.latest("w0"), m.latest("gate-0")
@@ -193,6 +201,7 @@ def main() -> int:
                             f"infer50_{st}": nan(v, "sim/infer_ms_p50"), f"infer99_{st}": nan(v, "sim/infer_ms_p99")})
                 stop(s0)
                 run, m = runs[gs, "off"], obs[runs[gs, "off"]]
+                m.forget(["w0", "w1"])
                 s0 = start(run, "hiril.sim", "--worker-id", "w0", "--seed", str(2 * r), *sim_args, *extra)
                 row[f"one_off_{st}"] = m.rate(["w0"], a.seconds, a.warmup)
                 g = m.latest("gate-0")
@@ -246,6 +255,7 @@ def main() -> int:
         for pre, extra in (("", []), ("local_", ["--inference", "local"])):  # a fresh gate each: its own window
             stop(next(p for p in running if p.module == "hiril.gate" and hrun in p.args))
             start(hrun, "hiril.gate", "--threshold", "fixed", "--tau-risk", "0.00503", *gate_args)
+            obs[hrun].forget(["w0"])
             sim = start(hrun, "hiril.sim", "--worker-id", "w0", "--seed", "0", *sim_args, *extra)
             op = start(hrun, "hiril.operator", "--station-id", "op-0", "--model", "expert")
             obs[hrun].wait_stepping(["w0"], 60.0)
