@@ -170,6 +170,7 @@ class RouterLink:
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="router-link", daemon=True)
         self._thread.start()
+        node.on_close(self.close)  # joined before the session closes: never cut off inside a zenoh call
 
     def _connected(self) -> bool | None:
         """Whether a router is reachable; None once the node is closed (a closed session reports no

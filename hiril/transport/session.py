@@ -27,6 +27,7 @@ import re
 import threading
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -310,6 +311,7 @@ class Node:
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._token: Any = None  # the liveliness token, once announced
         self._closed = False
+        self._on_close: list[Callable[[], None]] = []
 
     @classmethod
     def connect(cls, endpoint: str, keys: Keys, role: str, ident: str, timeout_s: float = 10.0,
@@ -393,10 +395,24 @@ class Node:
                 out.append(reply.ok.payload.to_bytes())
         return out
 
+    def on_close(self, fn: Callable[[], None]) -> None:
+        """Run ``fn`` at the start of :meth:`close`, before anything is undeclared: the place for a
+        helper thread that calls into the session to stop and be joined. A thread still inside a
+        zenoh call when the interpreter exits is cut off mid-call, and the process aborts ("FATAL:
+        exception not rethrown", exit -6) instead of exiting 0."""
+        self._on_close.append(fn)
+
     def close(self) -> None:
-        """Undeclare everything (newest first), then close the session. Idempotent."""
+        """Stop the helpers registered with :meth:`on_close` (newest first), undeclare everything (newest
+        first), then close the session. Idempotent."""
         if self._closed:
             return
+        for fn in reversed(self._on_close):
+            try:
+                fn()
+            except Exception as exc:  # noqa: BLE001 - closing goes on whatever one helper does
+                log.warning("a close hook failed: %r", exc)
+        self._on_close.clear()
         self._closed = True
         for entity in reversed(self._declared):
             try:

@@ -78,7 +78,11 @@ def test_metrics_count_the_outage_and_show_the_link_up_again(stack: Stack) -> No
 
 
 class _FakeNode:  # RouterLink.check only logs with these; the thread is stopped at once
-    role, ident, endpoint = "gate", "gate-0", "tcp/127.0.0.1:1"
+    role, ident, endpoint, closed = "gate", "gate-0", "tcp/127.0.0.1:1", False
+
+    @staticmethod
+    def on_close(_fn: object) -> None:
+        pass
 
     class session:  # noqa: N801 - mimics zenoh.Session.info.routers_zid
         class info:  # noqa: N801
@@ -105,6 +109,29 @@ def test_router_link_warns_once_per_outage_past_the_threshold(caplog: pytest.Log
     link.check(True, 20.5)
     assert link.outages == 2
     assert [r.levelname for r in caplog.records[-2:]] == ["INFO", "INFO"]
+
+
+def test_closing_the_node_joins_its_router_watch_before_the_session_closes() -> None:
+    """A watch thread still inside a zenoh call when the interpreter exits aborts the process
+    ("FATAL: exception not rethrown", a service stopped by SIGTERM exiting -6): Node.close() stops and
+    joins it first."""
+    import zenoh
+
+    from hiril.transport.keys import Keys
+    from hiril.transport.session import Node
+
+    cfg = zenoh.Config()
+    cfg.insert_json5("mode", '"peer"')
+    cfg.insert_json5("listen/endpoints", "[]")
+    cfg.insert_json5("scouting/multicast/enabled", "false")
+    node = Node(zenoh.open(cfg), Keys("t"), "gate", "gate-0")
+    link = RouterLink(node, lost_warn_s=5.0, poll_s=0.01)
+    time.sleep(0.1)  # the watch polls the session
+    assert link._thread.is_alive()
+    seen = []
+    node.on_close(lambda: seen.append(link._thread.is_alive()))  # runs before the watch's own hook
+    node.close()
+    assert seen == [True] and not link._thread.is_alive() and node.closed
 
 
 def test_router_lost_warn_s_must_be_positive() -> None:
