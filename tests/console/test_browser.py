@@ -221,6 +221,11 @@ def test_a_key_press_moves_the_ego_before_the_next_state_arrives(stack: ConsoleS
         assert found["frame_ms"] >= found["key_ms"]
         assert found["steer"] == pytest.approx(model.max_steer)  # the wheels drawn at full left
         assert found["pose"]["heading_gain"] > 1e-5  # turned left of where it would be without the key
+        # States keep coming while the ego is held and each is reconciled (on a loaded machine the worker
+        # may step slowly: wait for them rather than take what came during the presses).
+        wait_until(lambda: alice.evaluate("window.hiril.pred.stats.reconciled >= 5"
+                                          " && window.hiril.pred.log.length >= 10"), 60,
+                   "states reconciled with the prediction while the ego is held")
         stats = alice.evaluate("window.hiril.pred.stats")
         log = alice.evaluate("window.hiril.pred.log")
     finally:
