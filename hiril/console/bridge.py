@@ -24,6 +24,7 @@ All Zenoh work happens on this object's threads; ``page()`` only sets state.
 from __future__ import annotations
 
 import dataclasses
+import json
 import logging
 import math
 import threading
@@ -69,6 +70,26 @@ def clamp_action(steer: object, accel: object) -> tuple[float, float]:
         f = float(v)
         out.append(0.0 if not math.isfinite(f) else min(1.0, max(-1.0, f)))
     return out[0], out[1]
+
+
+async def relay_page_messages(ws: Any, handle: Callable[[dict[str, Any]], None],
+                              put: Callable[[dict[str, Any]], None]) -> None:
+    """Hand each JSON-object text message of the page's WebSocket ``ws`` to ``handle`` until the page
+    closes; a message that is not one (or that ``handle`` refuses with ValueError / TypeError) is
+    answered with a non-fatal error through ``put``. The run page and the practice page both read
+    their pages this way."""
+    from aiohttp import WSMsgType
+
+    async for msg in ws:
+        if msg.type != WSMsgType.TEXT:
+            continue
+        try:
+            d = json.loads(msg.data)
+            if not isinstance(d, dict):
+                raise TypeError("a page message must be a JSON object")
+            handle(d)
+        except (ValueError, TypeError) as exc:
+            put({"t": "error", "fatal": False, "message": str(exc)})
 
 
 def scene_for_page(scene: dict[str, Any]) -> dict[str, Any]:

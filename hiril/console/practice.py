@@ -39,9 +39,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from aiohttp import WSMsgType, web
+from aiohttp import web
 
-from hiril.console.bridge import clamp_action, scene_for_page
+from hiril.console.bridge import clamp_action, relay_page_messages, scene_for_page
 from hiril.console.config import ConsoleConfig
 from hiril.gate.arbitration import ArbitrationConfig
 from hiril.operators.expert import ExpertConfig, idm_accel, pure_pursuit_steer
@@ -395,16 +395,7 @@ class PracticePages:
         try:
             await ws.send_str(json.dumps({"t": "welcome", "station": "practice", "operator": operator,
                                           "practice": {"scenario": self.rules.scenario, "alert": self.rules.alert}}))
-            async for msg in ws:
-                if msg.type != WSMsgType.TEXT:
-                    continue
-                try:
-                    d = json.loads(msg.data)
-                    if not isinstance(d, dict):
-                        raise TypeError("a page message must be a JSON object")
-                    runner.page(d)
-                except (ValueError, TypeError) as exc:
-                    put({"t": "error", "fatal": False, "message": str(exc)})
+            await relay_page_messages(ws, runner.page, put)
         finally:
             sender.cancel()
             srv.sockets.discard(ws)

@@ -26,7 +26,7 @@ from urllib.parse import urlparse
 from aiohttp import WSCloseCode, WSMsgType, web
 
 from hiril.console.access import RateLimiter, Session, Sessions
-from hiril.console.bridge import PageStation
+from hiril.console.bridge import PageStation, relay_page_messages
 from hiril.console.config import ConsoleConfig, check_operator_name, token_ok
 from hiril.console.practice import PracticePages, PracticeRules
 from hiril.console.review import ReviewPages
@@ -232,16 +232,7 @@ class ConsoleServer:
                 await self._refuse(ws, REVOKED, "a newer login of this operator ended this page's session")
             else:
                 await ws.send_str(json.dumps({"t": "welcome", "station": station_id, "operator": operator}))
-            async for msg in ws:
-                if msg.type != WSMsgType.TEXT:
-                    continue
-                try:
-                    d = json.loads(msg.data)
-                    if not isinstance(d, dict):
-                        raise TypeError("a page message must be a JSON object")
-                    station.page(d)
-                except (ValueError, TypeError) as exc:
-                    put({"t": "error", "fatal": False, "message": str(exc)})
+            await relay_page_messages(ws, station.page, put)
         finally:
             sender.cancel()
             self.sockets.discard(ws)
