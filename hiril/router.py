@@ -4,6 +4,10 @@ The only process of the stack that other machines must reach; every other proces
 connects to it (``--zenoh tcp/HOST:7447``), as a client, or as a peer that also links
 directly to the run's other peers (``--zenoh-mode peer``). ``zenohd`` can replace it.
 
+A run across sites has one router per site, linked: ``--connect tls/ROUTER-A:7447`` (repeatable)
+makes this router open a router-to-router link to each, so a site's clients reach every
+other site's processes through their two routers (docs/capacity.md).
+
 Readiness: once listening it logs and prints one line to stdout,
 ``hiril.router READY <endpoint>``, and flushes. :func:`start_router` starts it as a
 subprocess and waits for that line. SIGTERM / SIGINT close the session and exit 0.
@@ -12,6 +16,7 @@ subprocess and waits for that line. SIGTERM / SIGINT close the session and exit 
 from __future__ import annotations
 
 import logging
+import os
 import queue
 import signal
 import subprocess
@@ -19,15 +24,46 @@ import sys
 import threading
 import time
 from dataclasses import dataclass
+from typing import Annotated
 
 import tyro
 import zenoh
 
-from hiril.transport.session import check_endpoint, check_exposure, router_config
+from hiril.transport.session import (
+    CONFIG_ENV,
+    SECURE_PROTOS,
+    check_endpoint,
+    check_exposure,
+    endpoint_host,
+    is_loopback,
+    router_config,
+)
 
 log = logging.getLogger("hiril.router")
 
 READY_PREFIX = "hiril.router READY "
+
+
+def check_link(connect: str, insecure: bool = False, listen: tuple[str, ...] = ()) -> str:
+    """Refuse a router-to-router link (``--connect``) that is not an endpoint, that names one of this
+    router's own ``listen`` endpoints, or that leaves this machine in clear: a link to another
+    machine carries the whole run (stations' inputs included), so it needs a TLS protocol (tls/quic)
+    with $HIRIL_ZENOH_CONFIG (certificates, credentials) or ``insecure``. Returns ``connect``;
+    ValueError saying what to change otherwise."""
+    try:
+        check_endpoint(connect)
+    except ValueError as exc:
+        raise ValueError(f"--connect: {exc}") from None
+    if connect in listen:
+        raise ValueError(f"--connect {connect} is this router's own --listen; name the other site's router")
+    proto = connect.split("/", 1)[0]
+    if insecure or is_loopback(endpoint_host(connect)) or (proto in SECURE_PROTOS and os.environ.get(CONFIG_ENV)):
+        return connect
+    why = f"${CONFIG_ENV} is not set" if proto in SECURE_PROTOS else f"{proto}/ carries no TLS"
+    raise ValueError(
+        f"refusing to link to the router at {connect} without TLS ({why}): the link carries the whole run "
+        f"across the network. Use a tls/ endpoint with ${CONFIG_ENV} naming the certificates "
+        "(docs/deployment.md), or pass --insecure on a network you trust")
 
 
 @dataclass(frozen=True)
@@ -41,27 +77,36 @@ class RouterArgs:
     """Python logging level."""
     insecure: bool = False
     """Allow a listen other machines can reach with no TLS and credentials (anyone who reaches it can join the
-    run as a station). Without it such a listen is refused: use TLS + users + ACL (docs/deployment.md)."""
+    run as a station), and a --connect to another machine in clear. Without it both are refused: use TLS +
+    users + ACL (docs/deployment.md)."""
     exposed_on: str = ""
     """The host address the port is reachable on from outside when that differs from the listen address
     (a Docker bridge's published port, e.g. 127.0.0.1); the exposure check uses it."""
+    connect: Annotated[tuple[str, ...], tyro.conf.UseAppendAction] = ()
+    """Another router to link to, PROTO/HOST:PORT; repeat it for several (one router per site, the sites' routers
+    linked: docs/capacity.md). Tried in the background and again while one is down, so the routers may
+    start in any order. One on another machine needs TLS (tls/ with $HIRIL_ZENOH_CONFIG) or --insecure.
+    Replaces connect/endpoints of the $HIRIL_ZENOH_CONFIG file when given."""
 
     def __post_init__(self) -> None:
         if not self.listen:
             raise ValueError("--listen needs at least one endpoint, e.g. tcp/127.0.0.1:7447")
         for e in self.listen:
             check_exposure(check_endpoint(e), self.insecure, self.exposed_on)
+        for e in self.connect:
+            check_link(e, self.insecure, self.listen)
 
 
 def serve(args: RouterArgs, stop: threading.Event) -> int:
     """Run the router until ``stop`` is set; 0 on clean shutdown, 2 when it cannot listen."""
     try:
-        session = zenoh.open(router_config(list(args.listen)))
+        session = zenoh.open(router_config(list(args.listen), list(args.connect)))
     except zenoh.ZError as exc:
         log.error("cannot listen on %s: %s (is the port already in use?)", ", ".join(args.listen), exc)
         return 2
     try:
-        log.info("Zenoh router %s listening on %s", session.zid(), ", ".join(args.listen))
+        log.info("Zenoh router %s listening on %s%s", session.zid(), ", ".join(args.listen),
+                 f", linking to {', '.join(args.connect)}" if args.connect else "")
         print(READY_PREFIX + " ".join(args.listen), flush=True)
         while not stop.wait(0.5):
             pass
@@ -137,11 +182,15 @@ class RouterProcess:
         self.stop()
 
 
-def start_router(listen: str, timeout_s: float = 20.0) -> RouterProcess:
-    """Start ``python -m hiril.router --listen listen`` and wait until it is ready."""
+def start_router(listen: str, timeout_s: float = 20.0, connect: tuple[str, ...] = ()) -> RouterProcess:
+    """Start ``python -m hiril.router --listen listen [--connect C ...]`` and wait until it is ready
+    (ready = listening; the links to ``connect`` come up in the background)."""
     check_endpoint(listen)
+    for c in connect:
+        check_link(c, listen=(listen,))
+    extra = [a for c in connect for a in ("--connect", c)]
     proc = subprocess.Popen(
-        [sys.executable, "-m", "hiril.router", "--listen", listen, "--log-level", "WARNING"],
+        [sys.executable, "-m", "hiril.router", "--listen", listen, *extra, "--log-level", "WARNING"],
         stdout=subprocess.PIPE, stderr=None, text=True,
     )
     router = RouterProcess(listen, proc)

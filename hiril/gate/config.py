@@ -12,7 +12,7 @@ from hiril.agents import AgentConfig
 from hiril.agents.options import AgentOptions, Algo
 from hiril.gate.arbitration import ArbitrationConfig
 from hiril.gate.intervention import InterventionConfig
-from hiril.transport.keys import check_id
+from hiril.transport.keys import SHARD_ALL, check_id, check_shard
 from hiril.transport.service import ServiceConfig, check_spin_us
 
 
@@ -22,6 +22,15 @@ class GateConfig(ServiceConfig):
 
     gate_id: str = "gate-0"
     """This gate's id (sender of its commands, leases and transitions)."""
+    workers: str = SHARD_ALL
+    """The workers this gate serves: '*' (all of the run's), a prefix and one '*' ('siteA-*': the
+    workers whose --worker-id starts with siteA-) or one worker id. Gates of one run with disjoint
+    shards each answer only their own workers and ship their transitions to the one learner
+    (docs/capacity.md). A sharded gate serves only workers with --inference gate (every gate would
+    publish its TauState on the one tau key, which a local worker follows)."""
+    stations: str = SHARD_ALL
+    """The operator stations this gate arbitrates, as for --workers ('siteA-*'): give each gate of a
+    sharded run its own (a station leased by two gates at once would hold two workers)."""
     algo: Algo = "hiril"
     """Agent: hiril, td3, iarl or hula (must match the learner's)."""
     seed: int = 0
@@ -94,6 +103,8 @@ class GateConfig(ServiceConfig):
     def __post_init__(self) -> None:
         super().__post_init__()
         check_id(self.gate_id, "--gate-id")
+        check_shard(self.workers, "--workers")
+        check_shard(self.stations, "--stations")
         if not 0 <= self.intention_steps <= 100 or not 1 <= self.intention_every <= max(1, self.intention_steps):
             raise ValueError(f"--intention-steps must be in [0, 100] and --intention-every in [1, intention-steps], "
                              f"got {self.intention_steps}, {self.intention_every}")

@@ -1,7 +1,9 @@
 """Gate side of the takeover protocol: the :class:`~hiril.gate.arbitration.Arbiter` on the wire.
 
 :class:`StationDesk` subscribes every station's input and status keys and the
-stations' liveliness, decodes and validates what arrives (counting rejections),
+stations' liveliness (or only the stations of its gate's shard, ``--stations``: the
+subscriptions select them by id and the liveliness tokens are filtered by id), decodes and
+validates what arrives (counting rejections),
 feeds it to the arbiter, applies the timing rules (``Arbiter.tick``) and publishes
 the resulting lease notices (LeaseGrant / LeaseRevoke / Preemption) and
 TakeoverRequests. Call :meth:`StationDesk.poll` from the gate's loop thread every few
@@ -16,6 +18,7 @@ import time
 from hiril.gate.arbitration import Arbiter, Control, Event, FallbackEngaged, Granted, Preempted, Queued, Revoked
 from hiril.metrics import OperatorWorkload
 from hiril.transport.codec import Decoder, Reject, Rejected, RejectionCounter
+from hiril.transport.keys import ShardKeys
 from hiril.transport.messages import (
     Handback,
     LeaseGrant,
@@ -37,8 +40,11 @@ log = logging.getLogger(__name__)
 class StationDesk:
     """Arbitrates operator stations for a gate on ``node`` (role "gate")."""
 
-    def __init__(self, node: Node, arbiter: Arbiter, counter: RejectionCounter | None = None, tau: float = 0.0) -> None:
+    def __init__(self, node: Node, arbiter: Arbiter, counter: RejectionCounter | None = None, tau: float = 0.0,
+                 shard: ShardKeys | None = None) -> None:
         self.node, self.arbiter, self.tau = node, arbiter, tau
+        self.shard = shard if shard is not None else ShardKeys(node.keys)
+        """The stations this desk arbitrates (all unless its gate is given --stations)."""
         self.counter = counter if counter is not None else RejectionCounter()
         self._alive: set[str] = set()
         self._kinds: dict[str, str] = {}
@@ -48,10 +54,9 @@ class StationDesk:
         self.workload = OperatorWorkload()
         """Per-station takeovers, reaction times, time in control and outcomes (hiril.metrics): the
         desk feeds it grants, ends and inputs; the gate feeds it the steps."""
-        keys = node.keys
-        self._inputs = node.subscribe(keys.station_input_all, capacity=4096)
-        self._status = node.subscribe(keys.station_status_all, capacity=1024)
-        self._presence = node.watch_alive("station")
+        self._inputs = node.subscribe(self.shard.station_input, capacity=4096)
+        self._status = node.subscribe(self.shard.station_status, capacity=1024)
+        self._presence = node.watch_alive("station")  # every station's token: filtered by the shard in poll()
         self._input_dec = Decoder(StationMessage, counter=self.counter, is_known_sender=self._alive.__contains__)
         self._status_dec = Decoder(StationStatus, counter=self.counter, is_known_sender=self._alive.__contains__)
 
@@ -101,6 +106,8 @@ class StationDesk:
                 role, sid = self.node.keys.parse_alive(item.key)
             except ValueError:
                 continue
+            if not self.shard.has_station(sid):
+                continue  # another gate's station
             if item.kind == "put":
                 self._alive.add(sid)
             else:

@@ -16,6 +16,11 @@ loads each newer version the learner announces (fetched on a background thread).
 Simulated stations (StationStatus kind != "human") answer each step: the gate waits
 for their input computed for the worker's current step (OperatorInput.step); a person's
 console drives at wall-clock pace with its latest input (ActionCmd.paced).
+
+Shards: ``--workers 'siteA-*' --stations 'siteA-*'`` make this gate serve only the workers and
+stations whose ids start with ``siteA-`` (hiril.transport.keys.ShardKeys: its subscriptions select
+them by id, liveliness tokens of others are ignored, its Roster lists only its own), so that
+several gates of one run, one per site, share the one learner (docs/capacity.md).
 """
 
 from __future__ import annotations
@@ -38,6 +43,7 @@ from hiril.gate.desk import StationDesk
 from hiril.gate.local import LocalInference
 from hiril.gate.shipper import TransitionShipper
 from hiril.transport.codec import Decoder, Reject, Rejected, RejectionCounter
+from hiril.transport.keys import SHARD_ALL, ShardKeys
 from hiril.transport.messages import (
     ActionCmd,
     EpisodeAbort,
@@ -101,13 +107,19 @@ class GateService(LocalInference):
         torch.set_num_threads(cfg.threads)
         self.cfg, self.node, self.keys = cfg, node, node.keys
         self.counter = RejectionCounter()
+        self.shard = ShardKeys(self.keys, cfg.workers, cfg.stations)
         self.desk = StationDesk(node, Arbiter(cfg.arbitration(), time.monotonic), self.counter,
-                                tau=cfg.intervention.tau_risk)
+                                tau=cfg.intervention.tau_risk, shard=self.shard)
+        if cfg.workers != SHARD_ALL and cfg.stations == SHARD_ALL and cfg.algo != "td3":
+            log.warning("this gate serves the workers %r but arbitrates every station (--stations '*'): the run's "
+                        "other gates do too, and a station two gates lease at once holds two workers; give each "
+                        "gate its own stations (--stations 'siteA-*')", cfg.workers)
+        self._refused_local: set[str] = set()  # local workers a sharded gate has told about (logged once)
         self.alive: dict[str, set[str]] = {"sim": set(), "learner": set()}
-        self.presence = node.watch_alive(None)
-        self.obs_q = node.subscribe(self.keys.obs_all, capacity=4096)
+        self.presence = node.watch_alive(None)  # every token: another shard's workers are skipped in _presence
+        self.obs_q = node.subscribe(self.shard.obs, capacity=4096)
         # Local workers' Transitions into the same queue: in the order the worker put them among its StepObs.
-        node.subscribe(self.keys.steps_all, into=self.obs_q)
+        node.subscribe(self.shard.steps, into=self.obs_q)
         self.meta_q = node.subscribe(self.keys.weights_meta, capacity=64)
         self.progress_q = node.subscribe(self.keys.learner_progress, capacity=256)
         self.progress_dec = Decoder(LearnerProgress, counter=self.counter,
@@ -214,7 +226,8 @@ class GateService(LocalInference):
                                       f"{list(self.agent.obs_shape)}", self.keys.obs(w), w))
             return
         if msg.local:
-            self._on_local_obs(msg, obs)
+            if not self._refuse_local(w):
+                self._on_local_obs(msg, obs)
             return
         book = self.books.get(w)
         if book is None:
@@ -241,6 +254,19 @@ class GateService(LocalInference):
             assert f is not None
             if time.monotonic() - f.sent > 0.5:  # the command may have been lost: send it again
                 self._send(book, self._cmd(book, f))
+
+    def _refuse_local(self, w: str) -> bool:
+        """A sharded gate does not serve workers that infer locally: True (and an error, once per worker) then.
+        Every gate publishes its TauState on the one ``tau`` key, and a local worker takes its threshold
+        and acknowledgements from whichever gate's came last."""
+        if self.cfg.workers == SHARD_ALL:
+            return False
+        if w not in self._refused_local:
+            self._refused_local.add(w)
+            log.error("worker %s infers locally (--inference local), which a gate serving a shard (--workers %r) "
+                      "does not serve: run the shard's workers with --inference gate, or one gate for the run "
+                      "(--workers '*')", w, self.cfg.workers)
+        return True
 
     def _complete(self, book: WorkerBook, msg: StepObs, obs: np.ndarray) -> None:
         tr = make_transition(self.node.ident, book, msg)
@@ -283,7 +309,7 @@ class GateService(LocalInference):
         for item in items:
             if item.key.endswith("/steps"):  # a local worker's Transition (hiril.gate.local)
                 tr = self.steps_dec.decode(item.payload, key=item.key, expected_sender=self.keys.chunk(item.key, 1))
-                if not isinstance(tr, Rejected):
+                if not isinstance(tr, Rejected) and not self._refuse_local(tr.sender):
                     self._on_step(tr)
                 continue
             msg = self.obs_dec.decode(item.payload, key=item.key, expected_sender=self.keys.chunk(item.key, 1))
@@ -492,6 +518,8 @@ class GateService(LocalInference):
                 role, ident = self.keys.parse_alive(item.key)
             except ValueError:
                 continue
+            if role == "sim" and not self.shard.has_worker(ident):
+                continue  # another gate's worker
             if role in self.alive:
                 (self.alive[role].add if item.kind == "put" else self.alive[role].discard)(ident)
                 if role == "learner":

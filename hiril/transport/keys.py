@@ -24,6 +24,10 @@ Who publishes what (one writer per key, so an ACL can pin it down)::
     hiril/<run>/v1/roster                    gate -> consoles         Roster
     hiril/<run>/v1/intention/<worker>        gate -> consoles         Intention
     hiril/<run>/v1/alive/<role>/<id>         liveliness tokens        (no payload)
+
+Every key of one worker or station carries its id as one chunk, so a gate can serve a shard of
+them (``hiril.gate --workers 'siteA-*' --stations 'siteA-*'``): :func:`shard_chunk` turns the
+pattern into Zenoh's sub-chunk wildcard (``sim/siteA-$*/obs``) and :class:`ShardKeys` subscribes it.
 """
 
 from __future__ import annotations
@@ -57,6 +61,45 @@ def check_id(value: str, what: str = "id") -> str:
             "A-Z a-z 0-9 _ . - (no '/', '*', '$', '?', '#' or spaces)"
         )
     return value
+
+
+SHARD_ALL = "*"
+"""The shard pattern that matches every id (one gate for the whole run)."""
+
+
+def check_shard(pattern: str, what: str = "shard") -> str:
+    """Return ``pattern`` if it names a shard of ids: ``*`` (every id), ``PREFIX*`` (the ids that
+    start with PREFIX, e.g. ``siteA-*``) or one id (e.g. ``siteA-sim-0``).
+
+    PREFIX and the id take the characters of :func:`check_id`; any other ``*``, ``$`` or ``/``
+    is refused (Zenoh would read it as another wildcard)."""
+    if not isinstance(pattern, str):
+        raise TypeError(f"{what} must be a str, got {type(pattern).__name__}")
+    if pattern == SHARD_ALL:
+        return pattern
+    body = pattern[:-1] if pattern.endswith("*") else pattern
+    if not _ID_RE.match(body):
+        raise ValueError(
+            f"{what} {pattern!r} is not a shard: use '*' (all), a prefix followed by one '*' (e.g. 'siteA-*') "
+            "or one id, with characters from A-Z a-z 0-9 _ . - (no '/', '$', '?', '#', spaces or other '*')"
+        )
+    return pattern
+
+
+def shard_chunk(pattern: str) -> str:
+    """The key chunk that selects ``pattern``'s ids: ``*`` for all, ``PREFIX$*`` for a prefix
+    (Zenoh's sub-chunk wildcard: ``sim/siteA-$*/obs`` matches ``sim/siteA-sim-0/obs`` only), the id itself."""
+    check_shard(pattern)
+    if pattern == SHARD_ALL:
+        return "*"
+    return f"{pattern[:-1]}$*" if pattern.endswith("*") else pattern
+
+
+def in_shard(pattern: str, ident: str) -> bool:
+    """Whether ``ident`` belongs to the shard ``pattern`` (what :func:`shard_chunk` selects)."""
+    if pattern == SHARD_ALL:
+        return True
+    return ident.startswith(pattern[:-1]) if pattern.endswith("*") else ident == pattern
 
 
 @dataclass(frozen=True)
@@ -216,6 +259,51 @@ class Keys:
         if not 0 <= index < len(parts):
             raise ValueError(f"{key!r} has no chunk {index} after {prefix}")
         return parts[index]
+
+
+@dataclass(frozen=True)
+class ShardKeys:
+    """The subscriptions of a gate that serves a shard of the run's workers and stations
+    (``--workers`` / ``--stations`` patterns of :func:`check_shard`; ``*`` = all, which is
+    what the matching ``*_all`` key of :class:`Keys` subscribes)."""
+
+    keys: Keys
+    workers: str = SHARD_ALL
+    """Pattern of the worker ids served."""
+    stations: str = SHARD_ALL
+    """Pattern of the station ids arbitrated."""
+
+    def __post_init__(self) -> None:
+        check_shard(self.workers, "worker shard")
+        check_shard(self.stations, "station shard")
+
+    @property
+    def obs(self) -> str:
+        """The StepObs of the shard's workers."""
+        return f"{self.keys.root}/sim/{shard_chunk(self.workers)}/obs"
+
+    @property
+    def steps(self) -> str:
+        """The locally inferred Transitions of the shard's workers."""
+        return f"{self.keys.root}/sim/{shard_chunk(self.workers)}/steps"
+
+    @property
+    def station_input(self) -> str:
+        """The input keys of the shard's stations."""
+        return f"{self.keys.root}/station/{shard_chunk(self.stations)}/input"
+
+    @property
+    def station_status(self) -> str:
+        """The status keys of the shard's stations."""
+        return f"{self.keys.root}/station/{shard_chunk(self.stations)}/status"
+
+    def has_worker(self, worker: str) -> bool:
+        """Whether ``worker`` is one of the shard's (liveliness tokens are filtered with it)."""
+        return in_shard(self.workers, worker)
+
+    def has_station(self, station: str) -> bool:
+        """Whether ``station`` is one of the shard's."""
+        return in_shard(self.stations, station)
 
 
 def _role(role: str) -> str:

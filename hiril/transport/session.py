@@ -167,13 +167,20 @@ def session_config(endpoint: str, mode: str = "client", listen: str = "") -> zen
     raise ValueError(f"--zenoh-mode must be one of {', '.join(MODES)}, got {mode!r}")
 
 
-def router_config(listen: list[str] | str) -> zenoh.Config:
-    """Router-mode config listening on ``listen`` (one endpoint or several)."""
+def router_config(listen: list[str] | str, connect: list[str] | tuple[str, ...] = ()) -> zenoh.Config:
+    """Router-mode config listening on ``listen`` (one endpoint or several) and linked to the
+    routers at ``connect`` (router-to-router links: one router per site, the sites' routers linked,
+    docs/capacity.md). Zenoh opens those links in the background and keeps trying while the other
+    router is down or gone, so the routers may start in any order."""
     endpoints = [listen] if isinstance(listen, str) else list(listen)
     if not endpoints:
         raise ValueError("router_config needs at least one listen endpoint, e.g. 'tcp/127.0.0.1:7447'")
+    if isinstance(connect, str):
+        raise TypeError("router_config's connect is a list of endpoints, e.g. ['tcp/10.0.0.2:7447']")
     cfg = _base_config("router")
     cfg.insert_json5("listen/endpoints", json.dumps([check_endpoint(e) for e in endpoints]))
+    if connect:
+        cfg.insert_json5("connect/endpoints", json.dumps([check_endpoint(e) for e in connect]))
     return cfg
 
 

@@ -35,6 +35,7 @@ from hiril.env.training_view import ViewConfig
 from hiril.gate.intervention import InterventionConfig
 from hiril.learner.service import LearnerConfig
 from hiril.metrics import EpisodeMetrics, summarize
+from hiril.router import RouterArgs, check_link
 from hiril.sim.worker import SimConfig
 from hiril.train.config import TrainConfig, check_demos
 from hiril.train.rundir import RunDir, jsonable
@@ -107,6 +108,10 @@ class UpConfig:
     insecure: bool = False
     """Allow --listen on an address other machines can reach with no TLS and credentials (anyone who
     reaches it can join the run as a station and drive a car)."""
+    connect: Annotated[tuple[str, ...], tyro.conf.UseAppendAction] = RouterArgs.connect
+    """The embedded router also links to this other router, PROTO/HOST:PORT (hiril.router's --connect;
+    repeat it for several): what connects to that router (e.g. another site's consoles and stations, with
+    --zenoh naming it) joins this stack's run (docs/capacity.md). Another machine needs TLS or --insecure."""
     zenoh_mode: str = "peer"
     """Children's session mode: peer (they also link to each other on loopback, so the step loop
     skips the router) or client (everything through the router)."""
@@ -128,6 +133,8 @@ class UpConfig:
 
     def __post_init__(self) -> None:
         check_exposure(check_endpoint(self.listen), self.insecure)
+        for e in self.connect:
+            check_link(e, self.insecure, (self.listen,))
         if self.zenoh_mode not in MODES:
             raise ValueError(f"--zenoh-mode must be one of {', '.join(MODES)}, got {self.zenoh_mode!r}")
         Keys(self.run)
@@ -199,7 +206,7 @@ def main(argv: list[str] | None = None) -> int:
     logs = cfg.run_dir / "logs"
     logs.mkdir(parents=True, exist_ok=True)
     try:
-        router = zenoh.open(router_config(cfg.listen))
+        router = zenoh.open(router_config(cfg.listen, list(cfg.connect)))
     except zenoh.ZError as exc:
         log.error("cannot listen on %s: %s (port in use? pass --listen tcp/127.0.0.1:PORT)", cfg.listen, exc)
         return 2
