@@ -29,6 +29,10 @@ part's own time, nested parts excluded), as CPU ms per update:
 grad norm, mean IS weight, actor loss) to ``--ab-out``; with ``--ab-ref FILE`` it compares
 them to a file written by another code path (e.g. an older commit) and reports the largest
 relative difference per column.
+``--device cuda`` (cuda:N, mps) runs the agents there (AgentConfig.device, as hiril.learner
+--device does): the replay stays in NumPy and each batch is moved over, as in training. Every
+update ends by reading its td errors back to the CPU, so the wall figures (and updates/s) are
+complete; the CPU and part figures then time the host's side only (kernels run asynchronously).
 Ends with ONE JSON line; also writes it to --out.
 """
 
@@ -49,7 +53,7 @@ import torch
 import tyro
 
 import hiril.agents.base as base
-from hiril.agents.base import BaseAgent
+from hiril.agents.base import AgentConfig, BaseAgent, require_device
 from hiril.agents.hiril import HiRILAgent, HiRILConfig
 from hiril.agents.td3 import TD3Agent, TD3Config
 from hiril.replay.buffer import ReplayBuffer, ReplayConfig, Transition
@@ -70,6 +74,8 @@ class BenchConfig:
     steps_per_block: int = 20
     """Updates per block (even: half of them include the delayed actor update)."""
     seed: int = 0
+    device: str = AgentConfig.device
+    """Torch device of the agents: cpu, cuda, cuda:N or mps (refused at once where this machine lacks it)."""
     parts: bool = True
     """Also the part-by-part blocks (--no-parts: headline only, e.g. for a code version without the
     agent's phase methods, run with PYTHONPATH pointing at it)."""
@@ -104,8 +110,8 @@ def filled_replay(obs_dim: int, act_dim: int, n: int, seed: int) -> ReplayBuffer
 
 def make_agents(cfg: BenchConfig) -> dict[str, BaseAgent]:
     shape = (cfg.obs_dim,)
-    return {"hiril": HiRILAgent(shape, cfg.act_dim, HiRILConfig(seed=cfg.seed)),
-            "td3": TD3Agent(shape, cfg.act_dim, TD3Config(seed=cfg.seed))}
+    return {"hiril": HiRILAgent(shape, cfg.act_dim, HiRILConfig(seed=cfg.seed, device=cfg.device)),
+            "td3": TD3Agent(shape, cfg.act_dim, TD3Config(seed=cfg.seed, device=cfg.device))}
 
 
 class PartTimer:
@@ -204,7 +210,8 @@ def ab_run(cfg: BenchConfig) -> dict[str, Any]:
                                s.actor_loss or 0.0])
     cfg.ab_out.parent.mkdir(parents=True, exist_ok=True)
     cfg.ab_out.write_text(json.dumps({"columns": AB_COLUMNS, "rows": rows}) + "\n")
-    result: dict[str, Any] = {"ab_steps": cfg.ab_steps, "seed": cfg.seed, "threads": cfg.threads}
+    result: dict[str, Any] = {"ab_steps": cfg.ab_steps, "seed": cfg.seed, "threads": cfg.threads,
+                              "device": cfg.device}
     if cfg.ab_ref is not None:
         ref = json.loads(cfg.ab_ref.read_text())["rows"]
         for name, r in rows.items():
@@ -221,6 +228,10 @@ def ab_run(cfg: BenchConfig) -> dict[str, Any]:
 
 
 def main(cfg: BenchConfig) -> dict[str, Any]:
+    try:
+        require_device(cfg.device)
+    except ValueError as e:
+        raise SystemExit(f"bench/update.py: {e}") from None
     torch.set_num_threads(cfg.threads)
     if cfg.ab_steps > 0:
         result = ab_run(cfg)
@@ -229,7 +240,8 @@ def main(cfg: BenchConfig) -> dict[str, Any]:
         agents = make_agents(cfg)
         replays = {k: filled_replay(cfg.obs_dim, cfg.act_dim, ReplayConfig().capacity, cfg.seed) for k in agents}
         res = time_agents(cfg, agents, replays)
-        print(f"load average (1 min) at start: {load:.2f} on {os.cpu_count()} CPUs, {cfg.threads} torch threads")
+        print(f"load average (1 min) at start: {load:.2f} on {os.cpu_count()} CPUs, {cfg.threads} torch threads, "
+              f"device {cfg.device}")
         for name, r in res.items():
             print(f"{name:6s} update {r['wall_ms']:7.3f} ms wall, {r['cpu_ms']:7.3f} ms CPU (median of {cfg.blocks} "
                   f"blocks of {cfg.steps_per_block}); parts, CPU ms per update:")
@@ -240,7 +252,10 @@ def main(cfg: BenchConfig) -> dict[str, Any]:
                   "update_cost_ratio_cpu": round(h["cpu_ms"] / t["cpu_ms"], 3),
                   "hiril_parts_cpu_ms": {k: round(v, 3) for k, v in h["parts_cpu_ms"].items()},
                   "td3_parts_cpu_ms": {k: round(v, 3) for k, v in t["parts_cpu_ms"].items()},
-                  "load_avg_1min": round(load, 2), "threads": cfg.threads, "batch": HiRILConfig().batch_size}
+                  "hiril_updates_per_s": round(1e3 / h["wall_ms"], 1),
+                  "td3_updates_per_s": round(1e3 / t["wall_ms"], 1),
+                  "load_avg_1min": round(load, 2), "threads": cfg.threads, "device": cfg.device,
+                  "batch": HiRILConfig().batch_size}
     line = json.dumps(result)
     cfg.out.parent.mkdir(parents=True, exist_ok=True)
     cfg.out.write_text(line + "\n")

@@ -32,8 +32,10 @@ def make_agent(name: str, obs_shape: tuple[int, ...], act_dim: int, config: Agen
     return AGENTS[name](obs_shape, act_dim, cfg)
 
 
-def config_from_state(state: dict[str, Any]) -> AgentConfig:
-    """Rebuild the config saved in ``BaseAgent.state_dict()`` (plain values; lists -> tuples)."""
+def config_from_state(state: dict[str, Any], device: str = AgentConfig.device) -> AgentConfig:
+    """Rebuild the config saved in ``BaseAgent.state_dict()`` (plain values; lists -> tuples), on
+    ``device``: where the agent runs is the caller's choice, not the checkpoint's (a GPU run's
+    checkpoint is evaluated or resumed on a CPU machine; the saved ``device`` is only a record)."""
     name = state.get("name")
     if name not in CONFIGS:
         raise ValueError(f"checkpoint names agent {name!r}; expected one of {sorted(CONFIGS)}")
@@ -41,19 +43,21 @@ def config_from_state(state: dict[str, Any]) -> AgentConfig:
     saved = state["config"]
     kw: dict[str, Any] = {}
     for f in dataclasses.fields(cls):
-        if f.name not in saved:
-            continue  # a field added after the checkpoint was written keeps its default
+        if f.name not in saved or f.name == "device":
+            continue  # a field added since the checkpoint was written keeps its default; the device is given
         v = saved[f.name]
         if isinstance(v, dict):
             v = BIQNConfig(**{k: tuple(x) if isinstance(x, list) else x for k, x in v.items()})
         elif isinstance(v, list):
             v = tuple(v)
         kw[f.name] = v
-    return cls(**kw)
+    return cls(**kw, device=device)
 
 
-def agent_from_state(state: dict[str, Any], obs_shape: tuple[int, ...], act_dim: int) -> BaseAgent:
-    """A ready agent from a ``state_dict()``: same config, weights, optimizers, counters, RNG."""
-    agent = make_agent(state["name"], obs_shape, act_dim, config_from_state(state))
+def agent_from_state(state: dict[str, Any], obs_shape: tuple[int, ...], act_dim: int,
+                     device: str = AgentConfig.device) -> BaseAgent:
+    """A ready agent on ``device`` from a ``state_dict()``: same config, weights, optimizers, counters, RNG
+    (the torch generators' only from a state of the same device type: BaseAgent.load_state_dict)."""
+    agent = make_agent(state["name"], obs_shape, act_dim, config_from_state(state, device))
     agent.load_state_dict(state)
     return agent

@@ -9,6 +9,8 @@ Subclasses (one per file) supply the critic: ``_build_critic``, ``_critic_step``
 from __future__ import annotations
 
 import copy
+import logging
+import re
 from dataclasses import asdict, dataclass
 from enum import Enum
 from typing import Any, ClassVar
@@ -24,7 +26,45 @@ from hiril.nets.losses import hiril_actor_loss
 from hiril.replay.buffer import ReplayBatch, ReplayBuffer
 from hiril.replay.priorities import td_priority
 
-__all__ = ["AgentConfig", "UpdateStats", "Agent", "BaseAgent", "CriticStep", "soft_update"]
+__all__ = ["AgentConfig", "UpdateStats", "Agent", "BaseAgent", "CriticStep", "DeviceError", "check_device_name",
+           "require_device", "soft_update"]
+
+log = logging.getLogger(__name__)
+
+_DEVICE = re.compile(r"cpu|mps|cuda(:\d+)?")
+
+
+class DeviceError(ValueError):
+    """A torch device this process cannot use (no CUDA, no such GPU, no MPS); the message says what to pass."""
+
+
+def check_device_name(device: str) -> str:
+    """``device`` if it names a torch device the agents support: cpu, cuda, cuda:N or mps (the form only;
+    whether this machine has it is :func:`require_device`'s question). ValueError otherwise."""
+    if not isinstance(device, str) or not _DEVICE.fullmatch(device):
+        raise ValueError(f"--device must be cpu, cuda, cuda:N (N the GPU's index) or mps, got {device!r}")
+    return device
+
+
+def require_device(device: str) -> torch.device:
+    """The torch device ``device`` names, checked to exist in this process: DeviceError, saying what
+    to pass instead, for CUDA on a CPU build of torch or without a visible GPU, a GPU index past the
+    last one, or MPS where it is not available. Entry points call it at start-up, before anything
+    is trained or written; every agent calls it when built."""
+    dev = torch.device(check_device_name(device))
+    if dev.type == "cuda":
+        if not torch.cuda.is_available():
+            why = ("this torch is a CPU build" if torch.version.cuda is None
+                   else f"this torch is built for CUDA {torch.version.cuda} but sees no GPU")
+            raise DeviceError(f"--device {device}: torch.cuda.is_available() is False ({why}); use --device cpu")
+        n = torch.cuda.device_count()
+        if dev.index is not None and dev.index >= n:
+            raise DeviceError(f"--device {device}: this machine has {n} CUDA device(s), cuda:0 to cuda:{n - 1}; "
+                              "use one of them, or --device cuda (the current one)")
+    elif dev.type == "mps" and not torch.backends.mps.is_available():
+        raise DeviceError(f"--device {device}: torch.backends.mps.is_available() is False (MPS needs Apple "
+                          "silicon and a macOS build of torch); use --device cpu")
+    return dev
 
 
 @dataclass(frozen=True)
@@ -62,7 +102,11 @@ class AgentConfig:
     seed: int = 0
     """Seed of every generator the agent owns (nets init, noise, replay sampling, tau/theta)."""
     device: str = "cpu"
-    """Torch device of the networks."""
+    """Torch device of the networks, their optimizers and the update: cpu, cuda, cuda:N or mps. Replay
+    batches are moved to it once per update, td errors come back to the CPU for the priorities, and
+    :meth:`BaseAgent.state_dict` / :meth:`BaseAgent.policy_state` hold CPU tensors, so a checkpoint or
+    a weights blob of a GPU learner loads on a CPU machine. Acting on another device than cpu takes
+    the torch path (the NumPy mirror, ``fast_inference``, is CPU only)."""
     fast_inference: bool = True
     """Act (and score DU) on batches of up to hiril.nets.fast.MAX_ROWS flat observations with the
     NumPy mirror of the nets (hiril.nets.fast: same formulas, about half the time per gate step);
@@ -90,6 +134,7 @@ class AgentConfig:
             raise ValueError(f"max_grad_norm must be > 0 or None, got {self.max_grad_norm}")
         if not self.hidden or any((not isinstance(h, int)) or h < 1 for h in self.hidden):
             raise ValueError(f"hidden must be positive ints, e.g. (256, 128, 64), got {self.hidden!r}")
+        check_device_name(self.device)
 
 
 @dataclass
@@ -132,6 +177,18 @@ def _plain(x: Any) -> Any:
     return x
 
 
+def _cpu(x: Any) -> Any:
+    """Every tensor in ``x`` (nested dicts, lists, tuples) on the CPU; a CPU tensor is itself, not a copy.
+    Checkpoints and weights blobs hold CPU tensors so that they load on any machine."""
+    if isinstance(x, Tensor):
+        return x.cpu()
+    if isinstance(x, dict):
+        return {k: _cpu(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return type(x)(_cpu(v) for v in x)
+    return x
+
+
 def _grad_step(opt: torch.optim.Optimizer, loss: Tensor, params: list[Tensor], max_norm: float | None) -> float:
     """Backward, the total gradient norm (reported), clipping when ``max_norm`` is set, optimizer step.
 
@@ -162,7 +219,7 @@ class BaseAgent:
         self.obs_shape = tuple(int(d) for d in obs_shape)
         self.act_dim = act_dim
         self.config = config
-        self.device = torch.device(config.device)
+        self.device = require_device(config.device)
         seeds = np.random.SeedSequence(config.seed).generate_state(5)
         init_gen = torch.Generator().manual_seed(int(seeds[0]))
         self.rng_act = np.random.default_rng(int(seeds[1]))  # exploration noise
@@ -278,6 +335,8 @@ class BaseAgent:
 
     # ------------------------------------------------------------ learning
     def _batch_tensors(self, batch: ReplayBatch) -> dict[str, Tensor]:
+        """The batch's NumPy arrays as tensors on the agent's device (one copy per field and update
+        on a GPU; on the CPU they share the arrays' memory); floats as float32, bools kept."""
         out = {}
         for k, v in batch._asdict().items():
             if k == "indices":
@@ -367,9 +426,11 @@ class BaseAgent:
     def state_dict(self) -> dict[str, Any]:
         """Nets, optimizers, counters and RNG states: resuming continues identically (deep copy).
 
-        Only tensors and plain Python values: safe for torch.save / torch.load(weights_only=True).
+        Only CPU tensors and plain Python values: safe for torch.save / torch.load(weights_only=True), and
+        a GPU learner's checkpoint loads on a CPU machine. The torch generators' states are those of the
+        agent's device type (recorded as ``rng.device``; see :meth:`load_state_dict`).
         """
-        return copy.deepcopy({
+        return copy.deepcopy(_cpu({
             "name": self.name,
             "config": _plain(asdict(self.config)),
             "actor": self.actor.state_dict(),
@@ -385,10 +446,15 @@ class BaseAgent:
                 "gen_act": self.gen_act.get_state(),
                 "gen_learn": self.gen_learn.get_state(),
                 "fast": self.rng_fast.bit_generator.state,
+                "device": self.device.type,
             },
-        })
+        }))
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`state_dict` onto this agent's device, whichever device wrote it. Training
+        then goes on bit-identically on the same device type; from another one (a GPU run resumed on
+        a CPU), the torch generators (taus, weight samples, target noise) cannot take the other
+        device's state and keep this agent's seeding (a warning says so)."""
         self._check_name(state)
         self.actor.load_state_dict(state["actor"])
         self.critic.load_state_dict(state["critic"])
@@ -400,17 +466,24 @@ class BaseAgent:
         self.n_updates = int(state["counters"]["n_updates"])
         self.rng_act.bit_generator.state = state["rng"]["act"]
         self.rng_learn.bit_generator.state = state["rng"]["learn"]
-        self.gen_act.set_state(state["rng"]["gen_act"])
-        self.gen_learn.set_state(state["rng"]["gen_learn"])
+        saved_device = state["rng"].get("device", "cpu")  # checkpoints from before --device: CPU ones
+        if saved_device == self.device.type:
+            self.gen_act.set_state(state["rng"]["gen_act"])
+            self.gen_learn.set_state(state["rng"]["gen_learn"])
+        else:
+            log.warning("agent state from a %s agent loaded on %s: its torch generators' states are for the other "
+                        "device, so the taus, weight samples and target noise go on from this agent's seed",
+                        saved_device, self.device.type)
         if "fast" in state["rng"]:  # checkpoints from before the NumPy path lack it
             self.rng_fast.bit_generator.state = state["rng"]["fast"]
 
     def policy_state(self) -> dict[str, Any]:
-        """What an actor-side process needs to act and score risk: actor (+ critic) weights, env_steps."""
+        """What an actor-side process needs to act and score risk: actor (+ critic) weights, env_steps.
+        CPU tensors whatever the agent's device: the gates and local workers act on the CPU."""
         d: dict[str, Any] = {"name": self.name, "actor": self.actor.state_dict(), "env_steps": self.env_steps}
         if self.critic_in_policy:
             d["critic"] = self.critic.state_dict()
-        return copy.deepcopy(d)
+        return copy.deepcopy(_cpu(d))
 
     def load_policy_state(self, state: dict[str, Any]) -> None:
         """Apply a :meth:`policy_state` from the learner (acting side)."""

@@ -5,6 +5,12 @@ HiRILConfig, IARLConfig, DistributionalConfig or AgentConfig, never a copy), so
 ``hiril.train``, ``hiril.gate``, ``hiril.learner`` and ``hiril.up`` build the same agent
 for the same options. ``AgentOptions.agent_config(algo, seed)`` refuses an option that the
 chosen algorithm does not have (``--bc-weight 5 --algo hula``) instead of ignoring it.
+
+``LearnConfig`` is the learning side's: when the agent learns (``--learning-starts``, ``--utd``) and
+where (``--device``). Only the processes that update the agent nest it (hiril.train, hiril.learner,
+and hiril.up, which hands it to the learner alone), so the gate and the local-inference workers,
+which act on the CPU with the NumPy mirror, never see a device option: they build their agents
+with AgentConfig's ``cpu`` and load the learner's CPU-tensor weights whatever device made them.
 """
 
 from __future__ import annotations
@@ -16,7 +22,7 @@ from typing import Annotated, Any, Literal
 import tyro
 
 from hiril.agents import CONFIGS
-from hiril.agents.base import AgentConfig
+from hiril.agents.base import AgentConfig, check_device_name
 from hiril.agents.distributional import DistributionalConfig
 from hiril.agents.hiril import HiRILConfig
 
@@ -56,9 +62,10 @@ class AgentOptions:
     expl_decay_steps: int = AgentConfig.expl_decay_steps
     """All: env steps over which the Eq. (21) exploration std decays from 1 to 0.05 (Table A1 ends)."""
 
-    def agent_config(self, algo: str, seed: int) -> AgentConfig:
-        """The config of agent ``algo`` with these options and ``seed``; ValueError for an option
-        set away from its default that ``algo`` does not have."""
+    def agent_config(self, algo: str, seed: int, device: str = AgentConfig.device) -> AgentConfig:
+        """The config of agent ``algo`` with these options, ``seed`` and torch ``device`` (the learning
+        side's ``LearnConfig.device``; acting processes keep the cpu default); ValueError for an
+        option set away from its default that ``algo`` does not have."""
         if algo not in CONFIGS:
             raise ValueError(f"algo must be one of {sorted(CONFIGS)}, got {algo!r}")
         cls = CONFIGS[algo]
@@ -74,7 +81,7 @@ class AgentOptions:
         biqn = {k: given[k] for k in _BIQN if k in given}
         if biqn:
             kw["biqn"] = dataclasses.replace(cls().biqn, **biqn)  # type: ignore[attr-defined]
-        return cls(**kw, seed=seed)
+        return cls(**kw, seed=seed, device=device)
 
 
 def applies_to(option: str) -> tuple[str, ...]:
@@ -85,7 +92,8 @@ def applies_to(option: str) -> tuple[str, ...]:
 
 @dataclass(frozen=True)
 class LearnConfig:
-    """When the agent learns: the same schedule in the embedded trainer and the learner service."""
+    """When and where the agent learns: the same schedule and device option in the embedded trainer and
+    the learner service (the acting processes do not nest it: see the module docstring)."""
 
     learning_starts: int = 256
     """Env steps (transitions) collected before the first update."""
@@ -93,9 +101,16 @@ class LearnConfig:
     """Update-to-data ratio (--utd): gradient updates per env step after learning_starts (Algorithm 1: 1).
     A fraction accumulates (0.5 = one update every second step). The distributed learner keeps it
     with --utd-slack (hiril.learner)."""
+    device: str = AgentConfig.device
+    """Torch device of the learning agent's networks and updates: cpu, cuda, cuda:N or mps. Replay stays
+    in NumPy on the CPU (each batch is moved over once per update); checkpoints and the weights sent
+    to the gates are CPU tensors. A device this machine lacks is refused at start-up, before
+    anything is trained (hiril.agents.base.require_device). In hiril.train the agent also acts on
+    it (the torch path: no NumPy mirror off the CPU)."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.learning_starts, int) or self.learning_starts < 0:
             raise ValueError(f"learning_starts must be an int >= 0, got {self.learning_starts!r}")
         if not 0 <= self.updates_per_step < float("inf"):
             raise ValueError(f"updates_per_step (the update-to-data ratio) must be >= 0, got {self.updates_per_step}")
+        check_device_name(self.device)

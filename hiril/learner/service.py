@@ -11,6 +11,10 @@ publishes a new weights version every ``publish_every`` updates, fills one
 writes the finished episodes to ``episodes.jsonl``: the embedded trainer's definitions;
 with their TensorBoard scalars in ``tb/`` as hiril.train writes them (--no-tensorboard: none).
 
+``--device cuda`` (or cuda:N, mps) runs the updates on that torch device: the replay stays in
+NumPy on the CPU (a batch is moved over once per update) and the weights it publishes are CPU
+tensors, so the gates, on the CPU, use them as a CPU learner's.
+
 Restart with the same ``--run-dir``: the checkpoint (agent, replay with priorities,
 counters, open episodes, log offset) is loaded and every log record after that offset is
 added to replay again, so no delivered transition is lost.
@@ -30,6 +34,7 @@ import numpy as np
 import tyro
 
 from hiril.agents import AgentConfig
+from hiril.agents.base import DeviceError, require_device
 from hiril.agents.options import AgentOptions, Algo, LearnConfig
 from hiril.env.drive_env import EnvConfig
 from hiril.env.observation import check_slots
@@ -72,7 +77,8 @@ class LearnerConfig(ServiceConfig):
     agent: Annotated[AgentOptions, tyro.conf.OmitArgPrefixes] = field(default_factory=AgentOptions)
     """Agent options (hiril.agents.options, as hiril.train and hiril.gate nest them)."""
     learn: Annotated[LearnConfig, tyro.conf.OmitArgPrefixes] = field(default_factory=LearnConfig)
-    """First update and update-to-data ratio (hiril.agents.options.LearnConfig, as hiril.train's)."""
+    """First update, update-to-data ratio and the torch --device of the updates
+    (hiril.agents.options.LearnConfig, as hiril.train's; the gates stay on the CPU)."""
     utd_slack: float | None = 128.0
     """Rate limiter of the update-to-data ratio: when the transitions received run ahead of the
     updates (at --updates-per-step) by more than this many, the learner tells the gate to hold
@@ -141,7 +147,8 @@ class LearnerConfig(ServiceConfig):
         self.agent_config()
 
     def agent_config(self) -> AgentConfig:
-        return self.agent.agent_config(self.algo, self.seed)
+        """The learning agent's config: --algo, --seed, the agent options and --device."""
+        return self.agent.agent_config(self.algo, self.seed, self.learn.device)
 
     def run_config(self) -> dict[str, Any]:
         """config.json of a run this learner starts: hiril.train's fields (so hiril.evaluate and
@@ -427,6 +434,11 @@ def main(argv: list[str] | None = None) -> int:
         except TensorBoardError as e:
             print(f"hiril.learner: {e}", file=sys.stderr)
             return 2
+    try:  # before connecting: a device this machine lacks is one line and exit 2, as a bad option is
+        require_device(cfg.learn.device)
+    except DeviceError as e:
+        print(f"hiril.learner: {e}", file=sys.stderr)
+        return 2
     node = connect(cfg, "learner", cfg.learner_id)
     service = None
     try:

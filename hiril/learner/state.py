@@ -183,10 +183,11 @@ class LearnerState:
     def _load(self, path: Path) -> int:
         from hiril.agents import agent_from_state
 
-        state = torch.load(path, weights_only=False)
+        state = torch.load(path, weights_only=False, map_location="cpu")
         if state["agent"] is not None:
             shape = tuple(state["obs_shape"])
-            self.agent = agent_from_state(state["agent"], shape, 2)
+            # The checkpoint's agent config, on this learner's --device (a GPU run goes on on a CPU and back).
+            self.agent = agent_from_state(state["agent"], shape, 2, self.agent_config.device)
             self.replay = ReplayBuffer(shape, 2, self.replay_config)
             self.replay.load_state_dict(state["replay"])
         c = state["counters"]

@@ -59,7 +59,8 @@ class TrainConfig:
     view: Annotated[ViewConfig, tyro.conf.OmitArgPrefixes] = field(default_factory=ViewConfig)
     """What the agent sees while it trains: sensing range, observation noise (hiril.env.training_view)."""
     learn: Annotated[LearnConfig, tyro.conf.OmitArgPrefixes] = field(default_factory=LearnConfig)
-    """When the agent learns: first update, update-to-data ratio (hiril.learner nests the same)."""
+    """When and where the agent learns: first update, update-to-data ratio, torch --device (hiril.learner
+    nests the same)."""
     checkpoint_every: int = 50
     """Write a checkpoint every this many episodes (and always at the end)."""
     eval_every: int = 25
@@ -123,8 +124,8 @@ class TrainConfig:
         self.agent_config()  # validates algo and refuses options the algorithm does not have
 
     def agent_config(self) -> AgentConfig:
-        """The agent's config: this run's algorithm, seed and agent options."""
-        return self.agent.agent_config(self.algo, self.seed)
+        """The agent's config: this run's algorithm, seed, agent options and --device."""
+        return self.agent.agent_config(self.algo, self.seed, self.learn.device)
 
 
 def check_demos(demos: str | None, algo: str) -> None:

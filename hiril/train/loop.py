@@ -25,6 +25,7 @@ import numpy as np
 import torch
 
 from hiril.agents import BaseAgent, make_agent
+from hiril.agents.base import DeviceError, require_device
 from hiril.env.training_view import TrainingView, episode_seed
 from hiril.gate.decision import Gate
 from hiril.gate.intervention import EpisodeInterventions
@@ -48,6 +49,7 @@ class Trainer:
         from hiril.operators.models import DangerMonitor, make_operator
 
         self.config = c = config
+        require_device(c.learn.device)  # --device: refused before the env starts and anything is written
         if c.tensorboard:  # before anything is written: a missing package leaves no half-made run directory
             from hiril.train.tensorboard import require_tensorboard
 
@@ -270,12 +272,14 @@ class Trainer:
         return self.translog.offset
 
     #: Options that may change when a run is resumed; everything else must match config.json.
+    #: (learn.device: where the updates run; a GPU run may go on on a CPU and back.)
     RESUMABLE = ("episodes", "max_steps", "eval_every", "eval_episodes", "resume", "run_dir", "runs_root", "progress",
-                 "checkpoint_every", "threads", "tensorboard")
+                 "checkpoint_every", "threads", "tensorboard", "learn.device")
 
     def _check_resume_config(self, saved: dict[str, Any]) -> None:
         run, now = jsonable(config_from_json(saved)), jsonable(self.config)
-        diff = [(k, a, b) for k, a, b in config_diff(run, now) if k.split(".")[0] not in self.RESUMABLE]
+        diff = [(k, a, b) for k, a, b in config_diff(run, now)
+                if k not in self.RESUMABLE and k.split(".")[0] not in self.RESUMABLE]
         if diff:
             raise ValueError(f"--resume {self.config.resume}: options differ from the run's config.json: "
                              + ", ".join(f"{k} (run: {a!r}, now: {b!r})" for k, a, b in diff)
@@ -288,8 +292,9 @@ class Trainer:
     def _load(self, path: Path) -> None:
         if not path.exists():
             raise FileNotFoundError(f"no checkpoint at {path}; --resume needs a run directory with checkpoints/last.pt")
-        state = torch.load(path, weights_only=False)
-        diff = config_diff(state["agent"].get("config") or {}, jsonable(self.agent.config))
+        state = torch.load(path, weights_only=False, map_location="cpu")
+        diff = [d for d in config_diff(state["agent"].get("config") or {}, jsonable(self.agent.config))
+                if d[0] != "device"]  # where it ran is no setting of the method (--device may change)
         if diff:
             # The options match config.json (checked above), so these are library defaults that
             # changed since the run was made (docs/changelog.md). A resumed run goes
@@ -299,7 +304,8 @@ class Trainer:
                         ", ".join(f"{k}: run {a!r}, default now {b!r}" for k, a, b in diff))
             from hiril.agents import agent_from_state
 
-            self.agent = agent_from_state(state["agent"], self.agent.obs_shape, self.agent.act_dim)
+            self.agent = agent_from_state(state["agent"], self.agent.obs_shape, self.agent.act_dim,
+                                          self.config.learn.device)
             self.gate = Gate(self.agent, self.config.intervention, has_operator=self.operator is not None,
                              seed=self.config.seed)
         else:
@@ -367,7 +373,7 @@ def main(argv: list[str] | None = None) -> None:
 
     try:
         trainer = Trainer(config)
-    except (TensorBoardError, DemosError) as e:  # one line and exit 2, as for a bad option
+    except (TensorBoardError, DemosError, DeviceError) as e:  # one line and exit 2, as for a bad option
         print(f"hiril.train: {e}", file=sys.stderr)
         raise SystemExit(2) from None
     try:

@@ -25,14 +25,17 @@ log = logging.getLogger(__name__)
 
 
 def encode_policy(state: dict[str, Any]) -> bytes:
-    """Blob bytes of a policy state (tensors + plain values; loadable with weights_only=True)."""
+    """Blob bytes of a policy state (tensors + plain values; loadable with weights_only=True).
+    ``BaseAgent.policy_state`` gives CPU tensors whatever the learner's --device, so the blob is
+    the same a CPU learner would send."""
     buf = io.BytesIO()
     torch.save(state, buf)
     return buf.getvalue()
 
 
 def decode_policy(blob: bytes) -> dict[str, Any]:
-    return torch.load(io.BytesIO(blob), weights_only=True)
+    """The policy state of a blob, its tensors on the CPU (where gates and local workers act)."""
+    return torch.load(io.BytesIO(blob), weights_only=True, map_location="cpu")
 
 
 def sha256(blob: bytes) -> str:
