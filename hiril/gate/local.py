@@ -151,6 +151,6 @@ class LocalInference:
         self.node.publish(self.keys.tau, TauState(
             sender=self.node.ident, tau=float(th.tau), log_tau=float(th.log_tau), steps=int(th.steps),
             hold=hold, workers={b.worker: [b.episode, b.counted, b.relayed] for b in self.books.values() if b.local},
-            spec=self._spec(), weight_version=self.weight_version,
+            spec=self._spec(), weight_version=self.weight_version, shard=self.cfg.workers,
             watch=sorted(w for w in self.desk.watched() if w in self.books and self.books[w].local),
             view_hz=self.cfg.intention_hz if self.planner is not None else 0.0, t_ns=time.time_ns()), block=False)

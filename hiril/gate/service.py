@@ -114,7 +114,6 @@ class GateService(LocalInference):
             log.warning("this gate serves the workers %r but arbitrates every station (--stations '*'): the run's "
                         "other gates do too, and a station two gates lease at once holds two workers; give each "
                         "gate its own stations (--stations 'siteA-*')", cfg.workers)
-        self._refused_local: set[str] = set()  # local workers a sharded gate has told about (logged once)
         self.alive: dict[str, set[str]] = {"sim": set(), "learner": set()}
         self.presence = node.watch_alive(None)  # every token: another shard's workers are skipped in _presence
         self.obs_q = node.subscribe(self.shard.obs, capacity=4096)
@@ -226,8 +225,7 @@ class GateService(LocalInference):
                                       f"{list(self.agent.obs_shape)}", self.keys.obs(w), w))
             return
         if msg.local:
-            if not self._refuse_local(w):
-                self._on_local_obs(msg, obs)
+            self._on_local_obs(msg, obs)
             return
         book = self.books.get(w)
         if book is None:
@@ -254,19 +252,6 @@ class GateService(LocalInference):
             assert f is not None
             if time.monotonic() - f.sent > 0.5:  # the command may have been lost: send it again
                 self._send(book, self._cmd(book, f))
-
-    def _refuse_local(self, w: str) -> bool:
-        """A sharded gate does not serve workers that infer locally: True (and an error, once per worker) then.
-        Every gate publishes its TauState on the one ``tau`` key, and a local worker takes its threshold
-        and acknowledgements from whichever gate's came last."""
-        if self.cfg.workers == SHARD_ALL:
-            return False
-        if w not in self._refused_local:
-            self._refused_local.add(w)
-            log.error("worker %s infers locally (--inference local), which a gate serving a shard (--workers %r) "
-                      "does not serve: run the shard's workers with --inference gate, or one gate for the run "
-                      "(--workers '*')", w, self.cfg.workers)
-        return True
 
     def _complete(self, book: WorkerBook, msg: StepObs, obs: np.ndarray) -> None:
         tr = make_transition(self.node.ident, book, msg)
@@ -309,7 +294,7 @@ class GateService(LocalInference):
         for item in items:
             if item.key.endswith("/steps"):  # a local worker's Transition (hiril.gate.local)
                 tr = self.steps_dec.decode(item.payload, key=item.key, expected_sender=self.keys.chunk(item.key, 1))
-                if not isinstance(tr, Rejected) and not self._refuse_local(tr.sender):
+                if not isinstance(tr, Rejected):
                     self._on_step(tr)
                 continue
             msg = self.obs_dec.decode(item.payload, key=item.key, expected_sender=self.keys.chunk(item.key, 1))

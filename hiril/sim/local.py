@@ -33,6 +33,7 @@ import numpy as np
 from hiril.gate.intervention import EpisodeInterventions, InterventionConfig, RiskThreshold
 from hiril.metrics import step_info
 from hiril.transport.codec import Decoder, Rejected, encode
+from hiril.transport.keys import in_shard
 from hiril.transport.messages import ActionCmd, TauState, Transition, WeightsMeta, obs_to_bytes
 from hiril.transport.session import Node
 
@@ -99,7 +100,7 @@ class LocalPolicy:
         fresh = False
         for item in self.tau_q.drain():
             msg = self.tau_dec.decode(item.payload, key=item.key)
-            if isinstance(msg, Rejected):
+            if isinstance(msg, Rejected) or not in_shard(msg.shard, self.worker):  # another site's gate
                 continue
             if self.gate is None:
                 self._build(msg.spec)

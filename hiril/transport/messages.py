@@ -403,6 +403,10 @@ class TauState(Message, tag="tau_state"):
     (InterventionConfig fields)."""
     weight_version: int = 0
     """The gate's weights version (informational)."""
+    shard: str = "*"
+    """The gate's ``--workers`` pattern (hiril.transport.keys.in_shard): a worker follows only the
+    TauState of the gate whose shard holds it, so that sharded gates (one per site) each serve their
+    own local workers on the one ``tau`` key."""
     watch: list[str] = []
     """Local workers a station shows now: each sends a ``view`` StepObs of a step the policy drove
     at most ``view_hz`` times a second, so that the gate can draw the console's Intention."""

@@ -5,7 +5,9 @@ then a real run on one router on 127.0.0.1: one learner, two gates (``gate-siteA
 ``siteA-*``, ``gate-siteB`` serving ``siteB-*``, each with its own --hold-dir), one sim worker
 and one simulated expert station per site. Each worker is commanded by its own gate only, each
 station is leased by its own gate only, each gate's Roster lists only its own, and the learner
-logs both workers' steps, each shipped by its worker's gate. Every wait is bounded.
+logs both workers' steps, each shipped by its worker's gate; with the workers' a_RL and DU at
+the gate and in each worker (``--inference gate | local``: a local worker follows the TauState
+of its own shard's gate). Every wait is bounded.
 """
 
 from __future__ import annotations
@@ -64,8 +66,8 @@ class ShardedStack(Stack):
     """router + learner (--no-train) + per site: a gate (--workers/--stations SITE-*), a sim worker
     SITE-sim-0 and an expert station SITE-op-0; plus a test client watching commands and rosters."""
 
-    def __init__(self, run_dir: Path) -> None:  # Stack's helpers (start, log_tails, close), its own set-up
-        self.time_limit_s, self.inference, self.mode = 6.0, "gate", "client"
+    def __init__(self, run_dir: Path, inference: str) -> None:  # Stack's helpers (start, log_tails, close)
+        self.time_limit_s, self.inference, self.mode = 6.0, inference, "client"
         self.endpoint = f"tcp/127.0.0.1:{free_port()}"
         self.run_dir = run_dir
         self.router = start_router(self.endpoint, timeout_s=30)
@@ -94,9 +96,9 @@ class ShardedStack(Stack):
             raise
 
 
-@pytest.fixture(scope="module")
-def sharded(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ShardedStack]:
-    with ShardedStack(tmp_path_factory.mktemp("shard") / "run") as s:
+@pytest.fixture(scope="module", params=["gate", "local"])  # the workers' --inference: each gate serves either
+def sharded(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Iterator[ShardedStack]:
+    with ShardedStack(tmp_path_factory.mktemp("shard") / "run", request.param) as s:
         yield s
 
 
@@ -121,7 +123,8 @@ def test_each_gate_serves_its_own_site_and_the_learner_logs_both(sharded: Sharde
                    "40 logged steps of each site's worker", poll_s=0.5)
     except AssertionError as exc:
         raise AssertionError(f"{exc}: logged {dict((w, len(v)) for w, v in per_worker(sharded).items())}") from None
-    # Each worker's commands came from its own gate only (both gates are alive and see every key).
+    # Each worker's commands came from its own gate only (both gates are alive and see every key;
+    # a local worker gets commands for its takeover requests only, and follows its own gate's TauState).
     cmds = sharded.watch.commands()
     senders = {w: {c.sender for _, cw, c in cmds if cw == w} for w in workers}
     assert senders == {f"{site}-sim-0": {f"gate-{site}"} for site in SITES}, senders
