@@ -89,13 +89,15 @@ _NUMPY_MAX = 8192  # elements of z up to which du_from_samples computes in NumPy
 def du_numpy(z: np.ndarray, mode: DUMode, sigma_z: float) -> np.ndarray:
     """du_from_samples on a float64 array [B, M, N] (same estimator, line for line)."""
     _, m, n = z.shape
-    row = z.mean(axis=2, keepdims=True)
+    # Means as sum / count: what ndarray.mean computes (add.reduce, then one division), bit for bit,
+    # without its Python-level wrapper (~5 us a call; this runs on every step of the gate).
+    row = z.sum(axis=2, keepdims=True) / n
     within = z - row
     aleatoric = np.square(within).sum(axis=(1, 2)) / (m * (n - 1)) + sigma_z
     if mode is DUMode.ALEATORIC:
         return aleatoric
-    col = z.mean(axis=1, keepdims=True)
-    grand = row.mean(axis=1, keepdims=True)
+    col = z.sum(axis=1, keepdims=True) / m
+    grand = row.sum(axis=1, keepdims=True) / m
     ss_a = n * np.square(row - grand).sum(axis=(1, 2))
     ss_e = np.square(within - col + grand).sum(axis=(1, 2))
     epistemic = (ss_a / (m - 1) - ss_e / ((m - 1) * (n - 1))) / n

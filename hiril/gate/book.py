@@ -81,6 +81,10 @@ class WorkerBook:
     """The worker infers locally (hiril.gate.local): the gate decides only its takeover requests."""
     relayed: int = -1  # local: the last step of this episode taken for shipping (its Transition)
     counted: int = -1  # local: the last step of this episode the budget rule has counted
+    early: tuple[StepObs, np.ndarray] | None = None
+    """local: a takeover request of step t + 1 that came before the Transition of the decided step
+    t (the request is sent express, the Transitions batched: it can overtake it), held until that
+    Transition is in; without it the request would wait for the worker's re-publish (--republish-s)."""
     takeovers: EpisodeInterventions = field(init=False)
 
     def __post_init__(self) -> None:
@@ -93,7 +97,7 @@ class WorkerBook:
     def start_episode(self, episode: int) -> None:
         """Expect step 0 of ``episode`` (after sending a reset)."""
         self.episode, self.state, self.delivered, self.relayed, self.counted = episode, "resetting", 0, -1, -1
-        self.obs_msg = self.obs = self.proposal = self.inflight = None
+        self.obs_msg = self.obs = self.proposal = self.inflight = self.early = None
         self.takeovers.reset()
         self.reset_sent = time.monotonic()
 

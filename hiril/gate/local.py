@@ -95,6 +95,10 @@ class LocalInference:
             if time.monotonic() - f.sent > 0.5:  # the decision may have been lost: send it again
                 self._send(book, self._cmd(book, f))
             return
+        f = book.inflight
+        if book.state == "inflight" and f is not None and msg.step == f.step + 1:
+            book.early = (msg, obs)  # it overtook the Transition of the step just decided: taken once that is in
+            return
         if book.state not in ("local", "resetting"):
             return
         book.take_obs(msg, obs)  # state "decide": _act arbitrates it as it does the gate's own proposals
@@ -131,6 +135,9 @@ class LocalInference:
         self.counts[tr.source] += 1
         if decided:
             book.inflight, book.state = None, "local"
+            early, book.early = book.early, None
+            if early is not None and early[0].episode == book.episode and early[0].step == tr.step + 1:
+                self._on_local_obs(*early)  # the next takeover request, which came first
         if tr.terminated or tr.truncated:
             self.desk.release(w)
             self.next_episode[w] = book.episode + 1

@@ -30,6 +30,7 @@ from typing import Annotated, Literal
 import tyro
 import zenoh
 
+from hiril.agents.base import DeviceError, require_device
 from hiril.agents.options import AgentOptions, Algo, LearnConfig
 from hiril.env.training_view import ViewConfig
 from hiril.gate.intervention import InterventionConfig
@@ -202,6 +203,11 @@ def episode_summary(run_dir: Path) -> dict[str, float]:
 def main(argv: list[str] | None = None) -> int:
     cfg = parse_cli(UpConfig, argv, __doc__)
     setup_logging(cfg.log_level)
+    try:  # the learner's --device, before the router and the children start (the learner would exit 2)
+        require_device(cfg.learn.device)
+    except DeviceError as e:
+        print(f"hiril.up: {e}", file=sys.stderr)
+        return 2
     stop = stop_on_signals()
     logs = cfg.run_dir / "logs"
     logs.mkdir(parents=True, exist_ok=True)

@@ -214,7 +214,7 @@ TINY = ["--algo", "td3", "--seed", "3", "--time-limit-s", "5", "--learning-start
 
 
 @no_cuda
-def test_unavailable_devices_stop_train_and_learner_at_start_up(tmp_path: Path) -> None:
+def test_unavailable_devices_stop_train_learner_and_up_at_start_up(tmp_path: Path) -> None:
     out = _run(["hiril.train", *TINY, "--device", "cuda", "--run-dir", str(tmp_path / "run")])
     assert out.returncode == 2, out.stderr[-2000:]
     assert "hiril.train: --device cuda: torch.cuda.is_available() is False" in out.stderr
@@ -225,6 +225,12 @@ def test_unavailable_devices_stop_train_and_learner_at_start_up(tmp_path: Path) 
     assert out.returncode == 2, out.stderr[-2000:]
     assert "hiril.learner: --device cuda:0: torch.cuda.is_available() is False" in out.stderr
     assert not (tmp_path / "dist").exists()
+    # hiril.up too, before its router and children start (its run directory is not made).
+    out = _run(["hiril.up", "--device", "cuda", "--run-dir", str(tmp_path / "up"), "--listen",
+                "tcp/127.0.0.1:9"], timeout=120)
+    assert out.returncode == 2, out.stderr[-2000:]
+    assert "hiril.up: --device cuda: torch.cuda.is_available() is False" in out.stderr
+    assert not (tmp_path / "up").exists()
     out = _run(["hiril.train", *TINY, "--device", "gpu", "--run-dir", str(tmp_path / "bad")])
     assert out.returncode == 2 and "--device must be cpu, cuda, cuda:N" in out.stdout + out.stderr
 

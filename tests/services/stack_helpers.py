@@ -84,11 +84,12 @@ class Stack:
 
     ``mode``: the services' Zenoh session mode (client: all through the router; peer: they also
     link to each other directly). ``inference``: the workers' --inference (gate: the gate computes
-    a_RL and DU every step; local: each worker does, asking the gate only about takeovers)."""
+    a_RL and DU every step; local: each worker does, asking the gate only about takeovers; None:
+    hiril.sim's default, SimConfig.inference)."""
 
     def __init__(self, run_dir: Path, sims: int = 2, stations: int = 2, tau: float = TAU,
                  time_limit_s: float = 6.0, learner_args: tuple[str, ...] = (), mode: str = "client",
-                 common_args: tuple[str, ...] = (), inference: str = "gate") -> None:
+                 common_args: tuple[str, ...] = (), inference: str | None = None) -> None:
         self.time_limit_s, self.inference = time_limit_s, inference
         self.endpoint = f"tcp/127.0.0.1:{free_port()}"
         self.run_dir = run_dir
@@ -100,14 +101,21 @@ class Stack:
         self.learner_args = ["--run-dir", str(run_dir), "--learning-starts", "32", "--publish-every", "20",
                              "--eval-every", "0",
                              "--checkpoint-every-s", "5", *learner_args]
-        self.start("learner", "hiril.learner", self.learner_args)
-        self.start("gate", "hiril.gate", ["--threshold", "fixed", "--tau-risk", str(tau), "--max-wait-s", "0.3"])
-        for i in range(sims):
-            self.start_sim(f"sim-{i}")
-        for j in range(stations):
-            self.start(f"op-{j}", "hiril.operator", ["--station-id", f"op-{j}", "--model", "expert", "--seed", str(j)])
-        self.node = Node.connect(self.endpoint, Keys(RUN), "station", "intruder")
-        self.watch = Watcher(self.node)
+        try:  # a start that fails stops what was started: no service outlives the test
+            self.start("learner", "hiril.learner", self.learner_args)
+            self.start("gate", "hiril.gate", ["--threshold", "fixed", "--tau-risk", str(tau), "--max-wait-s", "0.3"])
+            for i in range(sims):
+                self.start_sim(f"sim-{i}")
+            for j in range(stations):
+                self.start(f"op-{j}", "hiril.operator", ["--station-id", f"op-{j}", "--model", "expert",
+                                                         "--seed", str(j)])
+            self.node = Node.connect(self.endpoint, Keys(RUN), "station", "intruder")
+            self.watch = Watcher(self.node)
+        except BaseException:
+            for p in self.procs.values():
+                p.stop()
+            self.router.stop()
+            raise
 
     def start(self, name: str, module: str, args: list[str]) -> procs.ServiceProcess:
         p = procs.start(module, self.common + args, timeout_s=120, log_path=self.run_dir.parent / f"{name}.log")
@@ -116,7 +124,11 @@ class Stack:
 
     def start_sim(self, wid: str) -> procs.ServiceProcess:
         return self.start(wid, "hiril.sim", ["--worker-id", wid, "--scenario", "0", "--seed", wid[-1],
-                                             "--time-limit-s", str(self.time_limit_s), "--inference", self.inference])
+                                             "--time-limit-s", str(self.time_limit_s), *self.inference_args()])
+
+    def inference_args(self) -> list[str]:
+        """The workers' --inference flag, none for hiril.sim's default."""
+        return ["--inference", self.inference] if self.inference else []
 
     def log_tails(self, lines: int = 40) -> dict[str, str]:
         """The last ``lines`` lines of each service's log (for failure reports)."""

@@ -34,7 +34,7 @@ class LedgerStack(Stack):
         return self.start(wid, "hiril.sim", ["--worker-id", wid, "--scenario", "0", "--seed", wid[-1],
                                              "--time-limit-s", str(self.time_limit_s),
                                              "--ledger", str(self.ledgers / f"{wid}.ledger"),
-                                             "--inference", self.inference])
+                                             *self.inference_args()])
 
 
 def transitions(run_dir: Path) -> list[Transition]:
