@@ -60,6 +60,7 @@ import numpy as np
 import tyro
 
 from hiril.router import start_router
+from hiril.sim.worker import SimConfig
 from hiril.transport.codec import Decoder, Rejected
 from hiril.transport.keys import Keys
 from hiril.transport.messages import ActionCmd, Metrics, StepObs
@@ -79,6 +80,9 @@ class BenchConfig:
     """Seeds the press timing."""
     out: Path = Path("bench/results/console.json")
     """Where the final JSON line is also written."""
+    inference: str = SimConfig.inference
+    """The worker's --inference (gate: the gate decides every step, decide_ms_* are its figures;
+    local: the worker does, and only the held steps go through the gate)."""
 
 
 def free_port() -> int:
@@ -205,7 +209,8 @@ def main(cfg: BenchConfig) -> dict[str, Any]:
     try:
         for module, args in [("hiril.learner", ["--run-dir", str(logs / "run"), "--no-train"]),
                              ("hiril.gate", ["--threshold", "fixed", "--tau-risk", "0", "--max-wait-s", "0.3"]),
-                             ("hiril.sim", ["--worker-id", "sim-0", "--scenario", "1", "--time-limit-s", "600"]),
+                             ("hiril.sim", ["--worker-id", "sim-0", "--scenario", "1", "--time-limit-s", "600",
+                                            "--inference", cfg.inference]),
                              ("hiril.console", ["--port", "0", "--console-id", "bench"])]:
             children.append(procs.start(module, common + args, 120, logs / f"{module}.log"))
         url = next(x for x in children[-1].lines if " READY " in x).split()[-1]

@@ -24,13 +24,17 @@ gates and learners stay, one run per setting) and every figure is the median ove
 ratios of each round's back-to-back pair: this shared machine drifts by 1.5x within minutes.
 The services run in --zenoh-mode peer (as hiril.up and compose.yaml start them) unless told
 --zenoh-mode client. Ends with one JSON line: the sleep figures under the issue's keys, the
-spin figures under the same keys + "_spin", the local-inference figures as local_* (issue 17).
+spin figures under the same keys + "_spin", the local-inference figures as local_* (issue 17),
+and the cores each part kept busy in the learner-off phases (local_cores_busy_{1,2}w: sims, gate,
+router, this bench, the idle services) with the ceiling they put on two-worker scaling on this
+machine (local_two_worker_ceiling, two_worker_ceiling: cores / cores busy with one worker).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import socket
 import statistics
 import sys
@@ -54,6 +58,34 @@ def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
+
+
+_TICK = os.sysconf("SC_CLK_TCK")
+
+
+def cpu_s(pid: int) -> float:
+    """CPU seconds (user + system, all threads) process ``pid`` has used; 0 once it is gone."""
+    try:
+        f = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except (OSError, IndexError):
+        return 0.0
+    return (int(f[11]) + int(f[12])) / _TICK  # fields 14 and 15 of proc(5): utime, stime
+
+
+class CoreMeter:
+    """Cores each group of processes kept busy over a window (CPU seconds / wall seconds): why two
+    workers on this machine scale as they do. Groups: the phase's sims, its gate, the router, this
+    bench process (the embedded loop is idle then; the metrics subscribers), the other (idle) services."""
+
+    def __init__(self, groups: dict[str, list[int]]) -> None:
+        self.groups = groups
+        self.t0, self.c0 = time.monotonic(), {g: sum(map(cpu_s, ps)) for g, ps in groups.items()}
+
+    def cores(self) -> dict[str, float]:
+        dt = time.monotonic() - self.t0
+        out = {g: (sum(map(cpu_s, ps)) - self.c0[g]) / dt for g, ps in self.groups.items()}
+        out["total"] = sum(out.values())
+        return out
 
 
 def embedded_rate(seconds: float, scenario: str = "0") -> float:
@@ -152,7 +184,9 @@ def main() -> int:
     gate_args = ["--batch-window-ms", str(a.batch_window_ms)]
     spin = {"sleep": [], "spin": ["--spin-us", str(a.spin_us)]}
     # Settings of the sims: the lockstep ones (gate inference) and local inference on the sleep gates.
-    sims = {"sleep": ("sleep", []), "local": ("sleep", ["--inference", "local"]), "spin": ("spin", spin["spin"])}
+    lockstep = ["--inference", "gate"]  # named: hiril.sim's default is local inference
+    sims = {"sleep": ("sleep", lockstep), "local": ("sleep", ["--inference", "local"]),
+            "spin": ("spin", [*spin["spin"], *lockstep])}
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     router = start_router(endpoint, timeout_s=30)
@@ -169,6 +203,11 @@ def main() -> int:
     def stop(p: procs.ServiceProcess) -> None:
         p.stop()
         running.remove(p)
+
+    def groups(sims: list[procs.ServiceProcess], gate: procs.ServiceProcess) -> dict[str, list[int]]:
+        mine = {id(p) for p in [*sims, gate]}
+        return {"sims": [p.proc.pid for p in sims], "gate": [gate.proc.pid], "router": [router.proc.pid],
+                "bench": [os.getpid()], "idle_services": [p.proc.pid for p in running if id(p) not in mine]}
 
     def nan(d: dict[str, float], k: str) -> float:
         return d.get(k, float("nan"))
@@ -203,11 +242,16 @@ def main() -> int:
                 run, m = runs[gs, "off"], obs[runs[gs, "off"]]
                 m.forget(["w0", "w1"])
                 s0 = start(run, "hiril.sim", "--worker-id", "w0", "--seed", str(2 * r), *sim_args, *extra)
+                gate = next(p for p in running if p.module == "hiril.gate" and run in p.args)
+                meter = CoreMeter(groups([s0], gate))
                 row[f"one_off_{st}"] = m.rate(["w0"], a.seconds, a.warmup)
+                row.update({f"cores1_{st}_{k}": v for k, v in meter.cores().items()})
                 g = m.latest("gate-0")
                 b0 = (g.get("gate/batches", 0), g.get("gate/batched_rows", 0))
                 s1 = start(run, "hiril.sim", "--worker-id", "w1", "--seed", str(2 * r + 1), *sim_args, *extra)
+                meter = CoreMeter(groups([s0, s1], gate))
                 row[f"two_off_{st}"] = m.rate(["w0", "w1"], a.seconds, a.warmup)
+                row.update({f"cores2_{st}_{k}": v for k, v in meter.cores().items()})
                 g2 = m.latest("gate-0")
                 row[f"rows_{st}"] = (g2.get("gate/batched_rows", 0) - b0[1]) / max(g2.get("gate/batches", 0) - b0[0], 1)
                 stop(s1)
@@ -248,11 +292,20 @@ def main() -> int:
             "local_distributed_2w_learner_off_steps_per_s": round(med(lambda x: x["two_off_local"]), 1),
             "local_distributed_vs_embedded": round(med(lambda x: x["one_local"] / x["embedded"]), 3),
             "local_two_worker_scaling": round(med(lambda x: x["two_off_local"] / x["one_off_local"]), 3),
+            # Cores kept busy while 1 / 2 local workers step with the learner off (CoreMeter). On C cores,
+            # two workers can at best reach C / cores_1w times the one worker's rate (if nothing else
+            # costs more per step with two): the ceiling the 1.6 target must fit under.
+            **{f"local_cores_busy_{n}w": {k: round(med(lambda x, n=n, k=k: x[f"cores{n}_local_{k}"]), 3)
+                                          for k in ("sims", "gate", "router", "bench", "idle_services", "total")}
+               for n in (1, 2)},
+            "local_two_worker_ceiling": round(med(lambda x: min(2.0, (os.cpu_count() or 1)
+                                                                / x["cores1_local_total"])), 3),
+            "two_worker_ceiling": round(med(lambda x: min(2.0, (os.cpu_count() or 1) / x["cores1_sleep_total"])), 3),
             "local_infer_p50_ms": round(med(lambda x: x["infer50_local"]), 3),
             "local_infer_p99_ms": round(med(lambda x: x["infer99_local"]), 3),
         })
         hrun = runs["sleep", "ingest"]
-        for pre, extra in (("", []), ("local_", ["--inference", "local"])):  # a fresh gate each: its own window
+        for pre, extra in (("", lockstep), ("local_", ["--inference", "local"])):  # a fresh gate each: its own window
             stop(next(p for p in running if p.module == "hiril.gate" and hrun in p.args))
             start(hrun, "hiril.gate", "--threshold", "fixed", "--tau-risk", "0.00503", *gate_args)
             obs[hrun].forget(["w0"])
@@ -296,6 +349,11 @@ def main() -> int:
                     ("local_distributed_1w_steps_per_s", "distributed_1w_steps_per_s", ""),
                     ("local_request_rtt_p99_ms", "step_rtt_p99_ms", "")]:
         print(f"{k:40s}{res[k]!s:>10s}{res[g]!s:>10s}{t:>10s}")
+    print(f"{'two-worker ceiling on this machine':40s}{res['local_two_worker_ceiling']!s:>10s}"
+          f"{res['two_worker_ceiling']!s:>10s}   ({os.cpu_count()} cores / cores busy with 1 worker)")
+    for n in (1, 2):
+        c = res[f"local_cores_busy_{n}w"]
+        print(f"  local, {n} worker(s), cores busy: " + ", ".join(f"{k} {v:.2f}" for k, v in c.items()))
     a.out.parent.mkdir(parents=True, exist_ok=True)
     a.out.write_text(json.dumps(res, indent=1) + "\n")
     print(json.dumps(res))
