@@ -130,6 +130,11 @@ class CompareConfig:
         return [Arm(a, a) for a in self.algos]
 
 
+def scenario_label(name: str) -> str:
+    """How a results page names a scenario: S0-S5 for the paper's (given as 0-5), C1 for c1."""
+    return f"S{name}" if str(name).isdigit() else str(name).upper()
+
+
 def _train_cmd(c: CompareConfig, arm: Arm, seed: int, fresh: bool = False) -> list[str]:
     """The command that trains (arm, seed): from scratch, or (embedded, not ``fresh``) the resume of a
     run that has a checkpoint. commands.txt lists the ``fresh`` ones: what made each run."""
@@ -262,7 +267,7 @@ def summarise(c: CompareConfig) -> dict:
                           for k in ("success_rate", "collision_rate", "mean_distance_m")}
         spec = {"algo": arm.algo, "operator": arm.operator or c.operator, "args": list(arm.args)}
         out["algos"][algo] = {"train": train, "eval": scen, "arm": spec}
-        if len(best) == len(c.seeds):  # checkpoints/best.pt: chosen on S0 validation seeds during training
+        if len(best) == len(c.seeds):  # checkpoints/best.pt: chosen on the training scenario's validation seeds
             out["algos"][algo]["eval_best"] = {
                 name: {k: _mean_std([b["scenarios"][name][k] for b in best])
                        for k in ("success_rate", "collision_rate", "mean_distance_m")} for name in best[0]["scenarios"]}
@@ -277,10 +282,11 @@ def summarise(c: CompareConfig) -> dict:
                                       if a in {arm.name for arm in c.arm_list()}}}
     c.out.mkdir(parents=True, exist_ok=True)
     (c.out / "summary.json").write_text(json.dumps(out, indent=2))
-    plot_training_curves(curves, c.out / "training.png", title=f"S{c.scenario}, {len(c.seeds)} seeds")
+    plot_training_curves(curves, c.out / "training.png", title=f"{scenario_label(c.scenario)}, {len(c.seeds)} seeds")
     _plot_eval(out, c.out / "eval_success.png")
     if any(any(v) for v in val_curves.values()):
-        plot_eval_curves(val_curves, c.out / "validation.png", title=f"greedy on S{c.scenario} validation seeds")
+        plot_eval_curves(val_curves, c.out / "validation.png",
+                         title=f"greedy on {scenario_label(c.scenario)} validation seeds")
     (c.out / "summary.md").write_text(to_markdown(out, c))
     return out
 
@@ -322,7 +328,7 @@ def _plot_eval(summary: dict, path: Path) -> None:
         m = [summary["algos"][a]["eval"][s]["success_rate"][0] for s in scens]
         sd = [summary["algos"][a]["eval"][s]["success_rate"][1] for s in scens]
         ax.bar(np.arange(len(scens)) + i * w, m, w, yerr=sd, label=a, capsize=3)
-    ax.set_xticks(np.arange(len(scens)) + 0.4 - w / 2, [f"S{s}" for s in scens])
+    ax.set_xticks(np.arange(len(scens)) + 0.4 - w / 2, [scenario_label(s) for s in scens])
     ax.set_ylabel("greedy success rate")
     ax.set_ylim(0, 1.05)
     ax.legend()
@@ -335,7 +341,7 @@ def to_markdown(s: dict, c: CompareConfig) -> str:
     f = lambda ms, pct=False: (f"{100 * ms[0]:.1f} ± {100 * ms[1]:.1f}%" if pct  # noqa: E731
                                else f"{ms[0]:.2f} ± {ms[1]:.2f}")
     first = next(iter(s["algos"]))
-    lines = [f"# S{c.scenario}: {' vs '.join(s['algos'])}, seeds {', '.join(map(str, c.seeds))}, "
+    lines = [f"# {scenario_label(c.scenario)}: {' vs '.join(s['algos'])}, seeds {', '.join(map(str, c.seeds))}, "
              f"{c.episodes} episodes", "",
              "Commands: see commands.txt. Mean ± std over seeds.", "",
              "## Training (all episodes)", "",
@@ -348,14 +354,15 @@ def to_markdown(s: dict, c: CompareConfig) -> str:
                      f"{f(t['collision_rate'], True)} | {f(t['step_intervention_rate'], True)} | "
                      f"{f(t['episode_intervention_rate'], True)} |")
     lines += ["", f"## Greedy policy alone, {c.eval_episodes} episodes per scenario", "",
-              "| algo | " + " | ".join(f"S{k} success" for k in s["algos"][first]["eval"]) + " |",
+              "| algo | " + " | ".join(f"{scenario_label(k)} success" for k in s["algos"][first]["eval"]) + " |",
               "|---|" + "---|" * len(s["algos"][first]["eval"])]
     for a, r in s["algos"].items():
         lines.append(f"| {a} | " + " | ".join(f(v["success_rate"], True) for v in r["eval"].values()) + " |")
     if any("eval_best" in r for r in s["algos"].values()):
-        lines += ["", "Greedy success of checkpoints/best.pt (the periodic evaluation's best on S0 validation "
-                  "seeds 20000+, not the test seeds above):", "",
-                  "| algo | " + " | ".join(f"S{k} success" for k in s["algos"][first]["eval"]) + " |",
+        lines += ["", "Greedy success of checkpoints/best.pt (the periodic evaluation's best on "
+                  f"{scenario_label(c.scenario)} (the training scenario) validation seeds 20000+, not the test "
+                  "seeds above):", "",
+                  "| algo | " + " | ".join(f"{scenario_label(k)} success" for k in s["algos"][first]["eval"]) + " |",
                   "|---|" + "---|" * len(s["algos"][first]["eval"])]
         for a, r in s["algos"].items():
             if "eval_best" in r:
@@ -368,7 +375,7 @@ def to_markdown(s: dict, c: CompareConfig) -> str:
                   "per scenario", "",
                   "Mean over the scenarios: per seed, then mean ± std over seeds.", "",
                   "| algo | mean success | mean surviving distance (m) | " +
-                  " | ".join(f"S{n} success" for n in names) + " |",
+                  " | ".join(f"{scenario_label(n)} success" for n in names) + " |",
                   "|---|---|---|" + "---|" * len(names)]
         for a, r in s["algos"].items():
             if std in r.get("eval_noise", {}):
@@ -380,8 +387,8 @@ def to_markdown(s: dict, c: CompareConfig) -> str:
         names = list(next(iter(s["algos"].values()))["eval"])
         lines += ["", f"## Beside the reference ({ref['summary']}, seeds "
                   f"{', '.join(map(str, ref['config'].get('seeds', [])))})", "",
-                  "| algo | run | " + " | ".join(f"S{n} success" for n in names) + " | training collisions | "
-                  "human-driven steps |", "|---|---|" + "---|" * (len(names) + 2)]
+                  "| algo | run | " + " | ".join(f"{scenario_label(n)} success" for n in names)
+                  + " | training collisions | human-driven steps |", "|---|---|" + "---|" * (len(names) + 2)]
         for a in s["algos"]:
             for label, r in (("this", s["algos"][a]), ("reference", ref["algos"].get(a))):
                 if r is None:
