@@ -184,7 +184,7 @@ def main() -> int:
     gate_args = ["--batch-window-ms", str(a.batch_window_ms)]
     spin = {"sleep": [], "spin": ["--spin-us", str(a.spin_us)]}
     # Settings of the sims: the lockstep ones (gate inference) and local inference on the sleep gates.
-    lockstep = ["--inference", "gate"]  # named: hiril.sim's default is local inference
+    lockstep = ["--inference", "gate"]  # named, whatever hiril.sim's default
     sims = {"sleep": ("sleep", lockstep), "local": ("sleep", ["--inference", "local"]),
             "spin": ("spin", [*spin["spin"], *lockstep])}
 

@@ -94,13 +94,14 @@ class SimConfig(ServiceConfig):
     """Poll instead of sleeping for up to this many microseconds after publishing a StepObs, while
     its ActionCmd is due: the step goes on sooner (see hiril.gate --spin-us) at the price of a busy
     core while waiting. 0 = sleep (default)."""
-    inference: Literal["gate", "local"] = "local"
+    inference: Literal["gate", "local"] = "gate"
     """Where a_RL and DU are computed. "gate": the gate, batched over all workers, every step a
     round trip (StepObs -> ActionCmd); right where many workers share one accelerator. "local": this
     worker, with the gate's agent and the learner's weights (NumPy mirror); only steps that may need
     a human wait for the gate (hiril.sim.local, docs/distributed.md). The gate serves both kinds.
-    Default local: on the 2-core reference machine it stepped 1.7x as fast as gate mode with the
-    same decisions (bench/transport.py; docs/distributed.md has the figures)."""
+    Default gate, although local stepped 1.75x as fast on the 2-core reference machine: a worker
+    and its gate killed together (a host reboot) lose the local worker's unacknowledged steps, up to
+    one TauState period (~26 steps), where gate mode loses at most 3 (docs/distributed.md)."""
     ledger: Path | None = None
     """Append every env step taken (worker, episode, step) and how each episode ended to this file
     (hiril.sim.ledger: JSON lines, one write per record), for the "nothing lost" check
