@@ -123,14 +123,18 @@ class Keys:
         return f"{self.root}/**"
 
     # -- simulator workers -------------------------------------------------
+    def _sim(self, chunk: str, leaf: str) -> str:
+        """``sim/<chunk>/<leaf>``, chunk a worker id, ``*`` or a shard's (:class:`ShardKeys`)."""
+        return f"{self.root}/sim/{chunk}/{leaf}"
+
     def obs(self, worker: str) -> str:
         """StepObs published by sim worker ``worker`` after each reset/step."""
-        return f"{self.root}/sim/{check_id(worker, 'worker id')}/obs"
+        return self._sim(check_id(worker, "worker id"), "obs")
 
     @property
     def obs_all(self) -> str:
         """Subscription matching every worker's StepObs."""
-        return f"{self.root}/sim/*/obs"
+        return self._sim("*", "obs")
 
     def cmd(self, worker: str) -> str:
         """ActionCmd from the gate to sim worker ``worker``."""
@@ -138,12 +142,12 @@ class Keys:
 
     def steps(self, worker: str) -> str:
         """Transitions of sim worker ``worker`` that inferred locally, to the gate (which ships them)."""
-        return f"{self.root}/sim/{check_id(worker, 'worker id')}/steps"
+        return self._sim(check_id(worker, "worker id"), "steps")
 
     @property
     def steps_all(self) -> str:
         """Subscription matching every worker's locally inferred Transitions."""
-        return f"{self.root}/sim/*/steps"
+        return self._sim("*", "steps")
 
     @property
     def tau(self) -> str:
@@ -164,23 +168,27 @@ class Keys:
         """Lease notices (grant / revoke / preemption) from the gate to ``station``."""
         return f"{self.root}/station/{check_id(station, 'station id')}/lease"
 
+    def _station(self, chunk: str, leaf: str) -> str:
+        """``station/<chunk>/<leaf>``, chunk a station id, ``*`` or a shard's (:class:`ShardKeys`)."""
+        return f"{self.root}/station/{chunk}/{leaf}"
+
     def station_input(self, station: str) -> str:
         """OperatorInput / Handback / PreemptRequest from ``station`` to the gate."""
-        return f"{self.root}/station/{check_id(station, 'station id')}/input"
+        return self._station(check_id(station, "station id"), "input")
 
     @property
     def station_input_all(self) -> str:
         """Subscription matching every station's input key."""
-        return f"{self.root}/station/*/input"
+        return self._station("*", "input")
 
     def station_status(self, station: str) -> str:
         """StationStatus heartbeat from ``station`` (availability, operator name)."""
-        return f"{self.root}/station/{check_id(station, 'station id')}/status"
+        return self._station(check_id(station, "station id"), "status")
 
     @property
     def station_status_all(self) -> str:
         """Subscription matching every station's status key."""
-        return f"{self.root}/station/*/status"
+        return self._station("*", "status")
 
     # -- learner -------------------------------------------------------------
     def transitions(self, worker: str) -> str:
@@ -280,22 +288,22 @@ class ShardKeys:
     @property
     def obs(self) -> str:
         """The StepObs of the shard's workers."""
-        return f"{self.keys.root}/sim/{shard_chunk(self.workers)}/obs"
+        return self.keys._sim(shard_chunk(self.workers), "obs")
 
     @property
     def steps(self) -> str:
         """The locally inferred Transitions of the shard's workers."""
-        return f"{self.keys.root}/sim/{shard_chunk(self.workers)}/steps"
+        return self.keys._sim(shard_chunk(self.workers), "steps")
 
     @property
     def station_input(self) -> str:
         """The input keys of the shard's stations."""
-        return f"{self.keys.root}/station/{shard_chunk(self.stations)}/input"
+        return self.keys._station(shard_chunk(self.stations), "input")
 
     @property
     def station_status(self) -> str:
         """The status keys of the shard's stations."""
-        return f"{self.keys.root}/station/{shard_chunk(self.stations)}/status"
+        return self.keys._station(shard_chunk(self.stations), "status")
 
     def has_worker(self, worker: str) -> bool:
         """Whether ``worker`` is one of the shard's (liveliness tokens are filtered with it)."""
