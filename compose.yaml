@@ -64,7 +64,8 @@ services:
 
   sim:                       # scalable: docker compose up --scale sim=3
     <<: *hiril
-    command: ["sim", "--scenario", "${HIRIL_SCENARIO:-0}"]
+    command: ["sim", "--scenario", "${HIRIL_SCENARIO:-0}",
+              "--spool-dir", "/app/runs/sims"]  # local inference: its unacknowledged steps survive a restart
     depends_on: *depends-router
     healthcheck:
       test: ["CMD", "python", "/app/services/healthcheck.py", "sim"]

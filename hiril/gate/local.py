@@ -9,7 +9,8 @@ budget:
   with the minimum hold says a human, or when a station or the fallback drove its previous step.
   The book takes it as the gate's own proposal, and the unchanged :meth:`GateService._act`
   arbitrates (stations, leases, hold times, the fallback) and answers with the ActionCmd;
-* every finished step as a labelled Transition on ``sim/<worker>/steps`` (in one queue with
+* every finished step as a labelled Transition on ``sim/<worker>/steps`` (after a restart, first
+  the ones its previous process left unacknowledged: ``hiril.sim --spool-dir``) (in one queue with
   its StepObs, so they stay in the order the worker put them). The gate counts the policy's
   steps for the budget rule (the ones it decided are counted when it settles them), ships each
   Transition on as its own (sender = the gate), with the hold / re-send / spool rules of
@@ -80,6 +81,13 @@ class LocalInference:
                 return
             self._adopt(book, msg.episode)
         book.local = True
+        if not msg.a_rl and msg.step == 0 and msg.episode != book.episode and book.state != "resetting":
+            # A step-0 notice of another episode while the worker runs one: a new process of the worker
+            # (it starts at episode 0), e.g. after it handed over its recovered steps. That episode ends
+            # as a lost worker's does, and the worker joins again.
+            self._worker_gone(w, "started again")
+            self._on_local_obs(msg, obs)
+            return
         if not msg.a_rl:  # a step-0 notice
             if book.state == "resetting" and msg.episode == book.episode and msg.step == 0:
                 book.take_obs(msg, obs)
@@ -113,6 +121,13 @@ class LocalInference:
             return
         self._ensure_agent(tuple(tr.obs_shape))
         book = self.books.get(w)
+        if book is None and tr.episode < self.next_episode.get(w, 0):
+            # A restarted worker's recovered steps (hiril.sim --spool-dir) of an episode this gate, or the
+            # one before it (--hold-dir), has ended or moved the worker on from: shipped as they are, in
+            # order, ahead of its next episode; the learner keeps the ones it lacks and drops the others.
+            self._outbox.append((self.keys.transitions(w), msgspec.structs.replace(tr, sender=self.node.ident)))
+            self.counts["recovered"] += 1
+            return
         if book is None:
             book = self._new_local(w, tr.episode)
             self._adopt(book, tr.episode)

@@ -147,7 +147,8 @@ class GateService(LocalInference):
         self._asked_version = 0
         self._next_roster = 0.0
         self.counts = {"transitions": 0, "human": 0, "fallback": 0, "rl": 0, "aborts": 0, "batches": 0,
-                       "batched_rows": 0, "weight_loads": 0, "input_updates": 0, "local_steps": 0}
+                       "batched_rows": 0, "weight_loads": 0, "input_updates": 0, "local_steps": 0,
+                       "recovered": 0}
         self.decide_ms: deque[float] = deque(maxlen=2000)  # the latest samples, for percentiles
         self.handoff_ms: deque[float] = deque(maxlen=2000)
         self.turnaround_ms: deque[float] = deque(maxlen=2000)  # StepObs received -> its ActionCmd out
@@ -272,7 +273,7 @@ class GateService(LocalInference):
         else:
             book.take_obs(msg, obs)
 
-    def _worker_gone(self, w: str) -> None:
+    def _worker_gone(self, w: str, how: str = "left") -> None:
         book = self.books.pop(w, None)
         self._recv_at.pop(w, None)
         self.desk.release(w)
@@ -285,8 +286,8 @@ class GateService(LocalInference):
                 sender=self.node.ident, worker=w, episode=book.episode, steps=book.delivered, t_ns=time.time_ns()))])
             self.next_episode[w] = book.episode + 1
             self.counts["aborts"] += 1
-        log.warning("worker %s left during episode %d after %d steps: episode ends truncated",
-                    w, book.episode, book.delivered)
+        log.warning("worker %s %s during episode %d after %d steps: episode ends truncated",
+                    w, how, book.episode, book.delivered)
 
     def _take_obs(self, items: list[Any]) -> None:
         if items:

@@ -21,9 +21,7 @@ one is refused (an exclusive lock on ``<spool>.lock``).
 
 from __future__ import annotations
 
-import fcntl
 import logging
-import os
 import time
 from collections import deque
 from collections.abc import Callable
@@ -32,7 +30,7 @@ from typing import Any
 
 from hiril.transport.codec import Decoder, Rejected, encode
 from hiril.transport.messages import TransitionMessage
-from hiril.transport.translog import TransitionLog, read_records
+from hiril.transport.translog import TransitionLog, lock_beside, read_records, replace_records
 
 log = logging.getLogger("hiril.gate")
 
@@ -69,14 +67,8 @@ class TransitionShipper:
 
     # -- spool ---------------------------------------------------------------------------
     def _open_spool(self, path: Path, key_of: Callable[[Any], str]) -> None:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        self._lock = open(path.with_name(path.name + ".lock"), "w")  # noqa: SIM115 - held for the gate's life
-        try:
-            fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            self._lock.close()
-            raise RuntimeError(f"another gate holds {path}: one gate per run and --hold-dir "
-                               "(stop it, or give this gate another --hold-dir)") from None
+        self._lock = lock_beside(path, f"another gate holds {path}: one gate per run and --hold-dir "
+                                 "(stop it, or give this gate another --hold-dir)")  # held for the gate's life
         if path.exists() and path.stat().st_size > 0:
             dec, bad = Decoder(TransitionMessage), 0
             for _, payload in read_records(path):
@@ -96,13 +88,8 @@ class TransitionShipper:
         empty once everything went out, or compacted when what was dropped beyond hold_mb
         makes it twice as large as that."""
         path = self._spool.path
-        tmp = path.with_name(path.name + ".tmp")
-        fresh = TransitionLog(tmp, fsync_every=1 << 30)
-        for _, msg, _ in self.held:
-            fresh.append(encode(msg))
-        fresh.close()  # fsynced
         self._spool.close()
-        os.replace(tmp, path)
+        replace_records(path, (encode(msg) for _, msg, _ in self.held))
         self._spool = TransitionLog(path)
 
     def close(self) -> None:

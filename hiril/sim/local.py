@@ -17,15 +17,18 @@ not counted yet (:meth:`LocalPolicy.rebase`), so one worker decides exactly as t
 and as ``--inference gate`` do (tests/services/test_parity.py), and several workers share one
 budget. A Transition stays in the worker's window until TauState says the gate has taken it;
 older than ``republish_s`` it is sent again, and a full window (:data:`MAX_UNACKED`) stops the
-worker, as a lockstep worker stops without a gate.
+worker, as a lockstep worker stops without a gate. With ``--spool-dir`` the window is on disk too
+(:class:`Window`): a worker killed with its gate loses none of it.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import logging
+import struct
 import time
 from collections import deque
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -36,6 +39,7 @@ from hiril.transport.codec import Decoder, Rejected, encode
 from hiril.transport.keys import in_shard
 from hiril.transport.messages import ActionCmd, TauState, Transition, WeightsMeta, obs_to_bytes
 from hiril.transport.session import Node
+from hiril.transport.translog import TransitionLog, lock_beside, read_records, replace_records
 
 log = logging.getLogger("hiril.sim")
 
@@ -204,14 +208,72 @@ def make_transition(worker: str, episode: int, step: int, obs: np.ndarray, nxt: 
         station=station if st.delta else "", weight_version=version, info=step_info(info), t_ns=time.time_ns())
 
 
-class Window:
-    """This worker's Transitions the gate has not taken yet (encoded once, re-sent in order)."""
+SPOOL_SLACK = 1024
+"""Records beyond the window a spool may hold (acknowledged Transitions, acknowledgement marks)
+before it is rewritten to the window alone."""
+_ACK = b"\x00ack"  # a spool record "everything up to (episode, step) is acknowledged": this + <qq>
+_ACK_AT = struct.Struct("<qq")
 
-    def __init__(self, node: Node, key: str, republish_s: float) -> None:
+
+class Window:
+    """This worker's Transitions the gate has not taken yet (encoded once, re-sent in order).
+
+    With ``spool`` (``hiril.sim --spool-dir``) every Transition is also appended to that file
+    (hiril.transport.translog's records, the bytes that go on the wire) before it is published,
+    each acknowledgement as a short mark ("up to episode e, step s"), and the file is rewritten to
+    the window alone once SPOOL_SLACK records beyond it have piled up. A worker process killed at
+    any moment (SIGKILL, the OOM killer, a container restart) leaves in it every Transition the
+    gate had not acknowledged; the next process of the same worker id loads them
+    (:attr:`recovered`) and sends them before its first step. Appends are not fsynced: a machine
+    that loses power may lose the last ones, as a worker's in-flight steps are. One process per
+    spool (a lock beside it)."""
+
+    def __init__(self, node: Node, key: str, republish_s: float, spool: Path | None = None,
+                 worker: str = "") -> None:
         self.node, self.key, self.republish_s = node, key, republish_s
         self.items: deque[tuple[int, int, bytes]] = deque()
         self.sent_at = 0.0
         self.resent = 0
+        self.recovered = 0  # Transitions loaded from the spool at start
+        self.spool_path = spool
+        self._log: TransitionLog | None = None
+        self._lock: Any = None
+        self._spooled = 0  # records in the spool file
+        if spool is not None:
+            self._open_spool(spool, worker)
+
+    def _open_spool(self, path: Path, worker: str) -> None:
+        self._lock = lock_beside(path, f"another process of worker {worker!r} holds {path}: stop it, or give "
+                                 "this one another --worker-id or --spool-dir")
+        if path.exists() and path.stat().st_size > 0:
+            dec, bad = Decoder(Transition), 0
+            for _, payload in read_records(path):
+                if payload.startswith(_ACK):
+                    self._pop_upto(_ACK_AT.unpack_from(payload, len(_ACK)))
+                    continue
+                tr = dec.decode(payload)
+                if isinstance(tr, Rejected):
+                    bad += 1
+                    continue
+                if tr.worker != worker:
+                    self._lock.close()
+                    raise ValueError(f"{path} holds steps of worker {tr.worker!r}, not of {worker!r}: each "
+                                     "worker keeps its own spool (its file name has the worker id); move that "
+                                     "file back or delete it")
+                self.items.append((tr.episode, tr.step, payload))
+            self.recovered = len(self.items)
+            if bad:
+                log.warning("%s: %d unreadable records skipped", path, bad)
+        self._rewrite()
+
+    def _rewrite(self) -> None:
+        """The spool holds the window, nothing else (a process killed meanwhile leaves the old or the new)."""
+        assert self.spool_path is not None
+        if self._log is not None:
+            self._log.close()
+        replace_records(self.spool_path, (data for *_, data in self.items), fsync=False)
+        self._log = TransitionLog(self.spool_path, fsync_every=1 << 30)
+        self._spooled = len(self.items)
 
     def __len__(self) -> int:
         return len(self.items)
@@ -221,22 +283,46 @@ class Window:
         if not self.items:
             self.sent_at = time.monotonic()
         self.items.append((tr.episode, tr.step, data))
+        if self._log is not None:  # on disk (in the kernel) before it can be lost on the way
+            self._log.append(data)
+            self._spooled += 1
         self.node.publish(self.key, data, express=False)
 
-    def ack(self, upto: tuple[int, int] | None) -> None:
-        if upto is None:
-            return
+    def _pop_upto(self, upto: tuple[int, int]) -> int:
         n = len(self.items)
         while self.items and self.items[0][:2] <= upto:
             self.items.popleft()
-        if len(self.items) < n:
+        return n - len(self.items)
+
+    def _acked(self, upto: tuple[int, int]) -> None:
+        """The spool learns what the window dropped: a mark, or a rewrite once SPOOL_SLACK piled up."""
+        if self._log is None:
+            return
+        if self._spooled + 1 - len(self.items) >= SPOOL_SLACK:
+            self._rewrite()
+        else:
+            self._log.append(_ACK + _ACK_AT.pack(*upto))
+            self._spooled += 1
+
+    def ack(self, upto: tuple[int, int] | None) -> None:
+        """The gate has taken every Transition up to (episode, step)."""
+        if upto is not None and self._pop_upto(upto):
             self.sent_at = time.monotonic()
+            self._acked(upto)
 
     def drop_before(self, episode: int) -> int:
-        n = 0
-        while self.items and self.items[0][0] < episode:
-            self.items.popleft()
-            n += 1
+        """Forget the Transitions of episodes before ``episode`` (the gate reset the worker past them)."""
+        n = self._pop_upto((episode, -1))
+        if n:
+            self._acked((episode, -1))
+        return n
+
+    def clear(self) -> int:
+        """Forget every Transition (the spool too); how many there were."""
+        n = len(self.items)
+        self.items.clear()
+        if self._log is not None:
+            self._rewrite()
         return n
 
     def resend_due(self, now: bool = False) -> None:
@@ -249,10 +335,19 @@ class Window:
             self.resent += len(self.items)
             self.sent_at = time.monotonic()
 
+    def close(self) -> None:
+        """Close the spool; what is unacknowledged stays in it for the worker's next process."""
+        if self._log is not None:
+            self._log.close()
+            self._log = None
+        if self._lock is not None:
+            self._lock.close()
+            self._lock = None
+
 
 def decode_cmd(dec: Decoder, item: Any) -> ActionCmd | None:
     cmd = dec.decode(item.payload, key=item.key)
     return None if isinstance(cmd, Rejected) else cmd
 
 
-__all__ = ["LocalPolicy", "Window", "make_transition", "MAX_UNACKED", "decode_cmd"]
+__all__ = ["LocalPolicy", "Window", "make_transition", "MAX_UNACKED", "SPOOL_SLACK", "decode_cmd"]

@@ -5,7 +5,8 @@ episode number, and for the gate's TauState, which gives the agent), ``run`` (st
 proposes locally; the policy's steps go on at once, the others are takeover requests that wait
 for the gate's ActionCmd), ``reset`` (the episode ended; its Transitions are out; it waits for
 the gate's reset as in the lockstep design). While waiting it serves scene gets and sends its
-unacknowledged Transitions again every ``republish_s``.
+unacknowledged Transitions again every ``republish_s``. A worker started with a spool that holds
+Transitions of its previous process first hands them to a gate (:meth:`LocalWorker._recover`).
 """
 
 from __future__ import annotations
@@ -25,6 +26,9 @@ from hiril.transport.session import Node
 
 log = logging.getLogger("hiril.sim")
 
+RECOVER_SENDS = 3
+"""How many republish periods a restarted worker gives a gate to acknowledge its recovered steps."""
+
 
 class LocalWorker(SimWorker):
     """A SimWorker that runs the gate's decision itself and asks the gate only about humans."""
@@ -32,7 +36,8 @@ class LocalWorker(SimWorker):
     def __init__(self, cfg: SimConfig, node: Node, env: Any) -> None:
         super().__init__(cfg, node, env)
         self.policy = LocalPolicy(node, self.worker, cfg.seed, tuple(env.observation_space.shape), self.gates)
-        self.window = Window(node, node.keys.steps(self.worker), cfg.republish_s)
+        self.window = Window(node, node.keys.steps(self.worker), cfg.republish_s, cfg.spool_path(self.worker),
+                             self.worker)
         self.phase = "join"
         self.cur: np.ndarray | None = None  # s_t in the training view (what the gate and learner get)
         self.engaged = False  # a station or the fallback drove the previous step: the next one asks the gate
@@ -79,23 +84,51 @@ class LocalWorker(SimWorker):
 
     # -- bus ------------------------------------------------------------------------------
     def _bus(self) -> None:
+        self._gates_and_acks()
+        self._serve_scene()
+        if self.metrics.due():
+            self.metrics.publish(self._values(), self.steps_total)
+
+    def _gates_and_acks(self) -> None:
         for item in self.presence.drain():
             gid = item.key.rsplit("/", 1)[-1]
             (self.gates.add if item.kind == "put" else self.gates.discard)(gid)
             if item.kind == "put":  # a gate that starts takes the worker's episode on from its oldest
                 self.window.resend_due(now=True)  # unacknowledged step: that comes first
-        self._serve_scene()
         if self.policy.poll():
             self.window.ack(self.policy.relayed())
-        if self.metrics.due():
-            self.metrics.publish(self._values(), self.steps_total)
 
     def _can_step(self) -> bool:
         hold = self.policy.hold
         return (self.phase == "run" and self.policy.ready and bool(self.gates) and len(self.window) < MAX_UNACKED
                 and (hold == "" or (hold == "utd" and self.engaged)))  # the rate limit holds the policy's steps
 
+    def _recover(self, stop: Any) -> None:
+        """Before the first episode: hand a gate the Transitions this worker's previous process left
+        unacknowledged in its spool (--spool-dir), oldest first, and wait until the gate has taken
+        them. A gate that met the worker mid-episode (it died with the worker) takes the episode on
+        and acknowledges them; one that had already ended the episode relays them without a word
+        (the learner keeps those it lacks), so after RECOVER_SENDS sends the worker goes on."""
+        n, (episode, first), last = len(self.window), self.window.items[0][:2], self.window.items[-1][1]
+        log.warning("%d steps (episode %d, steps %d-%d) that this worker's previous process took were not "
+                    "acknowledged by a gate: sending them first (from %s)", n, episode, first, last,
+                    self.window.spool_path)
+        deadline = None
+        while not stop.is_set() and len(self.window):
+            self._gates_and_acks()
+            if self.gates and deadline is None:
+                deadline = time.monotonic() + RECOVER_SENDS * self.cfg.republish_s
+                self.window.resend_due(now=True)
+            elif deadline is not None and time.monotonic() > deadline:
+                break
+            self.window.resend_due()
+            time.sleep(0.002)
+        left = self.window.clear()
+        log.info("recovered steps: %d acknowledged by the gate, %d relayed without acknowledgement", n - left, left)
+
     def run(self, stop: Any) -> int:
+        if len(self.window):
+            self._recover(stop)
         self.reset(0)  # an observation to announce; the gate answers with the episode to run
         while not stop.is_set():
             self._bus()
@@ -126,6 +159,7 @@ class LocalWorker(SimWorker):
     def _close(self) -> int:
         self.metrics.publish(self._values(), self.steps_total)
         self.policy.close()
+        self.window.close()
         if self.ledger is not None:
             self.ledger.close()
         return 0

@@ -102,6 +102,12 @@ class SimConfig(ServiceConfig):
     Default gate, although local stepped 1.75x as fast on the 2-core reference machine: a worker
     and its gate killed together (a host reboot) lose the local worker's unacknowledged steps, up to
     one TauState period (~26 steps), where gate mode loses at most 3 (docs/distributed.md)."""
+    spool_dir: Path | None = None
+    """Local inference: keep the Transitions the gate has not acknowledged yet on disk too, in
+    <spool-dir>/unacked-<run>-<worker>.log, so that a worker killed with its gate (a host reboot)
+    loses none of them: its next process, with the same --worker-id, sends them before its first
+    step (hiril.sim.local.Window). hiril.up and compose put it beside the gate's --hold-dir. Gate
+    inference keeps nothing there (a lockstep worker has at most the step in flight). None = memory only."""
     ledger: Path | None = None
     """Append every env step taken (worker, episode, step) and how each episode ended to this file
     (hiril.sim.ledger: JSON lines, one write per record), for the "nothing lost" check
@@ -123,6 +129,12 @@ class SimConfig(ServiceConfig):
             raise ValueError(f"--inference must be gate or local, got {self.inference!r}")
         if self.max_episodes is not None and self.max_episodes < 1:
             raise ValueError(f"--max-episodes must be >= 1 or omitted, got {self.max_episodes}")
+        if self.spool_dir is not None and self.spool_dir.exists() and not self.spool_dir.is_dir():
+            raise ValueError(f"--spool-dir {self.spool_dir} is a file: give a directory (it is created if missing)")
+
+    def spool_path(self, worker: str) -> Path | None:
+        """Where worker ``worker`` keeps its unacknowledged Transitions (``--spool-dir``), or None."""
+        return self.spool_dir / f"unacked-{self.run}-{worker}.log" if self.spool_dir is not None else None
 
 
 class SimWorker:
@@ -326,7 +338,11 @@ def main(argv: list[str] | None = None) -> int:
         if cfg.inference == "local":
             from hiril.sim.local_worker import LocalWorker
 
-            worker: SimWorker = LocalWorker(cfg, node, env)
+            try:
+                worker: SimWorker = LocalWorker(cfg, node, env)
+            except (RuntimeError, ValueError) as exc:  # the --spool-dir file: another process's, or another worker's
+                log.error("%s", exc)
+                return 2
         else:
             worker = SimWorker(cfg, node, env)
         node.announce()

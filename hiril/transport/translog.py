@@ -16,12 +16,14 @@ its length / CRC and ignored, and the next append truncates it away.
 
 from __future__ import annotations
 
+import fcntl
 import logging
 import os
 import struct
 import zlib
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
+from typing import IO
 
 log = logging.getLogger(__name__)
 
@@ -56,6 +58,37 @@ def read_records(path: Path | str, start: int = 0) -> Iterator[tuple[int, bytes]
                 return
             pos += _HEAD.size + n
             yield pos, payload
+
+
+def lock_beside(path: Path, refusal: str) -> IO[str]:
+    """Hold an exclusive lock on ``<path>.lock`` for as long as the returned file stays open (one
+    writer per log: a second process is refused with ``RuntimeError(refusal)``); closing the file,
+    or the process dying, releases it."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fh = open(path.with_name(path.name + ".lock"), "w")  # noqa: SIM115 - held by the caller
+    try:
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        fh.close()
+        raise RuntimeError(refusal) from None
+    return fh
+
+
+def replace_records(path: Path | str, payloads: Iterable[bytes], fsync: bool = True) -> None:
+    """Make ``path`` a log of exactly ``payloads``: written beside it (``<path>.tmp``), then renamed
+    over it, so a process killed at any moment leaves the old file or the new one, whole. With
+    ``fsync`` the new file is on disk before the rename (it survives a machine crash too)."""
+    p = Path(path)
+    tmp = p.with_name(p.name + ".tmp")
+    with open(tmp, "wb") as fh:
+        fh.write(MAGIC)
+        for payload in payloads:
+            fh.write(_HEAD.pack(len(payload), zlib.crc32(payload)))
+            fh.write(payload)
+        fh.flush()
+        if fsync:
+            os.fsync(fh.fileno())
+    os.replace(tmp, p)
 
 
 class TransitionLog:

@@ -185,7 +185,8 @@ def child_args(cfg: UpConfig) -> list[tuple[str, list[str]]]:
            ("hiril.gate", common + agent + cli_flags(cfg.intervention) + ["--hold-dir", str(cfg.run_dir / "gate")]
             + spin)]
     out += [("hiril.sim", common + ["--worker-id", f"sim-{i}", "--scenario", cfg.scenario, "--seed", str(cfg.seed + i)]
-             + cli_flags(cfg.view) + cli_flags(cfg, ("inference",)) + limit + spin) for i in range(cfg.workers)]
+             + cli_flags(cfg.view) + cli_flags(cfg, ("inference",)) + ["--spool-dir", str(cfg.run_dir / "sims")]
+             + limit + spin) for i in range(cfg.workers)]
     out += [("hiril.operator", common + ["--station-id", f"op-{j}", "--model", cfg.station_model(j),
                                          "--seed", str(cfg.seed + j)]) for j in range(cfg.operators)]
     out += [("hiril.console", common + ["--console-id", f"con-{k}", "--host", "127.0.0.1",

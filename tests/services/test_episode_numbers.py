@@ -19,22 +19,31 @@ import pytest
 from stack_helpers import TAU, wait_until
 from test_ledger import LedgerStack, transitions
 
+from hiril.sim.ledger import read_ledger
+
 pytestmark = pytest.mark.timeout(300)
 
 
 class HoldDirStack(LedgerStack):
-    """LedgerStack whose gate has a --hold-dir (as hiril.up's and compose's)."""
+    """LedgerStack whose gate has a --hold-dir and whose workers a --spool-dir (as hiril.up's and compose's)."""
 
     def start(self, name: str, module: str, args: list[str]):  # noqa: ANN201 - procs.ServiceProcess
         if name == "gate":
             args = [*args, "--hold-dir", str(self.run_dir.parent / "gate")]
+        elif module == "hiril.sim":
+            args = [*args, "--spool-dir", str(self.run_dir.parent / "sims")]
         return super().start(name, module, args)
 
 
-def test_gate_and_worker_killed_together_keep_the_episode_count_and_lose_nothing(tmp_path: Path) -> None:
+@pytest.mark.parametrize("inference", ["gate", "local"])
+def test_gate_and_worker_killed_together_keep_the_episode_count_and_lose_nothing(tmp_path: Path,
+                                                                                   inference: str) -> None:
+    """In both placements of a_RL and DU: a local worker runs ahead of the gate's acknowledgement
+    (up to a TauState period of steps), so what the gate had not taken when both died comes from
+    the worker's spool, sent by its next process before its first step."""
     faults: list[dict] = []
     with HoldDirStack(tmp_path / "run", tmp_path, sims=1, stations=1, time_limit_s=3.0,
-                      learner_args=("--utd-slack", "None")) as stack:
+                      learner_args=("--utd-slack", "None"), inference=inference) as stack:
         run_dir = stack.run_dir
         wait_until(lambda: len({t.episode for t in transitions(run_dir)}) >= 3, 90,
                    "three episodes of sim-0 at the learner", poll_s=0.5)
@@ -56,6 +65,63 @@ def test_gate_and_worker_killed_together_keep_the_episode_count_and_lose_nothing
         time.sleep(2.0)  # the gate's abort and the last steps reach the learner
         for name in ("op-0", "gate", "learner"):
             assert stack.procs[name].stop(timeout_s=30) == 0, name
+    assert_nothing_lost(tmp_path, run_dir, faults)
+
+
+class SpoolOnlyStack(LedgerStack):
+    """LedgerStack whose workers have a --spool-dir and whose gate keeps no --hold-dir."""
+
+    def start(self, name: str, module: str, args: list[str]):  # noqa: ANN201 - procs.ServiceProcess
+        if module == "hiril.sim":
+            args = [*args, "--spool-dir", str(self.run_dir.parent / "sims")]
+        return super().start(name, module, args)
+
+
+def test_a_local_worker_restarted_with_a_gate_that_kept_no_numbers_goes_on_from_its_spool(tmp_path: Path) -> None:
+    """The new gate knows nothing of the worker, so the recovered steps make it take their episode
+    on; the worker's next process then announces episode 0 (where every process starts), which
+    ends that episode as a lost worker's, and the gate moves the worker past it: no number reused,
+    nothing lost, and the worker does not wait for ever on a gate that ignores its announcement."""
+    faults: list[dict] = []
+    # 30 s episodes (300 steps): the kill lands inside one, with its end not yet taken.
+    # No takeovers (tau far above any DU): the worker never waits on the gate, so when it is killed
+    # its spool holds the steps of the last TauState period.
+    with SpoolOnlyStack(tmp_path / "run", tmp_path, sims=1, stations=1, time_limit_s=30.0, tau=1e6,
+                        learner_args=("--utd-slack", "None"), inference="local") as stack:
+        run_dir = stack.run_dir
+        wait_until(lambda: len(transitions(run_dir)) >= 50 and 20 <= last_step(tmp_path)["s"] <= 100, 120,
+                   "sim-0 inside an episode, its steps at the learner", poll_s=0.1)
+        stack.procs["gate"].kill()
+        stack.procs["sim-0"].kill()
+        t_kill = time.time()
+        faults += [{"t": t_kill, "service": s, "kind": "kill"} for s in ("gate", "sim-0")]
+        killed_at = last_step(tmp_path)
+        killed_in = killed_at["e"]
+        stack.start("gate", "hiril.gate", ["--threshold", "fixed", "--tau-risk", "1e6", "--max-wait-s", "0.3"])
+        stack.start_sim("sim-0")
+        wait_until(lambda: sum(1 for t in transitions(run_dir) if t.episode > killed_in) >= 30, 90,
+                   "sim-0's next episode through the new gate", poll_s=0.5)
+        faults.append({"t": time.time(), "service": "sim-0", "kind": "stop"})
+        assert stack.procs["sim-0"].stop() == 0
+        time.sleep(2.0)
+        for name in ("op-0", "gate", "learner"):
+            assert stack.procs[name].stop(timeout_s=30) == 0, name
+    rows = {r["episode"]: r for r in map(json.loads, (run_dir / "episodes.jsonl").read_text().splitlines())}
+    # Ended as a lost worker's when the new process announced itself; by the env if it had ended it.
+    assert rows[killed_in]["extra"].get("end") == (None if "end" in killed_at else "worker_lost"), rows[killed_in]
+    assert min(e for e in rows if e > killed_in) == killed_in + 1  # and the worker went on past it
+    assert_nothing_lost(tmp_path, run_dir, faults)
+
+
+def last_step(tmp_path: Path) -> dict:
+    """sim-0's last step record in its ledger ({"e", "s", ...}; {"e": -1, "s": -1} before any)."""
+    steps = [r for r in read_ledger(tmp_path / "sim-0.ledger") if r["k"] == "step"] if (
+        tmp_path / "sim-0.ledger").exists() else []
+    return steps[-1] if steps else {"e": -1, "s": -1}
+
+
+def assert_nothing_lost(tmp_path: Path, run_dir: Path, faults: list[dict]) -> None:
+    """hiril.experiments.ledger on sim-0's ledger and the faults: nothing lost or duplicated."""
     (tmp_path / "faults.jsonl").write_text("".join(json.dumps(f) + "\n" for f in faults))
     out = subprocess.run([sys.executable, "-m", "hiril.experiments.ledger", str(run_dir),
                           "--ledgers", str(tmp_path / "sim-0.ledger"), "--faults", str(tmp_path / "faults.jsonl")],

@@ -1,0 +1,150 @@
+"""hiril.sim.local.Window with a spool (hiril.sim --spool-dir): what the gate has not acknowledged
+survives the worker's process, what it has does not come back, and the file stays small.
+
+The kill test SIGKILLs a real process mid-run; the others drive a Window with a recording bus.
+tests/services/test_episode_numbers.py kills a real local worker and its gate together and checks
+the whole path with the worker's ledger."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hiril.sim.local import SPOOL_SLACK, Window
+from hiril.transport.codec import Decoder, encode
+from hiril.transport.messages import Transition, obs_to_bytes
+from hiril.transport.translog import read_records
+
+
+class Bus:
+    """What the window published, as (key, Transition)."""
+
+    def __init__(self) -> None:
+        self.sent: list[tuple[int, int]] = []
+        self.dec = Decoder(Transition)
+
+    def publish(self, key: str, data: bytes, express: bool = True) -> None:
+        tr = self.dec.decode(data)
+        self.sent.append((tr.episode, tr.step))
+
+
+def tr(episode: int, step: int, worker: str = "sim-0") -> Transition:
+    o, shape = obs_to_bytes(np.full(66, step, np.float32))
+    return Transition(sender=worker, worker=worker, episode=episode, step=step, obs=o, next_obs=o, obs_shape=shape,
+                      action=[0.0, 0.0], action_rl=[0.0, 0.0], action_h=None, reward=0.0, reward_shaped=0.0,
+                      terminated=False, truncated=False, du_rl=0.1, du_h=None, delta=0, source="rl", station="",
+                      weight_version=0)
+
+
+def window(path: Path, worker: str = "sim-0") -> tuple[Window, Bus]:
+    bus = Bus()
+    return Window(bus, "sim/sim-0/steps", 0.5, path, worker), bus  # type: ignore[arg-type]
+
+
+def keys(w: Window) -> list[tuple[int, int]]:
+    return [(e, s) for e, s, _ in w.items]
+
+
+def test_a_new_window_recovers_exactly_the_unacknowledged_transitions_in_order(tmp_path: Path) -> None:
+    path = tmp_path / "sims" / "unacked-run-sim-0.log"
+    a, bus = window(path)
+    for s in range(10):
+        a.send(tr(3, s))
+    a.ack((3, 5))  # the gate took steps 0-5
+    a.send(tr(3, 10))
+    assert bus.sent == [(3, s) for s in range(11)]
+    a.close()
+    b, _ = window(path)
+    assert b.recovered == 5 and keys(b) == [(3, 6), (3, 7), (3, 8), (3, 9), (3, 10)]
+    assert [data for *_, data in b.items] == [encode(tr(3, s)) for s in range(6, 11)]  # the bytes sent
+    b.drop_before(4)  # the gate moved the worker on to episode 4
+    b.send(tr(4, 0))
+    b.close()
+    c, _ = window(path)
+    assert keys(c) == [(4, 0)]
+    c.clear()
+    c.close()
+    d, _ = window(path)
+    assert d.recovered == 0 and not d.items
+
+
+def test_a_sigkilled_worker_leaves_its_unacknowledged_steps_for_the_next_one(tmp_path: Path) -> None:
+    path = tmp_path / "unacked-run-sim-0.log"
+    child = textwrap.dedent(f"""
+        import sys, time
+        sys.path.insert(0, {str(Path(__file__).parent)!r})
+        from test_worker_spool import window, tr
+        w, _ = window(__import__("pathlib").Path({str(path)!r}))
+        for s in range(3 * {SPOOL_SLACK}):  # past a rewrite or two
+            w.send(tr(7, s))
+            if s % 20 == 19:
+                w.ack((7, s - 7))  # the gate lags 7 steps behind
+        print("ready", flush=True)
+        time.sleep(60)
+    """)
+    p = subprocess.Popen([sys.executable, "-c", child], stdout=subprocess.PIPE, text=True)
+    try:
+        assert p.stdout is not None and p.stdout.readline().strip() == "ready"
+        with pytest.raises(RuntimeError, match="another process of worker 'sim-0' holds"):
+            window(path)  # one process per spool
+        os.kill(p.pid, signal.SIGKILL)
+    finally:
+        p.kill()
+        p.wait(timeout=30)
+    last = 3 * SPOOL_SLACK - 1
+    acked = last - last % 20 - 1 - 7  # the last mark: s - 7 at s = 19 mod 20
+    w, _ = window(path)
+    assert keys(w) == [(7, s) for s in range(acked + 1, last + 1)]
+    assert w.recovered == last - acked
+
+
+def test_the_spool_stays_near_the_window_however_long_the_run(tmp_path: Path) -> None:
+    path = tmp_path / "unacked-run-sim-0.log"
+    w, _ = window(path)
+    sizes = []
+    for s in range(20 * SPOOL_SLACK):
+        w.send(tr(0, s))
+        if s % 10 == 9:
+            w.ack((0, s - 5))
+        if s % SPOOL_SLACK == 0:
+            sizes.append(path.stat().st_size)
+    one = len(encode(tr(0, 0))) + 8
+    assert max(sizes) < (SPOOL_SLACK + 20) * one, sizes  # bounded: rewritten, not grown
+    w.close()
+    records = list(read_records(path))
+    assert len(records) <= SPOOL_SLACK + 10
+
+
+def test_a_spool_of_another_worker_is_refused_with_what_to_do(tmp_path: Path) -> None:
+    path = tmp_path / "unacked-run-sim-0.log"
+    a, _ = window(path, "sim-1")
+    a.send(tr(0, 0, "sim-1"))
+    a.close()
+    with pytest.raises(ValueError, match="holds steps of worker 'sim-1', not of 'sim-0'.*delete it"):
+        window(path, "sim-0")
+    assert path.stat().st_size > 8  # nothing of it was lost
+    b, _ = window(path, "sim-1")  # and its lock was let go
+    assert keys(b) == [(0, 0)]
+
+
+def test_a_torn_last_record_is_cut_and_the_rest_recovered(tmp_path: Path) -> None:
+    path = tmp_path / "unacked-run-sim-0.log"
+    a, _ = window(path)
+    for s in range(4):
+        a.send(tr(1, s))
+    a.close()
+    with open(path, "ab") as fh:
+        fh.write(b"\x40\x00\x00\x00garbage")  # a write cut by the kill
+    b, _ = window(path)
+    assert keys(b) == [(1, s) for s in range(4)]
+    b.send(tr(1, 4))
+    b.close()
+    c, _ = window(path)
+    assert keys(c) == [(1, s) for s in range(5)]
