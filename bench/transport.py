@@ -183,14 +183,14 @@ def main() -> int:
     sim_args = ["--scene-every", str(a.scene_every)]
     gate_args = ["--batch-window-ms", str(a.batch_window_ms)]
     spin = {"sleep": [], "spin": ["--spin-us", str(a.spin_us)]}
-    # Settings of the sims: the lockstep ones (gate inference) and local inference on the sleep gates.
-    lockstep = ["--inference", "gate"]  # named, whatever hiril.sim's default
-    sims = {"sleep": ("sleep", lockstep), "local": ("sleep", ["--inference", "local"]),
-            "spin": ("spin", [*spin["spin"], *lockstep])}
-
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     router = start_router(endpoint, timeout_s=30)
     tmp = Path(tempfile.mkdtemp(prefix="hiril-bench-"))
+    # Settings of the sims: the lockstep ones (gate inference) and local inference on the sleep gates,
+    # with the spool hiril.up and compose give local workers (its appends are part of the figure).
+    lockstep = ["--inference", "gate"]  # named, whatever hiril.sim's default
+    local = ["--inference", "local", "--spool-dir", str(tmp / "spool")]
+    sims = {"sleep": ("sleep", lockstep), "local": ("sleep", local), "spin": ("spin", [*spin["spin"], *lockstep])}
     running: list[procs.ServiceProcess] = []
 
     def start(run: str, module: str, *args: str) -> procs.ServiceProcess:
@@ -305,7 +305,7 @@ def main() -> int:
             "local_infer_p99_ms": round(med(lambda x: x["infer99_local"]), 3),
         })
         hrun = runs["sleep", "ingest"]
-        for pre, extra in (("", lockstep), ("local_", ["--inference", "local"])):  # a fresh gate each: its own window
+        for pre, extra in (("", lockstep), ("local_", local)):  # a fresh gate each: its own window
             stop(next(p for p in running if p.module == "hiril.gate" and hrun in p.args))
             start(hrun, "hiril.gate", "--threshold", "fixed", "--tau-risk", "0.00503", *gate_args)
             obs[hrun].forget(["w0"])

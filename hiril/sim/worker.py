@@ -94,14 +94,14 @@ class SimConfig(ServiceConfig):
     """Poll instead of sleeping for up to this many microseconds after publishing a StepObs, while
     its ActionCmd is due: the step goes on sooner (see hiril.gate --spin-us) at the price of a busy
     core while waiting. 0 = sleep (default)."""
-    inference: Literal["gate", "local"] = "gate"
+    inference: Literal["gate", "local"] = "local"
     """Where a_RL and DU are computed. "gate": the gate, batched over all workers, every step a
     round trip (StepObs -> ActionCmd); right where many workers share one accelerator. "local": this
     worker, with the gate's agent and the learner's weights (NumPy mirror); only steps that may need
     a human wait for the gate (hiril.sim.local, docs/distributed.md). The gate serves both kinds.
-    Default gate, although local stepped 1.75x as fast on the 2-core reference machine: a worker
-    and its gate killed together (a host reboot) lose the local worker's unacknowledged steps, up to
-    one TauState period (~26 steps), where gate mode loses at most 3 (docs/distributed.md)."""
+    Default local: on the 2-core reference machine it stepped 1.75x as fast as gate mode with the
+    same decisions (bench/transport.py); give it --spool-dir (hiril.up and compose do) so that a
+    worker killed together with its gate loses no more than a lockstep one."""
     spool_dir: Path | None = None
     """Local inference: keep the Transitions the gate has not acknowledged yet on disk too, in
     <spool-dir>/unacked-<run>-<worker>.log, so that a worker killed with its gate (a host reboot)
