@@ -49,8 +49,9 @@ from hiril.transport.messages import (
     EpisodeAbort,
     Intention,
     LearnerProgress,
+    StepBatch,
     StepObs,
-    Transition,
+    StepsMessage,
     WeightsMeta,
     obs_from_bytes,
 )
@@ -128,7 +129,7 @@ class GateService(LocalInference):
         self._held_since: float | None = None
         self.held_s = 0.0  # seconds the rate limit held the policy's steps
         self.obs_dec = Decoder(StepObs, counter=self.counter, is_known_sender=self.alive["sim"].__contains__)
-        self.steps_dec = Decoder(Transition, counter=self.counter, is_known_sender=self.alive["sim"].__contains__)
+        self.steps_dec = Decoder(StepsMessage, counter=self.counter, is_known_sender=self.alive["sim"].__contains__)
         self.meta_dec = Decoder(WeightsMeta, counter=self.counter, is_known_sender=self.alive["learner"].__contains__)
         self.fetcher = WeightFetcher(node)
         self.metrics = MetricsTicker(node, cfg.metrics_every_s, cfg.router_lost_warn_s)
@@ -293,10 +294,13 @@ class GateService(LocalInference):
         if items:
             self._presence()  # a new worker's token may have come in while we waited
         for item in items:
-            if item.key.endswith("/steps"):  # a local worker's Transition (hiril.gate.local)
-                tr = self.steps_dec.decode(item.payload, key=item.key, expected_sender=self.keys.chunk(item.key, 1))
-                if not isinstance(tr, Rejected):
-                    self._on_step(tr)
+            if item.key.endswith("/steps"):  # a local worker's Transitions, one or a batch (hiril.gate.local)
+                msg = self.steps_dec.decode(item.payload, key=item.key, expected_sender=self.keys.chunk(item.key, 1))
+                if isinstance(msg, StepBatch):
+                    for tr in msg.items:
+                        self._on_step(tr)
+                elif not isinstance(msg, Rejected):
+                    self._on_step(msg)
                 continue
             msg = self.obs_dec.decode(item.payload, key=item.key, expected_sender=self.keys.chunk(item.key, 1))
             if not isinstance(msg, Rejected):

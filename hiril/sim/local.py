@@ -31,13 +31,22 @@ from collections import deque
 from pathlib import Path
 from typing import Any
 
+import msgspec
 import numpy as np
 
 from hiril.gate.intervention import EpisodeInterventions, InterventionConfig, RiskThreshold
 from hiril.metrics import step_info
 from hiril.transport.codec import Decoder, Rejected, encode
 from hiril.transport.keys import in_shard
-from hiril.transport.messages import ActionCmd, TauState, Transition, WeightsMeta, obs_to_bytes
+from hiril.transport.messages import (
+    MAX_BATCH_STEPS,
+    ActionCmd,
+    Message,
+    TauState,
+    Transition,
+    WeightsMeta,
+    obs_to_bytes,
+)
 from hiril.transport.session import Node
 from hiril.transport.translog import TransitionLog, lock_beside, read_records, replace_records
 
@@ -215,8 +224,21 @@ _ACK = b"\x00ack"  # a spool record "everything up to (episode, step) is acknowl
 _ACK_AT = struct.Struct("<qq")
 
 
+class _BatchOut(Message, tag="step_batch"):
+    """hiril.transport.messages.StepBatch with its items already encoded (each Transition's bytes as
+    the window and the spool keep them): the same MessagePack on the wire, no second encoding."""
+
+    items: list[msgspec.Raw]
+    t_ns: int = 0
+
+
 class Window:
     """This worker's Transitions the gate has not taken yet (encoded once, re-sent in order).
+
+    They go out in batches (:class:`hiril.transport.messages.StepBatch`): :meth:`send` publishes
+    once ``batch_steps`` are pending, :meth:`flush_due` once the oldest pending one has waited
+    ``batch_s``, :meth:`flush` at once (before a takeover request, after an episode's last step).
+    ``batch_steps`` 1 sends each Transition alone, as it is.
 
     With ``spool`` (``hiril.sim --spool-dir``) every Transition is also appended to that file
     (hiril.transport.translog's records, the bytes that go on the wire) before it is published,
@@ -229,11 +251,17 @@ class Window:
     spool (a lock beside it)."""
 
     def __init__(self, node: Node, key: str, republish_s: float, spool: Path | None = None,
-                 worker: str = "") -> None:
+                 worker: str = "", batch_steps: int = 1, batch_s: float = 0.0) -> None:
+        if not 1 <= batch_steps <= MAX_BATCH_STEPS or batch_s < 0:
+            raise ValueError(f"batch_steps must be 1-{MAX_BATCH_STEPS} and batch_s >= 0, got {batch_steps}, {batch_s}")
         self.node, self.key, self.republish_s = node, key, republish_s
+        self.worker, self.batch_steps, self.batch_s = worker, batch_steps, batch_s
         self.items: deque[tuple[int, int, bytes]] = deque()
+        self.pending = 0  # the newest items, not published yet
+        self.pending_since = 0.0
         self.sent_at = 0.0
         self.resent = 0
+        self.messages = 0  # messages published (a batch is one)
         self.recovered = 0  # Transitions loaded from the spool at start
         self.spool_path = spool
         self._log: TransitionLog | None = None
@@ -278,20 +306,47 @@ class Window:
     def __len__(self) -> int:
         return len(self.items)
 
-    def send(self, tr: Transition) -> None:
+    def send(self, tr: Transition, flush: bool = False) -> None:
+        """Add ``tr`` (to the spool at once); published with the batch it joins, now when ``flush``."""
         data = encode(tr)
+        now = time.monotonic()
         if not self.items:
-            self.sent_at = time.monotonic()
+            self.sent_at = now
         self.items.append((tr.episode, tr.step, data))
         if self._log is not None:  # on disk (in the kernel) before it can be lost on the way
             self._log.append(data)
             self._spooled += 1
-        self.node.publish(self.key, data, express=False)
+        if not self.pending:
+            self.pending_since = now
+        self.pending += 1
+        if flush or self.pending >= self.batch_steps:
+            self.flush()
+
+    def flush(self) -> None:
+        """Publish the pending Transitions (one message)."""
+        if self.pending:
+            n = len(self.items)
+            self._publish([self.items[i][2] for i in range(n - self.pending, n)])
+            self.pending = 0
+
+    def flush_due(self) -> None:
+        """Publish the pending Transitions once the oldest has waited ``batch_s``."""
+        if self.pending and time.monotonic() - self.pending_since >= self.batch_s:
+            self.flush()
+
+    def _publish(self, datas: list[bytes]) -> None:
+        for i in range(0, len(datas), MAX_BATCH_STEPS):
+            chunk = datas[i:i + MAX_BATCH_STEPS]
+            payload = chunk[0] if len(chunk) == 1 else encode(_BatchOut(
+                sender=self.worker, items=[msgspec.Raw(d) for d in chunk], t_ns=time.time_ns()))
+            self.node.publish(self.key, payload, express=False)
+            self.messages += 1
 
     def _pop_upto(self, upto: tuple[int, int]) -> int:
         n = len(self.items)
         while self.items and self.items[0][:2] <= upto:
             self.items.popleft()
+        self.pending = min(self.pending, len(self.items))
         return n - len(self.items)
 
     def _acked(self, upto: tuple[int, int]) -> None:
@@ -321,6 +376,7 @@ class Window:
         """Forget every Transition (the spool too); how many there were."""
         n = len(self.items)
         self.items.clear()
+        self.pending = 0
         if self._log is not None:
             self._rewrite()
         return n
@@ -330,9 +386,9 @@ class Window:
         ``now``): a gate that started later, or lost them, takes them; the learner drops what it has
         logged."""
         if self.items and (now or time.monotonic() - self.sent_at > self.republish_s):
-            for _, _, data in self.items:
-                self.node.publish(self.key, data, express=False)
-            self.resent += len(self.items)
+            self._publish([data for *_, data in self.items])
+            self.resent += len(self.items) - self.pending
+            self.pending = 0
             self.sent_at = time.monotonic()
 
     def close(self) -> None:

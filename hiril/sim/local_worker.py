@@ -37,7 +37,7 @@ class LocalWorker(SimWorker):
         super().__init__(cfg, node, env)
         self.policy = LocalPolicy(node, self.worker, cfg.seed, tuple(env.observation_space.shape), self.gates)
         self.window = Window(node, node.keys.steps(self.worker), cfg.republish_s, cfg.spool_path(self.worker),
-                             self.worker)
+                             self.worker, cfg.batch_steps, cfg.batch_ms / 1e3)
         self.phase = "join"
         self.cur: np.ndarray | None = None  # s_t in the training view (what the gate and learner get)
         self.engaged = False  # a station or the fallback drove the previous step: the next one asks the gate
@@ -84,6 +84,7 @@ class LocalWorker(SimWorker):
 
     # -- bus ------------------------------------------------------------------------------
     def _bus(self) -> None:
+        self.window.flush_due()
         self._gates_and_acks()
         self._serve_scene()
         if self.metrics.due():
@@ -157,6 +158,7 @@ class LocalWorker(SimWorker):
         return self._close()
 
     def _close(self) -> int:
+        self.window.flush()
         self.metrics.publish(self._values(), self.steps_total)
         self.policy.close()
         self.window.close()
@@ -169,6 +171,7 @@ class LocalWorker(SimWorker):
         """Publish the takeover request (this step's StepObs with the proposal) and wait for the
         gate's decision; None when a reset or stop came first."""
         self.counts["requests"] += 1
+        self.window.flush()  # the steps before it go first: the gate counts them before it decides
         reward, info = self._prev
         self._publish(self.cur, reward, False, False, info, -1, self.want_scene,
                       proposal={"a_rl": [float(x) for x in a_rl], "du_rl": max(du, 0.0), "delta": delta,
@@ -244,7 +247,8 @@ class LocalWorker(SimWorker):
         nxt = self.view(obs)
         rec = self.policy.takeovers.record(bool(st.delta), float(reward))  # Eq. (25) onset shaping
         self.window.send(make_transition(self.worker, ep, t, s, nxt, st, float(reward), rec.reward_shaped,
-                                         bool(terminated), bool(truncated), info, station, version))
+                                         bool(terminated), bool(truncated), info, station, version),
+                         flush=self.done)  # an episode's last step: the gate resets the worker on it
         self.cur, self._prev = nxt, (float(reward), info)
         if self.done:
             self.episodes_done += 1
@@ -258,6 +262,7 @@ class LocalWorker(SimWorker):
         v = super()._values(info)
         v.update({f"sim/{k}": float(n) for k, n in self.counts.items()})
         v.update({"sim/unacked": float(len(self.window)), "sim/resent": float(self.window.resent),
+                  "sim/step_messages": float(self.window.messages),
                   "weights/version": float(self.policy.weight_version)})
         if self.policy.gate is not None:
             v["sim/tau"] = float(self.policy.gate.tau_risk)

@@ -43,7 +43,7 @@ from hiril.metrics import step_info
 from hiril.sim.ledger import StepLedger
 from hiril.transport.codec import Decoder, Rejected
 from hiril.transport.keys import check_id
-from hiril.transport.messages import ActionCmd, StepObs, obs_to_bytes
+from hiril.transport.messages import MAX_BATCH_STEPS, ActionCmd, StepObs, obs_to_bytes
 from hiril.transport.service import (
     MetricsTicker,
     ServiceConfig,
@@ -102,6 +102,15 @@ class SimConfig(ServiceConfig):
     Default local: on the 2-core reference machine it stepped 1.75x as fast as gate mode with the
     same decisions (bench/transport.py); give it --spool-dir (hiril.up and compose do) so that a
     worker killed together with its gate loses no more than a lockstep one."""
+    batch_steps: int = 32
+    """Local inference: send the policy's steps to the gate in batches of up to this many Transitions
+    (hiril.transport.messages.StepBatch), so that neither this worker nor the gate pays a message
+    per step; a batch also goes out after --batch-ms, before a takeover request and after an
+    episode's last step. 1 = a message per step."""
+    batch_ms: float = 10.0
+    """Local inference: the longest a finished step waits for its batch (ms). The gate counts the
+    policy's steps for the budget when they arrive, so this adds to the lag of its threshold,
+    which the worker makes up for by re-applying its own uncounted steps (hiril.sim.local)."""
     spool_dir: Path | None = None
     """Local inference: keep the Transitions the gate has not acknowledged yet on disk too, in
     <spool-dir>/unacked-<run>-<worker>.log, so that a worker killed with its gate (a host reboot)
@@ -129,6 +138,10 @@ class SimConfig(ServiceConfig):
             raise ValueError(f"--inference must be gate or local, got {self.inference!r}")
         if self.max_episodes is not None and self.max_episodes < 1:
             raise ValueError(f"--max-episodes must be >= 1 or omitted, got {self.max_episodes}")
+        if not 1 <= self.batch_steps <= MAX_BATCH_STEPS:
+            raise ValueError(f"--batch-steps must be 1-{MAX_BATCH_STEPS}, got {self.batch_steps}")
+        if not 0 <= self.batch_ms <= 1000:
+            raise ValueError(f"--batch-ms must be 0-1000 (ms), got {self.batch_ms}")
         if self.spool_dir is not None and self.spool_dir.exists() and not self.spool_dir.is_dir():
             raise ValueError(f"--spool-dir {self.spool_dir} is a file: give a directory (it is created if missing)")
 

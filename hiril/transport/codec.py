@@ -20,6 +20,7 @@ import numpy as np
 
 from hiril.checks import Reject, check_action
 from hiril.transport.messages import (
+    MAX_BATCH_STEPS,
     SCHEMA_VERSION,
     ActionCmd,
     Intention,
@@ -27,6 +28,7 @@ from hiril.transport.messages import (
     LeaseGrant,
     Message,
     OperatorInput,
+    StepBatch,
     StepObs,
     TakeoverRequest,
     TauState,
@@ -105,7 +107,7 @@ def encode(msg: Message) -> bytes:
 def _check_obs(data: bytes, shape: list[int], what: str) -> tuple[Reject, str] | None:
     if any(d <= 0 for d in shape):
         return Reject.BAD_SHAPE, f"{what}_shape {shape} has a non-positive dimension"
-    n = int(np.prod(shape)) if shape else 1
+    n = math.prod(shape)  # of Python ints: np.prod costs ~20 us a call, twice per Transition
     if len(data) != 4 * n:
         return Reject.BAD_SHAPE, f"{what} has {len(data)} bytes, shape {shape} needs {4 * n} (float32)"
     if not np.isfinite(np.frombuffer(data, dtype="<f4")).all():
@@ -151,6 +153,8 @@ def validate(msg: Message) -> tuple[Reject, str] | None:
             or _check_obs(msg.next_obs, msg.obs_shape, "next_obs")
             or (None if msg.delta in (0, 1) else (Reject.OUT_OF_RANGE, f"delta = {msg.delta}, expected 0 or 1"))
         )
+    if isinstance(msg, StepBatch):
+        return _check_batch(msg)
     if isinstance(msg, (TakeoverRequest, LeaseGrant)):
         return _check_du(du=msg.du)
     if isinstance(msg, TauState):
@@ -159,6 +163,19 @@ def validate(msg: Message) -> tuple[Reject, str] | None:
         return _check_finite(behind=msg.behind)
     if isinstance(msg, Intention):
         return _check_intention(msg)
+    return None
+
+
+def _check_batch(msg: StepBatch) -> tuple[Reject, str] | None:
+    if not 1 <= len(msg.items) <= MAX_BATCH_STEPS:
+        return Reject.OUT_OF_RANGE, f"a step batch carries 1-{MAX_BATCH_STEPS} transitions, got {len(msg.items)}"
+    for i, tr in enumerate(msg.items):
+        if tr.sender != msg.sender or tr.schema != msg.schema:
+            return Reject.SENDER_MISMATCH, (f"items[{i}] claims sender {tr.sender!r} schema {tr.schema}, the batch "
+                                            f"{msg.sender!r} schema {msg.schema}")
+        bad = validate(tr)
+        if bad is not None:
+            return bad[0], f"items[{i}] (episode {tr.episode} step {tr.step}): {bad[1]}"
     return None
 
 

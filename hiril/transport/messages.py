@@ -341,6 +341,24 @@ TransitionMessage = Transition | EpisodeAbort
 """What arrives on transitions/<worker>."""
 
 
+MAX_BATCH_STEPS = 1024
+"""Most Transitions one StepBatch may carry (a worker's whole unacknowledged window fits)."""
+
+
+class StepBatch(Message, tag="step_batch"):
+    """Local inference: consecutive Transitions of one worker, oldest first, in one message; key
+    sim/<worker>/steps. A worker sends its policy's steps in batches (``hiril.sim --batch-steps``,
+    ``--batch-ms``) so that neither it nor the gate pays a message per step; every item is
+    validated as a Transition of its own, and its ``sender`` must be the batch's."""
+
+    items: list[Transition]
+    t_ns: int = 0
+
+
+StepsMessage = Transition | StepBatch
+"""What arrives on sim/<worker>/steps (a single Transition: a batch of one, as older workers send)."""
+
+
 class WeightsMeta(Message, tag="weights_meta"):
     """A new weights version is available at weights/blob; key weights/meta."""
 

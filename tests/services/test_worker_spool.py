@@ -1,5 +1,7 @@
-"""hiril.sim.local.Window with a spool (hiril.sim --spool-dir): what the gate has not acknowledged
-survives the worker's process, what it has does not come back, and the file stays small.
+"""hiril.sim.local.Window: its batches (hiril.sim --batch-steps, --batch-ms) and its spool
+(hiril.sim --spool-dir): every step goes out once, in order, in as few messages as the rules
+allow; what the gate has not acknowledged survives the worker's process, what it has does not
+come back, and the file stays small.
 
 The kill test SIGKILLs a real process mid-run; the others drive a Window with a recording bus.
 tests/services/test_episode_numbers.py kills a real local worker and its gate together and checks
@@ -14,25 +16,30 @@ import sys
 import textwrap
 from pathlib import Path
 
+import msgspec
 import numpy as np
 import pytest
 
 from hiril.sim.local import SPOOL_SLACK, Window
-from hiril.transport.codec import Decoder, encode
-from hiril.transport.messages import Transition, obs_to_bytes
+from hiril.transport.codec import Decoder, Rejected, encode
+from hiril.transport.messages import StepBatch, StepsMessage, Transition, obs_to_bytes
 from hiril.transport.translog import read_records
 
 
 class Bus:
-    """What the window published, as (key, Transition)."""
+    """What the window published: the (episode, step) of every Transition, and the messages."""
 
     def __init__(self) -> None:
         self.sent: list[tuple[int, int]] = []
-        self.dec = Decoder(Transition)
+        self.messages: list[list[tuple[int, int]]] = []
+        self.dec = Decoder(StepsMessage)
 
     def publish(self, key: str, data: bytes, express: bool = True) -> None:
-        tr = self.dec.decode(data)
-        self.sent.append((tr.episode, tr.step))
+        msg = self.dec.decode(data)
+        assert not isinstance(msg, Rejected), msg
+        items = msg.items if isinstance(msg, StepBatch) else [msg]
+        self.messages.append([(tr.episode, tr.step) for tr in items])
+        self.sent += self.messages[-1]
 
 
 def tr(episode: int, step: int, worker: str = "sim-0") -> Transition:
@@ -43,9 +50,10 @@ def tr(episode: int, step: int, worker: str = "sim-0") -> Transition:
                       weight_version=0)
 
 
-def window(path: Path, worker: str = "sim-0") -> tuple[Window, Bus]:
+def window(path: Path | None, worker: str = "sim-0", batch_steps: int = 1,
+           batch_s: float = 0.0) -> tuple[Window, Bus]:
     bus = Bus()
-    return Window(bus, "sim/sim-0/steps", 0.5, path, worker), bus  # type: ignore[arg-type]
+    return Window(bus, "sim/sim-0/steps", 0.5, path, worker, batch_steps, batch_s), bus  # type: ignore[arg-type]
 
 
 def keys(w: Window) -> list[tuple[int, int]]:
@@ -148,3 +156,60 @@ def test_a_torn_last_record_is_cut_and_the_rest_recovered(tmp_path: Path) -> Non
     b.close()
     c, _ = window(path)
     assert keys(c) == [(1, s) for s in range(5)]
+
+
+# -- batches -----------------------------------------------------------------------------------------
+
+def test_batches_go_out_full_in_order_and_each_step_once(tmp_path: Path) -> None:
+    w, bus = window(tmp_path / "s.log", batch_steps=8, batch_s=60.0)
+    for s in range(20):
+        w.send(tr(0, s))
+    assert bus.messages == [[(0, s) for s in range(8)], [(0, s) for s in range(8, 16)]]
+    assert w.pending == 4
+    w.flush()  # before a takeover request
+    assert bus.sent == [(0, s) for s in range(20)] and w.pending == 0 and w.messages == 3
+    w.flush()
+    assert w.messages == 3  # nothing pending, nothing sent
+
+
+def test_a_step_waits_at_most_batch_s_and_an_episode_end_goes_at_once(tmp_path: Path) -> None:
+    import time
+
+    w, bus = window(None, batch_steps=32, batch_s=0.05)
+    w.send(tr(2, 0))
+    w.flush_due()
+    assert bus.sent == []  # younger than batch_s
+    time.sleep(0.06)
+    w.flush_due()
+    assert bus.sent == [(2, 0)]
+    w.send(tr(2, 1))
+    w.send(tr(2, 2), flush=True)  # the terminal step: the gate resets the worker on it
+    assert bus.messages[-1] == [(2, 1), (2, 2)]
+
+
+def test_a_resend_carries_the_pending_steps_too_and_acks_never_drop_unsent_ones(tmp_path: Path) -> None:
+    w, bus = window(None, batch_steps=4, batch_s=60.0)
+    for s in range(6):
+        w.send(tr(1, s))  # 0-3 out, 4-5 pending
+    w.ack((1, 3))
+    assert w.pending == 2 and [x[:2] for x in w.items] == [(1, 4), (1, 5)]
+    w.resend_due(now=True)
+    assert bus.messages[-1] == [(1, 4), (1, 5)] and w.pending == 0
+    assert w.resent == 0  # they had not gone out before: not a re-send
+    w.resend_due(now=True)
+    assert w.resent == 2
+
+
+def test_a_batch_decodes_as_the_transitions_it_carries_and_a_foreign_item_is_refused() -> None:
+    from hiril.sim.local import _BatchOut
+
+    items = [tr(0, s) for s in range(3)]
+    dec = Decoder(StepsMessage)
+    got = dec.decode(encode(_BatchOut(sender="sim-0", items=[msgspec.Raw(encode(t)) for t in items])))
+    assert isinstance(got, StepBatch) and list(got.items) == items
+    bad = dec.decode(encode(StepBatch(sender="sim-0", items=[tr(0, 0), tr(0, 1, worker="sim-9")])))
+    assert isinstance(bad, Rejected) and "items[1] claims sender 'sim-9'" in bad.detail
+    nan = msgspec.structs.replace(tr(0, 2), reward=float("nan"))
+    bad = dec.decode(encode(StepBatch(sender="sim-0", items=[tr(0, 1), nan])))
+    assert isinstance(bad, Rejected) and "items[1] (episode 0 step 2)" in bad.detail
+    assert isinstance(dec.decode(encode(StepBatch(sender="sim-0", items=[]))), Rejected)

@@ -1,0 +1,33 @@
+"""bench/step_batch.py runs end to end on a tiny budget (real router, gates, local sims) and ends
+with one JSON line comparing a message per step with batched steps: the batched workers really
+sent several steps a message, the single ones one."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.mark.slow
+def test_step_batch_bench_compares_one_message_per_step_with_batches(tmp_path: Path) -> None:
+    out = tmp_path / "step_batch.json"
+    proc = subprocess.run([sys.executable, "bench/step_batch.py", "--rounds", "1", "--seconds", "1.5",
+                           "--warmup", "0.5", "--out", str(out)], cwd=ROOT, capture_output=True, text=True,
+                          timeout=280)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    last = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert last == json.loads(out.read_text())
+    for n in ("single", "batched"):
+        assert last[f"{n}_1w_steps_per_s"] > 0 and last[f"{n}_2w_steps_per_s"] > 0
+        cores = last[f"{n}_cores_busy_1w"]
+        assert cores["sims"] > 0 and cores["gate"] > 0 and cores["total"] >= cores["sims"] + cores["gate"]
+        assert last[f"{n}_gate_cpu_us_per_step"] > 0 and 0 < last[f"{n}_two_worker_ceiling"] <= 2
+    assert last["single_steps_per_message"] == 1.0
+    assert last["batched_steps_per_message"] > 1.5  # batches of several steps went out
+    assert last["batched_vs_single_1w"] > 0 and last["gate_cpu_batched_vs_single"] > 0
