@@ -19,15 +19,17 @@ services' default: a process waiting for its answer sleeps) and "spin" (gate and
                (the worker computes a_RL and DU; only takeover requests wait for the gate), on the
                sleep setting's gates (a gate serves both kinds of worker); in every round, right after
                the sleep phases, so each ratio has its gate-mode twin measured minutes apart
-Every phase but handoff repeats in --rounds interleaved rounds (the sims restart each phase; the
-gates and learners stay, one run per setting) and every figure is the median over the rounds, the
+Every phase but handoff repeats in --rounds interleaved rounds (each phase starts its own gate,
+learner and sims and stops them after: no service idles beside a measured one) and every figure
+is the median over the rounds, the
 ratios of each round's back-to-back pair: this shared machine drifts by 1.5x within minutes.
 The services run in --zenoh-mode peer (as hiril.up and compose.yaml start them) unless told
 --zenoh-mode client. Ends with one JSON line: the sleep figures under the issue's keys, the
 spin figures under the same keys + "_spin", the local-inference figures as local_* (issue 17),
 and the cores each part kept busy in the learner-off phases (local_cores_busy_{1,2}w: sims, gate,
-router, this bench, the idle services) with the ceiling they put on two-worker scaling on this
-machine (local_two_worker_ceiling, two_worker_ceiling: cores / cores busy with one worker).
+router, this bench, idle_services: any other service, none since each phase starts its own) with
+the ceiling they put on two-worker scaling on this machine (local_two_worker_ceiling,
+two_worker_ceiling: cores / cores busy with one worker).
 """
 
 from __future__ import annotations
@@ -212,22 +214,34 @@ def main() -> int:
     def nan(d: dict[str, float], k: str) -> float:
         return d.get(k, float("nan"))
 
-    # One run per (setting, learner): its gate (and learner) stay up; idle, they cost ~nothing.
+    # One run per (setting, learner), its gate (and learner) started for each phase and stopped after
+    # it: only the measured phase's services run (idle ones kept ~0.17 cores busy on 2026-12-23).
     # "ingest": a learner with --no-train takes every transition (as in training, minus the updates);
     # "off": no learner (the gate sends to nobody, --hold-mb 0), the issue's two-worker scaling.
     runs = {(st, ln): f"{RUN}-{st}-{ln}" for st in spin for ln in ("ingest", "off")}
     obs = {run: Metered(endpoint, run) for run in runs.values()}
     rounds: list[dict[str, float]] = []
+
+    def services(st: str, ln: str, tag: str, tau: str = "1e9") -> list[procs.ServiceProcess]:
+        """Run (st, ln)'s gate, and its learner for "ingest", fresh for one phase."""
+        run = runs[st, ln]
+        ps = ([start(run, "hiril.learner", "--run-dir", str(tmp / f"{run}-{tag}"), "--no-train")]
+              if ln == "ingest" else [])
+        ps.append(start(run, "hiril.gate", "--threshold", "fixed", "--tau-risk", tau, *gate_args, *spin[st],
+                        *(["--hold-mb", "0"] if ln == "off" else [])))
+        obs[run].forget(["gate-0", "learner-0"])  # what the phase before reported under the same ids
+        return ps
+
+    def stop_all(ps: list[procs.ServiceProcess]) -> None:
+        for p in reversed(ps):
+            stop(p)
+
     try:
-        for (st, ln), run in runs.items():
-            if ln == "ingest":
-                start(run, "hiril.learner", "--run-dir", str(tmp / run), "--no-train")
-            start(run, "hiril.gate", "--threshold", "fixed", "--tau-risk", "1e9", *gate_args, *spin[st],
-                  *(["--hold-mb", "0"] if ln == "off" else []))
         for r in range(a.rounds):  # interleaved, so that the machine's drift hits every phase alike
-            row = {"embedded": embedded_rate(a.seconds)}  # no sim runs meanwhile: the services are idle
+            row = {"embedded": embedded_rate(a.seconds)}  # no service runs meanwhile
             for st, (gs, extra) in sims.items():
                 run, m = runs[gs, "ingest"], obs[runs[gs, "ingest"]]
+                phase = services(gs, "ingest", f"{st}-{r}")
                 m.forget(["w0", "w1"])
                 s0 = start(run, "hiril.sim", "--worker-id", "w0", "--seed", str(2 * r), *sim_args, *extra)
                 row[f"one_{st}"] = m.rate(["w0"], a.seconds, a.warmup)
@@ -239,10 +253,12 @@ def main() -> int:
                             f"turn99_{st}": nan(g, "gate/turnaround_ms_p99"),
                             f"infer50_{st}": nan(v, "sim/infer_ms_p50"), f"infer99_{st}": nan(v, "sim/infer_ms_p99")})
                 stop(s0)
+                stop_all(phase)
                 run, m = runs[gs, "off"], obs[runs[gs, "off"]]
+                phase = services(gs, "off", f"{st}-{r}")
+                gate = phase[-1]
                 m.forget(["w0", "w1"])
                 s0 = start(run, "hiril.sim", "--worker-id", "w0", "--seed", str(2 * r), *sim_args, *extra)
-                gate = next(p for p in running if p.module == "hiril.gate" and run in p.args)
                 meter = CoreMeter(groups([s0], gate))
                 row[f"one_off_{st}"] = m.rate(["w0"], a.seconds, a.warmup)
                 row.update({f"cores1_{st}_{k}": v for k, v in meter.cores().items()})
@@ -256,6 +272,7 @@ def main() -> int:
                 row[f"rows_{st}"] = (g2.get("gate/batched_rows", 0) - b0[1]) / max(g2.get("gate/batches", 0) - b0[0], 1)
                 stop(s1)
                 stop(s0)
+                stop_all(phase)
             rounds.append(row)
             print(f"round {r + 1}/{a.rounds}: embedded {row['embedded']:.0f} steps/s; 1 worker (learner ingesting) "
                   f"{row['one_sleep']:.0f} / spinning {row['one_spin']:.0f}; learner off: 1 worker "
@@ -306,8 +323,7 @@ def main() -> int:
         })
         hrun = runs["sleep", "ingest"]
         for pre, extra in (("", lockstep), ("local_", local)):  # a fresh gate each: its own window
-            stop(next(p for p in running if p.module == "hiril.gate" and hrun in p.args))
-            start(hrun, "hiril.gate", "--threshold", "fixed", "--tau-risk", "0.00503", *gate_args)
+            phase = services("sleep", "ingest", f"handoff-{pre}", tau="0.00503")
             obs[hrun].forget(["w0"])
             sim = start(hrun, "hiril.sim", "--worker-id", "w0", "--seed", "0", *sim_args, *extra)
             op = start(hrun, "hiril.operator", "--station-id", "op-0", "--model", "expert")
@@ -324,6 +340,7 @@ def main() -> int:
                                                       / max(v.get("rollout/env_steps", 1), 1), 3))
             stop(op)
             stop(sim)
+            stop_all(phase)
     finally:
         for m in obs.values():
             m.close()
