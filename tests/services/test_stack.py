@@ -319,7 +319,9 @@ def test_killed_learner_restarts_from_checkpoint_and_log(stack: Stack) -> None:
     t_back = time.time_ns()
     # The rate limiter holds the workers until the new learner has made the updates its backlog owes
     # (the update-to-data ratio is kept across the restart), so new steps come after that catch-up.
-    wait_until(lambda: any(t.t_ns > t_back for t in transitions(stack)), 120, "transitions after the catch-up",
+    # The backlog is what the workers took while no learner was alive: local workers step ~1.75x as
+    # fast as lockstep ones, and on a loaded machine the updates for it took over 120 s (CI, 12-23).
+    wait_until(lambda: any(t.t_ns > t_back for t in transitions(stack)), 180, "transitions after the catch-up",
                poll_s=0.5)
     trs = [t for t in transitions(stack) if t.t_ns > t_kill - 2_000_000_000]
     held = [t for t in trs if t_kill < t.t_ns < t_restart + 2_000_000_000]
