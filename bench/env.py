@@ -10,8 +10,8 @@ All in one process, one after the other, so each variant has the machine alone:
    placement (moveTo, and moveToXY(keepRoute=2)) + setSpeed, simulationStep, one context
    read per step, the ego replaying the expert's seed-0 poses (the SUMO floor under DriveEnv.step);
 3. reset options on that simulation: simulation.load, loadState, remove + re-add;
-4. DriveEnv.step with obs="kinematic" and obs="bev" (ego_placement "moveToXY", the
-   default, then "moveTo"), replaying the expert's seed-0
+4. DriveEnv.step with obs="kinematic" and obs="bev" (ego_placement "moveToXY", then "moveTo";
+   the default "auto" is moveTo on S0-S5: ``default_*`` in the JSON), replaying the expert's seed-0
    actions open loop (recorded untimed first; replay is deterministic, so the traffic is
    the same), resets excluded; DriveEnv.reset timed separately;
 5. the same on backend="traci" (a sumo child process per env, one socket round trip per
@@ -264,8 +264,8 @@ def main() -> int:
         ("raw libsumo simulationStep", raw["raw_steps_per_s"], "steps/s"),
         ("raw libsumo + ego moveTo + setSpeed + context", raw["raw_ego_moveto_steps_per_s"], "steps/s"),
         ("raw libsumo + ego moveToXY + setSpeed + context", raw["raw_ego_steps_per_s"], "steps/s"),
-        ("DriveEnv.step kinematic (target >= 5000)", kin, "steps/s"),
-        ("DriveEnv.step bev (target >= 2000)", bev, "steps/s"),
+        ("DriveEnv.step kinematic, ego_placement=moveToXY (target >= 5000)", kin, "steps/s"),
+        ("DriveEnv.step bev, ego_placement=moveToXY (target >= 2000)", bev, "steps/s"),
         ("DriveEnv.step kinematic, ego_placement=moveTo", kin_mt, "steps/s"),
         ("DriveEnv.step bev, ego_placement=moveTo", bev_mt, "steps/s"),
         ("reset: simulation.load", raw["reset_load_ms"], "ms"),
@@ -282,7 +282,7 @@ def main() -> int:
           f"episode of {len(actions)} expert actions, {os.cpu_count()} CPUs")
     for name, value, unit in rows:
         print(f"  {name:<52s} {value:10.1f} {unit}")
-    print(f"  default (moveToXY) / raw+moveToXY floor: kinematic {kin / raw['raw_ego_steps_per_s']:.2f}, "
+    print(f"  moveToXY / raw+moveToXY floor: kinematic {kin / raw['raw_ego_steps_per_s']:.2f}, "
           f"bev {bev / raw['raw_ego_steps_per_s']:.2f}")
     print(f"  moveTo variants / raw+moveTo floor: kinematic {kin_mt / raw['raw_ego_moveto_steps_per_s']:.2f}, "
           f"bev {bev_mt / raw['raw_ego_moveto_steps_per_s']:.2f}")
@@ -296,6 +296,14 @@ def main() -> int:
               "kinematic_traci_steps_per_s": round(kin_tr, 1), "bev_traci_steps_per_s": round(bev_tr, 1),
               "reset_traci_ms": round(reset_tr, 3), "traci_over_libsumo_kinematic": round(kin_tr / kin, 3),
               "traci_over_libsumo_bev": round(bev_tr / bev, 3)}
+    probe = DriveEnv(args.scenario)  # the placement EnvConfig's default ("auto") gives this scenario
+    default = probe.ego_placement
+    probe.close()
+    result.update(default_placement=default,
+                  default_kinematic_steps_per_s=round(kin_mt if default == "moveTo" else kin, 1),
+                  default_bev_steps_per_s=round(bev_mt if default == "moveTo" else bev, 1))
+    print(f"  the default placement here: {default}: kinematic {result['default_kinematic_steps_per_s']:.1f} "
+          f"steps/s (issue 22 target >= 10,000 on S0), bev {result['default_bev_steps_per_s']:.1f}")
     if args.city:
         result.update(city_report(args, city_medians(args)))
     print(json.dumps(result))

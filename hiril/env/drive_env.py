@@ -92,13 +92,17 @@ class EnvConfig:
     """BEV row of the ego centre (0 = top = ahead): 36 m ahead, 12 m behind at the defaults."""
     time_limit_s: float | None = None
     """Overrides the scenario's time_limit_s when set."""
-    ego_placement: str = "moveToXY"
-    """How the ego is put into SUMO each step. "moveToXY" (default, ARCHITECTURE §4):
-    moveToXY(keepRoute=2) with x, y and angle, so SUMO sees the ego's true pose. "moveTo":
-    lane + position along it (front bumper identical to "moveToXY" to 1e-4 m), only without
-    the lateral offset inside the lane, which SUMO's lane-based IDM and collision check do
-    not use; single-edge routes only; ~30-100 us cheaper per step (bench/env.py). The env's
-    own oriented-box test uses the true pose in both."""
+    ego_placement: str = "auto"
+    """How the ego is put into SUMO each step. "moveTo": lane + position along it (front bumper
+    identical to "moveToXY" to 1e-4 m), only without the lateral offset inside the lane, which
+    SUMO's lane-based IDM and collision check do not use; single-edge routes only; ~30-100 us
+    cheaper per step (bench/env.py: 1.4-2x the steps/s). "moveToXY": moveToXY(keepRoute=2) with
+    x, y and angle, so SUMO sees the ego's true pose (ARCHITECTURE §4; the default before
+    2026-12-23, and what every results page before that date ran). "auto" (default): "moveTo"
+    on a single-edge route (S0-S5), "moveToXY" on a route of several edges (the city scenarios).
+    tests/env/test_placement.py steps both side by side: the same terminations, collisions and
+    lane departures on every step, the ego's features equal, the traffic's within 1e-2. The env's
+    own oriented-box test uses the true pose in all of them."""
     backend: str = "auto"
     """Which SUMO runs the env (hiril.env.sumo_sim). "auto" (default): libsumo if no other live
     env of this process holds it (libsumo runs one simulation per process), else traci.
@@ -122,8 +126,9 @@ class EnvConfig:
             raise ValueError(f"EnvConfig.context_range_m must be > 0, got {self.context_range_m}")
         if self.bev_size < 8 or self.bev_resolution <= 0:
             raise ValueError("EnvConfig.bev_size must be >= 8 and bev_resolution > 0")
-        if self.ego_placement not in ("moveToXY", "moveTo"):
-            raise ValueError(f"EnvConfig.ego_placement must be 'moveToXY' or 'moveTo', got {self.ego_placement!r}")
+        if self.ego_placement not in ("auto", "moveToXY", "moveTo"):
+            raise ValueError(f"EnvConfig.ego_placement must be 'auto', 'moveToXY' or 'moveTo', got "
+                             f"{self.ego_placement!r}")
         if self.backend not in BACKENDS:
             raise ValueError(f"EnvConfig.backend must be one of {BACKENDS}, got {self.backend!r}")
         if self.time_limit_s is not None and self.time_limit_s <= 0:
@@ -169,7 +174,10 @@ class DriveEnv(gym.Env):
         """Which observation layout this env gives: "paper" (S0-S5's) or a city version such as "city-v1"."""
         if cfg.ego_placement == "moveTo" and len(self._route_edges) != 1:
             raise ValueError(f"EnvConfig.ego_placement='moveTo' needs a single-edge route; {spec.path} route "
-                             f"{spec.route!r} has {len(self._route_edges)} edges: use 'moveToXY'")
+                             f"{spec.route!r} has {len(self._route_edges)} edges: use 'moveToXY' or 'auto'")
+        single = self.city is None and len(self._route_edges) == 1
+        self.ego_placement = cfg.ego_placement if cfg.ego_placement != "auto" else "moveTo" if single else "moveToXY"
+        """The placement in force (EnvConfig.ego_placement with "auto" resolved)."""
         if spec.city is None:
             self._check_lanes()
         self.model = cfg.vehicle
@@ -321,7 +329,7 @@ class DriveEnv(gym.Env):
         self._steer, self._steer_cmd, self._accel_cmd = delta, steer_cmd, accel_cmd
         if self.city is not None:
             self._step_city_ego(sim)
-        elif self.cfg.ego_placement == "moveTo":
+        elif self.ego_placement == "moveTo":
             lane = self.road.lane_of(self._d)
             sim.move_ego_on_lane(self._route_edges[0], lane, self._s, self._v, m.length, self.road.length,
                                  self.cfg.step_length)
