@@ -31,11 +31,10 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from transport import CoreMeter, Metered, free_port  # noqa: E402
+from transport import CoreMeter, Metered, Services, free_port  # noqa: E402
 
 from hiril.router import start_router  # noqa: E402
 from hiril.sim.worker import SimConfig  # noqa: E402
-from hiril.up import procs  # noqa: E402
 
 
 def main() -> int:
@@ -54,18 +53,8 @@ def main() -> int:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     router = start_router(endpoint, timeout_s=30)
     tmp = Path(tempfile.mkdtemp(prefix="hiril-bench-batch-"))
-    running: list[procs.ServiceProcess] = []
-
-    def start(run: str, module: str, *args: str) -> procs.ServiceProcess:
-        common = ["--zenoh", endpoint, "--zenoh-mode", a.zenoh_mode, "--run", run, "--metrics-every-s", "0.2",
-                  "--log-level", "WARNING"]
-        p = procs.start(module, common + list(args), timeout_s=120)
-        running.append(p)
-        return p
-
-    def stop(p: procs.ServiceProcess) -> None:
-        p.stop()
-        running.remove(p)
+    services = Services(endpoint, a.zenoh_mode)
+    start, stop, running = services.start, services.stop, services.running
 
     rounds: list[dict[str, float]] = []
     try:

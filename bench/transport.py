@@ -90,6 +90,26 @@ class CoreMeter:
         return out
 
 
+class Services:
+    """The bench's service processes on one router, each started with the flags every bench service
+    shares (endpoint, --zenoh-mode, its run, metrics every 0.2 s); ``running`` lists the live ones."""
+
+    def __init__(self, endpoint: str, zenoh_mode: str) -> None:
+        self.endpoint, self.zenoh_mode = endpoint, zenoh_mode
+        self.running: list[procs.ServiceProcess] = []
+
+    def start(self, run: str, module: str, *args: str) -> procs.ServiceProcess:
+        common = ["--zenoh", self.endpoint, "--zenoh-mode", self.zenoh_mode, "--run", run, "--metrics-every-s",
+                  "0.2", "--log-level", "WARNING"]
+        p = procs.start(module, common + list(args), timeout_s=120)
+        self.running.append(p)
+        return p
+
+    def stop(self, p: procs.ServiceProcess) -> None:
+        p.stop()
+        self.running.remove(p)
+
+
 def embedded_rate(seconds: float, scenario: str = "0") -> float:
     """Env steps/s of the embedded trainer (hiril.train.loop.Trainer's own episode loop: propose, Eq. (22),
     env step, Eq. (25), replay add, metrics) with no learning and no takeovers (tau huge)."""
@@ -193,18 +213,8 @@ def main() -> int:
     lockstep = ["--inference", "gate"]  # named, whatever hiril.sim's default
     local = ["--inference", "local", "--spool-dir", str(tmp / "spool")]
     sims = {"sleep": ("sleep", lockstep), "local": ("sleep", local), "spin": ("spin", [*spin["spin"], *lockstep])}
-    running: list[procs.ServiceProcess] = []
-
-    def start(run: str, module: str, *args: str) -> procs.ServiceProcess:
-        common = ["--zenoh", endpoint, "--zenoh-mode", a.zenoh_mode, "--run", run, "--metrics-every-s", "0.2",
-                  "--log-level", "WARNING"]
-        p = procs.start(module, common + list(args), timeout_s=120)
-        running.append(p)
-        return p
-
-    def stop(p: procs.ServiceProcess) -> None:
-        p.stop()
-        running.remove(p)
+    launcher = Services(endpoint, a.zenoh_mode)
+    start, stop, running = launcher.start, launcher.stop, launcher.running
 
     def groups(sims: list[procs.ServiceProcess], gate: procs.ServiceProcess) -> dict[str, list[int]]:
         mine = {id(p) for p in [*sims, gate]}

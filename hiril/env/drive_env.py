@@ -97,8 +97,8 @@ class EnvConfig:
     identical to "moveToXY" to 1e-4 m), only without the lateral offset inside the lane, which
     SUMO's lane-based IDM and collision check do not use; single-edge routes only; ~30-100 us
     cheaper per step (bench/env.py: 1.4-2x the steps/s). "moveToXY": moveToXY(keepRoute=2) with
-    x, y and angle, so SUMO sees the ego's true pose (ARCHITECTURE §4; the default before
-    2026-12-23, and what every results page before that date ran). "auto" (default): "moveTo"
+    x, y and angle, so SUMO sees the ego's true pose (ARCHITECTURE §4; which runs used it:
+    docs/changelog.md). "auto" (default): "moveTo"
     on a single-edge route (S0-S5), "moveToXY" on a route of several edges (the city scenarios).
     tests/env/test_placement.py steps both side by side: the same terminations, collisions and
     lane departures on every step, the ego's features equal, the traffic's within 1e-2. The env's

@@ -173,13 +173,11 @@ def test_batches_go_out_full_in_order_and_each_step_once(tmp_path: Path) -> None
 
 
 def test_a_step_waits_at_most_batch_s_and_an_episode_end_goes_at_once(tmp_path: Path) -> None:
-    import time
-
-    w, bus = window(None, batch_steps=32, batch_s=0.05)
+    w, bus = window(None, batch_steps=32, batch_s=60.0)
     w.send(tr(2, 0))
     w.flush_due()
     assert bus.sent == []  # younger than batch_s
-    time.sleep(0.06)
+    w.pending_since -= 61.0  # its age, without a wall-clock race: it has waited past batch_s
     w.flush_due()
     assert bus.sent == [(2, 0)]
     w.send(tr(2, 1))
