@@ -30,7 +30,8 @@ SUMO seed and warm-up, reset excluded):
 Prints a side-by-side table, then ONE final JSON line with raw_steps_per_s,
 kinematic_steps_per_s, bev_steps_per_s, reset_ms, the traci figures
 (kinematic_traci_steps_per_s, ..., and the ratios traci_over_libsumo_kinematic / _bev)
-and the rest.
+and the rest; step_us, sumo_floor_us and python_in_loop_us split a default kinematic step into
+SumoSim's floor and the env's Python, and python_parts_us times each Python part alone.
 """
 
 from __future__ import annotations
@@ -230,6 +231,59 @@ def city_rounds(scenario: str, steps: int, actions: list[np.ndarray], poses: lis
             "city_kinematic_steps_per_s": kin, "city_bev_steps_per_s": bev, "city_reset_ms": reset_ms}
 
 
+def step_parts(scenario: str, actions: list[np.ndarray], calls: int = 2000) -> dict[str, float]:
+    """Microseconds per call of each Python part of DriveEnv.step (default placement, kinematic),
+    each timed alone (best of 5 x ``calls``) on the state halfway through the expert's seed-0
+    episode: what the env adds on top of SumoSim's floor, part by part. Parts run alone hit warm
+    caches, so their sum is below what the same code costs between two SUMO steps; hence also
+    ``observation_in_loop``: whole episodes with the observation replaced by a constant, the
+    difference per step."""
+    import timeit
+
+    from hiril.env import drive_env as de
+
+    env = DriveEnv(scenario)
+    try:
+        env.reset(seed=0)
+        for a in actions[: len(actions) // 2]:
+            env.step(a)
+        sim, m, rc = env._require_sim(), env.model, env.cfg.reward
+        a = actions[len(actions) // 2]
+        parts = {
+            "command_and_bicycle": lambda: de.bicycle_step(env._x, env._y, env._psi, env._v,
+                                                           m.steer_angle(env._command(a)[0]), m.acceleration(0.1),
+                                                           0.1, m),
+            "projection": lambda: env.road.project(env._x, env._y, env._idx),
+            "read_traffic": env._read_traffic,
+            "collision_test": lambda: env._collision_partner(sim),
+            "observation": env._observe,
+            "reward_and_info": lambda: env._info(de.reward_terms(
+                rc, 0.5, env._lane_offset(), env._lane_width(), env._heading_error(), 0.0, 0.1, False, False,
+                False), False, None, False, False, False),
+        }
+        out = {k: min(timeit.repeat(f, number=calls, repeat=5)) / calls * 1e6 for k, f in parts.items()}
+        out["vehicles_in_context"] = len(env._traffic)
+
+        def episode_us() -> float:  # best of 15 whole expert episodes, us per step
+            best = float("inf")
+            for _ in range(15):
+                env.reset(seed=0)
+                t0 = time.perf_counter()
+                for a in actions:
+                    env.step(a)
+                best = min(best, (time.perf_counter() - t0) / len(actions) * 1e6)
+            return best
+
+        # The observation's cost between two SUMO steps: the same episodes with it replaced by a constant.
+        full = episode_us()
+        const = env._observe()
+        env._observe = lambda: const
+        out["observation_in_loop"] = full - episode_us()
+        return out
+    finally:
+        env.close()
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=3000)
@@ -304,6 +358,21 @@ def main() -> int:
                   default_bev_steps_per_s=round(bev_mt if default == "moveTo" else bev, 1))
     print(f"  the default placement here: {default}: kinematic {result['default_kinematic_steps_per_s']:.1f} "
           f"steps/s (issue 22 target >= 10,000 on S0), bev {result['default_bev_steps_per_s']:.1f}")
+    # Where a default step's time goes: SumoSim's floor (the same SUMO calls), the Python parts
+    # alone, and the Python share measured in the loop (step time minus the floor).
+    parts = step_parts(args.scenario, actions)
+    step_us = 1e6 / result["default_kinematic_steps_per_s"]
+    floor_us = 1e6 / (raw["raw_ego_moveto_steps_per_s"] if default == "moveTo" else raw["raw_ego_steps_per_s"])
+    result.update(step_us=round(step_us, 1), sumo_floor_us=round(floor_us, 1),
+                  python_in_loop_us=round(step_us - floor_us, 1),
+                  python_parts_us={k: round(v, 2) for k, v in parts.items()},
+                  python_parts_sum_us=round(sum(v for k, v in parts.items()
+                                                if k not in ("vehicles_in_context", "observation_in_loop")), 1),
+                  python_budget_for_10k_us=round(100.0 - floor_us, 1))
+    print(f"  a default kinematic step: {step_us:.1f} us = SumoSim floor {floor_us:.1f} + Python "
+          f"{step_us - floor_us:.1f} in the loop; 10,000 steps/s leaves Python {100.0 - floor_us:.1f} us")
+    print("  Python parts alone (us): " + ", ".join(f"{k} {v:.2f}" for k, v in parts.items())
+          + f"; sum {result['python_parts_sum_us']:.1f}")
     if args.city:
         result.update(city_report(args, city_medians(args)))
     print(json.dumps(result))

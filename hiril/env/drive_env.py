@@ -306,23 +306,16 @@ class DriveEnv(gym.Env):
         if not self._reset_done:
             raise RuntimeError("call reset() before step()")
         sim = self._require_sim()
-        pieces = [(0.0, self._command(action))]
-        for frac, act in changes:
-            f = float(frac)
-            if not pieces[-1][0] < f < 1.0:
-                raise ValueError(f"changes must have increasing fractions in (0, 1), got {[c[0] for c in changes]}")
-            pieces.append((f, self._command(act)))
         m = self.model
-        mean_cmd = [0.0, 0.0]
-        for i, (f0, (steer_i, accel_i)) in enumerate(pieces):
-            f1 = pieces[i + 1][0] if i + 1 < len(pieces) else 1.0
+        if len(changes):
+            steer_cmd, accel_cmd, mean_cmd = self._integrate_pieces(action, changes)
+            delta = m.steer_angle(steer_cmd)
+        else:  # the usual step: one command for the whole step
+            steer_cmd, accel_cmd = self._command(action)
+            delta = m.steer_angle(steer_cmd)
             self._x, self._y, self._psi, self._v = bicycle_step(
-                self._x, self._y, self._psi, self._v, m.steer_angle(steer_i), m.acceleration(accel_i),
-                (f1 - f0) * self.cfg.step_length, m)
-            mean_cmd[0] += (f1 - f0) * steer_i
-            mean_cmd[1] += (f1 - f0) * accel_i
-        steer_cmd, accel_cmd = pieces[-1][1]
-        delta = m.steer_angle(steer_cmd)
+                self._x, self._y, self._psi, self._v, delta, m.acceleration(accel_cmd), self.cfg.step_length, m)
+            mean_cmd = None
         s_prev = self._s
         self._s, self._d, self._idx = self.road.project(self._x, self._y, self._idx)
         steer_change = steer_cmd - self._steer_cmd
@@ -356,11 +349,32 @@ class DriveEnv(gym.Env):
         terms = reward_terms(self.cfg.reward, self._s - s_prev, self._lane_offset(), self._lane_width(),
                              self._heading_error(), steer_change, self.cfg.step_length, goal, collision, off_road)
         info = self._info(terms, collision, partner, off_road, goal, truncated)
-        if len(pieces) > 1:
+        if mean_cmd is not None:
             info["applied_action"] = mean_cmd
         if self.city is not None:
             info["red_lights_run"] = self._red_runs
         return self._observe(), float(sum(terms.values())), terminated, truncated, info
+
+    def _integrate_pieces(self, action: Any, changes: Any) -> tuple[float, float, list[float]]:
+        """Drive the bicycle model piecewise through a step with late inputs (see step); returns the
+        last piece's (steer, accel) commands and the time-weighted mean command."""
+        pieces = [(0.0, self._command(action))]
+        for frac, act in changes:
+            f = float(frac)
+            if not pieces[-1][0] < f < 1.0:
+                raise ValueError(f"changes must have increasing fractions in (0, 1), got {[c[0] for c in changes]}")
+            pieces.append((f, self._command(act)))
+        m = self.model
+        mean_cmd = [0.0, 0.0]
+        for i, (f0, (steer_i, accel_i)) in enumerate(pieces):
+            f1 = pieces[i + 1][0] if i + 1 < len(pieces) else 1.0
+            self._x, self._y, self._psi, self._v = bicycle_step(
+                self._x, self._y, self._psi, self._v, m.steer_angle(steer_i), m.acceleration(accel_i),
+                (f1 - f0) * self.cfg.step_length, m)
+            mean_cmd[0] += (f1 - f0) * steer_i
+            mean_cmd[1] += (f1 - f0) * accel_i
+        steer_cmd, accel_cmd = pieces[-1][1]
+        return steer_cmd, accel_cmd, mean_cmd
 
     def _info(self, terms: dict[str, float], collision: bool, partner: str | None, off_road: bool, goal: bool,
               timeout: bool) -> dict[str, Any]:
@@ -431,16 +445,16 @@ class DriveEnv(gym.Env):
             self._static_ids = ids
             self._static = ([vt.length for vt in types], [vt.width for vt in types], [vt.vclass for vt in types])
         length, width, vclass = self._static
-        x, y, heading, speed, lane = [], [], [], [], []
-        for v, ln in zip(ctx.values(), length):
-            h = math.radians(90.0 - v[0x43])
+        vals = list(ctx.values())
+        heading = [math.radians(90.0 - v[0x43]) for v in vals]
+        x, y = [], []
+        cos, sin = math.cos, math.sin
+        for v, ln, h in zip(vals, length, heading):
             fx, fy = v[0x42]  # SUMO's position is the front bumper
-            x.append(fx - 0.5 * ln * math.cos(h))
-            y.append(fy - 0.5 * ln * math.sin(h))
-            heading.append(h)
-            speed.append(v[0x40])
-            lane.append(v[0x52])
-        return Traffic(ids, x, y, heading, speed, length, width, lane, vclass)
+            x.append(fx - 0.5 * ln * cos(h))
+            y.append(fy - 0.5 * ln * sin(h))
+        return Traffic.adopt(ids, x, y, heading, [v[0x40] for v in vals], length, width, [v[0x52] for v in vals],
+                             vclass)
 
     def _collision_partner(self, sim: SumoSim) -> str | None:
         sumo = sim.ego_collision_partners()

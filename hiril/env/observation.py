@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from math import copysign
 
 import numpy as np
 
@@ -61,6 +62,17 @@ class Traffic:
         self.ids, self.x, self.y, self.heading, self.speed = ids, list(x), list(y), list(heading), list(speed)
         self.length, self.width, self.lane, self.vclass = list(length), list(width), list(lane), vclass
         self._arrays: TrafficArrays | None = None
+
+    @classmethod
+    def adopt(cls, ids: list[str], x: list[float], y: list[float], heading: list[float], speed: list[float],
+              length: list[float], width: list[float], lane: list[int], vclass: list[str]) -> Traffic:
+        """The same as the constructor without its copies: the lists become the Traffic's own, so the
+        caller must not change them afterwards (the env's per-step read, which builds them fresh and
+        shares the per-vehicle sizes between steps while the set of vehicles stays the same)."""
+        tr = cls.__new__(cls)
+        tr.ids, tr.x, tr.y, tr.heading, tr.speed = ids, x, y, heading, speed
+        tr.length, tr.width, tr.lane, tr.vclass, tr._arrays = length, width, lane, vclass, None
+        return tr
 
     def __len__(self) -> int:
         return len(self.ids)
@@ -119,53 +131,60 @@ def kinematic_size(k_nearest: int) -> int:
 def kinematic_obs(ego: EgoFrame, traffic: Traffic, road: Road, k_nearest: int, max_speed: float,
                   max_steer: float, goal_distance: float, gaps: bool = False, ego_length: float = 4.5,
                   ego_width: float = 1.8, slots: str = "nearest") -> np.ndarray:
-    """The kinematic observation vector (see the module docstring), float32 (12 + 9 K,)."""
-    out = np.zeros(kinematic_size(k_nearest), np.float32)
+    """The kinematic observation vector (see the module docstring), float32 (12 + 9 K,).
+
+    Built as one Python list and converted once: at a handful of vehicles one fused loop over
+    them and a single np.array call cost less than numpy per feature or a slice write per block."""
     hw = road.half_width
+    heading = road.heading
     n, spacing = len(road.s), float(road.s[1])
+    es, eh = ego.s, ego.heading
     look = []
-    for ahead in (5.0, 15.0, 30.0):
-        i = min(int(round((ego.s + ahead) / spacing)), n - 1) if ego.s + ahead > 0 else 0
-        look.append(((float(road.heading[i]) - ego.heading + math.pi) % (2 * math.pi) - math.pi) / 0.5)
-    out[:EGO_FEATURES] = (
-        ego.speed / max_speed, ego.steer / max_steer, ego.lane_offset / (0.5 * road.lane_width), ego.d / hw,
-        ego.heading_error / 0.5, (ego.goal_s - ego.s) / goal_distance, look[0], look[1], look[2],
-        (hw - ego.d) / hw, (hw + ego.d) / hw, ego.accel_cmd,
-    )
-    k = min(len(traffic), k_nearest)
-    if k:
-        c, s, ex, ey, eh, ev = math.cos(ego.heading), math.sin(ego.heading), ego.x, ego.y, ego.heading, ego.speed
-        xs, ys = traffic.x, traffic.y
-        fwd = [c * (xs[i] - ex) + s * (ys[i] - ey) for i in range(len(xs))]  # ego frame: x forward
-        left = [c * (ys[i] - ey) - s * (xs[i] - ex) for i in range(len(xs))]  # y left
-        if slots == "lanes":
-            ahead = [f >= 0.0 for f in fwd]  # by centres, before the gaps shorten them
-        if gaps:  # bumper to bumper, per axis (the sign says ahead/behind, left/right)
-            hl, hw = 0.5 * ego_length, 0.5 * ego_width
-            fwd = [math.copysign(max(abs(f) - hl - 0.5 * traffic.length[i], 0.0), f) for i, f in enumerate(fwd)]
-            left = [math.copysign(max(abs(y) - hw - 0.5 * traffic.width[i], 0.0), y) for i, y in enumerate(left)]
-        d2 = [fwd[i] ** 2 + left[i] ** 2 for i in range(len(xs))]
-        ranked = sorted(range(len(d2)), key=d2.__getitem__)
+    for ahead_m in (5.0, 15.0, 30.0):
+        i = min(int(round((es + ahead_m) / spacing)), n - 1) if es + ahead_m > 0 else 0
+        look.append(((float(heading[i]) - eh + math.pi) % (2 * math.pi) - math.pi) / 0.5)
+    vals = [ego.speed / max_speed, ego.steer / max_steer, ego.lane_offset / (0.5 * road.lane_width), ego.d / hw,
+            ego.heading_error / 0.5, (ego.goal_s - es) / goal_distance, look[0], look[1], look[2],
+            (hw - ego.d) / hw, (hw + ego.d) / hw, ego.accel_cmd]
+    vals.extend([0.0] * (VEHICLE_FEATURES * k_nearest))
+    m = len(traffic)
+    if m and k_nearest:
+        c, s, ex, ey, ev = math.cos(eh), math.sin(eh), ego.x, ego.y, ego.speed
+        xs, ys, lens, wids = traffic.x, traffic.y, traffic.length, traffic.width
+        fwd, left, d2, ahead = [0.0] * m, [0.0] * m, [0.0] * m, [True] * m
+        hl, hwe = 0.5 * ego_length, 0.5 * ego_width
+        for i in range(m):
+            dx, dy = xs[i] - ex, ys[i] - ey
+            f, y = c * dx + s * dy, c * dy - s * dx  # ego frame: x forward, y left
+            ahead[i] = f >= 0.0  # by centres, before the gaps shorten them
+            if gaps:  # bumper to bumper, per axis (the sign says ahead/behind, left/right)
+                af, ay = abs(f) - hl - 0.5 * lens[i], abs(y) - hwe - 0.5 * wids[i]
+                f, y = copysign(af if af > 0.0 else 0.0, f), copysign(ay if ay > 0.0 else 0.0, y)
+            fwd[i], left[i], d2[i] = f, y, f * f + y * y
+        ranked = sorted(range(m), key=d2.__getitem__)
         if slots == "lanes":  # block j holds role LANE_ROLES[j], nearest first within the role
             blocks: list[int | None] = [None] * len(LANE_ROLES)
             ego_lane = road.lane_of(ego.d)
+            lanes = traffic.lane
             for i in ranked:
-                base = _ROLE_BASE.get(traffic.lane[i] - ego_lane)  # SUMO lane indices grow to the left
+                base = _ROLE_BASE.get(lanes[i] - ego_lane)  # SUMO lane indices grow to the left
                 if base is None:  # two lanes away
                     continue
                 j = base + (0 if ahead[i] else 1)
                 if blocks[j] is None:
                     blocks[j] = i
         else:
-            blocks = ranked[:k]
+            blocks = ranked[:k_nearest]
+        hd, sp = traffic.heading, traffic.speed
         for j, i in enumerate(blocks):
             if i is None:
                 continue
-            dpsi = traffic.heading[i] - eh
-            cd, sd, v = math.cos(dpsi), math.sin(dpsi), traffic.speed[i]
+            dpsi = hd[i] - eh
+            cd, sd, v = math.cos(dpsi), math.sin(dpsi), sp[i]
             o = EGO_FEATURES + VEHICLE_FEATURES * j
-            out[o:o + VEHICLE_FEATURES] = (1.0, fwd[i] / 30.0, left[i] / 30.0, (v * cd - ev) / 10.0, v * sd / 10.0,
-                                           cd, sd, traffic.length[i] / 10.0, traffic.width[i] / 3.0)
+            vals[o:o + VEHICLE_FEATURES] = (1.0, fwd[i] / 30.0, left[i] / 30.0, (v * cd - ev) / 10.0, v * sd / 10.0,
+                                            cd, sd, lens[i] / 10.0, wids[i] / 3.0)
+    out = np.array(vals, np.float32)
     np.minimum(out, OBS_CLIP, out=out)  # np.clip's Python wrapper costs ~5 us at this size
     np.maximum(out, -OBS_CLIP, out=out)
     return out
