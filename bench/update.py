@@ -33,6 +33,9 @@ relative difference per column.
 --device does): the replay stays in NumPy and each batch is moved over, as in training. Every
 update ends by reading its td errors back to the CPU, so the wall figures (and updates/s) are
 complete; the CPU and part figures then time the host's side only (kernels run asynchronously).
+Also counts the matmul FLOPs of an update (torch's flop counter) and times a 512^3 matmul at the
+same thread count: ``*_mflop_per_update``, ``matmul_gflops``, ``*_achieved_gflops`` and
+``*_flop_floor_ms`` (the FLOPs at the matmul rate: what the arithmetic alone would take).
 Ends with ONE JSON line; also writes it to --out.
 """
 
@@ -198,6 +201,38 @@ def time_agents(cfg: BenchConfig, agents: dict[str, BaseAgent], replays: dict[st
     return out
 
 
+def flop_floor(cfg: BenchConfig, agents: dict[str, BaseAgent], replays: dict[str, ReplayBuffer]) -> dict[str, Any]:
+    """Matmul FLOPs per update and this machine's matmul rate at the same thread count: how far
+    an update is from what its arithmetic alone would take.
+
+    FLOPs are torch's count (torch.utils.flop_counter: matmuls and convolutions, forward and
+    backward; elementwise work is not counted), the mean of one critic-only and one
+    critic+actor update (policy delay 2). The rate is a 512 x 512 x 512 float32 matmul, best of
+    5 x 20: near what one core's BLAS reaches; the layer shapes of an update (batch 128, widths
+    <= 256) reach less, so the floor is a lower bound."""
+    from torch.utils.flop_counter import FlopCounterMode
+
+    out: dict[str, Any] = {}
+    for name, agent in agents.items():
+        total = 0
+        for _ in range(2):
+            counter = FlopCounterMode(display=False)
+            with counter:
+                agent.update(replays[name])
+            total += counter.get_total_flops()
+        out[name] = total / 2
+    a, b = torch.randn(512, 512, device=cfg.device), torch.randn(512, 512, device=cfg.device)
+    best = float("inf")
+    for _ in range(5):
+        t0 = time.perf_counter()
+        for _ in range(20):
+            c = a @ b
+        c.sum().item()  # waits for an accelerator's queued kernels (a no-op wait on the CPU)
+        best = min(best, (time.perf_counter() - t0) / 20)
+    out["matmul_gflops"] = 2 * 512**3 / best / 1e9
+    return out
+
+
 def ab_run(cfg: BenchConfig) -> dict[str, Any]:
     """Per-step stats of ab_steps same-seed updates of each agent; compared with ab_ref if given."""
     rows: dict[str, list[list[float]]] = {}
@@ -240,6 +275,7 @@ def main(cfg: BenchConfig) -> dict[str, Any]:
         agents = make_agents(cfg)
         replays = {k: filled_replay(cfg.obs_dim, cfg.act_dim, ReplayConfig().capacity, cfg.seed) for k in agents}
         res = time_agents(cfg, agents, replays)
+        flops = flop_floor(cfg, agents, replays)
         print(f"load average (1 min) at start: {load:.2f} on {os.cpu_count()} CPUs, {cfg.threads} torch threads, "
               f"device {cfg.device}")
         for name, r in res.items():
@@ -255,7 +291,15 @@ def main(cfg: BenchConfig) -> dict[str, Any]:
                   "hiril_updates_per_s": round(1e3 / h["wall_ms"], 1),
                   "td3_updates_per_s": round(1e3 / t["wall_ms"], 1),
                   "load_avg_1min": round(load, 2), "threads": cfg.threads, "device": cfg.device,
-                  "batch": HiRILConfig().batch_size}
+                  "batch": HiRILConfig().batch_size, "matmul_gflops": round(flops["matmul_gflops"], 1)}
+        for name, r in res.items():  # the arithmetic's share of an update
+            floor_ms = flops[name] / (flops["matmul_gflops"] * 1e9) * 1e3
+            result[f"{name}_mflop_per_update"] = round(flops[name] / 1e6, 2)
+            result[f"{name}_achieved_gflops"] = round(flops[name] / (r["cpu_ms"] * 1e-3) / 1e9, 1)
+            result[f"{name}_flop_floor_ms"] = round(floor_ms, 3)
+            print(f"{name:6s} {flops[name] / 1e6:.1f} MFLOP (matmuls) per update: {floor_ms:.2f} ms at this machine's "
+                  f"{flops['matmul_gflops']:.1f} GFLOP/s matmul rate; the update runs at "
+                  f"{result[f'{name}_achieved_gflops']:.1f} GFLOP/s")
     line = json.dumps(result)
     cfg.out.parent.mkdir(parents=True, exist_ok=True)
     cfg.out.write_text(line + "\n")
