@@ -65,7 +65,7 @@ from hiril.transport.service import (
     stop_on_signals,
 )
 from hiril.transport.session import Node
-from hiril.transport.weights import WeightFetcher
+from hiril.transport.weights import WeightFollower
 
 log = logging.getLogger("hiril.gate")
 
@@ -120,7 +120,6 @@ class GateService(LocalInference):
         self.obs_q = node.subscribe(self.shard.obs, capacity=4096)
         # Local workers' Transitions into the same queue: in the order the worker put them among its StepObs.
         node.subscribe(self.shard.steps, into=self.obs_q)
-        self.meta_q = node.subscribe(self.keys.weights_meta, capacity=64)
         self.progress_q = node.subscribe(self.keys.learner_progress, capacity=256)
         self.progress_dec = Decoder(LearnerProgress, counter=self.counter,
                                     is_known_sender=self.alive["learner"].__contains__)
@@ -130,8 +129,8 @@ class GateService(LocalInference):
         self.held_s = 0.0  # seconds the rate limit held the policy's steps
         self.obs_dec = Decoder(StepObs, counter=self.counter, is_known_sender=self.alive["sim"].__contains__)
         self.steps_dec = Decoder(StepsMessage, counter=self.counter, is_known_sender=self.alive["sim"].__contains__)
-        self.meta_dec = Decoder(WeightsMeta, counter=self.counter, is_known_sender=self.alive["learner"].__contains__)
-        self.fetcher = WeightFetcher(node)
+        self.weights = WeightFollower(node, Decoder(WeightsMeta, counter=self.counter,
+                                                    is_known_sender=self.alive["learner"].__contains__))
         self.metrics = MetricsTicker(node, cfg.metrics_every_s, cfg.router_lost_warn_s)
         self.books: dict[str, WorkerBook] = {}
         self._episodes_file = cfg.hold_dir / f"episodes-{cfg.run}.json" if cfg.hold_dir is not None else None
@@ -144,8 +143,6 @@ class GateService(LocalInference):
         self._monitor_cls, self._scene_cls = DangerMonitor, Scene
         self.agent: Any = None
         self.gate: Any = None
-        self.weight_version = 0
-        self._asked_version = 0
         self._next_roster = 0.0
         self.counts = {"transitions": 0, "human": 0, "fallback": 0, "rl": 0, "aborts": 0, "batches": 0,
                        "batched_rows": 0, "weight_loads": 0, "input_updates": 0, "local_steps": 0,
@@ -184,21 +181,13 @@ class GateService(LocalInference):
             self.planner = IntentionPlanner(self.agent, self.cfg.intention_steps, self.cfg.intention_every,
                                             self.cfg.intention_du_points, seed=self.cfg.seed)
 
+    @property
+    def weight_version(self) -> int:
+        """The version of the weights the gate's agent holds (0: its own initial networks)."""
+        return self.weights.version
+
     def _load_weights(self) -> None:
-        for item in self.meta_q.drain():
-            meta = self.meta_dec.decode(item.payload, key=item.key)
-            if not isinstance(meta, Rejected) and meta.version > max(self.weight_version, self._asked_version):
-                self._asked_version = meta.version
-                self.fetcher.request(meta)
-        for meta, state in self.fetcher.results():
-            if self.agent is None or meta.version <= self.weight_version:
-                continue
-            local_steps = self.agent.env_steps
-            self.agent.load_policy_state(state)
-            self.agent.env_steps = max(local_steps, self.agent.env_steps)
-            self.weight_version = meta.version
-            self.counts["weight_loads"] += 1
-            log.info("loaded weights version %d (learner step %d)", meta.version, meta.learner_step)
+        self.counts["weight_loads"] += self.weights.poll(self.agent)
 
     # -- workers -------------------------------------------------------------------------
     def _send(self, book: WorkerBook, cmd: ActionCmd) -> None:
@@ -590,7 +579,7 @@ class GateService(LocalInference):
                 log.warning("exiting with %d transitions held for a learner that never came: they are lost "
                             "(--hold-dir keeps them)", len(self.shipper.held))
         self.shipper.close()
-        self.fetcher.close()
+        self.weights.close()
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -71,12 +71,10 @@ class LocalPolicy:
         self.learners: set[str] = set()
         self.presence = node.watch_alive("learner")
         self.tau_q = node.subscribe(node.keys.tau, capacity=64)
-        self.meta_q = node.subscribe(node.keys.weights_meta, capacity=64)
         self.tau_dec = Decoder(TauState, is_known_sender=gates.__contains__)
-        self.meta_dec = Decoder(WeightsMeta, is_known_sender=self.learners.__contains__)
-        from hiril.transport.weights import WeightFetcher
+        from hiril.transport.weights import WeightFollower
 
-        self.fetcher = WeightFetcher(node)
+        self.weights = WeightFollower(node, Decoder(WeightsMeta, is_known_sender=self.learners.__contains__))
         self.agent: Any = None
         self.gate: Any = None
         self.spec: dict[str, Any] = {}
@@ -84,7 +82,6 @@ class LocalPolicy:
         self.uncounted: deque[tuple[int, int, bool]] = deque()  # (episode, step, not the policy's) of own steps
         self.takeovers = EpisodeInterventions(InterventionConfig())
         self.monitor: Any = None  # IARL: the operator's danger judgement, on this worker's scene
-        self.weight_version, self._asked = 0, 0
         self.infer_ms: deque[float] = deque(maxlen=2000)
 
     @property
@@ -120,7 +117,7 @@ class LocalPolicy:
             self.state, fresh = msg, True
         if fresh:
             self.rebase()
-        self._load_weights()
+        self.weights.poll(self.agent)
         return fresh
 
     def _build(self, spec: dict[str, Any]) -> None:
@@ -160,20 +157,10 @@ class LocalPolicy:
             th.observe(np.array([h for _, _, h in self.uncounted]))
         self.gate.threshold = th
 
-    def _load_weights(self) -> None:
-        for item in self.meta_q.drain():
-            meta = self.meta_dec.decode(item.payload, key=item.key)
-            if not isinstance(meta, Rejected) and meta.version > max(self.weight_version, self._asked):
-                self._asked = meta.version
-                self.fetcher.request(meta)
-        for meta, state in self.fetcher.results():
-            if self.agent is None or meta.version <= self.weight_version:
-                continue
-            local_steps = self.agent.env_steps
-            self.agent.load_policy_state(state)
-            self.agent.env_steps = max(local_steps, self.agent.env_steps)
-            self.weight_version = meta.version
-            log.info("loaded weights version %d (learner step %d)", meta.version, meta.learner_step)
+    @property
+    def weight_version(self) -> int:
+        """The version of the weights this worker acts with (0: the gate's version-0 networks)."""
+        return self.weights.version
 
     # -- one step ------------------------------------------------------------------------
     def propose(self, obs: np.ndarray, scene: Any) -> tuple[np.ndarray, float, bool, int]:
@@ -193,7 +180,7 @@ class LocalPolicy:
         return st
 
     def close(self) -> None:
-        self.fetcher.close()
+        self.weights.close()
 
 
 def make_transition(worker: str, episode: int, step: int, obs: np.ndarray, nxt: np.ndarray, st: Any,

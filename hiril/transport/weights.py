@@ -4,7 +4,8 @@ The learner publishes a small ``WeightsMeta`` (version, sha256, size) on ``weigh
 and answers gets on ``weights/blob`` with the blob: ``torch.save`` of
 ``BaseAgent.policy_state()`` (actor, and critic when the agent scores risk, plus
 env_steps). A gate fetches the blob on a version change *on its own thread*
-(:class:`WeightFetcher`), checks the hash and loads it between two steps.
+(:class:`WeightFetcher`), checks the hash and loads it between two steps
+(:class:`WeightFollower`, shared by the gate and by local-inference workers).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from typing import Any
 
 import torch
 
+from hiril.transport.codec import Decoder, Rejected
 from hiril.transport.messages import WeightsMeta
 from hiril.transport.session import Node
 
@@ -94,3 +96,43 @@ class WeightFetcher:
                 log.info("weights v%d: no blob with its hash (learner moved on?)", meta.version)
                 continue
             self._done.put((meta, decode_policy(match[0])))
+
+
+class WeightFollower:
+    """Keeps an agent at the newest policy the learner announces: the gate's and a local worker's.
+
+    Every ``weights/meta`` newer than the version held and the one already asked for is requested
+    once (:class:`WeightFetcher`, off this thread); :meth:`poll`, called between two steps, loads
+    each blob that arrived newer than the held version. The agent keeps the larger of its own and
+    the blob's env-step count, so its exploration schedule never runs backwards."""
+
+    def __init__(self, node: Node, decoder: Decoder, capacity: int = 64) -> None:
+        self.meta_q = node.subscribe(node.keys.weights_meta, capacity=capacity)
+        self.decoder = decoder
+        self.fetcher = WeightFetcher(node)
+        self.version = 0
+        """The version the agent holds (0: its own initial weights)."""
+        self._asked = 0
+
+    def poll(self, agent: Any) -> int:
+        """Ask for newer versions and load what arrived into ``agent`` (None: not built yet, nothing
+        is loaded); returns how many versions were loaded."""
+        for item in self.meta_q.drain():
+            meta = self.decoder.decode(item.payload, key=item.key)
+            if not isinstance(meta, Rejected) and meta.version > max(self.version, self._asked):
+                self._asked = meta.version
+                self.fetcher.request(meta)
+        loaded = 0
+        for meta, state in self.fetcher.results():
+            if agent is None or meta.version <= self.version:
+                continue
+            local_steps = agent.env_steps
+            agent.load_policy_state(state)
+            agent.env_steps = max(local_steps, agent.env_steps)
+            self.version = meta.version
+            loaded += 1
+            log.info("loaded weights version %d (learner step %d)", meta.version, meta.learner_step)
+        return loaded
+
+    def close(self) -> None:
+        self.fetcher.close()
