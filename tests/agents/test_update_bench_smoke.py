@@ -3,22 +3,14 @@ update times, their parts, and the matmul FLOPs that bound them from below."""
 
 from __future__ import annotations
 
-import json
-import subprocess
-import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
+from bench_cli import run_bench
 
 
 def test_update_bench_times_both_agents_and_their_flop_floor(tmp_path: Path) -> None:
     out = tmp_path / "update.json"
-    proc = subprocess.run([sys.executable, "bench/update.py", "--threads", "1", "--blocks", "1",
-                           "--steps-per-block", "4", "--out", str(out)], cwd=ROOT, capture_output=True, text=True,
-                          timeout=240)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    last = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert last == json.loads(out.read_text())
+    last = run_bench("update.py", "--threads", "1", "--blocks", "1", "--steps-per-block", "4", out=out, timeout=240)
     assert last["matmul_gflops"] > 0
     for name in ("hiril", "td3"):
         assert last[f"{name}_update_cpu_ms"] > 0 and last[f"{name}_mflop_per_update"] > 0

@@ -4,19 +4,11 @@ floor and the env's Python, part by part."""
 
 from __future__ import annotations
 
-import json
-import subprocess
-import sys
-from pathlib import Path
-
-ROOT = Path(__file__).resolve().parents[2]
+from bench_cli import run_bench
 
 
 def test_env_bench_splits_a_step_into_the_sumo_floor_and_python_parts() -> None:
-    proc = subprocess.run([sys.executable, "bench/env.py", "--steps", "200", "--repeats", "1"], cwd=ROOT,
-                          capture_output=True, text=True, timeout=240)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    last = json.loads(proc.stdout.strip().splitlines()[-1])
+    last = run_bench("env.py", "--steps", "200", "--repeats", "1", timeout=240)
     for key in ("raw_steps_per_s", "raw_ego_moveto_steps_per_s", "kinematic_steps_per_s", "bev_steps_per_s",
                 "kinematic_moveto_steps_per_s", "kinematic_traci_steps_per_s", "default_kinematic_steps_per_s"):
         assert last[key] > 0, key

@@ -4,26 +4,17 @@ synthetic worker was answered and every shipped transition was logged (behaviour
 
 from __future__ import annotations
 
-import json
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
-
-ROOT = Path(__file__).resolve().parents[2]
+from bench_cli import run_bench
 
 
 @pytest.mark.slow
 def test_scale_bench_quick_answers_every_worker_and_logs_every_transition(tmp_path: Path) -> None:
     out = tmp_path / "scale.json"
-    proc = subprocess.run([sys.executable, "bench/scale.py", "--quick", "--out", str(out)],
-                          cwd=ROOT, capture_output=True, text=True, timeout=540)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    last = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert last == json.loads(out.read_text())
-
+    last = run_bench("scale.py", "--quick", out=out, timeout=540)
     workers, gates = ["1", "4"], ["1", "2"]  # --quick's counts
     for key in ("gate_decisions_per_s", "gate_decide_p50_ms", "gate_decide_p99_ms", "gate_batch_rows_mean"):
         assert sorted(last[key]) == workers, key

@@ -4,25 +4,16 @@ sent several steps a message, the single ones one."""
 
 from __future__ import annotations
 
-import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
-
-ROOT = Path(__file__).resolve().parents[2]
+from bench_cli import run_bench
 
 
 @pytest.mark.slow
 def test_step_batch_bench_compares_one_message_per_step_with_batches(tmp_path: Path) -> None:
     out = tmp_path / "step_batch.json"
-    proc = subprocess.run([sys.executable, "bench/step_batch.py", "--rounds", "1", "--seconds", "1.5",
-                           "--warmup", "0.5", "--out", str(out)], cwd=ROOT, capture_output=True, text=True,
-                          timeout=280)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    last = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert last == json.loads(out.read_text())
+    last = run_bench("step_batch.py", "--rounds", "1", "--seconds", "1.5", "--warmup", "0.5", out=out, timeout=280)
     for n in ("single", "batched"):
         assert last[f"{n}_1w_steps_per_s"] > 0 and last[f"{n}_2w_steps_per_s"] > 0
         cores = last[f"{n}_cores_busy_1w"]

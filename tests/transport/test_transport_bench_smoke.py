@@ -4,27 +4,17 @@ local inference (hiril.sim --inference local)."""
 
 from __future__ import annotations
 
-import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
-
-ROOT = Path(__file__).resolve().parents[2]
+from bench_cli import run_bench
 
 
 @pytest.mark.slow
 def test_transport_bench_measures_both_wait_settings(tmp_path: Path) -> None:
     out = tmp_path / "transport.json"
-    proc = subprocess.run(
-        [sys.executable, "bench/transport.py", "--rounds", "1", "--seconds", "1.5", "--warmup", "1",
-         "--spin-us", "1500", "--out", str(out)],
-        cwd=ROOT, capture_output=True, text=True, timeout=280,
-    )
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    last = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert last == json.loads(out.read_text())
+    last = run_bench("transport.py", "--rounds", "1", "--seconds", "1.5", "--warmup", "1", "--spin-us", "1500",
+                     out=out, timeout=280)
     assert last["spin_us"] == 1500 and last["rounds"] == 1
     for sfx in ("", "_spin"):  # every phase moved steps and answered them
         for key in ("step_rtt_p50_ms", "step_rtt_p99_ms", "distributed_1w_steps_per_s",
