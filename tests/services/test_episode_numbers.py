@@ -35,7 +35,8 @@ class HoldDirStack(LedgerStack):
         return super().start(name, module, args)
 
 
-@pytest.mark.parametrize("inference", ["gate", "local"])
+# gate placement in the slow set: local (the default) keeps the default run under its 20 minutes
+@pytest.mark.parametrize("inference", [pytest.param("gate", marks=pytest.mark.slow), "local"])
 def test_gate_and_worker_killed_together_keep_the_episode_count_and_lose_nothing(tmp_path: Path,
                                                                                    inference: str) -> None:
     """In both placements of a_RL and DU: a local worker runs ahead of the gate's acknowledgement

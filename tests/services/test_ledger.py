@@ -41,7 +41,8 @@ def transitions(run_dir: Path) -> list[Transition]:
     return [m for m in decode_log(run_dir / "transitions.log") if isinstance(m, Transition)]
 
 
-@pytest.mark.parametrize("inference", ["gate", "local"])
+# gate placement in the slow set: local (the default) keeps the default run under its 20 minutes
+@pytest.mark.parametrize("inference", [pytest.param("gate", marks=pytest.mark.slow), "local"])
 def test_a_killed_learner_and_gate_lose_no_step_the_workers_took(tmp_path: Path, inference: str) -> None:
     """In both placements of a_RL and DU (hiril.sim --inference): a local worker's Transitions go
     through the gate too, so the same hold / re-send / spool rules keep them."""
