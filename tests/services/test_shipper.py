@@ -6,11 +6,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
 import pytest
+from wire_builders import rl_transition
 
 from hiril.gate.shipper import HELD_PER_10MS, TransitionShipper, approx_size
-from hiril.transport.messages import Transition, obs_to_bytes
+from hiril.transport.messages import Transition
 from hiril.transport.translog import read_records
 
 
@@ -122,11 +122,7 @@ def test_hold_mb_zero_sends_regardless_and_remembers_nothing() -> None:
 # -- spool (hiril.gate --hold-dir) ------------------------------------------------------------
 
 def wire(episode: int, step: int) -> Transition:
-    o, shape = obs_to_bytes(np.zeros(66, np.float32))
-    return Transition(sender="gate-0", worker="w0", episode=episode, step=step, obs=o, next_obs=o, obs_shape=shape,
-                      action=[0.0, 0.0], action_rl=[0.0, 0.0], action_h=None, reward=0.0, reward_shaped=0.0,
-                      terminated=False, truncated=False, du_rl=0.1, du_h=None, delta=0, source="rl", station="",
-                      weight_version=0)
+    return rl_transition(episode, step)
 
 
 def spooled(path, clock=None, hold_mb: float = 1.0):

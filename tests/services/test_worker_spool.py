@@ -17,12 +17,12 @@ import textwrap
 from pathlib import Path
 
 import msgspec
-import numpy as np
 import pytest
+from wire_builders import rl_transition
 
 from hiril.sim.local import SPOOL_SLACK, Window
 from hiril.transport.codec import Decoder, Rejected, encode
-from hiril.transport.messages import StepBatch, StepsMessage, Transition, obs_to_bytes
+from hiril.transport.messages import StepBatch, StepsMessage, Transition
 from hiril.transport.translog import read_records
 
 
@@ -43,11 +43,7 @@ class Bus:
 
 
 def tr(episode: int, step: int, worker: str = "sim-0") -> Transition:
-    o, shape = obs_to_bytes(np.full(66, step, np.float32))
-    return Transition(sender=worker, worker=worker, episode=episode, step=step, obs=o, next_obs=o, obs_shape=shape,
-                      action=[0.0, 0.0], action_rl=[0.0, 0.0], action_h=None, reward=0.0, reward_shaped=0.0,
-                      terminated=False, truncated=False, du_rl=0.1, du_h=None, delta=0, source="rl", station="",
-                      weight_version=0)
+    return rl_transition(episode, step, worker, sender=worker, fill=step)
 
 
 def window(path: Path | None, worker: str = "sim-0", batch_steps: int = 1,
@@ -87,7 +83,7 @@ def test_a_sigkilled_worker_leaves_its_unacknowledged_steps_for_the_next_one(tmp
     path = tmp_path / "unacked-run-sim-0.log"
     child = textwrap.dedent(f"""
         import sys, time
-        sys.path.insert(0, {str(Path(__file__).parent)!r})
+        sys.path[:0] = [{str(Path(__file__).parent)!r}, {str(Path(__file__).parents[1])!r}]  # the module, its helpers
         from test_worker_spool import window, tr
         w, _ = window(__import__("pathlib").Path({str(path)!r}))
         for s in range(3 * {SPOOL_SLACK}):  # past a rewrite or two
