@@ -22,3 +22,10 @@ def run_bench(script: str, *args: str, timeout: float, out: Path | None = None) 
     if out is not None:
         assert last == json.loads(out.read_text()), f"{out} holds another JSON than the final line printed"
     return last
+
+
+def assert_cores_add_up(cores: dict[str, float]) -> None:
+    """A bench's "cores busy" figures: sims and gate busy, the total at least their sum. Each figure
+    is rounded to 3 decimals on its own, so the sum may miss by up to 1.5e-3."""
+    assert cores["sims"] > 0 and cores["gate"] > 0, cores
+    assert cores["total"] >= cores["sims"] + cores["gate"] - 1.5e-3, cores

@@ -7,7 +7,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from bench_cli import run_bench
+from bench_cli import assert_cores_add_up, run_bench
 
 
 @pytest.mark.slow
@@ -17,9 +17,7 @@ def test_step_batch_bench_compares_one_message_per_step_with_batches(tmp_path: P
     for n in ("single", "batched"):
         assert last[f"{n}_1w_steps_per_s"] > 0 and last[f"{n}_2w_steps_per_s"] > 0
         cores = last[f"{n}_cores_busy_1w"]
-        # each figure is rounded to 3 decimals on its own, so the sum may miss by up to 1.5e-3
-        assert cores["sims"] > 0 and cores["gate"] > 0
-        assert cores["total"] >= cores["sims"] + cores["gate"] - 1.5e-3
+        assert_cores_add_up(cores)
         assert last[f"{n}_gate_cpu_us_per_step"] > 0 and 0 < last[f"{n}_two_worker_ceiling"] <= 2
     assert last["single_steps_per_message"] == 1.0
     assert last["batched_steps_per_message"] > 1.5  # batches of several steps went out

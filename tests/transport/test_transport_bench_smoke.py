@@ -7,7 +7,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from bench_cli import run_bench
+from bench_cli import assert_cores_add_up, run_bench
 
 
 @pytest.mark.slow
@@ -30,7 +30,5 @@ def test_transport_bench_measures_both_wait_settings(tmp_path: Path) -> None:
     assert last["local_handoff_samples"] > 0 and last["local_handoff_p50_ms"] <= last["local_handoff_p99_ms"]
     for n in (1, 2):  # the cores each part kept busy, and the ceiling they put on two-worker scaling
         cores = last[f"local_cores_busy_{n}w"]
-        # each figure is rounded to 3 decimals on its own, so the sum may miss by up to 1.5e-3
-        assert cores["sims"] > 0 and cores["gate"] > 0, cores
-        assert cores["total"] >= cores["sims"] + cores["gate"] - 1.5e-3, cores
+        assert_cores_add_up(cores)
     assert 0 < last["local_two_worker_ceiling"] <= 2 and 0 < last["two_worker_ceiling"] <= 2
