@@ -50,9 +50,18 @@ class LocalInference:
                 "intervention": dataclasses.asdict(c.intervention)}
 
     def _new_local(self, w: str, episode: int) -> WorkerBook:
+        self._inherited.pop(w, None)
         book = self.books[w] = WorkerBook(w, episode, self.cfg.intervention)
         book.local = True
         return book
+
+    def _ended(self, w: str, episode: int) -> bool:
+        """Has this gate, or the one before it (--hold-dir), moved worker ``w`` past ``episode``?
+        Not the last episode the gate before it handed out, while this gate has not met the worker:
+        that one may still be running, and a local worker met in it keeps it (_adopt)."""
+        if episode >= self.next_episode.get(w, 0):
+            return False
+        return episode != self._inherited.get(w, 0) - 1
 
     def _adopt(self, book: WorkerBook, episode: int) -> None:
         """A worker met mid-episode (this gate started later): its episode goes on here. The worker
@@ -73,13 +82,23 @@ class LocalInference:
             return
         if book is None:
             nxt = max(self.next_episode.get(w, 0), msg.episode + (1 if msg.step > 0 else 0))
+            ended = self._ended(w, msg.episode)
             book = self._new_local(w, nxt)
-            if not msg.a_rl:  # a worker that starts: it runs the episode number the gate gives
-                log.info("worker %s joined (local inference)", w)
+            if ended or (msg.step == 0 and not msg.a_rl):
+                # A worker that starts runs the episode number the gate gives. So does one still in an
+                # episode that is over here (this gate sent an EpisodeAbort when it lost the worker: a
+                # router outage, a network split): it starts over at its next episode, as a lockstep
+                # worker met mid-episode does (GateService._on_obs).
+                log.info("worker %s joined (local inference, at episode %d step %d)", w, msg.episode, msg.step)
                 self._reset(book, nxt)
                 self._publish_tau(force=True)
                 return
+            # A worker mid-episode (a takeover request, or its notice after its gate's token went and
+            # came back): the episode goes on here.
             self._adopt(book, msg.episode)
+            if not msg.a_rl:
+                self._publish_tau(force=True)
+                return
         book.local = True
         if not msg.a_rl and msg.step == 0 and msg.episode != book.episode and book.state != "resetting":
             # A step-0 notice of another episode while the worker runs one: a new process of the worker
@@ -121,12 +140,20 @@ class LocalInference:
             return
         self._ensure_agent(tuple(tr.obs_shape))
         book = self.books.get(w)
-        if book is None and tr.episode < self.next_episode.get(w, 0):
-            # A restarted worker's recovered steps (hiril.sim --spool-dir) of an episode this gate, or the
-            # one before it (--hold-dir), has ended or moved the worker on from: shipped as they are, in
-            # order, ahead of its next episode; the learner keeps the ones it lacks and drops the others.
+        ended = self.next_episode.get(w, 0)
+        if (book is None and self._ended(w, tr.episode)) or (
+                book is not None and tr.episode < min(book.episode, ended)):
+            # Steps of an episode this gate, or the one before it (--hold-dir), has ended or moved the
+            # worker on from: a restarted worker's recovered ones (hiril.sim --spool-dir), or those of a
+            # worker the gate lost and aborted the episode of (a router outage) that came back. Shipped
+            # as they are, in order, ahead of its next episode; the learner keeps the ones it lacks and
+            # drops the others.
             self._outbox.append((self.keys.transitions(w), msgspec.structs.replace(tr, sender=self.node.ident)))
             self.counts["recovered"] += 1
+            if book is None:  # the worker starts over at its next episode (it waits for TauState to list it)
+                log.info("worker %s joined (local inference, in episode %d the gate has ended)", w, tr.episode)
+                self._reset(self._new_local(w, ended), ended)
+                self._publish_tau(force=True)
             return
         if book is None:
             book = self._new_local(w, tr.episode)

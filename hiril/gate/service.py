@@ -139,6 +139,9 @@ class GateService(LocalInference):
         # (a number whose episode delivered nothing is skipped then, which is harmless).
         self._reserved: dict[str, int] = load_next_episodes(self._episodes_file)
         self.next_episode: dict[str, int] = dict(self._reserved)
+        # The numbers the gate before this one kept, until this gate first meets each worker: the last
+        # episode it handed out (one below) may still be running (hiril.gate.local keeps it going).
+        self._inherited: dict[str, int] = dict(self._reserved)
         self.monitors: dict[str, Any] = {}
         self._monitor_cls, self._scene_cls = DangerMonitor, Scene
         self.agent: Any = None

@@ -101,6 +101,11 @@ class LocalPolicy:
         w = self.state.workers.get(self.worker) if self.state is not None else None
         return (w[0], w[2]) if w and len(w) == 3 else None
 
+    def listed_in(self) -> int | None:
+        """The episode the gate's latest TauState has this worker in; None when it does not list it."""
+        w = self.state.workers.get(self.worker) if self.state is not None else None
+        return w[0] if w and len(w) == 3 else None
+
     # -- the gate's spec and state -------------------------------------------------------
     def poll(self) -> bool:
         """Take in liveliness, TauState and weights; True when a TauState arrived."""

@@ -47,6 +47,9 @@ class LocalWorker(SimWorker):
         self.counts = {"local_steps": 0, "requests": 0, "views": 0}
         self._prev: tuple[float, dict[str, Any]] = (0.0, {})  # reward and info that led to s_t
         self._view_at = -1e9  # time.monotonic() of the last view sent (a watched worker, _view)
+        # A gate vanished (a router outage, a restart): the gate may have lost this worker and ended its
+        # episode. No step until a TauState lists the worker in its own episode again (_gates_and_acks).
+        self.unlisted = False
 
     # -- episodes ------------------------------------------------------------------------
     def reset(self, episode: int) -> None:
@@ -96,20 +99,26 @@ class LocalWorker(SimWorker):
             (self.gates.add if item.kind == "put" else self.gates.discard)(gid)
             if item.kind == "put":  # a gate that starts takes the worker's episode on from its oldest
                 self.window.resend_due(now=True)  # unacknowledged step: that comes first
+            else:
+                self.unlisted = True
         if self.policy.poll():
             self.window.ack(self.policy.relayed())
+            if self.unlisted and self.policy.listed_in() == self.episode:
+                self.unlisted = False
 
     def _can_step(self) -> bool:
         hold = self.policy.hold
-        return (self.phase == "run" and self.policy.ready and bool(self.gates) and len(self.window) < MAX_UNACKED
+        return (self.phase == "run" and self.policy.ready and bool(self.gates) and not self.unlisted
+                and len(self.window) < MAX_UNACKED
                 and (hold == "" or (hold == "utd" and self.engaged)))  # the rate limit holds the policy's steps
 
     def _recover(self, stop: Any) -> None:
         """Before the first episode: hand a gate the Transitions this worker's previous process left
         unacknowledged in its spool (--spool-dir), oldest first, and wait until the gate has taken
         them. A gate that met the worker mid-episode (it died with the worker) takes the episode on
-        and acknowledges them; one that had already ended the episode relays them without a word
-        (the learner keeps those it lacks), so after RECOVER_SENDS sends the worker goes on."""
+        and acknowledges them; one that had already ended the episode relays them (the learner keeps
+        those it lacks) and resets the worker, whose TauState entry then lies past them. A gate that
+        says nothing: after RECOVER_SENDS sends the worker goes on."""
         n, (episode, first), last = len(self.window), self.window.items[0][:2], self.window.items[-1][1]
         log.warning("%d steps (episode %d, steps %d-%d) that this worker's previous process took were not "
                     "acknowledged by a gate: sending them first (from %s)", n, episode, first, last,
@@ -154,8 +163,18 @@ class LocalWorker(SimWorker):
                     break
             elif self.phase == "join" and time.monotonic() - self.last_pub > self.cfg.republish_s:
                 self._send()
+            elif (self.unlisted and self.phase == "run" and self.gates
+                  and time.monotonic() - self.last_pub > self.cfg.republish_s):
+                self._announce()
             self.window.resend_due()
         return self._close()
+
+    def _announce(self) -> None:
+        """Tell a gate that does not list this worker where it is: a notice of the current step (no
+        proposal). A gate that has lost the worker resets it to its next episode
+        (hiril.gate.local); one that still has it takes no notice."""
+        reward, info = self._prev
+        self._publish(self.cur, reward, False, False, info, -1)
 
     def _close(self) -> int:
         self.window.flush()

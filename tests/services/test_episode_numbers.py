@@ -83,35 +83,64 @@ def test_a_local_worker_restarted_with_a_gate_that_kept_no_numbers_goes_on_from_
     on; the worker's next process then announces episode 0 (where every process starts), which
     ends that episode as a lost worker's, and the gate moves the worker past it: no number reused,
     nothing lost, and the worker does not wait for ever on a gate that ignores its announcement."""
-    faults: list[dict] = []
     # 30 s episodes (300 steps): the kill lands inside one, with its end not yet taken.
     # No takeovers (tau far above any DU): the worker never waits on the gate, so when it is killed
     # its spool holds the steps of the last TauState period.
     with SpoolOnlyStack(tmp_path / "run", tmp_path, sims=1, stations=1, time_limit_s=30.0, tau=1e6,
                         learner_args=("--utd-slack", "None"), inference="local") as stack:
         run_dir = stack.run_dir
-        wait_until(lambda: len(transitions(run_dir)) >= 50 and 20 <= last_step(tmp_path)["s"] <= 100, 120,
-                   "sim-0 inside an episode, its steps at the learner", poll_s=0.1)
-        stack.procs["gate"].kill()
-        stack.procs["sim-0"].kill()
-        t_kill = time.time()
-        faults += [{"t": t_kill, "service": s, "kind": "kill"} for s in ("gate", "sim-0")]
-        killed_at = last_step(tmp_path)
-        killed_in = killed_at["e"]
-        stack.start("gate", "hiril.gate", ["--threshold", "fixed", "--tau-risk", "1e6", "--max-wait-s", "0.3"])
-        stack.start_sim("sim-0")
-        wait_until(lambda: sum(1 for t in transitions(run_dir) if t.episode > killed_in) >= 30, 90,
-                   "sim-0's next episode through the new gate", poll_s=0.5)
-        faults.append({"t": time.time(), "service": "sim-0", "kind": "stop"})
-        assert stack.procs["sim-0"].stop() == 0
-        time.sleep(2.0)
-        for name in ("op-0", "gate", "learner"):
-            assert stack.procs[name].stop(timeout_s=30) == 0, name
+        killed_at, faults = kill_inside_an_episode_and_go_on(stack, tmp_path, ("gate", "sim-0"))
+    killed_in = killed_at["e"]
     rows = {r["episode"]: r for r in map(json.loads, (run_dir / "episodes.jsonl").read_text().splitlines())}
     # Ended as a lost worker's when the new process announced itself; by the env if it had ended it.
     assert rows[killed_in]["extra"].get("end") == (None if "end" in killed_at else "worker_lost"), rows[killed_in]
     assert min(e for e in rows if e > killed_in) == killed_in + 1  # and the worker went on past it
     assert_nothing_lost(tmp_path, run_dir, faults)
+
+
+def test_a_local_worker_driving_alone_keeps_its_episode_through_a_gate_restart_with_hold_dir(tmp_path: Path) -> None:
+    """hiril.up's and compose's set-up (local inference, --hold-dir, --spool-dir), the gate alone
+    SIGKILLed while the policy drives (no takeovers: nothing but the worker's Transitions and its
+    notice tell the new gate where it is). The new gate's kept numbers say the worker's episode may
+    still run; it takes that episode on, whole, and the worker goes on past it: nothing lost, none
+    twice, no episode cut."""
+    with HoldDirStack(tmp_path / "run", tmp_path, sims=1, stations=1, time_limit_s=30.0, tau=1e6,
+                      learner_args=("--utd-slack", "None"), inference="local") as stack:
+        run_dir = stack.run_dir
+        killed_at, faults = kill_inside_an_episode_and_go_on(stack, tmp_path, ("gate",))
+    killed_in = killed_at["e"]
+    rows = {r["episode"]: r for r in map(json.loads, (run_dir / "episodes.jsonl").read_text().splitlines())}
+    steps = [t.step for t in transitions(run_dir) if t.episode == killed_in]
+    assert steps == list(range(len(steps))), (steps[:5], len(steps))  # from 0, no gap, none twice
+    assert rows[killed_in]["steps"] == len(steps)
+    assert rows[killed_in]["extra"].get("end") is None, rows[killed_in]  # ended by the env, not cut or aborted
+    assert min(e for e in rows if e > killed_in) == killed_in + 1
+    assert_nothing_lost(tmp_path, run_dir, faults)
+
+
+def kill_inside_an_episode_and_go_on(stack: LedgerStack, tmp_path: Path, kill: tuple[str, ...]) -> tuple[dict, list]:
+    """SIGKILL ``kill`` (the gate, and sim-0 if named) while sim-0 is 20-100 steps into an episode
+    (tau 1e6: the policy drives), start them again, wait for 30 steps of its next episode and stop
+    everything: (sim-0's last ledger step before the kill, the faults for assert_nothing_lost)."""
+    run_dir = stack.run_dir
+    wait_until(lambda: len(transitions(run_dir)) >= 50 and 20 <= last_step(tmp_path)["s"] <= 100, 120,
+               "sim-0 inside an episode, its steps at the learner", poll_s=0.1)
+    for name in kill:
+        stack.procs[name].kill()
+    t_kill = time.time()
+    faults = [{"t": t_kill, "service": name, "kind": "kill"} for name in kill]
+    killed_at = last_step(tmp_path)
+    stack.start("gate", "hiril.gate", ["--threshold", "fixed", "--tau-risk", "1e6", "--max-wait-s", "0.3"])
+    if "sim-0" in kill:
+        stack.start_sim("sim-0")
+    wait_until(lambda: sum(1 for t in transitions(run_dir) if t.episode > killed_at["e"]) >= 30, 90,
+               "sim-0's next episode through the new gate", poll_s=0.5)
+    faults.append({"t": time.time(), "service": "sim-0", "kind": "stop"})
+    assert stack.procs["sim-0"].stop() == 0
+    time.sleep(2.0)
+    for name in ("op-0", "gate", "learner"):
+        assert stack.procs[name].stop(timeout_s=30) == 0, name
+    return killed_at, faults
 
 
 def last_step(tmp_path: Path) -> dict:

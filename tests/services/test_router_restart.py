@@ -13,7 +13,7 @@ import time
 from collections.abc import Iterator
 
 import pytest
-from stack_helpers import Stack, decode_log, wait_until
+from stack_helpers import TAU, Stack, decode_log, wait_until
 
 from hiril.router import start_router
 from hiril.transport.messages import Transition
@@ -24,10 +24,19 @@ AWAY_S = 3.0  # how long the router stays dead (> WARN_S)
 MODE = os.environ.get("HIRIL_TEST_ROUTER_MODE", "client")  # the services' session mode (peer: try by hand)
 
 
-@pytest.fixture(scope="module")
-def stack(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Stack]:
-    with Stack(tmp_path_factory.mktemp("router") / "run", sims=1, stations=1, mode=MODE,
-               common_args=("--router-lost-warn-s", str(WARN_S))) as s:
+# (inference, tau_risk): the policy alone (tau out of reach: a local worker's steps cross no process
+# boundary, so nothing but its Transitions tells the gate, which lost it, where it is), and with
+# takeovers coming and going (a worker may be waiting for the gate's decision at the kill).
+PLACES = [pytest.param(("local", 1e6), id="local-policy"),
+          pytest.param(("local", TAU), id="local-takeovers", marks=pytest.mark.slow),
+          pytest.param(("gate", TAU), id="gate-takeovers", marks=pytest.mark.slow)]
+
+
+@pytest.fixture(scope="module", params=PLACES)
+def stack(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Stack]:
+    inference, tau = request.param
+    with Stack(tmp_path_factory.mktemp("router") / "run", sims=1, stations=1, mode=MODE, tau=tau,
+               inference=inference, common_args=("--router-lost-warn-s", str(WARN_S))) as s:
         yield s
 
 
