@@ -82,7 +82,7 @@ class LocalInference:
             return
         if book is None:
             nxt = max(self.next_episode.get(w, 0), msg.episode + (1 if msg.step > 0 else 0))
-            ended = self._ended(w, msg.episode)
+            ended = self._ended(w, msg.episode) or msg.terminated or msg.truncated  # a notice: "it is over"
             book = self._new_local(w, nxt)
             if ended or (msg.step == 0 and not msg.a_rl):
                 # A worker that starts runs the episode number the gate gives. So does one still in an

@@ -163,7 +163,7 @@ class LocalWorker(SimWorker):
                     break
             elif self.phase == "join" and time.monotonic() - self.last_pub > self.cfg.republish_s:
                 self._send()
-            elif (self.unlisted and self.phase == "run" and self.gates
+            elif (self.unlisted and self.phase in ("run", "reset") and self.gates
                   and time.monotonic() - self.last_pub > self.cfg.republish_s):
                 self._announce()
             self.window.resend_due()
@@ -171,10 +171,11 @@ class LocalWorker(SimWorker):
 
     def _announce(self) -> None:
         """Tell a gate that does not list this worker where it is: a notice of the current step (no
-        proposal). A gate that has lost the worker resets it to its next episode
+        proposal; ``terminated`` when the episode is over and the worker waits for its reset). A
+        gate that has lost the worker takes the episode on or resets it to its next one
         (hiril.gate.local); one that still has it takes no notice."""
         reward, info = self._prev
-        self._publish(self.cur, reward, False, False, info, -1)
+        self._publish(self.cur, reward, self.done, False, info, -1)
 
     def _close(self) -> int:
         self.window.flush()

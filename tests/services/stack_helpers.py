@@ -90,7 +90,7 @@ class Stack:
     def __init__(self, run_dir: Path, sims: int = 2, stations: int = 2, tau: float = TAU,
                  time_limit_s: float = 6.0, learner_args: tuple[str, ...] = (), mode: str = "client",
                  common_args: tuple[str, ...] = (), inference: str | None = None) -> None:
-        self.time_limit_s, self.inference = time_limit_s, inference
+        self.time_limit_s, self.inference, self.tau = time_limit_s, inference, tau
         self.endpoint = f"tcp/127.0.0.1:{free_port()}"
         self.run_dir = run_dir
         self.router = start_router(self.endpoint, timeout_s=30)

@@ -35,8 +35,12 @@ PLACES = [pytest.param(("local", 1e6), id="local-policy"),
 @pytest.fixture(scope="module", params=PLACES)
 def stack(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Stack]:
     inference, tau = request.param
+    # The learner's rate limiter off: after the outage it can hold the policy's steps while the
+    # learner catches up on what the gate re-sends, a wait set by the machine's load, not the router
+    # (with it on, steps resumed 33-45 s after the new router in two of four runs beside two trainings).
     with Stack(tmp_path_factory.mktemp("router") / "run", sims=1, stations=1, mode=MODE, tau=tau,
-               inference=inference, common_args=("--router-lost-warn-s", str(WARN_S))) as s:
+               inference=inference, learner_args=("--utd-slack", "None"),
+               common_args=("--router-lost-warn-s", str(WARN_S))) as s:
         yield s
 
 
@@ -57,6 +61,9 @@ def test_services_outlive_a_killed_router_and_the_steps_resume_on_a_new_one(stac
                "steps through the new router")
     print(f"{MODE}: {sum(1 for t in transitions(stack) if t_kill < t.t_ns <= t_back_ns)} steps logged while the "
           f"router was away; 20 more {time.monotonic() - t_back:.1f} s after the new one was ready")  # not asserted
+    if stack.tau < 1.0:  # takeovers come and go: the station drives again through the new router
+        wait_until(lambda: any(t.t_ns > t_back_ns and t.source == "human" and t.station == "op-0"
+                               for t in transitions(stack)), 60, "a step op-0 drove through the new router")
     dead = {name: p.proc.poll() for name, p in stack.procs.items() if p.proc.poll() is not None}
     assert not dead, f"services exited on the router's loss: {dead}"
     # Each said so: the warning once the outage passed WARN_S, then the return.
