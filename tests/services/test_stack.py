@@ -31,7 +31,8 @@ from hiril.transport.station import StationClient
 pytestmark = pytest.mark.timeout(400)
 
 
-@pytest.fixture(scope="module", params=["gate", "local"])
+# gate placement in the slow set (CI runs it): local, the default, keeps the default run under its 20 minutes
+@pytest.fixture(scope="module", params=[pytest.param("gate", marks=pytest.mark.slow), "local"])
 def stack(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory):
     with Stack(tmp_path_factory.mktemp("stack") / "run", inference=request.param) as s:
         yield s
