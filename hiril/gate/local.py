@@ -140,9 +140,9 @@ class LocalInference:
             return
         self._ensure_agent(tuple(tr.obs_shape))
         book = self.books.get(w)
-        ended = self.next_episode.get(w, 0)
+        nxt = self.next_episode.get(w, 0)
         if (book is None and self._ended(w, tr.episode)) or (
-                book is not None and tr.episode < min(book.episode, ended)):
+                book is not None and tr.episode < min(book.episode, nxt)):
             # Steps of an episode this gate, or the one before it (--hold-dir), has ended or moved the
             # worker on from: a restarted worker's recovered ones (hiril.sim --spool-dir), or those of a
             # worker the gate lost and aborted the episode of (a router outage) that came back. Shipped
@@ -152,7 +152,7 @@ class LocalInference:
             self.counts["recovered"] += 1
             if book is None:  # the worker starts over at its next episode (it waits for TauState to list it)
                 log.info("worker %s joined (local inference, in episode %d the gate has ended)", w, tr.episode)
-                self._reset(self._new_local(w, ended), ended)
+                self._reset(self._new_local(w, nxt), nxt)
                 self._publish_tau(force=True)
             return
         if book is None:
