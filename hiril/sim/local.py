@@ -96,15 +96,20 @@ class LocalPolicy:
     def algo(self) -> str:
         return str(self.spec.get("algo", ""))
 
+    def _entry(self) -> list[int] | None:
+        """This worker's [episode, counted, relayed] in the gate's latest TauState, or None."""
+        w = self.state.workers.get(self.worker) if self.state is not None else None
+        return w if w and len(w) == 3 else None
+
     def relayed(self) -> tuple[int, int] | None:
         """(episode, step) of this worker's last Transition the gate has taken, or None."""
-        w = self.state.workers.get(self.worker) if self.state is not None else None
-        return (w[0], w[2]) if w and len(w) == 3 else None
+        w = self._entry()
+        return (w[0], w[2]) if w else None
 
     def listed_in(self) -> int | None:
         """The episode the gate's latest TauState has this worker in; None when it does not list it."""
-        w = self.state.workers.get(self.worker) if self.state is not None else None
-        return w[0] if w and len(w) == 3 else None
+        w = self._entry()
+        return w[0] if w else None
 
     # -- the gate's spec and state -------------------------------------------------------
     def poll(self) -> bool:
@@ -151,8 +156,8 @@ class LocalPolicy:
         """The gate's threshold, plus this worker's steps it has not counted yet (in order)."""
         if self.gate is None or self.state is None:
             return
-        w = self.state.workers.get(self.worker)
-        if w and len(w) == 3:
+        w = self._entry()
+        if w:
             counted = (w[0], w[1])
             while self.uncounted and self.uncounted[0][:2] <= counted:
                 self.uncounted.popleft()
