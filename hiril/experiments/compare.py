@@ -203,30 +203,60 @@ def _unseen(c: CompareConfig) -> str:
     return ",".join(rest)
 
 
+def _set_aside_if_cut_before_checkpoint(c: CompareConfig, job: str) -> Path | None:
+    """An embedded run directory that a cut-off batch left with no ``checkpoints/last.pt`` (cut before
+    its first checkpoint) can be neither resumed nor trained into (hiril.train refuses a non-empty run
+    directory): it is renamed to ``JOB.cut-N`` beside it (kept, not deleted) and the run starts anew.
+    Returns the new path, or None when there was nothing to set aside."""
+    run = c.runs_root / job
+    if c.runtime != "embedded" or not run.is_dir() or not any(run.iterdir()) \
+            or (run / "checkpoints" / "last.pt").exists():
+        return None
+    n = 1
+    while (aside := run.with_name(f"{job}.cut-{n}")).exists():
+        n += 1
+    run.rename(aside)
+    print(f"{run} was cut off before its first checkpoint: kept as {aside}, trained anew")
+    return aside
+
+
 def _run_all(cmds: list[list[str]], parallel: int, log_dir: Path, phase: str,
-             done: list[Path] | None = None) -> None:
-    """Run ``cmds``, ``parallel`` at a time; ``done[i]`` (if given) is touched when command i succeeds."""
+             done: list[Path] | None = None, names: list[str] | None = None) -> None:
+    """Run ``cmds``, ``parallel`` at a time; ``done[i]`` (if given) is touched when command i succeeds.
+    Command i logs to ``log_dir/PHASE-NAME.log`` (``names[i]``, else its number), appended to, so a
+    batch run again keeps the logs of the earlier tries. When a command fails, no new one starts;
+    those still running finish (and are marked done) before the error is raised, so no process is
+    left training behind a batch that stopped."""
     from tqdm.auto import tqdm
 
     marks = dict(zip(map(id, cmds), done)) if done is not None else {}
+    labels = dict(zip(map(id, cmds), names if names is not None else [f"{i + 1:02d}" for i in range(len(cmds))]))
 
     pending = list(cmds)
     running: list[tuple[subprocess.Popen, list[str]]] = []
+    failed: list[str] = []
     with tqdm(total=len(cmds), unit="job") as bar:
-        while pending or running:
-            while pending and len(running) < parallel:
+        while (pending and not failed) or running:
+            while pending and not failed and len(running) < parallel:
                 cmd = pending.pop(0)
-                log = open(log_dir / f"{phase}{len(cmds) - len(pending):02d}.log", "w")
-                running.append((subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT), cmd))
+                with open(log_dir / f"{phase}-{labels[id(cmd)]}.log", "a") as log:
+                    log.write(f"# {time.strftime('%Y-%m-%d %H:%M:%S %Z')}: {shlex.join(cmd)}\n")
+                    log.flush()
+                    running.append((subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT), cmd))
             time.sleep(1.0)
             for p, cmd in list(running):
                 if p.poll() is not None:
                     running.remove((p, cmd))
                     bar.update(1)
                     if p.returncode != 0:
-                        raise RuntimeError(f"job failed ({p.returncode}): {shlex.join(cmd)}; see the logs in {log_dir}")
-                    if id(cmd) in marks:
+                        log_path = log_dir / f"{phase}-{labels[id(cmd)]}.log"
+                        failed.append(f"({p.returncode}) {shlex.join(cmd)}: see {log_path}")
+                        if running:
+                            print(f"a job failed; waiting for the {len(running)} still running to finish")
+                    elif id(cmd) in marks:
                         marks[id(cmd)].touch()
+    if failed:
+        raise RuntimeError(f"{len(failed)} job(s) failed, {len(pending)} not started: " + "; ".join(failed))
 
 
 def _mean_std(xs: list[float]) -> tuple[float, float]:
@@ -413,11 +443,14 @@ def run_batch(c: CompareConfig) -> None:
     (c.out / "commands.txt").write_text("\n".join(shlex.join(x) for x in trains) + "\n")
     logs = c.runs_root / "logs"
     logs.mkdir(parents=True, exist_ok=True)
-    todo = [(_train_cmd(c, a, sd), _done_mark(c, a.name, sd)) for a, sd in jobs
-            if not _done_mark(c, a.name, sd).exists()]
-    if len(todo) < len(jobs):
-        print(f"{len(jobs) - len(todo)} of {len(jobs)} trainings already done in {c.runs_root}: not run again")
-    _run_all([t for t, _ in todo], c.parallel, logs, "train", [d for _, d in todo])
+    left = [(a, sd) for a, sd in jobs if not _done_mark(c, a.name, sd).exists()]
+    if len(left) < len(jobs):
+        print(f"{len(jobs) - len(left)} of {len(jobs)} trainings already done in {c.runs_root}: not run again")
+    for a, sd in left:
+        _set_aside_if_cut_before_checkpoint(c, f"{a.name}__{sd}")
+    todo = [(_train_cmd(c, a, sd), _done_mark(c, a.name, sd)) for a, sd in left]
+    _run_all([t for t, _ in todo], c.parallel, logs, "train", [d for _, d in todo],
+             [f"{a.name}__{sd}" for a, sd in left])
     # The final policy of every run, and checkpoints/best.pt where periodic evaluation made one.
     evals = [_eval_cmd(c, a.name, s, ck) for a in arms for s in c.seeds for ck in ("last.pt", "best.pt")
              if ck == "last.pt" or (c.runs_root / f"{a.name}__{s}" / "checkpoints" / ck).exists()]
@@ -425,7 +458,8 @@ def run_batch(c: CompareConfig) -> None:
         evals += [_eval_cmd(c, a.name, s, noise=c.control_noise) for a in arms for s in c.seeds]
     with open(c.out / "commands.txt", "a") as fh:
         fh.write("\n".join(shlex.join(x) for x in evals) + "\n")
-    _run_all([e for e in evals if not _eval_out(e).exists()], c.parallel, logs, "eval")
+    evals = [e for e in evals if not _eval_out(e).exists()]
+    _run_all(evals, c.parallel, logs, "eval", names=[f"{_eval_out(e).parent.name}-{_eval_out(e).stem}" for e in evals])
 
 
 def main(argv: list[str] | None = None) -> None:

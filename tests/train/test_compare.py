@@ -119,3 +119,41 @@ def test_arms_name_their_runs_and_carry_their_own_operator_and_arguments(tmp_pat
             Arm.parse(bad)
     with pytest.raises(ValueError, match="must differ"):
         CompareConfig(out=tmp_path, arms=("a=hiril", "a=td3"))
+
+
+def test_a_failed_job_stops_the_batch_only_after_the_running_ones_finish(tmp_path: Path) -> None:
+    """A batch whose job fails must not leave the others training behind it (a batch run again would
+    then start a second process on the same run directory): no new job starts, the running ones end
+    and are marked done, and the error names the failed job and its log."""
+    from hiril.experiments.compare import _run_all
+
+    ok = tmp_path / "ok.txt"
+    cmds = [[sys.executable, "-c", "import sys; sys.exit(3)"],
+            [sys.executable, "-c", f"import time, pathlib; time.sleep(2.5); pathlib.Path({str(ok)!r}).write_text('x')"],
+            [sys.executable, "-c", f"import pathlib; pathlib.Path({str(tmp_path / 'never.txt')!r}).write_text('x')"]]
+    done = [tmp_path / f"done{i}" for i in range(3)]
+    with pytest.raises(RuntimeError, match=r"1 job\(s\) failed, 1 not started: \(3\) .*train-bad\.log"):
+        _run_all(cmds, 2, tmp_path, "train", done, ["bad", "slow", "third"])
+    assert ok.exists() and done[1].exists()  # the running job finished and was marked
+    assert not done[0].exists() and not (tmp_path / "never.txt").exists() and not done[2].exists()
+    assert (tmp_path / "train-bad.log").read_text().startswith("# ")  # each log names its command
+
+
+def test_a_run_cut_before_its_first_checkpoint_is_set_aside_and_trained_anew(tmp_path: Path) -> None:
+    from hiril.experiments.compare import Arm, CompareConfig, _set_aside_if_cut_before_checkpoint, _train_cmd
+
+    c = CompareConfig(out=tmp_path / "out", runs_root=tmp_path / "runs")
+    run = tmp_path / "runs" / "hiril__0"
+    (run / "checkpoints").mkdir(parents=True)
+    (run / "checkpoints" / "best.pt").write_bytes(b"b")  # a periodic evaluation's best, no last.pt yet
+    (run / "episodes.jsonl").write_text("{}\n")
+    aside = _set_aside_if_cut_before_checkpoint(c, "hiril__0")
+    assert aside == tmp_path / "runs" / "hiril__0.cut-1" and (aside / "episodes.jsonl").exists() and not run.exists()
+    assert "--resume" not in _train_cmd(c, Arm("hiril", "hiril"), 0)
+    (run / "checkpoints").mkdir(parents=True)  # cut again: the next name, nothing overwritten
+    (run / "x").write_text("")
+    assert _set_aside_if_cut_before_checkpoint(c, "hiril__0") == tmp_path / "runs" / "hiril__0.cut-2"
+    (run / "checkpoints").mkdir(parents=True)
+    (run / "checkpoints" / "last.pt").write_bytes(b"")  # resumable: left where it is
+    assert _set_aside_if_cut_before_checkpoint(c, "hiril__0") is None and run.exists()
+    assert _set_aside_if_cut_before_checkpoint(c, "td3__0") is None  # no directory at all
