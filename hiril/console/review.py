@@ -24,7 +24,6 @@ at a time (libsumo holds one simulation per process), each once: the last few ar
 from __future__ import annotations
 
 import asyncio
-import dataclasses
 import logging
 import threading
 from collections import OrderedDict
@@ -160,9 +159,7 @@ class ReviewPages:
         if not _has_policy(run):
             return None
         env = self._env
-        layout = {"obs": "kinematic", "k_nearest": env.cfg.k_nearest, "obs_gaps": env.cfg.obs_gaps,
-                  "obs_slots": env.cfg.obs_slots, "step_length": env.cfg.step_length,
-                  "vehicle": dataclasses.asdict(env.model)}
+        layout = env.layout()
         rows = [(tr.episode, tr.step, tr.obs, tr.obs_shape, tr.action_rl, tr.du_rl) for tr in steps]
         tau = self._tau(run)
         out = self.child.call(policy_child.plan, str(run.path / LAST), road, layout, rows, INTENTION)

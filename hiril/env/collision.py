@@ -6,7 +6,13 @@ so the env also tests the ego's box against every nearby vehicle's box each step
 
 from __future__ import annotations
 
+import math
+from typing import TYPE_CHECKING
+
 import numpy as np
+
+if TYPE_CHECKING:
+    from hiril.env.observation import Traffic
 
 
 def box_corners(x: np.ndarray, y: np.ndarray, heading: np.ndarray, length: np.ndarray, width: np.ndarray) -> np.ndarray:
@@ -44,3 +50,28 @@ def boxes_overlap(ego: np.ndarray, others: np.ndarray) -> np.ndarray:
     pb = np.einsum("kac,kpc->kap", axes, others)  # K x 4 x 4
     separated = (pa.max(axis=2) < pb.min(axis=2)) | (pb.max(axis=2) < pa.min(axis=2))  # K x 4
     return ~separated.any(axis=1)
+
+
+def first_overlap(x: float, y: float, heading: float, length: float, width: float, traffic: Traffic) -> int | None:
+    """Index in ``traffic`` of the first vehicle whose box overlaps the box (x, y, heading, length,
+    width), or None: the env's geometric collision test (DriveEnv), and the intention's predicted
+    one (hiril.gate.intention). A cheap exact test on the box's own two axes first (each other box's
+    projected half-extents); only the vehicles that pass it get the full separating-axis test."""
+    c, s = math.cos(heading), math.sin(heading)
+    ehl, ehw = 0.5 * length, 0.5 * width
+    near = []
+    for k in range(len(traffic)):
+        dx, dy = traffic.x[k] - x, traffic.y[k] - y
+        dh = traffic.heading[k] - heading
+        ac, asn = abs(math.cos(dh)), abs(math.sin(dh))
+        hl, hw = 0.5 * traffic.length[k], 0.5 * traffic.width[k]
+        if abs(c * dx + s * dy) <= ehl + ac * hl + asn * hw and abs(c * dy - s * dx) <= ehw + asn * hl + ac * hw:
+            near.append(k)
+    if not near:
+        return None
+    box = box_corners(np.array([x]), np.array([y]), np.array([heading]), np.array([length]), np.array([width]))[0]
+    idx = np.array(near)
+    arr = traffic.arrays()
+    boxes = box_corners(arr.x[idx], arr.y[idx], arr.heading[idx], arr.length[idx], arr.width[idx])
+    hit = idx[boxes_overlap(box, boxes)]
+    return int(hit[0]) if len(hit) else None

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import gymnasium as gym
@@ -40,7 +40,7 @@ from hiril.env.city import (
     signal_states,
     static_extra,
 )
-from hiril.env.collision import box_corners, boxes_overlap
+from hiril.env.collision import first_overlap
 from hiril.env.kinematics import VehicleModel, bicycle_step
 from hiril.env.observation import (
     LANE_ROLES,
@@ -456,32 +456,20 @@ class DriveEnv(gym.Env):
         return Traffic.adopt(ids, x, y, heading, [v[0x40] for v in vals], length, width, [v[0x52] for v in vals],
                              vclass)
 
+    def layout(self) -> dict[str, Any]:
+        """What a rollout of this env's ego must know (hiril.gate.intention.EnvLayout.from_dict): the
+        observation kind and layout, the step length and the ego's vehicle model. The sim worker sends
+        it in its step-0 scene (``scene["env"]``); the embedded trainer and the review page read it here."""
+        return {"obs": "bev" if self._bev is not None else "kinematic", "k_nearest": self.cfg.k_nearest,
+                "obs_gaps": self.cfg.obs_gaps, "obs_slots": self.cfg.obs_slots, "step_length": self.cfg.step_length,
+                "vehicle": asdict(self.model)}
+
     def _collision_partner(self, sim: SumoSim) -> str | None:
         sumo = sim.ego_collision_partners()
         if sumo:
             return sumo[0]
-        tr = self._traffic
-        # Cheap exact test on the ego's two axes first (the other box's projected half-extents);
-        # only vehicles that pass it get the full separating-axis test.
-        c, s, ex, ey = math.cos(self._psi), math.sin(self._psi), self._x, self._y
-        ehl, ehw = 0.5 * self.model.length, 0.5 * self.model.width
-        near = []
-        for k in range(len(tr)):
-            dx, dy = tr.x[k] - ex, tr.y[k] - ey
-            dh = tr.heading[k] - self._psi
-            ac, asn = abs(math.cos(dh)), abs(math.sin(dh))
-            hl, hw = 0.5 * tr.length[k], 0.5 * tr.width[k]
-            if abs(c * dx + s * dy) <= ehl + ac * hl + asn * hw and abs(c * dy - s * dx) <= ehw + asn * hl + ac * hw:
-                near.append(k)
-        if not near:
-            return None
-        ego_box = box_corners(np.array([ex]), np.array([ey]), np.array([self._psi]),
-                              np.array([self.model.length]), np.array([self.model.width]))[0]
-        idx = np.array(near)
-        arr = tr.arrays()
-        boxes = box_corners(arr.x[idx], arr.y[idx], arr.heading[idx], arr.length[idx], arr.width[idx])
-        hit = idx[boxes_overlap(ego_box, boxes)]
-        return tr.ids[int(hit[0])] if len(hit) else None
+        k = first_overlap(self._x, self._y, self._psi, self.model.length, self.model.width, self._traffic)
+        return None if k is None else self._traffic.ids[k]
 
     def _observe(self) -> np.ndarray:
         if self._bev is not None:

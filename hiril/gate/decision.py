@@ -27,6 +27,10 @@ Per algorithm (paper §6.1):
 With ``InterventionConfig.takeover_score = "random"`` (hiril, hula) Eq. (23) compares a fresh
 u ~ U(0, 1) per row with tau instead of the risk: the random-takeover control, the same budget
 spent at moments chosen without the critic. du_rl is still the agent's risk.
+
+With ``InterventionConfig.lookahead_steps`` > 0 (hiril, hula; not in the paper) a row the policy
+would drive goes to the operator as well when rolling the greedy policy ahead from it predicts a
+collision (hiril.gate.intention.Lookahead, on the row's episode model the caller passes).
 """
 
 from __future__ import annotations
@@ -36,6 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hiril.gate.intention import IntentionModel, Lookahead
 from hiril.gate.intervention import InterventionConfig, RiskThreshold, blend, decide
 
 __all__ = ["GateDecision", "Settled", "Gate", "GATED_BY_RISK", "GATED_BY_OPERATOR", "SOURCES"]
@@ -53,6 +58,7 @@ class GateDecision:
     a_rl: np.ndarray  # [B, A] the learner's proposal (Eq. 21)
     du_rl: np.ndarray  # [B] DU(s, a_RL) (hiril) / return variance (hula) / 0 (td3, iarl)
     delta: np.ndarray  # [B] bool: the operator drives (Eq. 23)
+    ahead: np.ndarray | None = None  # [B] bool: given to the operator by the look-ahead alone (None: off)
 
 
 @dataclass(frozen=True)
@@ -82,6 +88,12 @@ class Gate:
                              f"(use it with {' or '.join(GATED_BY_RISK)})")
         # The control's draws: a generator of their own, so that the policy's and the operator's stay as they are.
         self.rng = np.random.default_rng([seed, 0x7A4E])
+        self.lookahead: Lookahead | None = None
+        if intervention.lookahead_steps > 0 and has_operator:
+            if self.algo not in GATED_BY_RISK:
+                raise ValueError(f"--lookahead-steps adds takeovers to Eq. (23)'s risk gate; {self.algo} has none "
+                                 f"(use it with {' or '.join(GATED_BY_RISK)})")
+            self.lookahead = Lookahead(agent, intervention.lookahead_steps, intervention.lookahead_every)
 
     @property
     def tau_risk(self) -> float:
@@ -95,13 +107,15 @@ class Gate:
 
     def propose(
         self, obs: np.ndarray, explore: bool, wants_control: Callable[[int], bool] | None = None,
-        holding: np.ndarray | None = None,
+        holding: np.ndarray | None = None, models: list[IntentionModel | None] | None = None,
     ) -> GateDecision:
         """a_RL, its risk and Delta for a batch of observations [B, *obs_shape].
 
         wants_control(i): the operator's own judgement for row i (used for IARL only).
         holding: bool [B], rows whose takeover is younger than the minimum hold
             (EpisodeInterventions.holding): Delta stays I there.
+        models: row i's episode rollout model (:meth:`Lookahead.model`; None: that row is not
+            looked ahead), used when the look-ahead is on (``self.lookahead``).
         """
         a_rl = self.agent.act(obs, explore=explore)  # [B, A]
         b = a_rl.shape[0]
@@ -118,7 +132,15 @@ class Gate:
             delta = decide(None, self.config.tau_risk, np.array([bool(wants_control(i)) for i in range(b)]))
         if holding is not None and self.has_operator:
             delta = delta | np.asarray(holding, dtype=bool)
-        return GateDecision(a_rl=a_rl, du_rl=du_rl, delta=delta)
+        ahead = None
+        if self.lookahead is not None:  # rows the policy would drive: a predicted collision gives them away
+            ahead = np.zeros(b, dtype=bool)
+            for i in range(b):
+                m = models[i] if models is not None else None
+                if not delta[i] and m is not None:
+                    ahead[i] = self.lookahead.collides(m, np.asarray(obs[i]), a_rl[i])
+            delta = delta | ahead
+        return GateDecision(a_rl=a_rl, du_rl=du_rl, delta=delta, ahead=ahead)
 
     def settle(self, obs: np.ndarray, a_rl: np.ndarray, du_rl: float, source: str,
                a_h: np.ndarray | None = None) -> Settled:

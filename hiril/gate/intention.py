@@ -20,7 +20,10 @@ The intention holds under these assumptions (the page and docs/console.md say so
   appear), each keeping its speed along its lane: constant velocity in the road's frame, lateral
   offset and heading relative to the road held (on a straight road: constant velocity);
 * the rollout ends early where the env would end the episode by position: off the road or past
-  the goal line (collisions are not predicted; DU rising along the path is the warning).
+  the goal line. Collisions are predicted only where asked (``collisions=True``: the look-ahead
+  takeover of :class:`Lookahead`, issue 21): the ego's box against each rolled vehicle's, the env's
+  own geometric test (:func:`hiril.env.collision.first_overlap`); the console's view does not ask
+  (DU rising along the path is its warning).
 
 Only kinematic observations can be rolled (a BEV raster cannot be rebuilt from a pose); the
 DU along the path needs the agent's NumPy critic mirror (hiril.nets.fast, HiRIL).
@@ -35,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from hiril.env.collision import first_overlap
 from hiril.env.kinematics import VehicleModel, bicycle_step
 from hiril.env.observation import (
     EGO_FEATURES,
@@ -50,10 +54,12 @@ from hiril.env.road import Road
 from hiril.risk import DUMode, du_numpy
 
 __all__ = ["EnvLayout", "Rollout", "road_from_info", "ego_from_obs", "traffic_from_obs", "predict_traffic",
-           "roll_policy", "du_indices", "IntentionModel", "IntentionPlanner", "Intended", "fast_du_scorer", "ENDS"]
+           "roll_policy", "du_indices", "IntentionModel", "IntentionPlanner", "Intended", "fast_du_scorer", "ENDS",
+           "Lookahead"]
 
-ENDS = ("horizon", "off_road", "goal")
-"""Why a rollout stopped: its full horizon, the ego left the road (or the route), it crossed the goal line."""
+ENDS = ("horizon", "off_road", "goal", "collision")
+"""Why a rollout stopped: its full horizon, the ego left the road (or the route), it crossed the goal line,
+its box met a rolled vehicle's (only when collisions are asked for)."""
 
 _ROLE_LANE = (0, 0, 1, 1, -1, -1)  # lane relative to the ego's of each "lanes" block (hiril.env.observation)
 
@@ -62,7 +68,8 @@ _ROLE_LANE = (0, 0, 1, 1, -1, -1)  # lane relative to the ego's of each "lanes" 
 class EnvLayout:
     """What the rollout must know of a worker's env: the observation layout and the ego model.
 
-    A sim worker sends it in its step-0 scene (``scene["env"]``, hiril.sim.worker)."""
+    A sim worker sends it in its step-0 scene (``scene["env"]``, hiril.sim.worker): the dict of
+    :meth:`hiril.env.DriveEnv.layout`."""
 
     k_nearest: int
     gaps: bool
@@ -252,12 +259,13 @@ TrafficAt = Callable[[float], Traffic]
 
 def roll_policy(policy: Policy, obs0: np.ndarray, a0: np.ndarray, ego: EgoPose, traffic: TrafficAt,
                 road: Road, lay: EnvLayout, goal_s: float, goal_distance: float, steps: int,
-                every: int = 1) -> Rollout:
+                every: int = 1, collisions: bool = False) -> Rollout:
     """Roll ``policy`` ``steps`` env steps from ``ego`` (whose observation is ``obs0``): ``a0`` first,
     then pi(s_k) at every ``every``-th step, held in between; the ego moves by the env's bicycle
     model at the env's step length, and the policy sees :func:`hiril.env.observation.kinematic_obs`
     of the rolled ego among ``traffic(k * dt)``. Stops where the env would end the episode by
-    position (off the road or the route, past the goal line)."""
+    position (off the road or the route, past the goal line), and with ``collisions`` where the
+    ego's box overlaps a vehicle of ``traffic`` at that step (the env's geometric test)."""
     if steps < 1 or every < 1:
         raise ValueError(f"steps and every must be >= 1, got {steps}, {every}")
     m, dt, hw, project = lay.vehicle, lay.step_length, road.half_width, road.project
@@ -284,6 +292,9 @@ def roll_policy(policy: Policy, obs0: np.ndarray, a0: np.ndarray, ego: EgoPose, 
             break
         if s >= goal_s:
             end = "goal"
+            break
+        if collisions and first_overlap(x, y, psi, m.length, m.width, traffic((k + 1) * dt)) is not None:
+            end = "collision"
             break
         if (k + 1) % every or k + 1 == steps:  # no decision at the next point
             continue
@@ -354,13 +365,36 @@ class IntentionModel:
         if obs.shape != (want,):
             raise ValueError(f"the layout's observation has {want} values, got shape {obs.shape}")
 
-    def roll(self, policy: Policy, obs0: np.ndarray, a0: np.ndarray, steps: int, every: int) -> Rollout:
+    def roll(self, policy: Policy, obs0: np.ndarray, a0: np.ndarray, steps: int, every: int,
+             collisions: bool = False) -> Rollout:
         """The intention from observation ``obs0`` with first action ``a0`` (see :func:`roll_policy`)."""
         self.check_obs(obs0)
         ego = ego_from_obs(obs0, self.road, self.lay, self.goal_s, self.goal_distance, self.headings)
         now = traffic_from_obs(obs0, ego, self.road, self.lay, self.headings)
         return roll_policy(policy, obs0, a0, ego, lambda t: predict_traffic(now, self.road, t, self.headings),
-                           self.road, self.lay, self.goal_s, self.goal_distance, steps, every)
+                           self.road, self.lay, self.goal_s, self.goal_distance, steps, every, collisions)
+
+
+class _EpisodeModels:
+    """The :class:`IntentionModel` of each worker's current episode, built from its step-0 scene once."""
+
+    def __init__(self) -> None:
+        self._models: dict[str, tuple[int, IntentionModel | None]] = {}
+        self.refused: dict[str, str] = {}
+        """Worker -> why its current episode cannot be rolled."""
+
+    def get(self, worker: str, episode: int, road: Mapping[str, Any], env: Mapping[str, Any]) -> IntentionModel | None:
+        got = self._models.get(worker)
+        if got is not None and got[0] == episode:
+            return got[1]
+        model = None
+        try:
+            model = IntentionModel.from_scene(road, env)
+            self.refused.pop(worker, None)
+        except ValueError as exc:
+            self.refused[worker] = str(exc)
+        self._models[worker] = (episode, model)
+        return model
 
 
 @dataclass(frozen=True)
@@ -390,8 +424,8 @@ class IntentionPlanner:
         self.agent, self.steps, self.every, self.du_points = agent, steps, every, du_points
         self.rng = np.random.default_rng([seed, 0x1D7E])
         self.score = fast_du_scorer(agent, self.rng)
-        self._models: dict[str, tuple[int, IntentionModel | None]] = {}
-        self.refused: dict[str, str] = {}
+        self._models = _EpisodeModels()
+        self.refused = self._models.refused
         """Worker -> why its current episode has no intention (the first reason, for the log)."""
 
     @property
@@ -401,17 +435,7 @@ class IntentionPlanner:
 
     def _model(self, worker: str, episode: int, road: Mapping[str, Any],
                env: Mapping[str, Any]) -> IntentionModel | None:
-        got = self._models.get(worker)
-        if got is not None and got[0] == episode:
-            return got[1]
-        model = None
-        try:
-            model = IntentionModel.from_scene(road, env)
-            self.refused.pop(worker, None)
-        except ValueError as exc:
-            self.refused[worker] = str(exc)
-        self._models[worker] = (episode, model)
-        return model
+        return self._models.get(worker, episode, road, env)
 
     def plan(self, worker: str, episode: int, road: Mapping[str, Any], env: Mapping[str, Any], obs: np.ndarray,
              a_rl: np.ndarray, du_rl: float) -> Intended | None:
@@ -435,3 +459,39 @@ class IntentionPlanner:
             du += self.score(np.stack([r.obs[k] for k in at[1:]]), r.actions[at[1:]]).tolist()
         return Intended(path=np.round(r.xy, 3).tolist(), du=du, du_at=at, end=r.end, every=self.every,
                         dt=model.lay.step_length)
+
+
+class Lookahead:
+    """The look-ahead takeover (issue 21; ``InterventionConfig.lookahead_steps``): whether the greedy
+    policy, rolled from a state with this step's proposal a_RL first (:func:`roll_policy`, the
+    intention's model: constant-velocity traffic in the road's frame), drives the ego's box into a
+    rolled vehicle's within ``steps`` env steps. :meth:`hiril.gate.decision.Gate.propose` then gives
+    the step to the operator although DU is under tau, and keeps it there while a collision is
+    predicted (so a takeover is not handed back into the crash the minimum hold ran out before).
+
+    Why: most training collisions of S0's first 100 episodes come a few steps after a takeover handed
+    back, with DU(s, a_RL) low (docs/results/s0-lookahead has the counts and what this does). The rollout needs no
+    critic, takes no random draw (the greedy policy; decisions stay reproducible) and is the same in
+    every runtime: the embedded trainer, the gate and a local worker each roll their own episode's
+    model (road and layout of its step-0 scene). Kinematic observations only."""
+
+    def __init__(self, agent: Any, steps: int, every: int) -> None:
+        if steps < 1 or not 1 <= every <= steps:
+            raise ValueError(f"the look-ahead needs steps >= 1 and 1 <= every <= steps, got {steps}, {every}")
+        self.agent, self.steps, self.every = agent, steps, every
+        self._models = _EpisodeModels()
+        self.refused = self._models.refused
+        """Worker -> why its current episode has no look-ahead (no kinematic layout, ...)."""
+
+    def model(self, worker: str, episode: int, road: Mapping[str, Any],
+              env: Mapping[str, Any]) -> IntentionModel | None:
+        """The rollout model of ``worker``'s ``episode`` (None, with ``refused[worker]`` saying why, when
+        its scene cannot be rolled)."""
+        return self._models.get(worker, episode, road, env)
+
+    def collides(self, model: IntentionModel, obs: np.ndarray, a_rl: np.ndarray) -> bool:
+        """Whether the rollout from ``obs`` [D] with ``a_rl`` [2] first ends in a predicted collision."""
+        def policy(o: np.ndarray) -> np.ndarray:
+            return self.agent.act(o[None], explore=False)[0]  # greedy pi(s): no draw, no schedule step
+
+        return model.roll(policy, obs, a_rl, self.steps, self.every, collisions=True).end == "collision"

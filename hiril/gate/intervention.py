@@ -72,6 +72,17 @@ class InterventionConfig:
     hovering at tau flips control every 100 ms, which no person can follow and which multiplies
     the Eq. (25) onsets. 1 = the paper's per-step Eq. (23)."""
 
+    lookahead_steps: int = 0
+    """Look-ahead takeovers (issue 21; not in the paper): > 0 rolls the greedy policy this many env
+    steps ahead from each step the policy would drive (a_RL first, the operator's intention model:
+    hiril.gate.intention.Lookahead) and gives the step to the operator when the rollout predicts a
+    collision, although the risk score is under tau; a takeover is then kept while one is predicted.
+    Counted in the budget like any human step. hiril and hula, kinematic observations. 0 = off:
+    Eq. (23) on the risk score alone."""
+    lookahead_every: int = 5
+    """The look-ahead's greedy policy re-chooses its action every this many rolled steps (held in
+    between), as the console's intention does (5: 0.5 s)."""
+
     def __post_init__(self) -> None:
         if not np.isfinite(self.tau_risk):
             raise ValueError(f"tau_risk must be finite, got {self.tau_risk}")
@@ -96,6 +107,12 @@ class InterventionConfig:
         if self.takeover_score not in ("du", "random"):
             raise ValueError("takeover_score must be 'du' (Eq. 23) or 'random' (the control), "
                              f"got {self.takeover_score!r}")
+        if not isinstance(self.lookahead_steps, int) or self.lookahead_steps < 0:
+            raise ValueError(f"lookahead_steps must be an int >= 0 (0 = off), got {self.lookahead_steps!r}")
+        if not isinstance(self.lookahead_every, int) or self.lookahead_every < 1 \
+                or (self.lookahead_steps and self.lookahead_every > self.lookahead_steps):
+            raise ValueError(f"lookahead_every must be an int in [1, lookahead_steps={self.lookahead_steps}], "
+                             f"got {self.lookahead_every!r}")
         if not isinstance(self.min_hold_steps, int) or self.min_hold_steps < 1:
             raise ValueError("min_hold_steps must be an int >= 1 (1 = the paper's per-step rule), "
                              f"got {self.min_hold_steps!r}")

@@ -149,7 +149,7 @@ class GateService(LocalInference):
         self._next_roster = 0.0
         self.counts = {"transitions": 0, "human": 0, "fallback": 0, "rl": 0, "aborts": 0, "batches": 0,
                        "batched_rows": 0, "weight_loads": 0, "input_updates": 0, "local_steps": 0,
-                       "recovered": 0}
+                       "recovered": 0, "lookahead": 0}
         self.decide_ms: deque[float] = deque(maxlen=2000)  # the latest samples, for percentiles
         self.handoff_ms: deque[float] = deque(maxlen=2000)
         self.turnaround_ms: deque[float] = deque(maxlen=2000)  # StepObs received -> its ActionCmd out
@@ -160,6 +160,7 @@ class GateService(LocalInference):
         self.decide_cpu_ms: deque[float] = deque(maxlen=2000)
         self.planner: Any = None  # hiril.gate.intention.IntentionPlanner, once the agent exists (None: off)
         self._intention_refused: dict[str, int] = {}  # worker -> episode whose refusal was logged
+        self._ahead_refused: dict[str, int] = {}  # the same for the look-ahead
         self._recv_at: dict[str, float] = {}  # worker -> monotonic receipt time of the StepObs it waits on
         self._granted_at: dict[str, float] = {}  # worker -> perf_counter() of its LeaseGrant
         self._outbox: list[tuple[str, Any]] = []  # transitions completed this pass, in order
@@ -360,13 +361,32 @@ class GateService(LocalInference):
             return mon.wants_control(self._scene_cls.from_dict(todo[i].scene_dict()))
         d = self.gate.propose(obs, explore=self.cfg.explore,  # one batched call, Eq. (21)-(23)
                               wants_control=wants if self.cfg.algo == "iarl" else None,
-                              holding=np.array([b.takeovers.holding for b in todo]))  # the minimum hold
+                              holding=np.array([b.takeovers.holding for b in todo]),  # the minimum hold
+                              models=self._lookahead_models(todo))
         for i, b in enumerate(todo):
             b.proposal = Proposal(d.a_rl[i], float(d.du_rl[i]), bool(d.delta[i]), self.weight_version)
         self.decide_ms.append((time.perf_counter() - t0) * 1e3)
         self.decide_cpu_ms.append((time.thread_time() - c0) * 1e3)
         self.counts["batches"] += 1
         self.counts["batched_rows"] += len(todo)
+        if d.ahead is not None:  # steps given to a station by the look-ahead alone
+            self.counts["lookahead"] += int(d.ahead.sum())
+
+    def _lookahead_models(self, todo: list[WorkerBook]) -> list[Any] | None:
+        """Each row's episode rollout model for the look-ahead (hiril.gate.intention.Lookahead), from its
+        worker's step-0 scene; None when the look-ahead is off. A worker whose episode cannot be rolled
+        (a BEV observation, no step-0 scene seen since a gate restart) is not looked ahead (logged once)."""
+        la = self.gate.lookahead
+        if la is None:
+            return None
+        models = []
+        for b in todo:
+            m = la.model(b.worker, b.episode, b.road, b.env)
+            if m is None and self._ahead_refused.get(b.worker) != b.episode:
+                self._ahead_refused[b.worker] = b.episode
+                log.warning("no look-ahead for %s episode %d: %s", b.worker, b.episode, la.refused.get(b.worker))
+            models.append(m)
+        return models
 
     def _cmd(self, book: WorkerBook, f: InFlight) -> ActionCmd:
         # Wall-clock pace while a person holds the worker: their input, or the fallback of a released dead-man.

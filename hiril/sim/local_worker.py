@@ -44,7 +44,7 @@ class LocalWorker(SimWorker):
         self.want_scene = False  # the gate's last command asked for the scene of the next step
         self.pending: ActionCmd | None = None  # a reset that came before the agent could be built
         self.req_ms: deque[float] = deque(maxlen=2000)  # takeover request -> the gate's decision
-        self.counts = {"local_steps": 0, "requests": 0, "views": 0}
+        self.counts = {"local_steps": 0, "requests": 0, "views": 0, "lookahead": 0}
         self._prev: tuple[float, dict[str, Any]] = (0.0, {})  # reward and info that led to s_t
         self._view_at = -1e9  # time.monotonic() of the last view sent (a watched worker, _view)
         # A gate vanished (a router outage, a restart): the gate may have lost this worker and ended its
@@ -239,7 +239,9 @@ class LocalWorker(SimWorker):
     def _step(self, stop: Any) -> None:
         assert self.cur is not None
         ep, t, s = self.episode, self.step, self.cur
-        a_rl, du, delta, version = self.policy.propose(s, self.env.scene)
+        a_rl, du, delta, version = self.policy.propose(s, self.env.scene,
+                                                       self.policy.lookahead_model(ep, self._road, self._layout))
+        self.counts["lookahead"] += self.policy.ahead  # a step given to a station by the look-ahead alone
         changes: list[tuple[float, list[float]]] = []
         if delta or self.engaged:  # a human may drive: the gate decides (stations, leases, fallback)
             cmd = self._request(stop, a_rl, du, delta, version)

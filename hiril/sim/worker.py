@@ -23,7 +23,6 @@ every ``republish_s`` (a gate that starts later, or restarts, picks the worker u
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import sys
 import time
@@ -173,9 +172,7 @@ class SimWorker:
         self._stash: deque[ActionCmd] = deque()  # commands met while holding a paced step
         self.inputs_late = 0  # ActionCmd updates applied within a paced step
         self._road: dict[str, Any] = {}
-        self._layout = {"obs": cfg.obs, "k_nearest": env.cfg.k_nearest, "obs_gaps": env.cfg.obs_gaps,
-                        "obs_slots": env.cfg.obs_slots, "step_length": env.cfg.step_length,
-                        "vehicle": dataclasses.asdict(env.model)}
+        self._layout = env.layout()
         space = env.observation_space
         self.view = TrainingView(cfg.view.sensor_range, cfg.view.obs_noise, cfg.seed, space.low, space.high,
                                  kinematic=cfg.obs == "kinematic")

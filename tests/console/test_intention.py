@@ -248,3 +248,66 @@ def test_bad_intentions_are_rejected_with_the_reason(over: dict, reason: Reject)
     got = Decoder(Intention).decode(msgspec.msgpack.encode(msgspec.structs.asdict(intention()) | over
                                                            | {"t": "intention"}))
     assert isinstance(got, Rejected) and got.reason is reason, got
+
+
+class _Drives:
+    """An agent stand-in whose greedy policy is one fixed action (what Lookahead.collides calls)."""
+
+    def __init__(self, steer: float, accel: float) -> None:
+        self.a = np.array([[steer, accel]], np.float32)
+
+    def act(self, obs: np.ndarray, explore: bool) -> np.ndarray:
+        assert not explore  # the look-ahead rolls the greedy policy: no draw, no schedule step
+        return self.a
+
+
+def _stopped_leader(model: IntentionModel, lane: int, s: float = 80.0) -> Traffic:
+    x, y, h = model.road.point_at(s, model.road.lane_offset(lane))
+    return Traffic(["a"], [x], [y], [h], [0.0], [4.5], [1.8], [lane], ["passenger"])
+
+
+def test_the_lookahead_predicts_driving_into_a_stopped_leader_and_not_braking_before_it() -> None:
+    from hiril.gate.intention import Lookahead
+
+    model = straight()
+    lane = model.road.lane_offset(1)
+    obs = obs_at(model, s=60.0, d=lane, v=9.0, traffic=_stopped_leader(model, 1))  # bumper gap 15.5 m
+    # at >= 9 m/s the ego covers 18 m in 2 s: into the leader; braking at 5 m/s^2 it stops in 8.1 m
+    assert Lookahead(_Drives(0.0, 1.0), steps=20, every=5).collides(model, obs, np.array([0.0, 1.0]))
+    assert not Lookahead(_Drives(0.0, -1.0), steps=20, every=5).collides(model, obs, np.array([0.0, -1.0]))
+    assert not Lookahead(_Drives(0.0, 1.0), steps=10, every=5).collides(model, obs, np.array([0.0, 1.0]))  # 1 s: short
+    # the first action is the gate's proposal, the greedy policy's from the next decision on
+    assert Lookahead(_Drives(0.0, 1.0), steps=20, every=10).collides(model, obs, np.array([0.0, -0.2]))
+    other = obs_at(model, s=60.0, d=lane, v=9.0, traffic=_stopped_leader(model, 2))  # in the next lane
+    assert not Lookahead(_Drives(0.0, 1.0), steps=20, every=5).collides(model, other, np.array([0.0, 1.0]))
+    r = model.roll(lambda o: np.array([0.0, 1.0]), obs, np.array([0.0, 1.0]), steps=20, every=5, collisions=True)
+    assert r.end == "collision" and 14.0 < r.xy[-1, 0] - r.xy[0, 0] < 16.0  # stopped where the bumpers met
+    assert model.roll(lambda o: np.array([0.0, 1.0]), obs, np.array([0.0, 1.0]), steps=20, every=5).end == "horizon"
+
+
+def test_the_gate_gives_a_step_to_the_operator_when_the_lookahead_predicts_a_collision() -> None:
+    from hiril.agents import make_agent
+    from hiril.gate.decision import Gate
+    from hiril.gate.intervention import InterventionConfig
+
+    model = straight()
+    lane = model.road.lane_offset(1)
+    danger = obs_at(model, s=60.0, d=lane, v=9.0, traffic=_stopped_leader(model, 1, s=71.0))  # bumper gap 6.5 m
+    free = obs_at(model, s=60.0, d=lane, v=9.0)
+    agent = make_agent("hiril", danger.shape, 2)
+    never = dict(threshold="fixed", tau_risk=1e9)  # DU never crosses tau: only the look-ahead can take over
+    gate = Gate(agent, InterventionConfig(**never, lookahead_steps=20), has_operator=True)
+    obs = np.stack([danger, free, danger])
+    d = gate.propose(obs, explore=False, holding=np.array([False, False, True]), models=[model, model, model])
+    # the young policy barely brakes or steers (|a| ~ 0.1): into the stopped leader in row 0 within
+    # the second; row 1's lane is free; row 2 is held by a running takeover (not looked ahead)
+    assert d.ahead is not None and d.ahead.tolist() == [True, False, False]
+    assert d.delta.tolist() == [True, False, True]
+    assert gate.propose(obs, explore=False, models=[None, None, None]).delta.tolist() == [False] * 3  # no model
+    off = Gate(agent, InterventionConfig(**never), has_operator=True).propose(obs, explore=False, models=[model] * 3)
+    assert off.ahead is None and not off.delta.any()  # lookahead_steps 0: Eq. (23) on DU alone
+    for algo in ("td3", "iarl"):
+        with pytest.raises(ValueError, match="lookahead-steps"):
+            Gate(make_agent(algo, danger.shape, 2), InterventionConfig(lookahead_steps=20), has_operator=True)
+    with pytest.raises(ValueError, match="lookahead_every"):
+        InterventionConfig(lookahead_steps=3, lookahead_every=5)

@@ -30,20 +30,23 @@ SEED = 4
 STEPS = 240  # > 2 episodes of S0, all before any update
 
 
-def _embedded(run_dir: Path, steps: int, learning_starts: int) -> dict[str, np.ndarray]:
+def _embedded(run_dir: Path, steps: int, learning_starts: int, lookahead: int = 0) -> dict[str, np.ndarray]:
     tr = Trainer(TrainConfig(seed=SEED, episodes=50, max_steps=steps, eval_every=0, threads=1, progress=False,
-                             learn=LearnConfig(learning_starts=learning_starts), run_dir=run_dir))
+                             learn=LearnConfig(learning_starts=learning_starts), run_dir=run_dir,
+                             intervention=InterventionConfig(lookahead_steps=lookahead)))
     try:
         tr.run()
         n = len(tr.replay)
         d = {k: tr.replay._data[k][:n].copy() for k in ("delta", "reward", "a_rl", "action", "du_rl")}
         d["episode_ends"] = np.array([m.steps for m in tr.history])
+        d["lookahead_steps"] = np.array([m.extra.get("lookahead_steps", 0) for m in tr.history])
         return d
     finally:
         tr.close()
 
 
-def _distributed(tmp: Path, steps: int, learning_starts: int, inference: str = "gate") -> list[Transition]:
+def _distributed(tmp: Path, steps: int, learning_starts: int, inference: str = "gate",
+                 lookahead: int = 0) -> list[Transition]:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     router = start_router(endpoint, timeout_s=30)
     common = ["--zenoh", endpoint, "--run", "parity", "--log-level", "WARNING"]
@@ -56,7 +59,8 @@ def _distributed(tmp: Path, steps: int, learning_starts: int, inference: str = "
     try:
         start("learner", "hiril.learner", ["--seed", str(SEED), "--run-dir", str(run_dir),
                                            "--learning-starts", str(learning_starts), "--checkpoint-every-s", "3"])
-        start("gate", "hiril.gate", ["--seed", str(SEED), "--max-wait-s", "10"])  # no fallback: the station answers
+        start("gate", "hiril.gate", ["--seed", str(SEED), "--max-wait-s", "10",  # no fallback: the station answers
+                                     "--lookahead-steps", str(lookahead)])
         start("op-0", "hiril.operator", ["--station-id", "op-0", "--model", "expert", "--seed", str(SEED)])
         start("sim-0", "hiril.sim", ["--worker-id", "sim-0", "--scenario", "0", "--seed", str(SEED),
                                      "--inference", inference])
@@ -97,12 +101,16 @@ def _handed_back(delta: np.ndarray, ends: list[bool]) -> list[int]:
     return out
 
 
-@pytest.mark.parametrize("inference", ["gate", "local"])
-def test_embedded_and_distributed_make_the_same_decisions_step_for_step(tmp_path: Path, inference: str) -> None:
+@pytest.mark.parametrize("inference, lookahead", [("gate", 0), ("local", 0), ("gate", 20), ("local", 20)])
+def test_embedded_and_distributed_make_the_same_decisions_step_for_step(tmp_path: Path, inference: str,
+                                                                        lookahead: int) -> None:
     """In both placements of a_RL and DU (hiril.sim --inference): the gate's batched call, or the
-    worker's own with the gate's threshold state (hiril.sim.local)."""
-    emb = _embedded(tmp_path / "emb", STEPS, 10**6)
-    dist = _distributed(tmp_path, STEPS, 10**6, inference)
+    worker's own with the gate's threshold state (hiril.sim.local); with and without the look-ahead
+    takeover (--lookahead-steps, rolled by the embedded trainer, the gate or the local worker)."""
+    emb = _embedded(tmp_path / "emb", STEPS, 10**6, lookahead)
+    if lookahead:  # the look-ahead took steps from the policy, so the match below covers its decisions
+        assert emb["lookahead_steps"].sum() > 0
+    dist = _distributed(tmp_path, STEPS, 10**6, inference, lookahead)
     assert len(dist) == STEPS and len(emb["delta"]) == STEPS
     assert all(t.weight_version == 0 for t in dist)
     assert [t.source for t in dist].count("fallback") == 0
