@@ -223,15 +223,19 @@ def predict_traffic(vehicles: list[Vehicle], road: Road, t: float, headings: lis
     its heading relative to the road (constant velocity in the road's frame), as the env's Traffic."""
     heads = headings if headings is not None else road.heading.tolist()
     xs, ys, hs = [], [], []
-    for v in vehicles:
-        x, y, i = _point(road, v.s + v.speed * math.cos(v.err) * t, v.d)
-        xs.append(x)
-        ys.append(y)
+    points, spacing, last = road.points, float(road.s[1]), len(road.s) - 1
+    for v in vehicles:  # _point, inlined (this runs at every rolled step of a look-ahead)
+        s, d = v.s + v.speed * math.cos(v.err) * t, v.d
+        i = min(max(int(round(s / spacing)), 0), last)
+        cx, cy, tx, ty = points[i]
+        ds = s - i * spacing
+        xs.append(cx + ds * tx - d * ty)
+        ys.append(cy + ds * ty + d * tx)
         hs.append(heads[i] + v.err)
     n = len(vehicles)
-    return Traffic([str(k) for k in range(n)], xs, ys, hs, [v.speed for v in vehicles],
-                   [v.length for v in vehicles], [v.width for v in vehicles], [v.lane for v in vehicles],
-                   ["passenger"] * n)
+    return Traffic.adopt([str(k) for k in range(n)], xs, ys, hs, [v.speed for v in vehicles],
+                         [v.length for v in vehicles], [v.width for v in vehicles], [v.lane for v in vehicles],
+                         ["passenger"] * n)
 
 
 @dataclass(frozen=True)
@@ -371,8 +375,19 @@ class IntentionModel:
         self.check_obs(obs0)
         ego = ego_from_obs(obs0, self.road, self.lay, self.goal_s, self.goal_distance, self.headings)
         now = traffic_from_obs(obs0, ego, self.road, self.lay, self.headings)
-        return roll_policy(policy, obs0, a0, ego, lambda t: predict_traffic(now, self.road, t, self.headings),
-                           self.road, self.lay, self.goal_s, self.goal_distance, steps, every, collisions)
+        if not now:  # nobody in view: nothing to meet (and no traffic to roll)
+            empty = Traffic.adopt([], [], [], [], [], [], [], [], [])
+            return roll_policy(policy, obs0, a0, ego, lambda t: empty, self.road, self.lay, self.goal_s,
+                               self.goal_distance, steps, every, False)
+        at: dict[float, Traffic] = {}  # t -> the rolled traffic: a decision point's observation and its
+        def traffic(t: float) -> Traffic:  # collision test read the same one
+            got = at.get(t)
+            if got is None:
+                got = at[t] = predict_traffic(now, self.road, t, self.headings)
+            return got
+
+        return roll_policy(policy, obs0, a0, ego, traffic, self.road, self.lay, self.goal_s, self.goal_distance,
+                           steps, every, collisions)
 
 
 class _EpisodeModels:
