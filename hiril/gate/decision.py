@@ -29,8 +29,9 @@ u ~ U(0, 1) per row with tau instead of the risk: the random-takeover control, t
 spent at moments chosen without the critic. du_rl is still the agent's risk.
 
 With ``InterventionConfig.lookahead_steps`` > 0 (hiril, hula; not in the paper) a row the policy
-would drive goes to the operator as well when rolling the greedy policy ahead from it predicts a
-collision (hiril.gate.intention.Lookahead, on the row's episode model the caller passes).
+would drive is rolled ahead with the greedy policy (hiril.gate.intention.Lookahead, on the row's
+episode model the caller passes); where that predicts a collision, its score counts
+``lookahead_gain`` times against tau (inf: it goes to the operator whatever the score).
 """
 
 from __future__ import annotations
@@ -121,6 +122,7 @@ class Gate:
         b = a_rl.shape[0]
         risk = self.agent.risk(obs, a_rl)
         du_rl = np.zeros(b) if risk is None else np.asarray(risk, dtype=np.float64)
+        score = du_rl
         if not self.has_operator or self.algo not in GATED_BY_RISK + GATED_BY_OPERATOR:
             delta = np.zeros(b, dtype=bool)
         elif self.algo in GATED_BY_RISK:
@@ -133,12 +135,14 @@ class Gate:
         if holding is not None and self.has_operator:
             delta = delta | np.asarray(holding, dtype=bool)
         ahead = None
-        if self.lookahead is not None:  # rows the policy would drive: a predicted collision gives them away
+        if self.lookahead is not None:  # rows the policy would drive: a predicted collision raises their score
             ahead = np.zeros(b, dtype=bool)
+            gain, tau = self.config.lookahead_gain, self.threshold.tau
             for i in range(b):
                 m = models[i] if models is not None else None
-                if not delta[i] and m is not None:
-                    ahead[i] = self.lookahead.collides(m, np.asarray(obs[i]), a_rl[i])
+                if not delta[i] and m is not None and (gain == np.inf or gain * score[i] > tau) \
+                        and self.lookahead.collides(m, np.asarray(obs[i]), a_rl[i]):
+                    ahead[i] = True  # Eq. (23) on gain x score: given to the operator by the look-ahead
             delta = delta | ahead
         return GateDecision(a_rl=a_rl, du_rl=du_rl, delta=delta, ahead=ahead)
 

@@ -62,6 +62,9 @@ ENDS = ("horizon", "off_road", "goal", "collision")
 its box met a rolled vehicle's (only when collisions are asked for)."""
 
 _ROLE_LANE = (0, 0, 1, 1, -1, -1)  # lane relative to the ego's of each "lanes" block (hiril.env.observation)
+_ALONGSIDE_M = 0.01
+"""Centre offset along the ego's heading given to a vehicle alongside (bumper gap 0) in a "lanes" block:
++ in an "ahead" block, - in a "behind" one (the observation ranks by the sign of the centres' offset)."""
 
 
 @dataclass(frozen=True)
@@ -203,7 +206,11 @@ def traffic_from_obs(obs: np.ndarray, ego: EgoPose, road: Road, lay: EnvLayout,
             continue
         length, width, fwd, left = b[7] * 10.0, b[8] * 3.0, b[1] * 30.0, b[2] * 30.0
         if lay.gaps:  # gap -> centre offset: add back half of both bodies where there is a gap
-            fwd = math.copysign(abs(fwd) + hl + 0.5 * length, fwd) if fwd != 0 else 0.0
+            if fwd != 0:
+                fwd = math.copysign(abs(fwd) + hl + 0.5 * length, fwd)
+            elif lay.slots == "lanes":  # alongside: its block says on which side of the ego's centre it is
+                fwd = _ALONGSIDE_M if j % 2 == 0 else -_ALONGSIDE_M  # (even blocks: ahead), so that the
+                # rolled observation keeps it in that block instead of flipping it on a sign of 0
             left = math.copysign(abs(left) + hw + 0.5 * width, left) if left != 0 else 0.0
         x, y = ego.x + c * fwd - sn * left, ego.y + sn * fwd + c * left
         # Start the nearest-sample walk where the offset lands along the road: a few samples to go.

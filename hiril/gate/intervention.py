@@ -75,13 +75,19 @@ class InterventionConfig:
     lookahead_steps: int = 0
     """Look-ahead takeovers (issue 21; not in the paper): > 0 rolls the greedy policy this many env
     steps ahead from each step the policy would drive (a_RL first, the operator's intention model:
-    hiril.gate.intention.Lookahead) and gives the step to the operator when the rollout predicts a
-    collision, although the risk score is under tau; a takeover is then kept while one is predicted.
-    Counted in the budget like any human step. hiril and hula, kinematic observations. 0 = off:
+    hiril.gate.intention.Lookahead); where the rollout predicts a collision, the risk score counts
+    ``lookahead_gain`` times in Eq. (23), so the operator gets such steps first. A takeover is then
+    kept while the score so raised stays above tau. hiril and hula, kinematic observations. 0 = off:
     Eq. (23) on the risk score alone."""
     lookahead_every: int = 5
     """The look-ahead's greedy policy re-chooses its action every this many rolled steps (held in
     between), as the console's intention does (5: 0.5 s)."""
+    lookahead_gain: float = 10.0
+    """A predicted collision multiplies the step's risk score by this before Eq. (23) compares it with
+    tau, so that the budget still sets how many steps the operator drives and a predicted collision
+    only goes first: early in training (a large budget) every one is taken, later only those whose
+    score is high as well. inf = every predicted collision is taken whatever the budget (which the
+    human share can then exceed: docs/results/s0-lookahead)."""
 
     def __post_init__(self) -> None:
         if not np.isfinite(self.tau_risk):
@@ -113,6 +119,9 @@ class InterventionConfig:
                 or (self.lookahead_steps and self.lookahead_every > self.lookahead_steps):
             raise ValueError(f"lookahead_every must be an int in [1, lookahead_steps={self.lookahead_steps}], "
                              f"got {self.lookahead_every!r}")
+        if not self.lookahead_gain >= 1:  # also refuses NaN
+            raise ValueError(f"lookahead_gain multiplies the risk score of a predicted collision and must be >= 1 "
+                             f"(inf: always take over), got {self.lookahead_gain}")
         if not isinstance(self.min_hold_steps, int) or self.min_hold_steps < 1:
             raise ValueError("min_hold_steps must be an int >= 1 (1 = the paper's per-step rule), "
                              f"got {self.min_hold_steps!r}")

@@ -296,7 +296,7 @@ def test_the_gate_gives_a_step_to_the_operator_when_the_lookahead_predicts_a_col
     free = obs_at(model, s=60.0, d=lane, v=9.0)
     agent = make_agent("hiril", danger.shape, 2)
     never = dict(threshold="fixed", tau_risk=1e9)  # DU never crosses tau: only the look-ahead can take over
-    gate = Gate(agent, InterventionConfig(**never, lookahead_steps=20), has_operator=True)
+    gate = Gate(agent, InterventionConfig(**never, lookahead_steps=20, lookahead_gain=np.inf), has_operator=True)
     obs = np.stack([danger, free, danger])
     d = gate.propose(obs, explore=False, holding=np.array([False, False, True]), models=[model, model, model])
     # the young policy barely brakes or steers (|a| ~ 0.1): into the stopped leader in row 0 within
@@ -306,8 +306,32 @@ def test_the_gate_gives_a_step_to_the_operator_when_the_lookahead_predicts_a_col
     assert gate.propose(obs, explore=False, models=[None, None, None]).delta.tolist() == [False] * 3  # no model
     off = Gate(agent, InterventionConfig(**never), has_operator=True).propose(obs, explore=False, models=[model] * 3)
     assert off.ahead is None and not off.delta.any()  # lookahead_steps 0: Eq. (23) on DU alone
+    # A finite gain (the default) multiplies the score of a predicted collision: Eq. (23) on gain x DU, so
+    # the step goes to the operator only where gain x DU > tau (the budget still sets how many)
+    du = float(gate.propose(danger[None], explore=False).du_rl[0])
+    gain = InterventionConfig().lookahead_gain
+    for tau, want in ((0.5 * gain * du, True), (2.0 * gain * du, False)):
+        g = Gate(agent, InterventionConfig(threshold="fixed", tau_risk=tau, lookahead_steps=20), has_operator=True)
+        assert tau > du and g.propose(danger[None], explore=False, models=[model]).delta.tolist() == [want]
     for algo in ("td3", "iarl"):
         with pytest.raises(ValueError, match="lookahead-steps"):
             Gate(make_agent(algo, danger.shape, 2), InterventionConfig(lookahead_steps=20), has_operator=True)
     with pytest.raises(ValueError, match="lookahead_every"):
         InterventionConfig(lookahead_steps=3, lookahead_every=5)
+    with pytest.raises(ValueError, match="lookahead_gain"):
+        InterventionConfig(lookahead_gain=0.5)
+
+
+def test_a_vehicle_alongside_stays_in_its_block_of_the_rolled_observation() -> None:
+    """A bumper gap of 0 along the road (bodies side by side) says nothing of the sign of the centres'
+    offset, but its "lanes" block does ("left behind" here): the rolled observation must keep it
+    there, or the policy sees it move to "left ahead" and acts on a scene that did not change."""
+    model = straight()
+    road = model.road
+    x, y, h = road.point_at(59.9, road.lane_offset(2))  # 10 cm behind the ego's centre, in the lane to the left
+    side = Traffic(["a"], [x], [y], [h], [6.0], [4.5], [1.8], [2], ["passenger"])
+    obs = obs_at(model, s=60.0, d=road.lane_offset(1), v=6.0, traffic=side)
+    block = lambda o, j: o[12 + 9 * j:21 + 9 * j]  # noqa: E731
+    assert block(obs, 3)[0] == 1.0 and block(obs, 3)[1] == 0.0 and block(obs, 2)[0] == 0.0  # left behind, gap 0
+    r = model.roll(lambda o: np.zeros(2), obs, np.zeros(2), steps=10, every=5)  # the same speed as the ego
+    assert block(r.obs[5], 3)[0] == 1.0 and block(r.obs[5], 2)[0] == 0.0

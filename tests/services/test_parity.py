@@ -33,7 +33,7 @@ STEPS = 240  # > 2 episodes of S0, all before any update
 def _embedded(run_dir: Path, steps: int, learning_starts: int, lookahead: int = 0) -> dict[str, np.ndarray]:
     tr = Trainer(TrainConfig(seed=SEED, episodes=50, max_steps=steps, eval_every=0, threads=1, progress=False,
                              learn=LearnConfig(learning_starts=learning_starts), run_dir=run_dir,
-                             intervention=InterventionConfig(lookahead_steps=lookahead)))
+                             intervention=InterventionConfig(lookahead_steps=lookahead, lookahead_gain=float("inf"))))
     try:
         tr.run()
         n = len(tr.replay)
@@ -60,7 +60,7 @@ def _distributed(tmp: Path, steps: int, learning_starts: int, inference: str = "
         start("learner", "hiril.learner", ["--seed", str(SEED), "--run-dir", str(run_dir),
                                            "--learning-starts", str(learning_starts), "--checkpoint-every-s", "3"])
         start("gate", "hiril.gate", ["--seed", str(SEED), "--max-wait-s", "10",  # no fallback: the station answers
-                                     "--lookahead-steps", str(lookahead)])
+                                     "--lookahead-steps", str(lookahead), "--lookahead-gain", "inf"])
         start("op-0", "hiril.operator", ["--station-id", "op-0", "--model", "expert", "--seed", str(SEED)])
         start("sim-0", "hiril.sim", ["--worker-id", "sim-0", "--scenario", "0", "--seed", str(SEED),
                                      "--inference", inference])
@@ -106,7 +106,8 @@ def test_embedded_and_distributed_make_the_same_decisions_step_for_step(tmp_path
                                                                         lookahead: int) -> None:
     """In both placements of a_RL and DU (hiril.sim --inference): the gate's batched call, or the
     worker's own with the gate's threshold state (hiril.sim.local); with and without the look-ahead
-    takeover (--lookahead-steps, rolled by the embedded trainer, the gate or the local worker)."""
+    takeover (--lookahead-steps, rolled by the embedded trainer, the gate or the local worker; with an
+    infinite gain, so that every predicted collision is taken and the 240 steps hold some)."""
     emb = _embedded(tmp_path / "emb", STEPS, 10**6, lookahead)
     if lookahead:  # the look-ahead took steps from the policy, so the match below covers its decisions
         assert emb["lookahead_steps"].sum() > 0
