@@ -190,9 +190,10 @@ def traffic_from_obs(obs: np.ndarray, ego: EgoPose, road: Road, lay: EnvLayout,
                      headings: list[float] | None = None) -> list[Vehicle]:
     """Invert the vehicle blocks of ``obs`` (present, gx/30, gy/30, dvx/10, dvy/10, cos, sin, l/10, w/3
     in the ego frame) and place them on the road. A bumper gap of 0 (bodies overlapping along that
-    axis) is taken as a centre offset of 0, except sideways with ``slots="lanes"``: then the vehicle
-    sits on its lane's centre line. Lanes come from the block's role with ``slots="lanes"``, else
-    from the centre's d."""
+    axis) is taken as a centre offset of 0, except with ``slots="lanes"``: sideways the vehicle then
+    sits on its lane's centre line, and along the road (alongside) it sits ``_ALONGSIDE_M`` ahead of
+    or behind the ego's centre as its block says. Lanes come from the block's role with
+    ``slots="lanes"``, else from the centre's d."""
     heads = headings if headings is not None else road.heading.tolist()
     c, sn = math.cos(ego.psi), math.sin(ego.psi)
     err_ego = _wrap(ego.psi - heads[ego.idx])
