@@ -164,3 +164,18 @@ def test_budget_threshold_state_round_trip():
 def test_budget_threshold_bad_config_says_what_to_fix(kw, match):
     with pytest.raises(ValueError, match=match):
         InterventionConfig(**kw)
+
+
+def test_options_an_algorithm_or_observation_cannot_use_are_refused_naming_them() -> None:
+    from hiril.gate.intervention import check_for_algo
+
+    for algo in ("td3", "iarl"):
+        with pytest.raises(ValueError, match=f"--algo {algo} has no option --lookahead-steps"):
+            check_for_algo(InterventionConfig(lookahead_steps=20), algo)
+        with pytest.raises(ValueError, match=f"--algo {algo} has no option --takeover-score"):
+            check_for_algo(InterventionConfig(takeover_score="random"), algo)
+    with pytest.raises(ValueError, match="kinematic observations only"):
+        check_for_algo(InterventionConfig(lookahead_steps=20), "hiril", "bev")
+    for algo in ("hiril", "hula"):
+        check_for_algo(InterventionConfig(lookahead_steps=20, takeover_score="random"), algo)
+    check_for_algo(InterventionConfig(), "td3", "bev")  # the defaults ask nothing of anyone

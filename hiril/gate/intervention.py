@@ -28,8 +28,8 @@ from typing import Any, Literal, NamedTuple
 
 import numpy as np
 
-__all__ = ["InterventionConfig", "RiskThreshold", "decide", "takeover", "blend", "onset", "shaped_reward", "StepRecord",
-           "EpisodeInterventions"]
+__all__ = ["InterventionConfig", "RiskThreshold", "check_for_algo", "decide", "takeover", "blend", "onset",
+           "shaped_reward", "StepRecord", "EpisodeInterventions"]
 
 
 @dataclass(frozen=True)
@@ -125,6 +125,23 @@ class InterventionConfig:
         if not isinstance(self.min_hold_steps, int) or self.min_hold_steps < 1:
             raise ValueError("min_hold_steps must be an int >= 1 (1 = the paper's per-step rule), "
                              f"got {self.min_hold_steps!r}")
+
+
+def check_for_algo(config: InterventionConfig, algo: str, obs: str = "kinematic") -> None:
+    """Refuse, at start-up and naming the option, what ``config`` asks of an algorithm that has no risk
+    score for Eq. (23) to compare (td3, iarl) or of an observation the look-ahead cannot roll: the
+    random takeover score and the look-ahead are for hiril and hula, the look-ahead for kinematic
+    observations only."""
+    gated = ("hiril", "hula")
+    if config.takeover_score != "du" and algo not in gated:
+        raise ValueError(f"--algo {algo} has no option --takeover-score (applies to {', '.join(gated)}): it replaces "
+                         "the risk score of Eq. (23), which only those have")
+    if config.lookahead_steps > 0 and algo not in gated:
+        raise ValueError(f"--algo {algo} has no option --lookahead-steps (applies to {', '.join(gated)}): it raises "
+                         "the risk score of Eq. (23), which only those have")
+    if config.lookahead_steps > 0 and obs != "kinematic":
+        raise ValueError(f"--lookahead-steps rolls kinematic observations only (the env's bicycle model and "
+                         f"observation function), not --obs {obs}: drop one of them")
 
 
 class RiskThreshold:

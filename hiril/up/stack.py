@@ -33,7 +33,7 @@ import zenoh
 from hiril.agents.base import DeviceError, require_device
 from hiril.agents.options import AgentOptions, Algo, LearnConfig
 from hiril.env.training_view import ViewConfig
-from hiril.gate.intervention import InterventionConfig
+from hiril.gate.intervention import InterventionConfig, check_for_algo
 from hiril.learner.service import LearnerConfig
 from hiril.metrics import EpisodeMetrics, summarize
 from hiril.router import RouterArgs, check_link
@@ -155,6 +155,7 @@ class UpConfig:
             raise ValueError(f"--model must name expert, erroneous or novice (one, or one per station), got {bad}")
         self.agent.agent_config(self.algo, self.seed)  # refuses an option the algorithm does not have
         check_demos(self.demos, self.algo)
+        check_for_algo(self.intervention, self.algo)  # its workers drive kinematic observations
 
     def station_model(self, j: int) -> str:
         """The operator model of station j."""
