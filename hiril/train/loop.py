@@ -149,7 +149,12 @@ class Trainer:
             if ahead_model is None:
                 why = self.gate.lookahead.refused.get("")
                 raise ValueError(f"--lookahead-steps needs a kinematic observation: {why}")
-            ahead_model.check_obs(obs)  # a city scenario's observation has another layout: refused here, at once
+            try:
+                ahead_model.check_obs(obs)  # a city scenario's observation has another layout: refused at once
+            except ValueError as exc:
+                raise ValueError(f"--lookahead-steps rolls the kinematic observation of S0-S5 and spec "
+                                 f"scenarios; scenario {c.scenario!r} has another layout ({exc}): drop "
+                                 "--lookahead-steps") from None
         while not done:
             scene_cache: list[Any] = []
 
