@@ -134,10 +134,10 @@ def main(cfg: CollisionsConfig) -> dict[str, Any]:
         print(f"{Path(r['run']).name:{width}s}  " + "  ".join(f"{v:>{len(h)}d}" for v, h in zip(vals, head)))
     out = {"episodes": list(cfg.episodes), "runs": per_run, "total": {"collisions": sum(total.values()), **total}}
     line = json.dumps(out)
-    print(line)
-    if cfg.out is not None:
+    if cfg.out is not None:  # before the print: a reader that closed the pipe early loses nothing
         cfg.out.parent.mkdir(parents=True, exist_ok=True)
         cfg.out.write_text(line + "\n")
+    print(line)
     return out
 
 
