@@ -1,7 +1,9 @@
 """Training collisions and human-driven steps per 50-episode window, HiRIL with and without the
 look-ahead takeover, mean over seeds (thin lines: each seed). Run from the repository root:
 
-    python docs/results/s0-lookahead/data/plot.py RUNS_ROOT docs/results/s0-lookahead/collisions.png
+    python docs/results/s0-lookahead/data/plot.py OUT.png LABEL=RUNS_ROOT/ARM [LABEL=RUNS_ROOT/ARM ...]
+
+(each ARM's runs are RUNS_ROOT/ARM__SEED).
 """
 
 from __future__ import annotations
@@ -16,11 +18,14 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-root, out = Path(sys.argv[1]), Path(sys.argv[2])
+out = Path(sys.argv[1])
+arms = [a.split("=", 1) for a in sys.argv[2:]]
+colours = ["tab:red", "tab:blue", "tab:green", "tab:purple", "tab:orange"]
 W = 50
 fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
-for arm, colour, label in (("hiril", "tab:red", "HiRIL (default)"), ("lookahead", "tab:blue", "+ look-ahead 20 steps")):
-    runs = sorted(root.glob(f"{arm}__*"))
+for (label, where), colour in zip(arms, colours):
+    path = Path(where)
+    runs = sorted(path.parent.glob(f"{path.name}__*"))
     coll, human = [], []
     for r in runs:
         rows = {}
