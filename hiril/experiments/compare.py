@@ -230,7 +230,8 @@ def _run_all(cmds: list[list[str]], parallel: int, log_dir: Path, phase: str,
     from tqdm.auto import tqdm
 
     marks = dict(zip(map(id, cmds), done)) if done is not None else {}
-    labels = dict(zip(map(id, cmds), names if names is not None else [f"{i + 1:02d}" for i in range(len(cmds))]))
+    labels = names if names is not None else [f"{i + 1:02d}" for i in range(len(cmds))]
+    log_paths = {id(cmd): log_dir / f"{phase}-{label}.log" for cmd, label in zip(cmds, labels)}
 
     pending = list(cmds)
     running: list[tuple[subprocess.Popen, list[str]]] = []
@@ -239,7 +240,7 @@ def _run_all(cmds: list[list[str]], parallel: int, log_dir: Path, phase: str,
         while (pending and not failed) or running:
             while pending and not failed and len(running) < parallel:
                 cmd = pending.pop(0)
-                with open(log_dir / f"{phase}-{labels[id(cmd)]}.log", "a") as log:
+                with open(log_paths[id(cmd)], "a") as log:
                     log.write(f"# {time.strftime('%Y-%m-%d %H:%M:%S %Z')}: {shlex.join(cmd)}\n")
                     log.flush()
                     running.append((subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT), cmd))
@@ -249,8 +250,7 @@ def _run_all(cmds: list[list[str]], parallel: int, log_dir: Path, phase: str,
                     running.remove((p, cmd))
                     bar.update(1)
                     if p.returncode != 0:
-                        log_path = log_dir / f"{phase}-{labels[id(cmd)]}.log"
-                        failed.append(f"({p.returncode}) {shlex.join(cmd)}: see {log_path}")
+                        failed.append(f"({p.returncode}) {shlex.join(cmd)}: see {log_paths[id(cmd)]}")
                         if running:
                             print(f"a job failed; waiting for the {len(running)} still running to finish")
                     elif id(cmd) in marks:

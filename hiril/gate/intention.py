@@ -31,6 +31,7 @@ DU along the path needs the agent's NumPy critic mirror (hiril.nets.fast, HiRIL)
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -52,6 +53,8 @@ from hiril.env.observation import (
 )
 from hiril.env.road import Road
 from hiril.risk import DUMode, du_numpy
+
+log = logging.getLogger(__name__)
 
 __all__ = ["EnvLayout", "Rollout", "road_from_info", "ego_from_obs", "traffic_from_obs", "predict_traffic",
            "roll_policy", "du_indices", "IntentionModel", "IntentionPlanner", "Intended", "fast_du_scorer", "ENDS",
@@ -399,12 +402,14 @@ class IntentionModel:
 
 
 class _EpisodeModels:
-    """The :class:`IntentionModel` of each worker's current episode, built from its step-0 scene once."""
+    """The :class:`IntentionModel` of each worker's current episode, built from its step-0 scene once;
+    ``on_refused(worker, episode, why)`` (if given) is called once when an episode cannot be rolled."""
 
-    def __init__(self) -> None:
+    def __init__(self, on_refused: Callable[[str, int, str], None] | None = None) -> None:
         self._models: dict[str, tuple[int, IntentionModel | None]] = {}
         self.refused: dict[str, str] = {}
         """Worker -> why its current episode cannot be rolled."""
+        self._on_refused = on_refused
 
     def get(self, worker: str, episode: int, road: Mapping[str, Any], env: Mapping[str, Any]) -> IntentionModel | None:
         got = self._models.get(worker)
@@ -416,6 +421,8 @@ class _EpisodeModels:
             self.refused.pop(worker, None)
         except ValueError as exc:
             self.refused[worker] = str(exc)
+            if self._on_refused is not None:
+                self._on_refused(worker, episode, str(exc))
         self._models[worker] = (episode, model)
         return model
 
@@ -502,14 +509,15 @@ class Lookahead:
         if steps < 1 or not 1 <= every <= steps:
             raise ValueError(f"the look-ahead needs steps >= 1 and 1 <= every <= steps, got {steps}, {every}")
         self.agent, self.steps, self.every = agent, steps, every
-        self._models = _EpisodeModels()
+        self._models = _EpisodeModels(lambda w, e, why: log.warning("no look-ahead for worker %r episode %d: %s",
+                                                                     w, e, why))
         self.refused = self._models.refused
         """Worker -> why its current episode has no look-ahead (no kinematic layout, ...)."""
 
     def model(self, worker: str, episode: int, road: Mapping[str, Any],
               env: Mapping[str, Any]) -> IntentionModel | None:
-        """The rollout model of ``worker``'s ``episode`` (None, with ``refused[worker]`` saying why, when
-        its scene cannot be rolled)."""
+        """The rollout model of ``worker``'s ``episode`` (None, with ``refused[worker]`` saying why and a
+        warning logged once per episode, when its scene cannot be rolled)."""
         return self._models.get(worker, episode, road, env)
 
     def collides(self, model: IntentionModel, obs: np.ndarray, a_rl: np.ndarray) -> bool:

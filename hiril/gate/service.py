@@ -160,7 +160,6 @@ class GateService(LocalInference):
         self.decide_cpu_ms: deque[float] = deque(maxlen=2000)
         self.planner: Any = None  # hiril.gate.intention.IntentionPlanner, once the agent exists (None: off)
         self._intention_refused: dict[str, int] = {}  # worker -> episode whose refusal was logged
-        self._ahead_refused: dict[str, int] = {}  # the same for the look-ahead
         self._recv_at: dict[str, float] = {}  # worker -> monotonic receipt time of the StepObs it waits on
         self._granted_at: dict[str, float] = {}  # worker -> perf_counter() of its LeaseGrant
         self._outbox: list[tuple[str, Any]] = []  # transitions completed this pass, in order
@@ -375,18 +374,10 @@ class GateService(LocalInference):
     def _lookahead_models(self, todo: list[WorkerBook]) -> list[Any] | None:
         """Each row's episode rollout model for the look-ahead (hiril.gate.intention.Lookahead), from its
         worker's step-0 scene; None when the look-ahead is off. A worker whose episode cannot be rolled
-        (a BEV observation, no step-0 scene seen since a gate restart) is not looked ahead (logged once)."""
+        (a BEV observation, no step-0 scene seen since a gate restart) is not looked ahead (the
+        look-ahead logs why, once per episode)."""
         la = self.gate.lookahead
-        if la is None:
-            return None
-        models = []
-        for b in todo:
-            m = la.model(b.worker, b.episode, b.road, b.env)
-            if m is None and self._ahead_refused.get(b.worker) != b.episode:
-                self._ahead_refused[b.worker] = b.episode
-                log.warning("no look-ahead for %s episode %d: %s", b.worker, b.episode, la.refused.get(b.worker))
-            models.append(m)
-        return models
+        return None if la is None else [la.model(b.worker, b.episode, b.road, b.env) for b in todo]
 
     def _cmd(self, book: WorkerBook, f: InFlight) -> ActionCmd:
         # Wall-clock pace while a person holds the worker: their input, or the fallback of a released dead-man.

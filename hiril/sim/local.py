@@ -81,7 +81,6 @@ class LocalPolicy:
         self.state: TauState | None = None
         self.uncounted: deque[tuple[int, int, bool]] = deque()  # (episode, step, not the policy's) of own steps
         self.takeovers = EpisodeInterventions(InterventionConfig())
-        self._ahead_refused = -1  # the episode whose look-ahead refusal was logged
         self.ahead = 0  # 1 when the last propose gave the step to a station by the look-ahead alone
         self.monitor: Any = None  # IARL: the operator's danger judgement, on this worker's scene
         self.infer_ms: deque[float] = deque(maxlen=2000)
@@ -178,15 +177,9 @@ class LocalPolicy:
     def lookahead_model(self, episode: int, road: dict[str, Any], layout: dict[str, Any]) -> Any:
         """The look-ahead's rollout model of this worker's ``episode`` (hiril.gate.intention.Lookahead), from
         its step-0 road and env layout; None when the gate's spec has no look-ahead or the episode cannot
-        be rolled (logged once per episode)."""
+        be rolled (the look-ahead logs why, once per episode)."""
         la = self.gate.lookahead if self.gate is not None else None
-        if la is None:
-            return None
-        model = la.model(self.worker, episode, road, layout)
-        if model is None and self._ahead_refused != episode:
-            self._ahead_refused = episode
-            log.warning("no look-ahead for episode %d: %s", episode, la.refused.get(self.worker))
-        return model
+        return None if la is None else la.model(self.worker, episode, road, layout)
 
     def propose(self, obs: np.ndarray, scene: Any, model: Any = None) -> tuple[np.ndarray, float, bool, int]:
         """a_RL, DU(s, a_RL), Delta (Eq. 21-23 with the minimum hold, and the look-ahead on ``model``,

@@ -335,3 +335,17 @@ def test_a_vehicle_alongside_stays_in_its_block_of_the_rolled_observation() -> N
     assert block(obs, 3)[0] == 1.0 and block(obs, 3)[1] == 0.0 and block(obs, 2)[0] == 0.0  # left behind, gap 0
     r = model.roll(lambda o: np.zeros(2), obs, np.zeros(2), steps=10, every=5)  # the same speed as the ego
     assert block(r.obs[5], 3)[0] == 1.0 and block(r.obs[5], 2)[0] == 0.0
+
+
+def test_the_lookahead_says_once_per_episode_why_it_cannot_roll_a_worker(caplog: pytest.LogCaptureFixture) -> None:
+    from hiril.gate.intention import Lookahead
+
+    la = Lookahead(_Drives(0.0, 0.0), steps=10, every=5)
+    bev = {**ENV, "obs": "bev"}
+    with caplog.at_level("WARNING", logger="hiril.gate.intention"):
+        assert la.model("sim-1", 0, road_info(), bev) is None and la.model("sim-1", 0, road_info(), bev) is None
+        assert la.model("sim-1", 1, road_info(), bev) is None
+        assert la.model("sim-2", 0, road_info(), ENV) is not None
+    said = [r.getMessage() for r in caplog.records if "no look-ahead" in r.getMessage()]
+    assert len(said) == 2 and all("'sim-1'" in m and "kinematic" in m for m in said)
+    assert "kinematic" in la.refused["sim-1"] and "sim-2" not in la.refused
