@@ -63,6 +63,14 @@ class LocalInference:
             return False
         return episode != self._inherited.get(w, 0) - 1
 
+    def _handed_before(self, w: str, msg: StepObs) -> bool:
+        """Is ``msg`` the step-0 notice (no proposal) of the last episode the gate before this one
+        handed worker ``w`` (--hold-dir), while this gate has not met the worker? The worker reset to
+        it before that gate went and has taken no step of it: it runs that one, and no number is
+        skipped. Not episode 0: a new process of the worker announces episode 0 too, and its previous
+        process may have sent steps of episode 0."""
+        return msg.step == 0 and not msg.a_rl and 0 < msg.episode == self._inherited.get(w, 0) - 1
+
     def _adopt(self, book: WorkerBook, episode: int) -> None:
         """A worker met mid-episode (this gate started later): its episode goes on here. The worker
         sends its unacknowledged Transitions again, oldest first, when it sees this gate's token (and
@@ -83,7 +91,15 @@ class LocalInference:
         if book is None:
             nxt = max(self.next_episode.get(w, 0), msg.episode + (1 if msg.step > 0 else 0))
             ended = self._ended(w, msg.episode) or msg.terminated or msg.truncated  # a notice: "it is over"
+            handed = self._handed_before(w, msg)
             book = self._new_local(w, nxt)
+            if handed:
+                log.info("worker %s joined (local inference, at the start of episode %d)", w, msg.episode)
+                self._adopt(book, msg.episode)
+                book.take_obs(msg, obs)
+                book.state = "local"
+                self._publish_tau(force=True)
+                return
             if ended or (msg.step == 0 and not msg.a_rl):
                 # A worker that starts runs the episode number the gate gives. So does one still in an
                 # episode that is over here (this gate sent an EpisodeAbort when it lost the worker: a

@@ -140,7 +140,8 @@ class GateService(LocalInference):
         self._reserved: dict[str, int] = load_next_episodes(self._episodes_file)
         self.next_episode: dict[str, int] = dict(self._reserved)
         # The numbers the gate before this one kept, until this gate first meets each worker: the last
-        # episode it handed out (one below) may still be running (hiril.gate.local keeps it going).
+        # episode it handed out (one below) may still be running (hiril.gate.local keeps it going), or
+        # be about to start (LocalInference._handed_before: the worker runs it, no number is skipped).
         self._inherited: dict[str, int] = dict(self._reserved)
         self.monitors: dict[str, Any] = {}
         self._monitor_cls, self._scene_cls = DangerMonitor, Scene
@@ -223,11 +224,14 @@ class GateService(LocalInference):
             return
         book = self.books.get(w)
         if book is None:
-            # A worker met mid-episode (this gate restarted) starts over at its next episode number.
+            # A worker met mid-episode (this gate restarted) starts over at its next episode number;
+            # one at the start of an episode no gate has moved it past runs that one.
             nxt = max(self.next_episode.get(w, 0), msg.episode + (1 if msg.step > 0 else 0))
+            start_here = msg.step == 0 and (msg.episode >= nxt or self._handed_before(w, msg))
+            self._inherited.pop(w, None)
             book = self.books[w] = WorkerBook(w, nxt, self.cfg.intervention)
             log.info("worker %s joined (at episode %d step %d)", w, msg.episode, msg.step)
-            if msg.step == 0 and msg.episode >= nxt:
+            if start_here:
                 self._reserve(w, msg.episode)
                 book.episode = msg.episode
                 book.take_obs(msg, obs)

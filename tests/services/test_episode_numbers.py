@@ -15,8 +15,9 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
-from stack_helpers import TAU, wait_until
+from stack_helpers import TAU, free_port, wait_until
 from test_ledger import LedgerStack, transitions
 
 from hiril.sim.ledger import read_ledger
@@ -123,7 +124,10 @@ def kill_inside_an_episode_and_go_on(stack: LedgerStack, tmp_path: Path, kill: t
     (tau 1e6: the policy drives), start them again, wait for 30 steps of its next episode and stop
     everything: (sim-0's last ledger step before the kill, the faults for assert_nothing_lost)."""
     run_dir = stack.run_dir
-    wait_until(lambda: len(transitions(run_dir)) >= 50 and 20 <= last_step(tmp_path)["s"] <= 100, 120,
+    def inside(rec: dict) -> bool:  # 20-100 steps in, not its last step
+        return 20 <= rec["s"] <= 100 and "end" not in rec
+
+    wait_until(lambda: len(transitions(run_dir)) >= 50 and inside(last_step(tmp_path)), 120,
                "sim-0 inside an episode, its steps at the learner", poll_s=0.1)
     for name in kill:
         stack.procs[name].kill()
@@ -174,3 +178,44 @@ def test_kept_numbers_round_trip_and_a_bad_file_says_what_to_do(tmp_path: Path) 
         path.write_text(bad)
         with pytest.raises(ValueError, match="fix or delete it"):
             load_next_episodes(path)
+
+
+@pytest.mark.parametrize("local", [True, False], ids=["local", "gate"])
+def test_a_new_gate_lets_a_worker_run_the_episode_its_predecessor_had_just_handed_it(tmp_path: Path,
+                                                                                    local: bool) -> None:
+    """The race a gate kill can meet: the old gate reset the worker to episode 10 (keeping 11 in
+    --hold-dir) and died before the worker's first step of it. The new gate, meeting the worker's
+    step-0 notice of 10, lets it run 10 (no reset, no skipped number). A step-0 notice of a lower
+    number, or of episode 0 (what a new process of the worker announces, after its previous one may
+    have sent steps of 0), is reset to the kept number."""
+    from hiril.gate.config import GateConfig
+    from hiril.gate.service import GateService, load_next_episodes, save_next_episodes
+    from hiril.router import start_router
+    from hiril.transport.messages import StepObs, obs_to_bytes
+    from hiril.transport.service import connect
+
+    kept = tmp_path / "episodes-default.json"
+    save_next_episodes(kept, {"sim-0": 11, "sim-1": 11, "sim-2": 1})
+    data, shape = obs_to_bytes(np.zeros(66, np.float32))
+
+    def notice(worker: str, episode: int) -> StepObs:
+        return StepObs(sender=worker, episode=episode, step=0, obs=data, obs_shape=shape, local=local,
+                       scene={"t": 0.0, "road": {"lanes": 3}})
+
+    router = start_router(f"tcp/127.0.0.1:{free_port()}", timeout_s=30.0)
+    try:
+        cfg = GateConfig(zenoh=router.endpoint, hold_dir=tmp_path)
+        with connect(cfg, "gate", "gate-0") as node:
+            service = GateService(cfg, node)
+            try:
+                for worker, episode in (("sim-0", 10), ("sim-1", 9), ("sim-2", 0)):
+                    service._on_obs(notice(worker, episode), time.monotonic())
+                books = service.books
+                assert books["sim-0"].episode == 10 and books["sim-0"].state == ("local" if local else "decide")
+                assert (books["sim-1"].episode, books["sim-1"].state) == (11, "resetting")
+                assert (books["sim-2"].episode, books["sim-2"].state) == (1, "resetting")
+                assert load_next_episodes(kept) == {"sim-0": 11, "sim-1": 12, "sim-2": 2}
+            finally:
+                service.close()
+    finally:
+        router.stop()
