@@ -232,7 +232,7 @@ class PageStation:
             if isinstance(n, LeaseGrant) and n.station == self.id:
                 self.stats.granted(now)
                 self.emit({"t": "lease", "event": "grant", "worker": n.worker, "epoch": n.epoch, "du": n.du,
-                           "preempted_from": n.preempted_from})
+                           "preempted_from": n.preempted_from, "reason": n.reason})
             elif isinstance(n, LeaseRevoke) and n.station == self.id:
                 self.stats.ended(now)
                 self.emit({"t": "lease", "event": "revoke", "worker": n.worker, "epoch": n.epoch, "reason": n.reason})
@@ -351,7 +351,7 @@ class PageStation:
             if not isinstance(q, Rejected):
                 self._tau = q.tau
                 self._du[q.worker] = q.du
-                self.emit({"t": "request", "worker": q.worker, "du": q.du, "tau": q.tau})
+                self.emit({"t": "request", "worker": q.worker, "du": q.du, "tau": q.tau, "reason": q.reason})
 
     def _take_workload(self) -> None:
         """The gate's per-station workload (hiril.metrics.OperatorWorkload, in its Metrics) for the page."""

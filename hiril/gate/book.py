@@ -35,6 +35,7 @@ class Proposal:
     du_rl: float  # DU(s_t, a_RL) (hiril) / return variance (hula) / 0
     delta: bool  # Delta of Eq. (23) (with the minimum hold): a human should drive this step
     weight_version: int
+    ahead: bool = False  # Delta comes from the look-ahead alone (GateDecision.ahead)
 
 
 @dataclass

@@ -44,11 +44,23 @@ import numpy as np
 from hiril.gate.intention import IntentionModel, Lookahead
 from hiril.gate.intervention import InterventionConfig, RiskThreshold, blend, decide
 
-__all__ = ["GateDecision", "Settled", "Gate", "GATED_BY_RISK", "GATED_BY_OPERATOR", "SOURCES"]
+__all__ = ["GateDecision", "Settled", "Gate", "GATED_BY_RISK", "GATED_BY_OPERATOR", "SOURCES", "TAKEOVER_REASONS",
+           "takeover_reason"]
 
 GATED_BY_RISK = ("hiril", "hula")
 GATED_BY_OPERATOR = ("iarl",)
 SOURCES = ("rl", "human", "fallback")
+TAKEOVER_REASONS = ("risk", "lookahead", "monitor")
+"""Why a takeover is asked for (TakeoverRequest.reason; what the console tells the person)."""
+
+
+def takeover_reason(algo: str, ahead: bool) -> str:
+    """The reason of a takeover Delta of Eq. (23) started: ``lookahead`` when the look-ahead alone
+    gave the step to the operator (:attr:`GateDecision.ahead`), ``monitor`` for IARL (the operator's
+    own danger judgement), else ``risk`` (the score, DU or HULA's return variance, over tau)."""
+    if ahead:
+        return "lookahead"
+    return "monitor" if algo in GATED_BY_OPERATOR else "risk"
 """Who drove a step: the policy, the operator, or the safe fallback (no station answered in time)."""
 
 

@@ -49,6 +49,7 @@ class StationDesk:
         self._alive: set[str] = set()
         self._kinds: dict[str, str] = {}
         self._watch: dict[str, tuple[str, float]] = {}  # station -> (worker it shows, monotonic time of that status)
+        self._reasons: dict[str, str] = {}  # worker -> the reason of its latest takeover request
         self.last_input: dict[str, OperatorInput] = {}
         """Latest accepted OperatorInput per station (its ``step`` says what it answers)."""
         self.workload = OperatorWorkload()
@@ -61,14 +62,17 @@ class StationDesk:
         self._status_dec = Decoder(StationStatus, counter=self.counter, is_known_sender=self._alive.__contains__)
 
     # -- the gate's decisions ----------------------------------------------------------
-    def request(self, worker: str, du: float) -> list[Event]:
-        """Ask for a human on ``worker`` (DU(s, a_RL) > tau); broadcasts a TakeoverRequest when new."""
+    def request(self, worker: str, du: float, reason: str = "risk") -> list[Event]:
+        """Ask for a human on ``worker`` (Delta of Eq. (23); ``reason`` from
+        hiril.gate.decision.takeover_reason); broadcasts a TakeoverRequest when new. The reason goes
+        on the worker's LeaseGrant too, whenever a station gets it."""
         events = self.arbiter.request(worker, du)
         for e in events:
             if isinstance(e, (Queued, Granted)) and e.worker == worker:
+                self._reasons[worker] = reason
                 self.node.publish(self.node.keys.takeover_request, TakeoverRequest(
                     sender=self.node.ident, worker=worker, request_id=e.request_id, du=float(du),
-                    tau=float(self.tau), t_ns=time.time_ns()))
+                    tau=float(self.tau), reason=reason, t_ns=time.time_ns()))
                 break
         self._publish(events)
         return events
@@ -171,7 +175,7 @@ class StationDesk:
                 self.node.publish(keys.lease(e.station), LeaseGrant(
                     sender=me, station=e.station, worker=e.worker, epoch=e.epoch, request_id=e.request_id,
                     du=e.du, lease_timeout_ms=cfg.lease_timeout_s * 1e3, min_input_hz=cfg.min_input_hz,
-                    preempted_from=e.preempted_from, t_ns=now))
+                    preempted_from=e.preempted_from, reason=self._reasons.get(e.worker, ""), t_ns=now))
             elif isinstance(e, Revoked):
                 self.workload.ended(e.station, e.worker, t)
                 if e.reason != "preempted" and e.station in self._alive:

@@ -146,7 +146,7 @@ class LocalInference:
             return
         book.take_obs(msg, obs)  # state "decide": _act arbitrates it as it does the gate's own proposals
         book.proposal = Proposal(np.asarray(msg.a_rl, dtype=np.float32), float(msg.du_rl), bool(msg.delta),
-                                 msg.weight_version)
+                                 msg.weight_version, ahead=msg.ahead)
 
     def _on_step(self, tr: Transition) -> None:
         w = tr.sender

@@ -39,6 +39,7 @@ import numpy as np
 from hiril.gate.arbitration import Arbiter, Granted, Source
 from hiril.gate.book import InFlight, Proposal, WorkerBook, make_transition
 from hiril.gate.config import GateConfig
+from hiril.gate.decision import takeover_reason
 from hiril.gate.desk import StationDesk
 from hiril.gate.local import LocalInference
 from hiril.gate.shipper import TransitionShipper
@@ -367,7 +368,8 @@ class GateService(LocalInference):
                               holding=np.array([b.takeovers.holding for b in todo]),  # the minimum hold
                               models=self._lookahead_models(todo))
         for i, b in enumerate(todo):
-            b.proposal = Proposal(d.a_rl[i], float(d.du_rl[i]), bool(d.delta[i]), self.weight_version)
+            b.proposal = Proposal(d.a_rl[i], float(d.du_rl[i]), bool(d.delta[i]), self.weight_version,
+                                  ahead=d.ahead is not None and bool(d.ahead[i]))
         self.decide_ms.append((time.perf_counter() - t0) * 1e3)
         self.decide_cpu_ms.append((time.thread_time() - c0) * 1e3)
         self.counts["batches"] += 1
@@ -404,7 +406,7 @@ class GateService(LocalInference):
         p, w = book.proposal, book.worker
         assert p is not None and book.obs_msg is not None
         if p.delta:
-            self._note(self.desk.request(w, p.du_rl))
+            self._note(self.desk.request(w, p.du_rl, takeover_reason(self.cfg.algo, p.ahead)))
         elif self.desk.control(w).source is not Source.RL:
             self.desk.release(w)  # risk back under tau (rule 7)
         c = self.desk.control(w)

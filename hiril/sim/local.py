@@ -34,6 +34,7 @@ from typing import Any
 import msgspec
 import numpy as np
 
+from hiril.gate.book import Proposal
 from hiril.gate.intervention import EpisodeInterventions, InterventionConfig, RiskThreshold
 from hiril.metrics import step_info
 from hiril.transport.codec import Decoder, Rejected, encode
@@ -81,7 +82,6 @@ class LocalPolicy:
         self.state: TauState | None = None
         self.uncounted: deque[tuple[int, int, bool]] = deque()  # (episode, step, not the policy's) of own steps
         self.takeovers = EpisodeInterventions(InterventionConfig())
-        self.ahead = 0  # 1 when the last propose gave the step to a station by the look-ahead alone
         self.monitor: Any = None  # IARL: the operator's danger judgement, on this worker's scene
         self.infer_ms: deque[float] = deque(maxlen=2000)
 
@@ -181,16 +181,16 @@ class LocalPolicy:
         la = self.gate.lookahead if self.gate is not None else None
         return None if la is None else la.model(self.worker, episode, road, layout)
 
-    def propose(self, obs: np.ndarray, scene: Any, model: Any = None) -> tuple[np.ndarray, float, bool, int]:
+    def propose(self, obs: np.ndarray, scene: Any, model: Any = None) -> Proposal:
         """a_RL, DU(s, a_RL), Delta (Eq. 21-23 with the minimum hold, and the look-ahead on ``model``,
-        :meth:`lookahead_model`) and the weights version."""
+        :meth:`lookahead_model`; ``ahead``: from it alone) and the weights version."""
         t0 = time.perf_counter()
         wants = (lambda i: self.monitor.wants_control(scene())) if self.algo == "iarl" else None
         d = self.gate.propose(obs[None], explore=bool(self.spec.get("explore", True)), wants_control=wants,
                               holding=np.array([self.takeovers.holding]), models=[model])
-        self.ahead = int(d.ahead is not None and d.ahead[0])
         self.infer_ms.append((time.perf_counter() - t0) * 1e3)
-        return d.a_rl[0], float(d.du_rl[0]), bool(d.delta[0]), self.weight_version
+        return Proposal(d.a_rl[0], float(d.du_rl[0]), bool(d.delta[0]), self.weight_version,
+                        ahead=d.ahead is not None and bool(d.ahead[0]))
 
     def settle(self, episode: int, step: int, obs: np.ndarray, a_rl: np.ndarray, du_rl: float, source: str,
                a_h: list[float] | None) -> Any:

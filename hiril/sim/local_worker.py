@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from hiril.env.training_view import episode_seed
+from hiril.gate.book import Proposal
 from hiril.sim.local import MAX_UNACKED, LocalPolicy, Window, decode_cmd, make_transition
 from hiril.sim.worker import SimConfig, SimWorker
 from hiril.transport.messages import ActionCmd
@@ -187,15 +188,15 @@ class LocalWorker(SimWorker):
         return 0
 
     # -- one step -------------------------------------------------------------------------
-    def _request(self, stop: Any, a_rl: np.ndarray, du: float, delta: bool, version: int) -> ActionCmd | None:
-        """Publish the takeover request (this step's StepObs with the proposal) and wait for the
+    def _request(self, stop: Any, p: Proposal) -> ActionCmd | None:
+        """Publish the takeover request (this step's StepObs with the proposal ``p``) and wait for the
         gate's decision; None when a reset or stop came first."""
         self.counts["requests"] += 1
         self.window.flush()  # the steps before it go first: the gate counts them before it decides
         reward, info = self._prev
         self._publish(self.cur, reward, False, False, info, -1, self.want_scene,
-                      proposal={"a_rl": [float(x) for x in a_rl], "du_rl": max(du, 0.0), "delta": delta,
-                                "weight_version": version})
+                      proposal={"a_rl": [float(x) for x in p.a_rl], "du_rl": max(p.du_rl, 0.0), "delta": p.delta,
+                                "weight_version": p.weight_version, "ahead": p.ahead})
         t0, episode, step = time.perf_counter(), self.episode, self.step
         while not stop.is_set():
             self._bus()
@@ -239,12 +240,12 @@ class LocalWorker(SimWorker):
     def _step(self, stop: Any) -> None:
         assert self.cur is not None
         ep, t, s = self.episode, self.step, self.cur
-        a_rl, du, delta, version = self.policy.propose(s, self.env.scene,
-                                                       self.policy.lookahead_model(ep, self._road, self._layout))
-        self.counts["lookahead"] += self.policy.ahead  # a step given to a station by the look-ahead alone
+        p = self.policy.propose(s, self.env.scene, self.policy.lookahead_model(ep, self._road, self._layout))
+        a_rl, du, version = p.a_rl, p.du_rl, p.weight_version
+        self.counts["lookahead"] += int(p.ahead)  # a step given to a station by the look-ahead alone
         changes: list[tuple[float, list[float]]] = []
-        if delta or self.engaged:  # a human may drive: the gate decides (stations, leases, fallback)
-            cmd = self._request(stop, a_rl, du, delta, version)
+        if p.delta or self.engaged:  # a human may drive: the gate decides (stations, leases, fallback)
+            cmd = self._request(stop, p)
             if cmd is None:
                 return
             source, station = cmd.source, cmd.station

@@ -84,6 +84,9 @@ class StepObs(Message, tag="step_obs"):
     drive. False with a proposal: the previous step was not the policy's, so the gate releases."""
     weight_version: int = 0
     """Local inference: the weights version of the proposal."""
+    ahead: bool = False
+    """Local inference: ``delta`` comes from the look-ahead alone (a predicted collision, DU under
+    tau; hiril.gate.decision.GateDecision.ahead): the TakeoverRequest's reason."""
     view: bool = False
     """Local inference: a copy of a step the policy drove, with its proposal and scene, for the
     operator's view of a watched worker (the gate rolls the Intention from it and decides nothing)."""
@@ -142,6 +145,11 @@ class TakeoverRequest(Message, tag="takeover_request"):
     """DU(s, a_RL) that triggered it (dimensionless, >= 0)."""
     tau: float
     """The risk threshold tau_risk in force (Eq. (23))."""
+    reason: str = ""
+    """Why (hiril.gate.decision.TAKEOVER_REASONS): ``risk`` (Eq. (23): the score over tau),
+    ``lookahead`` (the policy's rolled path ends in a collision, the score under tau;
+    ``--lookahead-steps``), ``monitor`` (IARL: the operator's own danger judgement); empty from a
+    gate that predates the field."""
     t_ns: int = 0
 
 
@@ -161,6 +169,8 @@ class LeaseGrant(Message, tag="lease_grant"):
     """Send OperatorInput at least this often (default 20 Hz)."""
     preempted_from: str = ""
     """Previous holder when this grant is the result of a preemption."""
+    reason: str = ""
+    """Why the worker's takeover was asked for (TakeoverRequest.reason)."""
     t_ns: int = 0
 
 

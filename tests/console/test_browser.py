@@ -66,6 +66,12 @@ def test_takeover_alert_keys_drive_the_ego_labelled_human_and_release_hands_back
     assert sid == "con-alice-0"
     lease = wait_leased(alice)
     assert lease["worker"] == "sim-0"
+    # Why: tau_risk 0, so DU over tau (TakeoverRequest/LeaseGrant.reason "risk"), and the page says so.
+    grants = wait_until(lambda: [s.msg for s in w.get("lease") if isinstance(s.msg, LeaseGrant)
+                                 and s.msg.station == sid], 5, "this console's LeaseGrant")
+    assert {g.reason for g in grants} == {"risk"}
+    assert alice.evaluate("window.hiril.messages.some(m => m.startsWith('takeover granted: sim-0')"
+                          " && m.includes('> tau'))")
     # visual + sound, read in one evaluation (an idle lease ends after the 1 s dead-man grace)
     alice.wait_for_function("window.hiril.state === 'leased' && !document.getElementById('alert').hidden"
                             " && window.hiril.beeps >= 1", timeout=30_000)
@@ -350,5 +356,28 @@ def test_gamepad_and_keyboard_mapping(browser: Any, stack: ConsoleStack) -> None
         assert ev("hirilInput.keysToAction(new Set(['KeyQ']))") == {"steer": 0, "accel": 0, "active": False}
         assert ev("hirilInput.combine({steer: 1, accel: 0, active: true}, {steer: -1, accel: 1, active: false})")[
             "steer"] == 1  # a pad with its dead-man open does not override the keys
+    finally:
+        page.context.close()
+
+
+def test_the_page_says_why_a_takeover_is_asked_for(browser: Any, stack: ConsoleStack) -> None:
+    """The page's words for each TakeoverRequest/LeaseGrant reason (the gate's side is checked in
+    tests/services/test_parity.py): a look-ahead takeover is not called "DU > tau", because its DU
+    is under tau. Fed to the page's own message handler on a page that is not logged in."""
+    page = new_page(browser)
+    try:
+        page.goto(stack.url)
+        def last_message(msg: str) -> str:
+            page.evaluate(f"onMessage({msg})")
+            return str(page.evaluate("window.hiril.messages[window.hiril.messages.length - 1]"))
+
+        said = last_message("{t: 'request', worker: 'sim-7', du: 0.031, tau: 0.12, reason: 'lookahead'}")
+        assert "sim-7" in said and "ends in a collision" in said and "> tau" not in said
+        said = last_message("{t: 'request', worker: 'sim-8', du: 0.5, tau: 0.12, reason: 'risk'}")
+        assert "sim-8 (DU 0.500 > tau 0.120)" in said
+        said = last_message("{t: 'request', worker: 'sim-9', du: 0, tau: 0.12, reason: 'monitor'}")
+        assert "danger rule" in said
+        last_message("{t: 'lease', event: 'grant', worker: 'sim-7', epoch: 3, du: 0.031, reason: 'lookahead'}")
+        assert page.inner_text("#alert").endswith("sim-7 needs you: collision ahead")
     finally:
         page.context.close()

@@ -18,10 +18,14 @@ import pytest
 from stack_helpers import decode_log, free_port, wait_until
 
 from hiril.agents.options import LearnConfig
+from hiril.gate.decision import TAKEOVER_REASONS
 from hiril.gate.intervention import InterventionConfig, RiskThreshold
 from hiril.router import start_router
 from hiril.train.loop import TrainConfig, Trainer
-from hiril.transport.messages import Transition
+from hiril.transport.codec import Decoder
+from hiril.transport.keys import Keys
+from hiril.transport.messages import TakeoverRequest, Transition
+from hiril.transport.session import Node
 from hiril.up import procs
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(600)]
@@ -46,9 +50,13 @@ def _embedded(run_dir: Path, steps: int, learning_starts: int, lookahead: int = 
 
 
 def _distributed(tmp: Path, steps: int, learning_starts: int, inference: str = "gate",
-                 lookahead: int = 0) -> list[Transition]:
+                 lookahead: int = 0, requests: list[TakeoverRequest] | None = None) -> list[Transition]:
+    """The first ``steps`` transitions the learner logged; the gate's TakeoverRequests meanwhile go
+    into ``requests`` when given."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     router = start_router(endpoint, timeout_s=30)
+    probe = Node.connect(endpoint, Keys("parity"), "station", "probe")  # no token: not a station the gate serves
+    req_q = probe.subscribe(probe.keys.takeover_request, capacity=4096)
     common = ["--zenoh", endpoint, "--run", "parity", "--log-level", "WARNING"]
     started: list[procs.ServiceProcess] = []
     run_dir = tmp / "dist"
@@ -67,9 +75,13 @@ def _distributed(tmp: Path, steps: int, learning_starts: int, inference: str = "
         log = run_dir / "transitions.log"
         wait_until(lambda: log.exists() and sum(isinstance(t, Transition) for t in decode_log(log)) >= steps,
                    300, f"{steps} transitions in the learner's log")
+        if requests is not None:
+            dec = Decoder(TakeoverRequest)
+            requests += [m for m in (dec.decode(it.payload) for it in req_q.drain()) if isinstance(m, TakeoverRequest)]
     finally:
         for p in reversed(started):
             p.stop()
+        probe.close()
         router.stop()
     rows = [t for t in decode_log(run_dir / "transitions.log") if isinstance(t, Transition)]
     return sorted(rows, key=lambda t: (t.episode, t.step))[:steps]
@@ -111,7 +123,8 @@ def test_embedded_and_distributed_make_the_same_decisions_step_for_step(tmp_path
     emb = _embedded(tmp_path / "emb", STEPS, 10**6, lookahead)
     if lookahead:  # the look-ahead took steps from the policy, so the match below covers its decisions
         assert emb["lookahead_steps"].sum() > 0
-    dist = _distributed(tmp_path, STEPS, 10**6, inference, lookahead)
+    requests: list[TakeoverRequest] = []
+    dist = _distributed(tmp_path, STEPS, 10**6, inference, lookahead, requests)
     assert len(dist) == STEPS and len(emb["delta"]) == STEPS
     assert all(t.weight_version == 0 for t in dist)
     assert [t.source for t in dist].count("fallback") == 0
@@ -120,6 +133,11 @@ def test_embedded_and_distributed_make_the_same_decisions_step_for_step(tmp_path
     assert first == STEPS, f"who drives differs first at step {first}"
     assert 0 < d_delta.sum() < STEPS, "the budget threshold hands some steps, not all or none, to the expert"
     assert _runs(d_delta) == _runs(emb["delta"])
+    # Each takeover's request says why (what the console tells the person): the look-ahead's own
+    # takeovers say "lookahead" (DU under tau); without the look-ahead every one is DU over tau.
+    reasons = {q.reason for q in requests}
+    assert requests and reasons <= set(TAKEOVER_REASONS) - {"monitor"}
+    assert ("lookahead" in reasons) == bool(lookahead), reasons
     handed_back = _handed_back(d_delta, [bool(t.terminated or t.truncated) for t in dist])
     assert handed_back and min(handed_back) >= InterventionConfig().min_hold_steps  # the minimum hold, in both
     # Eq. (25); the replay keeps rewards in float32

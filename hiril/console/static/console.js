@@ -25,6 +25,14 @@ function say(text) {
   while (m.childNodes.length > 30) m.removeChild(m.lastChild);
 }
 
+// Why the gate asks for a human (TakeoverRequest.reason, hiril.gate.decision.TAKEOVER_REASONS).
+function why(reason, du, tau) {
+  const d = du == null ? "-" : du.toFixed(3), t = tau == null ? "-" : tau.toFixed(3);
+  if (reason === "lookahead") return `the policy's path ahead ends in a collision; DU ${d}, tau ${t}`;
+  if (reason === "monitor") return "the operator's danger rule";
+  return `DU ${d} > tau ${t}`;
+}
+
 function beep() {  // WebAudio: three short tones, generated here (no audio files)
   try {
     audio = audio || new (window.AudioContext || window.webkitAudioContext)();
@@ -76,9 +84,10 @@ function onMessage(m) {
     case "lease":
       if (m.event === "grant") {
         S.lease = { worker: m.worker, epoch: m.epoch }; S.alerts += 1;
-        S.alertText = "TAKEOVER: " + m.worker + " needs you"; $("alert").textContent = S.alertText;
+        S.alertText = "TAKEOVER: " + m.worker + " needs you" + (m.reason === "lookahead" ? ": collision ahead" : "");
+        $("alert").textContent = S.alertText;
         setState("leased", "TAKEOVER: you drive " + m.worker); beep(); renderGrid();
-        say(`takeover granted: ${m.worker} epoch ${m.epoch} (DU ${m.du.toFixed(3)})`);
+        say(`takeover granted: ${m.worker} epoch ${m.epoch} (${why(m.reason, m.du, S.tau)})`);
       } else if (m.event === "revoke" || m.event === "preempted") {
         if (S.lease && S.lease.worker === m.worker) { S.lease = null; S.pred.reset(); }
         setState("free", "free (last lease ended: " + (m.reason || "preempted") + ")");
@@ -86,8 +95,8 @@ function onMessage(m) {
       }
       break;
     case "request":
-      S.tau = m.tau; say(`takeover requested: ${m.worker} DU ${m.du.toFixed(3)} > tau ${m.tau.toFixed(3)}`);
-      S.requests[m.worker] = { du: m.du, tau: m.tau, at: performance.now() }; renderQueue();
+      S.tau = m.tau; say(`takeover requested: ${m.worker} (${why(m.reason, m.du, m.tau)})`);
+      S.requests[m.worker] = { du: m.du, tau: m.tau, reason: m.reason, at: performance.now() }; renderQueue();
       break;
     case "roster": {
       const tb = $("roster").querySelector("tbody"); tb.innerHTML = "";
@@ -294,7 +303,8 @@ function renderQueue() {
   const rows = need.map((w) => [w, r.fallback.includes(w) ? "fallback" : "waiting"]);
   for (const [w, what] of rows) {
     const q = S.requests[w], tr = document.createElement("tr"); tr.dataset.worker = w;
-    for (const v of [w, what, q ? q.du.toFixed(3) : "-", q ? ((performance.now() - q.at) / 1000).toFixed(1) + " s" : "-"]) {
+    const asked = q ? q.du.toFixed(3) + (q.reason === "lookahead" ? " (collision ahead)" : "") : "-";
+    for (const v of [w, what, asked, q ? ((performance.now() - q.at) / 1000).toFixed(1) + " s" : "-"]) {
       const td = document.createElement("td"); td.textContent = v; tr.appendChild(td);
     }
     tb.appendChild(tr);
