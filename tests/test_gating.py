@@ -119,7 +119,7 @@ def test_random_takeover_score_ignores_du_but_keeps_it_and_spends_the_same_budge
 
 
 def test_random_takeover_score_is_refused_where_no_risk_score_decides() -> None:
-    with pytest.raises(ValueError, match="no risk score|has none"):
+    with pytest.raises(ValueError, match="--algo iarl has no option --takeover-score"):
         Gate(make_agent("iarl", OBS, 2), InterventionConfig(takeover_score="random"), has_operator=True)
     with pytest.raises(ValueError, match="takeover_score"):
         InterventionConfig(takeover_score="dus")

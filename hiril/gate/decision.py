@@ -42,12 +42,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from hiril.gate.intention import IntentionModel, Lookahead
-from hiril.gate.intervention import InterventionConfig, RiskThreshold, blend, decide
+from hiril.gate.intervention import GATED_BY_RISK, InterventionConfig, RiskThreshold, blend, check_for_algo, decide
 
 __all__ = ["GateDecision", "Settled", "Gate", "GATED_BY_RISK", "GATED_BY_OPERATOR", "SOURCES", "TAKEOVER_REASONS",
            "takeover_reason"]
 
-GATED_BY_RISK = ("hiril", "hula")
 GATED_BY_OPERATOR = ("iarl",)
 SOURCES = ("rl", "human", "fallback")
 TAKEOVER_REASONS = ("risk", "lookahead", "monitor")
@@ -96,16 +95,12 @@ class Gate:
         self.has_operator = has_operator
         self.algo = agent.name
         self.threshold = RiskThreshold(intervention)
-        if intervention.takeover_score == "random" and has_operator and self.algo not in GATED_BY_RISK:
-            raise ValueError(f"--takeover-score random replaces the risk score of Eq. (23); {self.algo} has none "
-                             f"(use it with {' or '.join(GATED_BY_RISK)})")
+        if has_operator:
+            check_for_algo(intervention, self.algo, obs="kinematic")  # the look-ahead checks each episode's obs
         # The control's draws: a generator of their own, so that the policy's and the operator's stay as they are.
         self.rng = np.random.default_rng([seed, 0x7A4E])
         self.lookahead: Lookahead | None = None
         if intervention.lookahead_steps > 0 and has_operator:
-            if self.algo not in GATED_BY_RISK:
-                raise ValueError(f"--lookahead-steps adds takeovers to Eq. (23)'s risk gate; {self.algo} has none "
-                                 f"(use it with {' or '.join(GATED_BY_RISK)})")
             self.lookahead = Lookahead(agent, intervention.lookahead_steps, intervention.lookahead_every)
 
     @property

@@ -28,8 +28,8 @@ from typing import Any, Literal, NamedTuple
 
 import numpy as np
 
-__all__ = ["InterventionConfig", "RiskThreshold", "check_for_algo", "decide", "takeover", "blend", "onset",
-           "shaped_reward", "StepRecord", "EpisodeInterventions"]
+__all__ = ["InterventionConfig", "RiskThreshold", "GATED_BY_RISK", "check_for_algo", "decide", "takeover", "blend",
+           "onset", "shaped_reward", "StepRecord", "EpisodeInterventions"]
 
 
 @dataclass(frozen=True)
@@ -127,12 +127,16 @@ class InterventionConfig:
                              f"got {self.min_hold_steps!r}")
 
 
+GATED_BY_RISK = ("hiril", "hula")
+"""The algorithms whose Eq. (23) compares a risk score with tau (DU; HULA's return variance)."""
+
+
 def check_for_algo(config: InterventionConfig, algo: str, obs: str = "kinematic") -> None:
     """Refuse, at start-up and naming the option, what ``config`` asks of an algorithm that has no risk
     score for Eq. (23) to compare (td3, iarl) or of an observation the look-ahead cannot roll: the
     random takeover score and the look-ahead are for hiril and hula, the look-ahead for kinematic
     observations only."""
-    gated = ("hiril", "hula")
+    gated = GATED_BY_RISK
     if config.takeover_score != "du" and algo not in gated:
         raise ValueError(f"--algo {algo} has no option --takeover-score (applies to {', '.join(gated)}): it replaces "
                          "the risk score of Eq. (23), which only those have")
