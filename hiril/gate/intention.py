@@ -65,9 +65,17 @@ ENDS = ("horizon", "off_road", "goal", "collision")
 its box met a rolled vehicle's (only when collisions are asked for)."""
 
 _ROLE_LANE = (0, 0, 1, 1, -1, -1)  # lane relative to the ego's of each "lanes" block (hiril.env.observation)
-_ALONGSIDE_M = 0.01
-"""Centre offset along the ego's heading given to a vehicle alongside (bumper gap 0) in a "lanes" block:
-+ in an "ahead" block, - in a "behind" one (the observation ranks by the sign of the centres' offset)."""
+ALONGSIDE_SHARE = 0.5
+"""Where a vehicle alongside (bumper gap 0 along the road) in a "lanes" block is put: its centre
+this share of the way from the ego's centre to where the bodies would part, i.e. at
+``ALONGSIDE_SHARE * (L_ego + L_other) / 2`` ahead of the ego's centre in an "ahead" block, behind
+in a "behind" one (the observation ranks by the sign of the centres' offset). The gap of 0 hides
+where in that range it is; the middle is the guess least likely to flip its block in a rollout.
+Placed at the ego's centre (a share near 0, as before 2026-12-24), the first few centimetres of
+relative motion moved it to the other block of its lane, a layout the policy never saw with that
+vehicle there, and the greedy policy in the rollout swerved into it: 82% of a trained policy's
+greedy steps on S0 raised a look-ahead alarm that never came true
+(docs/results/s0-lookahead)."""
 
 
 @dataclass(frozen=True)
@@ -194,9 +202,9 @@ def traffic_from_obs(obs: np.ndarray, ego: EgoPose, road: Road, lay: EnvLayout,
     """Invert the vehicle blocks of ``obs`` (present, gx/30, gy/30, dvx/10, dvy/10, cos, sin, l/10, w/3
     in the ego frame) and place them on the road. A bumper gap of 0 (bodies overlapping along that
     axis) is taken as a centre offset of 0, except with ``slots="lanes"``: sideways the vehicle then
-    sits on its lane's centre line, and along the road (alongside) it sits ``_ALONGSIDE_M`` ahead of
-    or behind the ego's centre as its block says. Lanes come from the block's role with
-    ``slots="lanes"``, else from the centre's d."""
+    sits on its lane's centre line, and along the road (alongside) it sits ahead of or behind the
+    ego's centre as its block says, by :data:`ALONGSIDE_SHARE` of the bodies' overlap range. Lanes
+    come from the block's role with ``slots="lanes"``, else from the centre's d."""
     heads = headings if headings is not None else road.heading.tolist()
     c, sn = math.cos(ego.psi), math.sin(ego.psi)
     err_ego = _wrap(ego.psi - heads[ego.idx])
@@ -213,8 +221,8 @@ def traffic_from_obs(obs: np.ndarray, ego: EgoPose, road: Road, lay: EnvLayout,
             if fwd != 0:
                 fwd = math.copysign(abs(fwd) + hl + 0.5 * length, fwd)
             elif lay.slots == "lanes":  # alongside: its block says on which side of the ego's centre it is
-                fwd = _ALONGSIDE_M if j % 2 == 0 else -_ALONGSIDE_M  # (even blocks: ahead), so that the
-                # rolled observation keeps it in that block instead of flipping it on a sign of 0
+                fwd = ALONGSIDE_SHARE * (hl + 0.5 * length)  # (even blocks: ahead) kept in its block
+                fwd = fwd if j % 2 == 0 else -fwd
             left = math.copysign(abs(left) + hw + 0.5 * width, left) if left != 0 else 0.0
         x, y = ego.x + c * fwd - sn * left, ego.y + sn * fwd + c * left
         # Start the nearest-sample walk where the offset lands along the road: a few samples to go.

@@ -16,6 +16,7 @@ from hiril.checks import Reject
 from hiril.env.kinematics import VehicleModel, bicycle_step
 from hiril.env.observation import EgoFrame, Traffic, kinematic_obs
 from hiril.gate.intention import (
+    ALONGSIDE_SHARE,
     EnvLayout,
     IntentionModel,
     IntentionPlanner,
@@ -335,6 +336,28 @@ def test_a_vehicle_alongside_stays_in_its_block_of_the_rolled_observation() -> N
     assert block(obs, 3)[0] == 1.0 and block(obs, 3)[1] == 0.0 and block(obs, 2)[0] == 0.0  # left behind, gap 0
     r = model.roll(lambda o: np.zeros(2), obs, np.zeros(2), steps=10, every=5)  # the same speed as the ego
     assert block(r.obs[5], 3)[0] == 1.0 and block(r.obs[5], 2)[0] == 0.0
+
+
+def test_a_vehicle_alongside_is_put_mid_overlap_so_a_small_speed_difference_keeps_its_block() -> None:
+    """Where alongside it is the zero gap does not say; put at the ego's centre, the first centimetres
+    of relative motion flipped it to the other block of its lane and a trained policy, never shown
+    that layout, swerved into it in the rollout (82% of its greedy steps raised a false alarm on S0,
+    docs/results/s0-lookahead). Put half-way to where the bodies part (ALONGSIDE_SHARE), it keeps its
+    block over a 2 s look-ahead while it gains less than that on the ego."""
+    model = straight()
+    road = model.road
+    x, y, h = road.point_at(59.9, road.lane_offset(2))  # 10 cm behind the ego's centre, in the lane to the left
+    side = Traffic(["a"], [x], [y], [h], [6.5], [4.5], [1.8], [2], ["passenger"])  # 0.5 m/s faster
+    obs = obs_at(model, s=60.0, d=road.lane_offset(1), v=6.0, traffic=side)
+    ego = ego_from_obs(obs, road, model.lay, model.goal_s, model.goal_distance, model.headings)
+    (veh,) = traffic_from_obs(obs, ego, road, model.lay, model.headings)
+    overlap = 0.5 * (model.lay.vehicle.length + 4.5)  # centre offsets at which the bodies overlap along the road
+    assert veh.s - ego.s == pytest.approx(-ALONGSIDE_SHARE * overlap, abs=0.05) and veh.lane == 2
+    block = lambda o, j: o[12 + 9 * j:21 + 9 * j]  # noqa: E731
+    r = model.roll(lambda o: np.zeros(2), obs, np.zeros(2), steps=20, every=5, collisions=True)  # the ego keeps 6 m/s
+    assert r.end == "horizon"  # side by side in their own lanes: nothing to predict
+    for k in (5, 10, 15):
+        assert block(r.obs[k], 3)[0] == 1.0 and block(r.obs[k], 2)[0] == 0.0, k  # still "left behind"
 
 
 def test_the_lookahead_says_once_per_episode_why_it_cannot_roll_a_worker(caplog: pytest.LogCaptureFixture) -> None:
