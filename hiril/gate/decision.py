@@ -49,6 +49,7 @@ __all__ = ["GateDecision", "Settled", "Gate", "GATED_BY_RISK", "GATED_BY_OPERATO
 
 GATED_BY_OPERATOR = ("iarl",)
 SOURCES = ("rl", "human", "fallback")
+"""Who drove a step: the policy, the operator, or the safe fallback (no station answered in time)."""
 TAKEOVER_REASONS = ("risk", "lookahead", "monitor")
 """Why a takeover is asked for (TakeoverRequest.reason; what the console tells the person)."""
 
@@ -60,7 +61,6 @@ def takeover_reason(algo: str, ahead: bool) -> str:
     if ahead:
         return "lookahead"
     return "monitor" if algo in GATED_BY_OPERATOR else "risk"
-"""Who drove a step: the policy, the operator, or the safe fallback (no station answered in time)."""
 
 
 @dataclass(frozen=True)
