@@ -25,14 +25,15 @@ def test_expert_is_an_operator():
     assert isinstance(ExpertDriver(), Operator) and ExpertDriver().name == "expert"
 
 
-@pytest.mark.parametrize("scenario, seeds", [("s0", (0, 1, 2)), ("s1", (0,)), ("s5", (0, 1))])
+@pytest.mark.parametrize("scenario, seeds", [("s0", (0, 1, 2)), ("s1", (0,)), ("s5", (0, 1)),
+                                             ("r1", (0,)), ("r2", (0,)), ("r3", (0,))])
 def test_expert_reaches_goal(make_env, scenario, seeds):
     env = make_env(scenario)
     expert = ExpertDriver()
     for seed in seeds:
         info = _episode(env, expert, seed)
         assert info["success"] and info["goal_reached"] and not info["collision"], (scenario, seed, info)
-        assert info["distance_travelled"] >= 100.0
+        assert info["distance_travelled"] >= env.spec_.goal_distance_m >= 100.0
 
 
 def test_expert_changes_lane_behind_slow_truck(make_env, write_spec, base_spec):

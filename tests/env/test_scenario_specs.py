@@ -35,6 +35,24 @@ def test_all_bundled_specs_load():
     assert load_scenario("s1").traffic == () and load_scenario("s1").random_traffic is None
 
 
+def test_the_held_out_roads_load_and_each_network_is_what_build_net_writes():
+    """R1-R3 (issue 21): S0's traffic on other roads. The committed plain-XML source of every road is
+    build_net's centre line (so `python -m hiril.env.build_net` reproduces the networks)."""
+    import re
+
+    from hiril.env.build_net import NET_DIR, ROADS, centre_line
+
+    s0 = load_scenario("s0")
+    for name, net in (("r1", "road_tight"), ("r2", "road_reverse"), ("r3", "road_bend")):
+        spec = load_scenario(name)
+        assert spec.network.name == f"{net}.net.xml" and spec.traffic == s0.traffic, name
+    assert load_scenario("r3").goal_distance_m == 140.0
+    for name, segments in ROADS.items():
+        shape = re.search(r'shape="([^"]+)"', (NET_DIR / f"{name}.edg.xml").read_text()).group(1)
+        assert shape == " ".join(f"{x:.3f},{y:.3f}" for x, y in centre_line(segments)), name
+        assert (NET_DIR / f"{name}.net.xml").exists()
+
+
 def test_env_var_overrides_scenario_dir(tmp_path, monkeypatch, base_spec):
     (tmp_path / "s0.json").write_text(json.dumps(base_spec(name="mine")))
     monkeypatch.setenv(SCENARIO_DIR_ENV, str(tmp_path))
