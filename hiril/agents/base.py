@@ -413,14 +413,29 @@ class BaseAgent:
             for p in critic_params:
                 p.requires_grad_(True)
         human = self._bc_mask(b["delta"])  # [B] bool
-        loss = hiril_actor_loss(q_pi, pi, b["a_h"], human, self.bc_weight, self.q_normalize)
+        cloned, kept = human, None
+        if self.bc_weight > 0 and getattr(self.config, "bc_filter", "none") == "q" and bool(human.any()):
+            cloned = self._q_filter(b["obs"], pi.detach(), b["a_h"], human)
+            kept = float(cloned.sum()) / float(human.sum())
+        loss = hiril_actor_loss(q_pi, pi, b["a_h"], cloned, self.bc_weight, self.q_normalize)
         norm = _grad_step(self.actor_opt, loss, self._params["actor"][0], self.config.max_grad_norm)
         bc = None
-        if self.bc_weight > 0 and bool(human.any()):
+        if self.bc_weight > 0 and bool(cloned.any()):
             with torch.no_grad():
-                bc = float(((pi - b["a_h"]) ** 2).sum(-1)[human].mean())
+                bc = float(((pi - b["a_h"]) ** 2).sum(-1)[cloned].mean())
         return {"actor_loss": float(loss.detach()), "q_pi_mean": float(q_pi.detach().mean()), "bc_loss": bc,
-                "actor_grad_norm": norm}
+                "bc_kept": kept, "actor_grad_norm": norm}
+
+    @torch.no_grad()
+    def _q_filter(self, obs: Tensor, pi: Tensor, a_h: Tensor, human: Tensor) -> Tensor:
+        """The human rows [B] bool whose a_H the critic rates above pi(s): Q-bar(s, a_H) > Q-bar(s, pi(s))
+        (``bc_filter="q"``), both scored in one call so that they share the critic's draws."""
+        o = obs[human]
+        q = self._q_for_actor(torch.cat([o, o]), torch.cat([a_h[human], pi[human]]))
+        n = o.shape[0]
+        keep = human.clone()
+        keep[human] = q[:n] > q[n:]
+        return keep
 
     # ------------------------------------------------------------ checkpoints
     def state_dict(self) -> dict[str, Any]:

@@ -40,6 +40,11 @@ class HiRILConfig(DistributionalConfig):
     S2 / S3 / S5 success (docs/results/s0-lanes, s0-lanes-bc100)."""
     bc: bool = True
     """Behaviour cloning on D2; False is the "no BC" ablation (actor loss -Q-bar on D1 only)."""
+    bc_filter: Literal["none", "q"] = "none"
+    """Which human rows BC clones: "none" every one (Eq. (32) as printed); "q" only those whose action
+    the critic rates above the policy's own, Q-bar(s, a_H) > Q-bar(s, pi(s)) (the Q-filter of Nair et
+    al. 2018, AWAC's idea): a row it rates below trains the actor by -Q-bar like a policy row, so a
+    bad operator's mistakes are not copied (issue 21; Fig. 5 shows BC copying them)."""
     q_normalize: bool = True
     """Divide Eq. (32)'s Q term by mean |Q-bar| (TD3+BC), so lambda trades Q against BC
     independently of the return scale; False is Eq. (32) as printed (see hiril_actor_loss)."""
@@ -64,6 +69,8 @@ class HiRILConfig(DistributionalConfig):
             raise ValueError(f"du_mode must be one of {modes}, got {self.du_mode!r}")
         if not self.bc_weight >= 0:
             raise ValueError(f"bc_weight (lambda of Eq. 32) must be >= 0, got {self.bc_weight}")
+        if self.bc_filter not in ("none", "q"):
+            raise ValueError(f"bc_filter must be 'none' or 'q', got {self.bc_filter!r}")
         if self.rd_du not in ("stored", "current"):
             raise ValueError(f"rd_du must be 'stored' or 'current', got {self.rd_du!r}")
         if self.rd_scale is not None and not self.rd_scale > 0:

@@ -10,7 +10,7 @@ Eq. (32)'s form, -Q1 on D1 + lambda * ||pi(s) - a_H||^2 on D2. TD3 critic, Eq. (
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import ClassVar, Literal
 
 from torch import Tensor
 
@@ -30,11 +30,18 @@ class IARLConfig(TD3Config):
     """Behaviour cloning on human rows; False drops it (then IARL's actor is TD3's)."""
     q_normalize: bool = True
     """Divide the actor's Q term by mean |Q| (TD3+BC), as for HiRIL (see hiril_actor_loss)."""
+    bc_filter: Literal["none", "q"] = "none"
+    """Which human rows BC clones: "none" every one (Eq. (32) as printed); "q" only those whose action
+    the critic rates above the policy's own, Q-bar(s, a_H) > Q-bar(s, pi(s)) (the Q-filter of Nair et
+    al. 2018, AWAC's idea): a row it rates below trains the actor by -Q-bar like a policy row, so a
+    bad operator's mistakes are not copied (issue 21; as HiRILConfig.bc_filter)."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
         if not self.bc_weight >= 0:
             raise ValueError(f"bc_weight (lambda) must be >= 0, got {self.bc_weight}")
+        if self.bc_filter not in ("none", "q"):
+            raise ValueError(f"bc_filter must be 'none' or 'q', got {self.bc_filter!r}")
 
 
 class IARLAgent(TD3Agent):

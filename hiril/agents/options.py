@@ -44,6 +44,9 @@ class AgentOptions:
     """hiril, iarl: behaviour cloning on human samples (Eq. 32); --no-bc is the ablation."""
     bc_weight: float = HiRILConfig.bc_weight
     """hiril, iarl: lambda of Eq. (32) (the paper gives none; docs/hiril.md)."""
+    bc_filter: Literal["none", "q"] = HiRILConfig.bc_filter
+    """hiril, iarl: "q" clones a human action only where the critic rates it above the policy's own
+    (Q-filtered BC, Nair et al. 2018; not in the paper); "none" = Eq. (32) as printed."""
     q_normalize: bool = HiRILConfig.q_normalize
     """hiril, iarl: divide the actor's Q term by mean |Q| (TD3+BC) so lambda is scale-free;
     --no-q-normalize is Eq. (32) as printed."""

@@ -33,7 +33,9 @@ class UpdateStats:
     actor_loss: float | None = None
     q_pi_mean: float | None = None
     bc_loss: float | None = None
-    """E_{D2} ||pi(s) - a_H||^2 (before lambda); None without human rows or without BC."""
+    """E_{D2} ||pi(s) - a_H||^2 (before lambda) over the rows cloned; None without any or without BC."""
+    bc_kept: float | None = None
+    """Share of the batch's human rows the Q-filter let BC clone (``bc_filter="q"``; None otherwise)."""
     actor_grad_norm: float | None = None
 
     def to_dict(self, prefix: str = "train/") -> dict[str, float]:

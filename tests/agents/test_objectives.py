@@ -87,6 +87,28 @@ def test_hiril_actor_loss_eq32_bc_only_on_human_rows_hand_checked(q_normalize):
     assert out["q_pi_mean"] == pytest.approx(float(q.mean()), rel=1e-5)
 
 
+@pytest.mark.parametrize("algo", ["hiril", "iarl"])
+def test_q_filtered_bc_clones_only_the_human_actions_the_critic_rates_above_the_policys(algo):
+    """bc_filter="q" (Nair et al. 2018): a human row is cloned where Q-bar(s, a_H) > Q-bar(s, pi(s));
+    one the critic rates below trains the actor by -Q-bar like a policy row. A known critic (Q = minus
+    the squared distance to a* = [0.5, -0.5]) stands in for the learnt one."""
+    lam, star = 2.0, torch.tensor([0.5, -0.5])
+    agent = make_agent(algo, (OBS_DIM,), ACT_DIM, small_config(algo, bc_weight=lam, q_normalize=False, bc_filter="q"))
+    agent._q_for_actor = lambda obs, act: -((act - star) ** 2).sum(-1)  # noqa: SLF001 - the known critic
+    b = _tiny_batch(agent)
+    b = {k: torch.cat([v, v[2:]]) for k, v in b.items()}  # rows 2 and 3: human
+    b["a_h"][2], b["a_h"][3] = star, torch.tensor([-1.0, 1.0])  # a*: above pi(s); the far corner: below
+    with torch.no_grad():
+        pi = agent.actor(b["obs"])
+    q_pi = -((pi - star) ** 2).sum(-1)
+    assert bool((q_pi[3] > -((b["a_h"][3] - star) ** 2).sum()) & (q_pi[2] < 0))  # the premise
+    out = agent._actor_step(b)
+    assert out["bc_kept"] == 0.5
+    expected = -float(q_pi[[0, 1, 3]].mean()) + lam * float(((pi[2] - star) ** 2).sum())
+    assert out["actor_loss"] == pytest.approx(expected, rel=1e-5)
+    assert out["bc_loss"] == pytest.approx(float(((pi[2] - star) ** 2).sum()), rel=1e-5)
+
+
 def test_a_h_of_rl_rows_never_reaches_the_actor():
     def one_step(a_h_rl_rows):
         agent = make_agent("hiril", (OBS_DIM,), ACT_DIM, small_config("hiril"))
