@@ -42,12 +42,11 @@ ROADS: dict[str, Segments] = {
                      ("straight", 300.0, 0.0)],
     "road_bend": [("straight", 30.0, 0.0), ("arc", 90.0, 70.0), ("straight", 300.0, 0.0)],
 }
-SEGMENTS = ROADS["road"]
 TOTAL_LENGTH_M = 300.0
 POINT_SPACING_M = 2.0
 
 
-def centre_line(segments: Segments = SEGMENTS) -> list[tuple[float, float]]:
+def centre_line(segments: Segments) -> list[tuple[float, float]]:
     """Road centre-line points (x, y) in metres, spaced ~POINT_SPACING_M, length TOTAL_LENGTH_M."""
     x, y, heading, s = 0.0, 0.0, 0.0, 0.0
     pts = [(x, y)]
@@ -73,7 +72,7 @@ def centre_line(segments: Segments = SEGMENTS) -> list[tuple[float, float]]:
     return pts
 
 
-def write_sources(pts: list[tuple[float, float]], name: str = "road") -> None:
+def write_sources(pts: list[tuple[float, float]], name: str) -> None:
     NET_DIR.mkdir(exist_ok=True)
     (NET_DIR / f"{name}.nod.xml").write_text(
         '<?xml version="1.0" encoding="UTF-8"?>\n'

@@ -37,6 +37,12 @@ class Proposal:
     weight_version: int
     ahead: bool = False  # Delta comes from the look-ahead alone (GateDecision.ahead)
 
+    @classmethod
+    def of(cls, d: Any, i: int, weight_version: int) -> Proposal:
+        """Row ``i`` of a hiril.gate.decision.GateDecision ``d``, made with weights ``weight_version``."""
+        return cls(d.a_rl[i], float(d.du_rl[i]), bool(d.delta[i]), weight_version,
+                   ahead=d.ahead is not None and bool(d.ahead[i]))
+
 
 @dataclass
 class InFlight:

@@ -71,11 +71,9 @@ this share of the way from the ego's centre to where the bodies would part, i.e.
 ``ALONGSIDE_SHARE * (L_ego + L_other) / 2`` ahead of the ego's centre in an "ahead" block, behind
 in a "behind" one (the observation ranks by the sign of the centres' offset). The gap of 0 hides
 where in that range it is; the middle is the guess least likely to flip its block in a rollout.
-Placed at the ego's centre (a share near 0, as before 2026-12-24), the first few centimetres of
-relative motion moved it to the other block of its lane, a layout the policy never saw with that
-vehicle there, and the greedy policy in the rollout swerved into it: 82% of a trained policy's
-greedy steps on S0 raised a look-ahead alarm that never came true
-(docs/results/s0-lookahead)."""
+Near the ego's centre (a share near 0), the first few centimetres of relative motion move it to the
+other block of its lane, a layout the policy never saw with that vehicle there, and a greedy policy
+can swerve at it in the rollout: false look-ahead alarms (docs/results/s0-lookahead)."""
 
 
 @dataclass(frozen=True)

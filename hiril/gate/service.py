@@ -368,8 +368,7 @@ class GateService(LocalInference):
                               holding=np.array([b.takeovers.holding for b in todo]),  # the minimum hold
                               models=self._lookahead_models(todo))
         for i, b in enumerate(todo):
-            b.proposal = Proposal(d.a_rl[i], float(d.du_rl[i]), bool(d.delta[i]), self.weight_version,
-                                  ahead=d.ahead is not None and bool(d.ahead[i]))
+            b.proposal = Proposal.of(d, i, self.weight_version)
         self.decide_ms.append((time.perf_counter() - t0) * 1e3)
         self.decide_cpu_ms.append((time.thread_time() - c0) * 1e3)
         self.counts["batches"] += 1

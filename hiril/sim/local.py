@@ -189,8 +189,7 @@ class LocalPolicy:
         d = self.gate.propose(obs[None], explore=bool(self.spec.get("explore", True)), wants_control=wants,
                               holding=np.array([self.takeovers.holding]), models=[model])
         self.infer_ms.append((time.perf_counter() - t0) * 1e3)
-        return Proposal(d.a_rl[0], float(d.du_rl[0]), bool(d.delta[0]), self.weight_version,
-                        ahead=d.ahead is not None and bool(d.ahead[0]))
+        return Proposal.of(d, 0, self.weight_version)
 
     def settle(self, episode: int, step: int, obs: np.ndarray, a_rl: np.ndarray, du_rl: float, source: str,
                a_h: list[float] | None) -> Any:
