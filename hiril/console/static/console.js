@@ -331,10 +331,12 @@ async function login() {
   $("login-error").textContent = "";
   const r = await fetch("/login", { method: "POST", headers: { "Content-Type": "application/json" },
     body: JSON.stringify({ operator, password }) });
-  S.loginStatus = r.status;
   const d = await r.json().catch(() => ({ error: "HTTP " + r.status }));
   $("password").value = "";
-  if (!r.ok) { $("login-error").textContent = d.error; say("login refused: " + d.error); return; }
+  // loginStatus is set once the page has acted on the reply (the error shown, or the socket opening),
+  // so whoever waits on it reads the page as the person sees it.
+  if (!r.ok) { $("login-error").textContent = d.error; say("login refused: " + d.error); S.loginStatus = r.status; return; }
+  S.loginStatus = r.status;
   openSocket({ t: "hello" });
 }
 
