@@ -1,7 +1,7 @@
 """Embedded training throughput: env step + gate (act, DU) + one update per step, hiril vs td3,
 and the peer a new user would reach for: Stable-Baselines3's TD3 on the same env.
 
-    python bench/train.py [--steps 600] [--warmup 200] [--threads 2] [--scenario 0] [--no-sb3]
+    python bench/train.py [--steps 600] [--warmup 200] [--threads 2] [--scenario 0] [--no-sb3] [--compile]
 
 Our algorithms run the real Trainer loop on the same scenario and seed, one after the other in
 this process (each run's env is closed before the next, so every one drives libsumo), after
@@ -15,7 +15,9 @@ and each figure is the median over rounds.
 
 Ends with ONE JSON line: hiril_steps_per_s, td3_steps_per_s, cost_ratio (td3 / hiril
 throughput, i.e. HiRIL's cost per step relative to TD3's; the paper's Table A3: 1.07),
-sb3_td3_steps_per_s, hiril_vs_sb3_td3 and td3_vs_sb3_td3 (steps/s ratios to SB3's TD3).
+sb3_td3_steps_per_s, hiril_vs_sb3_td3 and td3_vs_sb3_td3 (steps/s ratios to SB3's TD3); with
+``--compile`` also hiril and td3 with a torch.compile'd update (``hiril.train --compile``):
+``*_compiled_steps_per_s``, ``*_compiled_vs_eager``, ``*_compiled_vs_sb3_td3``.
 Targets on the 2-core reference machine (issue 23): hiril >= 50 steps/s, cost_ratio <= 1.5,
 hiril_vs_sb3_td3 >= 1.0, td3_vs_sb3_td3 >= 1.3.
 """
@@ -35,9 +37,10 @@ from hiril.gate.intervention import InterventionConfig
 from hiril.train.loop import TrainConfig, Trainer
 
 
-def measure(algo: str, args, root: Path) -> dict[str, float]:
+def measure(algo: str, args, root: Path, compiled: bool = False) -> dict[str, float]:
     cfg = TrainConfig(algo=algo, scenario=args.scenario, seed=0, episodes=10_000, max_steps=args.warmup,
-                      learn=LearnConfig(learning_starts=args.warmup // 2), run_dir=root / algo, progress=False,
+                      learn=LearnConfig(learning_starts=args.warmup // 2, compile=compiled),
+                      run_dir=root / (algo + ("_compiled" if compiled else "")), progress=False,
                       threads=args.threads, checkpoint_every=10_000, eval_every=0,
                       intervention=InterventionConfig(tau_risk=args.tau_risk))
     tr = Trainer(cfg)
@@ -98,18 +101,23 @@ def main() -> int:
                     help="the takeover threshold's start (default: hiril.train's)")
     ap.add_argument("--rounds", type=int, default=1, help="repeat all in turn; medians are reported")
     ap.add_argument("--no-sb3", dest="sb3", action="store_false", help="leave SB3's TD3 out")
+    ap.add_argument("--compile", action="store_true",
+                    help="also hiril and td3 with a torch.compile'd update (--compile of hiril.train; the compile "
+                         "falls in the warm-up): hiril_compiled_*, td3_compiled_*")
     args = ap.parse_args()
     if args.sb3:
         try:
             import stable_baselines3  # noqa: F401
         except ImportError:
             ap.error("SB3's TD3 needs stable-baselines3 (pip install -e '.[dev]'), or pass --no-sb3")
-    names = ["hiril", "td3", *(["sb3_td3"] if args.sb3 else [])]
+    names = ["hiril", "td3", *(["hiril_compiled", "td3_compiled"] if args.compile else []),
+             *(["sb3_td3"] if args.sb3 else [])]
     runs: dict[str, list[dict[str, float]]] = {n: [] for n in names}
     with tempfile.TemporaryDirectory() as tmp:
         for r in range(max(1, args.rounds)):
             for name in (names if r % 2 == 0 else names[::-1]):  # drift of the machine's load hits all alike
-                res = measure_sb3(args) if name == "sb3_td3" else measure(name, args, Path(tmp) / f"r{r}")
+                res = measure_sb3(args) if name == "sb3_td3" else measure(
+                    name.removesuffix("_compiled"), args, Path(tmp) / f"r{r}", name.endswith("_compiled"))
                 runs[name].append(res)
                 print(f"round {r} {name:8s} {res['steps_per_s']:8.1f} steps/s  ({res['steps']} steps in "
                       f"{res['seconds']:.1f} s, human fraction {res['human_fraction']:.2f})", flush=True)
@@ -120,6 +128,12 @@ def main() -> int:
         out |= {"sb3_td3_steps_per_s": round(rate["sb3_td3"], 1),
                 "hiril_vs_sb3_td3": round(rate["hiril"] / rate["sb3_td3"], 3),
                 "td3_vs_sb3_td3": round(rate["td3"] / rate["sb3_td3"], 3)}
+    for n in ("hiril", "td3"):
+        if args.compile:
+            out[f"{n}_compiled_steps_per_s"] = round(rate[f"{n}_compiled"], 1)
+            out[f"{n}_compiled_vs_eager"] = round(rate[f"{n}_compiled"] / rate[n], 3)
+            if args.sb3:
+                out[f"{n}_compiled_vs_sb3_td3"] = round(rate[f"{n}_compiled"] / rate["sb3_td3"], 3)
     out |= {"threads": args.threads, "rounds": max(1, args.rounds)}
     print(json.dumps(out))
     return 0

@@ -29,6 +29,9 @@ part's own time, nested parts excluded), as CPU ms per update:
 grad norm, mean IS weight, actor loss) to ``--ab-out``; with ``--ab-ref FILE`` it compares
 them to a file written by another code path (e.g. an older commit) and reports the largest
 relative difference per column.
+``--compile`` also times torch.compile'd twins of both agents (``AgentConfig.compile``; their
+first two updates, which compile, are timed apart as ``*_compile_s``; no part timers inside a
+compiled graph), and with ``--ab-steps`` runs the A/B on compiled agents.
 ``--device cuda`` (cuda:N, mps) runs the agents there (AgentConfig.device, as hiril.learner
 --device does): the replay stays in NumPy and each batch is moved over, as in training. Every
 update ends by reading its td errors back to the CPU, so the wall figures (and updates/s) are
@@ -79,6 +82,10 @@ class BenchConfig:
     seed: int = 0
     device: str = AgentConfig.device
     """Torch device of the agents: cpu, cuda, cuda:N or mps (refused at once where this machine lacks it)."""
+    compile: bool = False
+    """Also time torch.compile'd twins of both agents (AgentConfig.compile) in the same alternating
+    blocks: ``*_compiled_update_*``, ``*_compile_speedup_cpu`` (eager CPU ms / compiled) and
+    ``*_compile_s`` (the first two updates, which compile the critic's and the actor's graphs)."""
     parts: bool = True
     """Also the part-by-part blocks (--no-parts: headline only, e.g. for a code version without the
     agent's phase methods, run with PYTHONPATH pointing at it)."""
@@ -111,10 +118,10 @@ def filled_replay(obs_dim: int, act_dim: int, n: int, seed: int) -> ReplayBuffer
     return rb
 
 
-def make_agents(cfg: BenchConfig) -> dict[str, BaseAgent]:
+def make_agents(cfg: BenchConfig, compiled: bool = False) -> dict[str, BaseAgent]:
     shape = (cfg.obs_dim,)
-    return {"hiril": HiRILAgent(shape, cfg.act_dim, HiRILConfig(seed=cfg.seed, device=cfg.device)),
-            "td3": TD3Agent(shape, cfg.act_dim, TD3Config(seed=cfg.seed, device=cfg.device))}
+    return {"hiril": HiRILAgent(shape, cfg.act_dim, HiRILConfig(seed=cfg.seed, device=cfg.device, compile=compiled)),
+            "td3": TD3Agent(shape, cfg.act_dim, TD3Config(seed=cfg.seed, device=cfg.device, compile=compiled))}
 
 
 class PartTimer:
@@ -179,7 +186,7 @@ def time_agents(cfg: BenchConfig, agents: dict[str, BaseAgent], replays: dict[st
             if blk > 0:
                 wall[name].append((time.perf_counter() - t0) * 1e3 / cfg.steps_per_block)
                 cpu[name].append((time.thread_time() - c0) * 1e3 / cfg.steps_per_block)
-            if blk > 0 and cfg.parts:
+            if blk > 0 and cfg.parts and not agent.config.compile:  # a timer inside a compiled graph would break it
                 undo = instrument(agent, parts[name])
                 t0, c0 = time.perf_counter(), time.thread_time()
                 try:
@@ -234,9 +241,10 @@ def flop_floor(cfg: BenchConfig, agents: dict[str, BaseAgent], replays: dict[str
 
 
 def ab_run(cfg: BenchConfig) -> dict[str, Any]:
-    """Per-step stats of ab_steps same-seed updates of each agent; compared with ab_ref if given."""
+    """Per-step stats of ab_steps same-seed updates of each agent (compiled ones with --compile);
+    compared with ab_ref if given."""
     rows: dict[str, list[list[float]]] = {}
-    for name, agent in make_agents(cfg).items():
+    for name, agent in make_agents(cfg, cfg.compile).items():
         rb = filled_replay(cfg.obs_dim, cfg.act_dim, 4000, cfg.seed)
         rows[name] = []
         for _ in range(cfg.ab_steps):
@@ -274,8 +282,17 @@ def main(cfg: BenchConfig) -> dict[str, Any]:
         load = os.getloadavg()[0]
         agents = make_agents(cfg)
         replays = {k: filled_replay(cfg.obs_dim, cfg.act_dim, ReplayConfig().capacity, cfg.seed) for k in agents}
+        compile_s: dict[str, float] = {}
+        if cfg.compile:  # compiled twins, timed in the same alternating blocks as the eager agents
+            for name, agent in make_agents(cfg, compiled=True).items():
+                replays[name + "_compiled"] = filled_replay(cfg.obs_dim, cfg.act_dim, ReplayConfig().capacity, cfg.seed)
+                t0 = time.perf_counter()
+                agent.update(replays[name + "_compiled"])
+                agent.update(replays[name + "_compiled"])  # the second compiles the actor's graph
+                compile_s[name] = time.perf_counter() - t0
+                agents[name + "_compiled"] = agent
         res = time_agents(cfg, agents, replays)
-        flops = flop_floor(cfg, agents, replays)
+        flops = flop_floor(cfg, {k: agents[k] for k in ("hiril", "td3")}, replays)
         print(f"load average (1 min) at start: {load:.2f} on {os.cpu_count()} CPUs, {cfg.threads} torch threads, "
               f"device {cfg.device}")
         for name, r in res.items():
@@ -292,7 +309,16 @@ def main(cfg: BenchConfig) -> dict[str, Any]:
                   "td3_updates_per_s": round(1e3 / t["wall_ms"], 1),
                   "load_avg_1min": round(load, 2), "threads": cfg.threads, "device": cfg.device,
                   "batch": HiRILConfig().batch_size, "matmul_gflops": round(flops["matmul_gflops"], 1)}
-        for name, r in res.items():  # the arithmetic's share of an update
+        for name, secs in compile_s.items():
+            e, c = res[name], res[name + "_compiled"]
+            result.update({f"{name}_compiled_update_ms": round(c["wall_ms"], 3),
+                           f"{name}_compiled_update_cpu_ms": round(c["cpu_ms"], 3),
+                           f"{name}_compile_speedup_cpu": round(e["cpu_ms"] / c["cpu_ms"], 3),
+                           f"{name}_compile_s": round(secs, 1)})
+            print(f"{name:6s} compiled: {c['cpu_ms']:.3f} ms CPU against eager {e['cpu_ms']:.3f} "
+                  f"({e['cpu_ms'] / c['cpu_ms']:.2f}x), compiled in {secs:.1f} s")
+        for name in ("hiril", "td3"):  # the arithmetic's share of an update
+            r = res[name]
             floor_ms = flops[name] / (flops["matmul_gflops"] * 1e9) * 1e3
             result[f"{name}_mflop_per_update"] = round(flops[name] / 1e6, 2)
             result[f"{name}_achieved_gflops"] = round(flops[name] / (r["cpu_ms"] * 1e-3) / 1e9, 1)

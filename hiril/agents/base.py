@@ -107,6 +107,13 @@ class AgentConfig:
     :meth:`BaseAgent.state_dict` / :meth:`BaseAgent.policy_state` hold CPU tensors, so a checkpoint or
     a weights blob of a GPU learner loads on a CPU machine. Acting on another device than cpu takes
     the torch path (the NumPy mirror, ``fast_inference``, is CPU only)."""
+    compile: bool = False
+    """``torch.compile`` the update's arithmetic: the critic's objective (target action, target and
+    online critic, loss, Eq. 13-15 / 29) and the actor's (Eq. 32), forward and backward, each one
+    graph; the random draws, the optimizer steps, the replay and the priorities stay eager. Same
+    mathematics on the same draws (results agree within float tolerance, not bitwise); costs a
+    compile of some tens of seconds at the first update, and a C++ compiler (docs/benchmarks.md
+    has the measured gain). False = eager PyTorch."""
     fast_inference: bool = True
     """Act (and score DU) on batches of up to hiril.nets.fast.MAX_ROWS flat observations with the
     NumPy mirror of the nets (hiril.nets.fast: same formulas, about half the time per gate step);
@@ -139,13 +146,14 @@ class AgentConfig:
 
 @dataclass
 class CriticStep:
-    """What a subclass' critic step hands back to ``BaseAgent.update``."""
+    """What a subclass' critic step hands back to ``BaseAgent.update``: tensors only, so that the
+    step can run inside a compiled graph (``AgentConfig.compile``); the update reads the floats."""
 
     loss: Tensor  # scalar, with grad
     td_error: Tensor  # [B] detached, for Eq. (27)
-    q_mean: float
-    target_mean: float
-    kl: float | None = None
+    q_mean: Tensor  # scalar, detached
+    target_mean: Tensor  # scalar, detached
+    kl: Tensor | None = None  # scalar, detached
 
 
 @torch.no_grad()
@@ -243,18 +251,34 @@ class BaseAgent:
             ("critic_target", self.critic_target))}
         self.env_steps = 0  # exploratory actions taken (drives the Eq. (21) schedule)
         self.n_updates = 0  # critic updates done
+        # The update's arithmetic on pre-drawn noise (pure functions of tensors), compiled on request.
+        self._critic_fn = self._critic_objective
+        self._actor_fn = self._actor_objective
+        if config.compile:
+            self._critic_fn = torch.compile(self._critic_objective, fullgraph=True, dynamic=False)
+            self._actor_fn = torch.compile(self._actor_objective, fullgraph=True, dynamic=False)
 
     # ------------------------------------------------------------ subclass hooks
     def _build_critic(self, generator: torch.Generator) -> nn.Module:
         raise NotImplementedError
 
-    def _critic_step(self, b: dict[str, Tensor], next_act: Tensor) -> CriticStep:
-        """Critic loss on the torch batch ``b`` (keys = ReplayBatch fields) with target action a'."""
+    def _critic_step(self, b: dict[str, Tensor], next_act: Tensor, noise: Any = None) -> CriticStep:
+        """Critic loss on the torch batch ``b`` (keys = ReplayBatch fields) with target action a', on
+        the draws ``noise`` of :meth:`_critic_noise` (None: drawn from gen_learn here)."""
         raise NotImplementedError
 
-    def _q_for_actor(self, obs: Tensor, act: Tensor) -> Tensor:
-        """The Q used by the actor loss, [B], differentiable w.r.t. act."""
+    def _critic_noise(self, batch: int) -> Any:
+        """The critic step's random draws for a batch of ``batch`` rows, from gen_learn (None: it takes none)."""
+        return None
+
+    def _q_for_actor(self, obs: Tensor, act: Tensor, noise: Any = None) -> Tensor:
+        """The Q used by the actor loss, [B], differentiable w.r.t. act, on the draws ``noise`` of
+        :meth:`_actor_noise` (None: drawn from gen_learn here)."""
         raise NotImplementedError
+
+    def _actor_noise(self, batch: int) -> Any:
+        """The draws of one :meth:`_q_for_actor` call on ``batch`` rows, from gen_learn (None: none)."""
+        return None
 
     def _bc_mask(self, delta: Tensor) -> Tensor:
         """D2 membership used by the actor loss (Eq. 32); all False = no BC, -Q on every row."""
@@ -352,11 +376,26 @@ class BaseAgent:
         return batch, self._batch_tensors(batch)
 
     @torch.no_grad()
-    def _target_action(self, b: dict[str, Tensor]) -> Tensor:
-        """a' = pi'(s') with TD3 target policy smoothing."""
+    def _target_action(self, b: dict[str, Tensor], noise: Tensor | None = None) -> Tensor:
+        """a' = pi'(s') with TD3 target policy smoothing (``noise`` [B, A] ~ N(0, I), else drawn here)."""
         c = self.config
         return smoothed_target_action(self.actor_target(b["next_obs"]), c.target_noise, c.target_noise_clip,
-                                      self.gen_learn)
+                                      self.gen_learn, noise)
+
+    def _update_noise(self, b: dict[str, Tensor]) -> dict[str, Any]:
+        """Every draw of the critic's half of an update, from gen_learn, in the order the eager code has
+        always taken them: the target smoothing noise, then the critic's own."""
+        c, n = self.config, b["obs"].shape[0]
+        smooth = None
+        if c.target_noise > 0:
+            p = self._params["actor_target"][0][0]
+            smooth = torch.randn((n, self.act_dim), generator=self.gen_learn, device=p.device, dtype=p.dtype)
+        return {"smooth": smooth, "critic": self._critic_noise(n)}
+
+    def _critic_objective(self, b: dict[str, Tensor], noise: dict[str, Any]) -> CriticStep:
+        """The critic's half of an update on drawn noise, a pure function of tensors (what
+        ``AgentConfig.compile`` compiles): a' (TD3 smoothing), the target, the loss."""
+        return self._critic_step(b, self._target_action(b, noise["smooth"]), noise["critic"])
 
     def _write_priorities(self, replay: ReplayBuffer, batch: ReplayBatch, td_error: Tensor) -> tuple[np.ndarray,
                                                                                                      np.ndarray]:
@@ -377,8 +416,10 @@ class BaseAgent:
         c = self.config
         bs = c.batch_size if batch_size is None else batch_size
         batch, b = self._sample(replay, bs)
-        next_act = self._target_action(b)
-        step = self._critic_step(b, next_act)
+        if self.n_updates == 0 and c.compile:
+            log.info("%s: compiling the update (torch.compile, AgentConfig.compile): some tens of seconds, once",
+                     self.name)
+        step = self._critic_fn(b, self._update_noise(b))
         critic_norm = _grad_step(self.critic_opt, step.loss, self._params["critic"][0], c.max_grad_norm)
         td, k = self._write_priorities(replay, batch, step.td_error)
         self.n_updates += 1
@@ -390,40 +431,49 @@ class BaseAgent:
             n_updates=self.n_updates,
             critic_loss=float(step.loss.detach()),
             td_abs_mean=float(np.abs(td).mean()),
-            q_mean=step.q_mean,
-            target_mean=step.target_mean,
+            q_mean=float(step.q_mean),
+            target_mean=float(step.target_mean),
             critic_grad_norm=critic_norm,
             is_weight_mean=float(batch.weights.mean()),
             priority_mean=float(k.mean()),
             human_fraction=float(batch.delta.mean()),
             du_rl_mean=float(batch.du_rl.mean()),
-            kl=step.kl,
+            kl=None if step.kl is None else float(step.kl),
             **actor,
         )
 
+    def _actor_objective(self, b: dict[str, Tensor], noise: Any, cloned: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """Eq. (32) on drawn noise, BC on the rows ``cloned`` [B] bool, a pure function of tensors (what
+        ``AgentConfig.compile`` compiles): (loss, Q(s, pi(s)) [B] detached, pi(s) [B, A] detached)."""
+        pi = self.actor(b["obs"])  # [B, A]
+        q_pi = self._q_for_actor(b["obs"], pi, noise)  # [B]
+        loss = hiril_actor_loss(q_pi, pi, b["a_h"], cloned, self.bc_weight, self.q_normalize)
+        return loss, q_pi.detach(), pi.detach()
+
     def _actor_step(self, b: dict[str, Tensor]) -> dict[str, float | None]:
         """Eq. (32) via hiril.nets.losses.hiril_actor_loss; the critic is not stepped here."""
-        pi = self.actor(b["obs"])  # [B, A]
+        noise = self._actor_noise(b["obs"].shape[0])  # drawn before the Q-filter's, as it always was
+        human = self._bc_mask(b["delta"])  # [B] bool
+        cloned, kept = human, None
+        if self.bc_weight > 0 and getattr(self.config, "bc_filter", "none") == "q" and bool(human.any()):
+            with torch.no_grad():
+                pi = self.actor(b["obs"])  # what the objective's pi(s) will be (the actor is deterministic)
+            cloned = self._q_filter(b["obs"], pi, b["a_h"], human)
+            kept = float(cloned.sum()) / float(human.sum())
         critic_params = self._params["critic"][0]
         for p in critic_params:  # critic.requires_grad_(False) without the module walk
             p.requires_grad_(False)
         try:
-            q_pi = self._q_for_actor(b["obs"], pi)  # [B]
+            loss, q_pi, pi = self._actor_fn(b, noise, cloned)
         finally:
             for p in critic_params:
                 p.requires_grad_(True)
-        human = self._bc_mask(b["delta"])  # [B] bool
-        cloned, kept = human, None
-        if self.bc_weight > 0 and getattr(self.config, "bc_filter", "none") == "q" and bool(human.any()):
-            cloned = self._q_filter(b["obs"], pi.detach(), b["a_h"], human)
-            kept = float(cloned.sum()) / float(human.sum())
-        loss = hiril_actor_loss(q_pi, pi, b["a_h"], cloned, self.bc_weight, self.q_normalize)
         norm = _grad_step(self.actor_opt, loss, self._params["actor"][0], self.config.max_grad_norm)
         bc = None
         if self.bc_weight > 0 and bool(cloned.any()):
             with torch.no_grad():
                 bc = float(((pi - b["a_h"]) ** 2).sum(-1)[cloned].mean())
-        return {"actor_loss": float(loss.detach()), "q_pi_mean": float(q_pi.detach().mean()), "bc_loss": bc,
+        return {"actor_loss": float(loss.detach()), "q_pi_mean": float(q_pi.mean()), "bc_loss": bc,
                 "bc_kept": kept, "actor_grad_norm": norm}
 
     @torch.no_grad()

@@ -19,7 +19,7 @@ from torch import Tensor, nn
 from hiril.agents.base import AgentConfig, BaseAgent, CriticStep
 from hiril.agents.objectives import pool_batch
 from hiril.nets.critic import BIQNConfig, BIQNCritic
-from hiril.nets.losses import biqn_critic_terms
+from hiril.nets.losses import BIQNNoise, biqn_critic_terms, draw_biqn_noise
 
 __all__ = ["DistributionalConfig", "DistributionalAgent"]
 
@@ -59,17 +59,25 @@ class DistributionalAgent(BaseAgent):
     def _pool_critic(self, per_sample: Tensor, delta: Tensor, weights: Tensor) -> Tensor:
         return pool_batch(per_sample, delta, weights)
 
-    def _critic_step(self, b: dict[str, Tensor], next_act: Tensor) -> CriticStep:
+    def _critic_noise(self, batch: int) -> BIQNNoise:
+        cfg = self.config.biqn
+        return draw_biqn_noise(self.critic, self.critic_target, batch, cfg.k_theta, cfg.k_tau, self.gen_learn)
+
+    def _critic_step(self, b: dict[str, Tensor], next_act: Tensor, noise: BIQNNoise | None = None) -> CriticStep:
         cfg = self.config.biqn
         t = biqn_critic_terms(self.critic, self.critic_target, b["obs"], b["action"], b["reward"], b["next_obs"],
                               next_act, b["terminated"], self.config.gamma, cfg.k_theta, cfg.k_tau, cfg.kappa,
-                              self.config.target_drop, self.gen_learn)  # Eq. (13) target, Eq. (15) per row
+                              self.config.target_drop, self.gen_learn, noise)  # Eq. (13) target, Eq. (15) per row
         loss = self._pool_critic(t.per_sample, b["delta"], b["weights"])  # Eq. (29)
         if cfg.kl_weight > 0:
             loss = loss + cfg.kl_weight * t.kl
-        return CriticStep(loss=loss, td_error=t.td_error, q_mean=float(t.q_bar.mean()),
-                          target_mean=float(t.target_mean.mean()), kl=float(t.kl.detach()))
+        return CriticStep(loss=loss, td_error=t.td_error, q_mean=t.q_bar.mean(), target_mean=t.target_mean.mean(),
+                          kl=t.kl.detach())
 
-    def _q_for_actor(self, obs: Tensor, act: Tensor) -> Tensor:
+    def _actor_noise(self, batch: int) -> tuple[Tensor, list[Tensor]]:
         cfg = self.config.biqn
-        return self.critic.q_bar(obs, act, cfg.k_tau, cfg.k_theta, self.gen_learn)  # Eq. (14), [B]
+        return self.critic.sample_taus(batch, cfg.k_tau, self.gen_learn), self.critic.draw(cfg.k_theta, self.gen_learn)
+
+    def _q_for_actor(self, obs: Tensor, act: Tensor, noise: tuple[Tensor, list[Tensor]] | None = None) -> Tensor:
+        cfg = self.config.biqn
+        return self.critic.q_bar(obs, act, cfg.k_tau, cfg.k_theta, self.gen_learn, noise)  # Eq. (14), [B]

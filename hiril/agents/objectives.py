@@ -39,13 +39,16 @@ def twin_q_target(q1_next: Tensor, q2_next: Tensor, reward: Tensor, terminated: 
 
 
 def smoothed_target_action(
-    target_action: Tensor, noise_std: float, noise_clip: float, generator: torch.Generator | None
+    target_action: Tensor, noise_std: float, noise_clip: float, generator: torch.Generator | None,
+    noise: Tensor | None = None,
 ) -> Tensor:
-    """TD3 target policy smoothing: clip(pi'(s') + clip(N(0, std^2), -c, c), -1, 1), [B, A]."""
+    """TD3 target policy smoothing: clip(pi'(s') + clip(N(0, std^2), -c, c), -1, 1), [B, A].
+    ``noise`` [B, A] ~ N(0, I) drawn beforehand, else drawn here from ``generator``."""
     if noise_std <= 0:
         return target_action
-    noise = torch.randn(target_action.shape, generator=generator, device=target_action.device,
-                        dtype=target_action.dtype)
+    if noise is None:
+        noise = torch.randn(target_action.shape, generator=generator, device=target_action.device,
+                            dtype=target_action.dtype)
     noise = (noise * noise_std).clamp(-noise_clip, noise_clip)
     return (target_action + noise).clamp(-1.0, 1.0)
 

@@ -65,9 +65,10 @@ class AgentOptions:
     expl_decay_steps: int = AgentConfig.expl_decay_steps
     """All: env steps over which the Eq. (21) exploration std decays from 1 to 0.05 (Table A1 ends)."""
 
-    def agent_config(self, algo: str, seed: int, device: str = AgentConfig.device) -> AgentConfig:
-        """The config of agent ``algo`` with these options, ``seed`` and torch ``device`` (the learning
-        side's ``LearnConfig.device``; acting processes keep the cpu default); ValueError for an
+    def agent_config(self, algo: str, seed: int, device: str = AgentConfig.device,
+                     compile: bool = AgentConfig.compile) -> AgentConfig:
+        """The config of agent ``algo`` with these options, ``seed``, torch ``device`` and ``compile``
+        (the learning side's ``LearnConfig``; acting processes keep the defaults); ValueError for an
         option set away from its default that ``algo`` does not have."""
         if algo not in CONFIGS:
             raise ValueError(f"algo must be one of {sorted(CONFIGS)}, got {algo!r}")
@@ -84,7 +85,7 @@ class AgentOptions:
         biqn = {k: given[k] for k in _BIQN if k in given}
         if biqn:
             kw["biqn"] = dataclasses.replace(cls().biqn, **biqn)  # type: ignore[attr-defined]
-        return cls(**kw, seed=seed, device=device)
+        return cls(**kw, seed=seed, device=device, compile=compile)
 
 
 def applies_to(option: str) -> tuple[str, ...]:
@@ -110,6 +111,10 @@ class LearnConfig:
     to the gates are CPU tensors. A device this machine lacks is refused at start-up, before
     anything is trained (hiril.agents.base.require_device). In hiril.train the agent also acts on
     it (the torch path: no NumPy mirror off the CPU)."""
+    compile: bool = AgentConfig.compile
+    """torch.compile the update's critic and actor objectives (hiril.agents.base.AgentConfig.compile:
+    the same draws and mathematics, a compile of some tens of seconds at the first update, a C++
+    compiler needed; the measured gain is in docs/benchmarks.md)."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.learning_starts, int) or self.learning_starts < 0:

@@ -38,19 +38,18 @@ class TD3Agent(BaseAgent):
     def _build_critic(self, generator: torch.Generator) -> nn.Module:
         return TwinQ(self.obs_shape, self.act_dim, self.config.hidden, self.config.conv_channels, generator)
 
-    def _critic_step(self, b: dict[str, Tensor], next_act: Tensor) -> CriticStep:
+    def _critic_step(self, b: dict[str, Tensor], next_act: Tensor, noise: None = None) -> CriticStep:
         with torch.no_grad():
             q1_next, q2_next = self.critic_target(b["next_obs"], next_act)  # [B], [B]
             y = twin_q_target(q1_next, q2_next, b["reward"], b["terminated"], self.config.gamma)  # [B]
         q1, q2 = self.critic(b["obs"], b["action"])  # [B], [B]; the executed action (a_RL or a_H)
         per_sample = (q1 - y) ** 2 + (q2 - y) ** 2  # [B]
         loss = self._pool_critic(per_sample, b["delta"], b["weights"])
-        return CriticStep(loss=loss, td_error=(y - q1).detach(), q_mean=float(q1.detach().mean()),
-                          target_mean=float(y.mean()))
+        return CriticStep(loss=loss, td_error=(y - q1).detach(), q_mean=q1.detach().mean(), target_mean=y.mean())
 
     def _pool_critic(self, per_sample: Tensor, delta: Tensor, weights: Tensor) -> Tensor:
         """IS-weighted mean over the batch."""
         return (weights * per_sample).mean()
 
-    def _q_for_actor(self, obs: Tensor, act: Tensor) -> Tensor:
-        return self.critic.q1(obs, act)  # [B]
+    def _q_for_actor(self, obs: Tensor, act: Tensor, noise: None = None) -> Tensor:
+        return self.critic.q1(obs, act)  # [B]; a deterministic critic: no draws

@@ -148,7 +148,7 @@ class LearnerConfig(ServiceConfig):
 
     def agent_config(self) -> AgentConfig:
         """The learning agent's config: --algo, --seed, the agent options and --device."""
-        return self.agent.agent_config(self.algo, self.seed, self.learn.device)
+        return self.agent.agent_config(self.algo, self.seed, self.learn.device, self.learn.compile)
 
     def run_config(self) -> dict[str, Any]:
         """config.json of a run this learner starts: hiril.train's fields (so hiril.evaluate and

@@ -56,7 +56,8 @@ def bayes_linear(x: Tensor, weight: Tensor, bias: Tensor, x_has_samples: bool) -
 class BayesLinear(nn.Module):
     """Linear layer with a Gaussian posterior over weight and bias.
 
-    forward(x, n_samples, generator, x_has_samples) -> [n_samples, ..., out].
+    forward(x, n_samples, generator, x_has_samples, eps) -> [n_samples, ..., out] (``eps``: the
+    noise of :meth:`draw`, else drawn from ``generator``).
     """
 
     def __init__(
@@ -97,15 +98,25 @@ class BayesLinear(nn.Module):
         """Posterior std of (weight [out, in], bias [out])."""
         return F.softplus(self.weight_rho), F.softplus(self.bias_rho)
 
-    def sample(self, n_samples: int, generator: torch.Generator | None = None) -> tuple[Tensor, Tensor]:
-        """n_samples weight draws theta_m = mu + sigma * eps_m (Eq. 11): ([M, out, in], [M, out])."""
+    def draw(self, n_samples: int, generator: torch.Generator | None = None) -> Tensor:
+        """The standard-normal noise of n_samples weight draws, eps [M, out, in + 1] (weight and bias
+        noise in one randn call): what :meth:`sample` takes from ``generator``. Drawn apart from the
+        arithmetic so that a compiled update (``AgentConfig.compile``) gets it as an input."""
+        mu = self.weight_mu
+        return torch.randn(n_samples, self.out_features, self.in_features + 1,
+                           generator=generator, device=mu.device, dtype=mu.dtype)
+
+    def sample(self, n_samples: int, generator: torch.Generator | None = None,
+               eps: Tensor | None = None) -> tuple[Tensor, Tensor]:
+        """n_samples weight draws theta_m = mu + sigma * eps_m (Eq. 11): ([M, out, in], [M, out]);
+        ``eps`` [M, out, in + 1] from :meth:`draw`, or drawn here from ``generator``."""
         w_sigma, b_sigma = self.sigmas()
         mu = self.weight_mu
-        # One randn call for weight and bias noise together.
-        eps = torch.randn(
-            n_samples, self.out_features, self.in_features + 1,
-            generator=generator, device=mu.device, dtype=mu.dtype,
-        )  # [M, out, in + 1]
+        if eps is None:
+            eps = self.draw(n_samples, generator)  # [M, out, in + 1]
+        elif eps.shape != (n_samples, self.out_features, self.in_features + 1):
+            raise ValueError(f"eps must be [{n_samples}, {self.out_features}, {self.in_features + 1}], "
+                             f"got {tuple(eps.shape)}")
         weight = torch.addcmul(mu, w_sigma, eps[..., :-1])  # [M, out, in]
         bias = torch.addcmul(self.bias_mu, b_sigma, eps[..., -1])  # [M, out]
         return weight, bias
@@ -116,10 +127,11 @@ class BayesLinear(nn.Module):
         n_samples: int,
         generator: torch.Generator | None = None,
         x_has_samples: bool = False,
+        eps: Tensor | None = None,
     ) -> Tensor:
         if n_samples < 1:
             raise ValueError(f"n_samples must be >= 1, got {n_samples}")
-        weight, bias = self.sample(n_samples, generator)
+        weight, bias = self.sample(n_samples, generator, eps)
         return bayes_linear(x, weight, bias, x_has_samples)
 
     def kl(self) -> Tensor:

@@ -151,10 +151,12 @@ class BIQNCritic(nn.Module):
         taus: Tensor,
         n_theta: int,
         generator: torch.Generator | None = None,
+        eps: list[Tensor] | None = None,
     ) -> Tensor:
         """obs [B, *obs_shape], act [B, A], taus [B, N] in [0, 1) -> Z [B, n_theta, N].
 
-        One independent weight sample theta_m per m, shared across the batch and taus.
+        One independent weight sample theta_m per m, shared across the batch and taus; its noise
+        is ``eps`` (from :meth:`draw`) or drawn from ``generator``.
         taus may be a stride-0 expanded view (same taus for every state); it is then embedded once.
         """
         b = obs.shape[0]
@@ -172,12 +174,14 @@ class BIQNCritic(nn.Module):
         h = torch.cat([self.encoder(obs), act], dim=-1)  # [B, D + A]
         has_m = False  # becomes True once a Bayesian layer adds the leading sample axis
         last = len(self.fc) - 1
+        j = 0  # Bayesian layers met so far (the index into eps)
         for i, layer in enumerate(self.fc):
             if i == self.merge_index:
                 h = h.unsqueeze(-2) * phi  # ([M,] B, 1, d) * (1 or B, N, d) -> ([M,] B, N, d)
             if isinstance(layer, BayesLinear):
-                h = layer(h, n_theta, generator, x_has_samples=has_m)  # [M, B, (N,) d_out]
+                h = layer(h, n_theta, generator, has_m, None if eps is None else eps[j])  # [M, B, (N,) d_out]
                 has_m = True
+                j += 1
             else:
                 h = layer(h)
             if i < last:
@@ -187,6 +191,11 @@ class BIQNCritic(nn.Module):
             return z.unsqueeze(1).expand(b, n_theta, z.shape[-1])
         return z.transpose(0, 1)  # [B, M, N]
 
+    def draw(self, n_theta: int, generator: torch.Generator | None = None) -> list[Tensor]:
+        """The weight noise of one forward pass with n_theta samples: BayesLinear.draw of each
+        Bayesian layer, input side first, which is the order forward draws them in."""
+        return [layer.draw(n_theta, generator) for layer in self.bayes_layers()]
+
     def q_bar(
         self,
         obs: Tensor,
@@ -194,12 +203,17 @@ class BIQNCritic(nn.Module):
         k_tau: int | None = None,
         k_theta: int | None = None,
         generator: torch.Generator | None = None,
+        noise: tuple[Tensor, list[Tensor]] | None = None,
     ) -> Tensor:
-        """Q-bar(s, a), Eq. (14): mean of Z over K_theta weight and K_tau quantile samples -> [B]."""
+        """Q-bar(s, a), Eq. (14): mean of Z over K_theta weight and K_tau quantile samples -> [B].
+        ``noise`` = (taus [B, K_tau], eps) drawn beforehand (sample_taus, then draw), else drawn here."""
         k_tau = self.config.k_tau if k_tau is None else k_tau
         k_theta = self.config.k_theta if k_theta is None else k_theta
-        taus = self.sample_taus(obs.shape[0], k_tau, generator)
-        return self(obs, act, taus, k_theta, generator).mean(dim=(1, 2))  # [B]
+        if noise is None:
+            taus = self.sample_taus(obs.shape[0], k_tau, generator)
+            return self(obs, act, taus, k_theta, generator).mean(dim=(1, 2))  # [B]
+        taus, eps = noise
+        return self(obs, act, taus, k_theta, eps=eps).mean(dim=(1, 2))  # [B]
 
     def kl(self) -> Tensor:
         """KL(q || p) summed over the Bayesian parameters (scalar; 0 if there are none)."""

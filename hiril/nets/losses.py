@@ -19,9 +19,11 @@ from torch import Tensor
 
 __all__ = [
     "BIQNLoss",
+    "BIQNNoise",
     "biqn_critic_loss",
     "biqn_critic_terms",
     "biqn_td_target",
+    "draw_biqn_noise",
     "hiril_actor_loss",
     "huber",
     "quantile_huber_loss",
@@ -121,6 +123,31 @@ class BIQNLoss(NamedTuple):
     """Scalar KL(q || p) (detached)."""
 
 
+class BIQNNoise(NamedTuple):
+    """The random draws of one BIQN critic loss (:func:`draw_biqn_noise`), as inputs: a compiled
+    update (``AgentConfig.compile``) cannot take a torch.Generator into its graph."""
+
+    taus_next: Tensor
+    """[B, N'] taus of the target critic (a stride-0 view with shared taus)."""
+    eps_next: list[Tensor]
+    """The target critic's weight noise (BIQNCritic.draw)."""
+    taus: Tensor
+    """[B, N] taus of the online critic."""
+    eps: list[Tensor]
+    """The online critic's weight noise."""
+
+
+def draw_biqn_noise(critic: torch.nn.Module, target_critic: torch.nn.Module, batch: int, n_theta: int, n_tau: int,
+                    generator: torch.Generator | None) -> BIQNNoise:
+    """The draws of :func:`biqn_critic_terms` from ``generator``, in the order it has always taken
+    them (target taus, target weights, online taus, online weights), so a run's numbers do not
+    depend on whether they were drawn here or inside the critics."""
+    taus_next = target_critic.sample_taus(batch, n_tau, generator)
+    eps_next = target_critic.draw(n_theta, generator)
+    taus = critic.sample_taus(batch, n_tau, generator)
+    return BIQNNoise(taus_next, eps_next, taus, critic.draw(n_theta, generator))
+
+
 @torch.no_grad()
 def biqn_td_target(
     target_critic: torch.nn.Module,
@@ -132,14 +159,18 @@ def biqn_td_target(
     n_theta: int,
     n_tau: int,
     generator: torch.Generator | None = None,
+    noise: tuple[Tensor, list[Tensor]] | None = None,
 ) -> Tensor:
     """r + gamma * (1 - done) * Z_{theta_m^-, tau'_j}(s', a') -> [B, M, N'] (Eq. 13 target).
 
     reward, done [B] (done = terminated, not truncated); next_act [B, A] from the caller
-    (target actor, with TD3 smoothing noise if wanted).
+    (target actor, with TD3 smoothing noise if wanted); ``noise`` = (taus [B, N'], weight noise)
+    drawn beforehand, else drawn here from ``generator``.
     """
-    taus_next = target_critic.sample_taus(next_obs.shape[0], n_tau, generator)  # [B, N']
-    z_next = target_critic(next_obs, next_act, taus_next, n_theta, generator)  # [B, M, N']
+    if noise is None:
+        noise = (target_critic.sample_taus(next_obs.shape[0], n_tau, generator), target_critic.draw(n_theta, generator))
+    taus_next, eps_next = noise  # [B, N']
+    z_next = target_critic(next_obs, next_act, taus_next, n_theta, eps=eps_next)  # [B, M, N']
     not_done = (1.0 - done.to(z_next.dtype))[:, None, None]
     return reward.to(z_next.dtype)[:, None, None] + gamma * not_done * z_next
 
@@ -174,19 +205,23 @@ def biqn_critic_terms(
     kappa: float,
     target_drop: int = 0,
     generator: torch.Generator | None = None,
+    noise: BIQNNoise | None = None,
 ) -> BIQNTerms:
     """The BIQN critic's Eq. (13) target and Eq. (15) loss per transition: what training runs
     (DistributionalAgent._critic_step pools it over D1 and D2, Eq. 29).
 
     act is the action actually executed (a_RL for D1, a_H for D2, Eq. 30-31). ``target_drop`` > 0
     keeps the N' - target_drop lowest target samples per weight sample (TQC truncation; 0 = Eq. 13
-    as printed)."""
+    as printed). ``noise``: the draws of :func:`draw_biqn_noise`, else drawn here from ``generator``."""
+    if noise is None:
+        noise = draw_biqn_noise(critic, target_critic, obs.shape[0], n_theta, n_tau, generator)
     # Eq. (13) target, treated as a constant.                 batch x M x N'
-    target = biqn_td_target(target_critic, reward, next_obs, next_act, done, gamma, n_theta, n_tau, generator)
+    target = biqn_td_target(target_critic, reward, next_obs, next_act, done, gamma, n_theta, n_tau,
+                            noise=(noise.taus_next, noise.eps_next))
     if target_drop > 0:
         target = target.sort(dim=-1).values[..., : n_tau - target_drop]  # batch x M x (N' - d)
-    taus = critic.sample_taus(obs.shape[0], n_tau, generator)  # batch x N
-    z = critic(obs, act, taus, n_theta, generator)  # batch x M x N
+    taus = noise.taus  # batch x N
+    z = critic(obs, act, taus, n_theta, eps=noise.eps)  # batch x M x N
     _, per_sample = quantile_huber_loss(z, target, taus, kappa, None)  # [B], with grad
     q_bar = z.detach().mean(dim=(1, 2))  # [B]
     target_mean = target.mean(dim=(1, 2))  # [B]

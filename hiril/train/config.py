@@ -126,7 +126,7 @@ class TrainConfig:
 
     def agent_config(self) -> AgentConfig:
         """The agent's config: this run's algorithm, seed, agent options and --device."""
-        return self.agent.agent_config(self.algo, self.seed, self.learn.device)
+        return self.agent.agent_config(self.algo, self.seed, self.learn.device, self.learn.compile)
 
 
 def check_demos(demos: str | None, algo: str) -> None:

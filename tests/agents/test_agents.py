@@ -192,9 +192,9 @@ def test_terminated_rows_do_not_bootstrap_truncated_rows_do():
         b["reward"] = torch.full((8,), 3.0)
         b["terminated"] = torch.ones(8, dtype=torch.bool)
         b["truncated"] = torch.zeros(8, dtype=torch.bool)
-        assert agent._critic_step(b, torch.zeros(8, ACT_DIM)).target_mean == pytest.approx(3.0)
+        assert float(agent._critic_step(b, torch.zeros(8, ACT_DIM)).target_mean) == pytest.approx(3.0)
         b["terminated"], b["truncated"] = b["truncated"], b["terminated"]  # now all truncated
-        assert agent._critic_step(b, torch.zeros(8, ACT_DIM)).target_mean != pytest.approx(3.0)
+        assert float(agent._critic_step(b, torch.zeros(8, ACT_DIM)).target_mean) != pytest.approx(3.0)
 
 
 def test_config_validation_says_what_to_fix():

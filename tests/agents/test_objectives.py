@@ -94,7 +94,7 @@ def test_q_filtered_bc_clones_only_the_human_actions_the_critic_rates_above_the_
     the squared distance to a* = [0.5, -0.5]) stands in for the learnt one."""
     lam, star = 2.0, torch.tensor([0.5, -0.5])
     agent = make_agent(algo, (OBS_DIM,), ACT_DIM, small_config(algo, bc_weight=lam, q_normalize=False, bc_filter="q"))
-    agent._q_for_actor = lambda obs, act: -((act - star) ** 2).sum(-1)  # noqa: SLF001 - the known critic
+    agent._q_for_actor = lambda obs, act, noise=None: -((act - star) ** 2).sum(-1)  # noqa: SLF001 - the known critic
     b = _tiny_batch(agent)
     b = {k: torch.cat([v, v[2:]]) for k, v in b.items()}  # rows 2 and 3: human
     b["a_h"][2], b["a_h"][3] = star, torch.tensor([-1.0, 1.0])  # a*: above pi(s); the far corner: below

@@ -74,6 +74,25 @@ def test_q_bar_is_the_mean_of_z_over_theta_and_tau_samples():
     assert torch.allclose(q, z.mean(dim=(1, 2)), atol=1e-6)
 
 
+@pytest.mark.parametrize("bayesian_layers", [1, 2])
+def test_noise_drawn_beforehand_gives_the_same_z_as_noise_drawn_inside(bayesian_layers):
+    # A compiled update (AgentConfig.compile) draws taus and weight noise before the arithmetic;
+    # the same generator calls in the same order must give the same Z, bit for bit.
+    critic = _critic(bayesian_layers=bayesian_layers)
+    obs, act = torch.randn(4, 6), torch.rand(4, 2)
+    g = torch.Generator().manual_seed(11)
+    inside = critic(obs, act, critic.sample_taus(4, 5, g), 3, g)
+    g = torch.Generator().manual_seed(11)
+    taus = critic.sample_taus(4, 5, g)
+    eps = critic.draw(3, g)
+    assert len(eps) == bayesian_layers
+    assert torch.equal(critic(obs, act, taus, 3, eps=eps), inside)
+    q = critic.q_bar(obs, act, 5, 3, noise=(taus, eps))
+    assert torch.equal(q, inside.mean(dim=(1, 2)))
+    with pytest.raises(ValueError, match="eps must be"):
+        critic(obs, act, taus, 2, eps=eps)  # noise of 3 weight samples for 2
+
+
 def test_same_seed_same_network_and_outputs():
     a, b, c = _critic(seed=5), _critic(seed=5), _critic(seed=6)
     for pa, pb in zip(a.parameters(), b.parameters()):
