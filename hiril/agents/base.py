@@ -3,7 +3,9 @@ step (Eq. 32), target updates, RNG streams and checkpoints. The Agent protocol a
 UpdateStats live in hiril.agents.protocol (re-exported here).
 
 Subclasses (one per file) supply the critic: ``_build_critic``, ``_critic_step`` and
-``_q_for_actor``, and optionally ``risk`` and ``_priorities``.
+``_q_for_actor`` (with ``_critic_noise`` and ``_actor_noise`` when they draw random numbers: an
+update draws first, then runs its arithmetic as pure functions of tensors, which
+``AgentConfig.compile`` compiles), and optionally ``risk`` and ``_priorities``.
 """
 
 from __future__ import annotations
