@@ -25,6 +25,7 @@ from hiril.agents.objectives import exploration_std, smoothed_target_action
 from hiril.agents.protocol import Agent, UpdateStats
 from hiril.nets.actor import Actor
 from hiril.nets.losses import hiril_actor_loss
+from hiril.nets.trunk import save_relu_outputs
 from hiril.replay.buffer import ReplayBatch, ReplayBuffer
 from hiril.replay.priorities import td_priority
 
@@ -257,6 +258,7 @@ class BaseAgent:
         self._critic_fn = self._critic_objective
         self._actor_fn = self._actor_objective
         if config.compile:
+            save_relu_outputs(self.critic)  # the actor's graph would store bool ReLU masks (trunk.OutputSavingReLU)
             self._critic_fn = torch.compile(self._critic_objective, fullgraph=True, dynamic=False)
             self._actor_fn = torch.compile(self._actor_objective, fullgraph=True, dynamic=False)
 

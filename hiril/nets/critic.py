@@ -16,6 +16,7 @@ output is Z [B, n_theta, N]. Both layout choices are measured in docs/biqn.md.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import torch
@@ -132,6 +133,8 @@ class BIQNCritic(nn.Module):
             for i in range(n_fc)
         )
         self.embedding = CosineEmbedding(config.n_cos, dims[self.merge_index])
+        self.relu: Callable[[Tensor], Tensor] = torch.relu
+        """The FC layers' activation (swapped by hiril.nets.trunk.save_relu_outputs for a compiled update)."""
         init_module_(self, generator)
         for layer in self.fc:
             if isinstance(layer, BayesLinear):
@@ -185,7 +188,7 @@ class BIQNCritic(nn.Module):
             else:
                 h = layer(h)
             if i < last:
-                h = torch.relu(h)
+                h = self.relu(h)
         z = h.squeeze(-1)  # [M, B, N] or [B, N]
         if not has_m:  # bayesian_layers = 0: plain IQN, identical for every theta
             return z.unsqueeze(1).expand(b, n_theta, z.shape[-1])

@@ -9,11 +9,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import torch
 from torch import Tensor, nn
 
-__all__ = ["BEVTrunk", "init_module_", "make_obs_encoder", "mlp"]
+__all__ = ["BEVTrunk", "OutputSavingReLU", "init_module_", "make_obs_encoder", "mlp", "save_relu_outputs"]
 
 
 def init_module_(module: nn.Module, generator: torch.Generator | None = None) -> None:
@@ -30,6 +31,48 @@ def init_module_(module: nn.Module, generator: torch.Generator | None = None) ->
                 fan_in = m.weight[0].numel()
                 bound = 1.0 / math.sqrt(fan_in) if fan_in > 0 else 0.0
                 nn.init.uniform_(m.bias, -bound, bound, generator=generator)
+
+
+class _ReLUFromOutput(torch.autograd.Function):
+    """relu(x) whose backward reads its float output: grad * sign(relu(x)) (= grad where x > 0, else 0,
+    as torch.relu's; a zero comes out as -0.0 where the grad is negative, the same value)."""
+
+    @staticmethod
+    def forward(ctx: Any, x: Tensor) -> Tensor:  # type: ignore[override]
+        y = torch.relu(x)
+        ctx.save_for_backward(y)
+        return y
+
+    @staticmethod
+    def backward(ctx: Any, grad: Tensor) -> Tensor:  # type: ignore[override]
+        (y,) = ctx.saved_tensors
+        return grad * torch.sign(y)
+
+
+class OutputSavingReLU(nn.Module):
+    """nn.ReLU with the backward of :class:`_ReLUFromOutput`, for compiled updates.
+
+    Why: where a ReLU's input needs a gradient but no weight after it does (the critic inside the
+    actor's loss, its parameters frozen), torch.compile's partitioner keeps a bool mask of each ReLU
+    for the backward, and this torch's CPU code generation writes bool tensors far slower than float
+    ones (docs/benchmarks.md has the measurement). Saving the float output instead avoids the masks."""
+
+    def forward(self, x: Tensor) -> Tensor:
+        return _ReLUFromOutput.apply(x)
+
+
+def save_relu_outputs(module: nn.Module) -> nn.Module:
+    """Swap every nn.ReLU in ``module`` (and the functional ReLU of modules that have a ``relu``
+    attribute, e.g. BIQNCritic) for :class:`OutputSavingReLU`, in place; the same values and
+    gradients. Used by ``AgentConfig.compile`` on the online critic (hiril.agents.base)."""
+    for name, child in list(module.named_children()):
+        if isinstance(child, nn.ReLU):
+            setattr(module, name, OutputSavingReLU())
+        else:
+            save_relu_outputs(child)
+    if "relu" in vars(module):
+        module.relu = OutputSavingReLU()
+    return module
 
 
 def mlp(in_dim: int, hidden: Sequence[int], out_dim: int | None = None) -> nn.Sequential:
