@@ -1,5 +1,5 @@
-"""AgentConfig.compile (--compile): where the option lives, and that the compiled update computes
-what the eager one does on the same draws."""
+"""AgentConfig.compile (--compile): where the option lives, that the compiled update computes what
+the eager one does on the same draws, and that both runtimes train with it."""
 
 import numpy as np
 import pytest
@@ -50,3 +50,41 @@ def test_a_compiled_update_gives_the_eager_updates_losses_gradients_and_weights(
     # The weights moved, so the comparison compared something.
     fresh = make_agent(name, (OBS_DIM,), ACT_DIM, small_config(name, 3))
     assert any(not torch.allclose(p, q) for p, q in zip(fresh.critic.parameters(), compiled.critic.parameters()))
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(600)
+def test_both_runtimes_train_with_a_compiled_update(tmp_path):
+    """--compile end to end: hiril.train (embedded) and hiril.up (its learner) compile, update and finish."""
+    import json
+    import math
+    import subprocess
+    import sys
+
+    embedded, up = tmp_path / "embedded", tmp_path / "up"
+    runs = {
+        embedded: [sys.executable, "-m", "hiril.train", "--compile", "--episodes", "2", "--max-steps", "200",
+                   "--learning-starts", "64", "--eval-every", "0", "--threads", "1", "--no-progress",
+                   "--run-dir", str(embedded)],
+        up: [sys.executable, "-m", "hiril.up", "--compile", "--workers", "1", "--operators", "1", "--episodes", "2",
+             "--learning-starts", "64", "--listen", f"tcp/127.0.0.1:{_free_port()}", "--run", "compiled",
+             "--run-dir", str(up), "--time-limit-s", "4", "--eval-every", "0", "--log-level", "INFO"],
+    }
+    for run, argv in runs.items():
+        p = subprocess.run(argv, capture_output=True, text=True, timeout=560)
+        assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
+        assert json.loads((run / "config.json").read_text())["learn"]["compile"] is True
+        stats = [json.loads(x) for x in (run / "train_stats.jsonl").read_text().splitlines()]
+        last = stats[-1]
+        updates = last.get("train/n_updates", last.get("train/updates", 0))
+        assert updates > 0 and math.isfinite(last["train/critic_loss"]), last
+        log = p.stderr if run is embedded else (run / "logs" / "learner.log").read_text()
+        assert "compiling the update" in log
