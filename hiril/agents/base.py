@@ -13,6 +13,7 @@ from __future__ import annotations
 import copy
 import logging
 import re
+import shutil
 from dataclasses import asdict, dataclass
 from enum import Enum
 from typing import Any, ClassVar
@@ -29,8 +30,8 @@ from hiril.nets.trunk import save_relu_outputs
 from hiril.replay.buffer import ReplayBatch, ReplayBuffer
 from hiril.replay.priorities import td_priority
 
-__all__ = ["AgentConfig", "UpdateStats", "Agent", "BaseAgent", "CriticStep", "DeviceError", "check_device_name",
-           "require_device", "soft_update"]
+__all__ = ["AgentConfig", "UpdateStats", "Agent", "BaseAgent", "CompileError", "CriticStep", "DeviceError",
+           "check_device_name", "require_compiler", "require_device", "soft_update"]
 
 log = logging.getLogger(__name__)
 
@@ -39,6 +40,34 @@ _DEVICE = re.compile(r"cpu|mps|cuda(:\d+)?")
 
 class DeviceError(ValueError):
     """A torch device this process cannot use (no CUDA, no such GPU, no MPS); the message says what to pass."""
+
+
+class CompileError(DeviceError):
+    """``--compile`` on a machine where torch.compile cannot build its kernels; the message says what to do."""
+
+
+def require_compiler(device: str) -> None:
+    """CompileError unless torch.compile can build kernels for ``device`` here: a C++ compiler for the
+    CPU (inductor's: ``$CXX``, else ``g++``), Triton for a GPU.
+    Checked at start-up by the entry points and by an agent built with ``AgentConfig.compile``, so that
+    a run refuses at once instead of failing at its first update."""
+    dev = torch.device(check_device_name(device))
+    if dev.type == "cpu":
+        try:
+            from torch._inductor import cpp_builder
+
+            cpp_builder.get_cpp_compiler()
+        except Exception as exc:  # InvalidCxxCompiler, or an older torch without the helper
+            if isinstance(exc, (ImportError, AttributeError)) and shutil.which("g++"):
+                return
+            raise CompileError("--compile needs a C++ compiler for torch.compile's CPU kernels (inductor runs $CXX, "
+                               "else g++); install one (Debian: apt install g++) or drop --compile") from None
+    elif dev.type == "cuda":
+        try:
+            import triton  # noqa: F401
+        except ImportError:
+            raise CompileError("--compile on a GPU needs Triton (pip install triton, or a torch build that ships "
+                               "it); drop --compile otherwise") from None
 
 
 def check_device_name(device: str) -> str:
@@ -258,6 +287,7 @@ class BaseAgent:
         self._critic_fn = self._critic_objective
         self._actor_fn = self._actor_objective
         if config.compile:
+            require_compiler(config.device)
             save_relu_outputs(self.critic)  # the actor's graph would store bool ReLU masks (trunk.OutputSavingReLU)
             self._critic_fn = torch.compile(self._critic_objective, fullgraph=True, dynamic=False)
             self._actor_fn = torch.compile(self._actor_objective, fullgraph=True, dynamic=False)

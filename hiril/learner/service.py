@@ -34,7 +34,7 @@ import numpy as np
 import tyro
 
 from hiril.agents import AgentConfig
-from hiril.agents.base import DeviceError, require_device
+from hiril.agents.base import DeviceError, require_compiler, require_device
 from hiril.agents.options import AgentOptions, Algo, LearnConfig
 from hiril.env.drive_env import EnvConfig
 from hiril.env.observation import check_slots
@@ -436,6 +436,8 @@ def main(argv: list[str] | None = None) -> int:
             return 2
     try:  # before connecting: a device this machine lacks is one line and exit 2, as a bad option is
         require_device(cfg.learn.device)
+        if cfg.learn.compile:
+            require_compiler(cfg.learn.device)
     except DeviceError as e:
         print(f"hiril.learner: {e}", file=sys.stderr)
         return 2

@@ -25,7 +25,7 @@ import numpy as np
 import torch
 
 from hiril.agents import BaseAgent, make_agent
-from hiril.agents.base import DeviceError, require_device
+from hiril.agents.base import DeviceError, require_compiler, require_device
 from hiril.env.training_view import TrainingView, episode_seed
 from hiril.gate.decision import Gate
 from hiril.gate.intervention import EpisodeInterventions
@@ -50,6 +50,8 @@ class Trainer:
 
         self.config = c = config
         require_device(c.learn.device)  # --device: refused before the env starts and anything is written
+        if c.learn.compile:
+            require_compiler(c.learn.device)
         if c.tensorboard:  # before anything is written: a missing package leaves no half-made run directory
             from hiril.train.tensorboard import require_tensorboard
 

@@ -30,7 +30,7 @@ from typing import Annotated, Literal
 import tyro
 import zenoh
 
-from hiril.agents.base import DeviceError, require_device
+from hiril.agents.base import DeviceError, require_compiler, require_device
 from hiril.agents.options import AgentOptions, Algo, LearnConfig
 from hiril.env.training_view import ViewConfig
 from hiril.gate.intervention import InterventionConfig, check_for_algo
@@ -207,6 +207,8 @@ def main(argv: list[str] | None = None) -> int:
     setup_logging(cfg.log_level)
     try:  # the learner's --device, before the router and the children start (the learner would exit 2)
         require_device(cfg.learn.device)
+        if cfg.learn.compile:
+            require_compiler(cfg.learn.device)
     except DeviceError as e:
         print(f"hiril.up: {e}", file=sys.stderr)
         return 2

@@ -27,6 +27,21 @@ def test_compile_is_a_learning_side_option_that_hiril_up_hands_to_the_learner_al
     assert not GateConfig(zenoh=ZENOH).agent_config().compile  # acting processes never update
 
 
+@pytest.mark.parametrize("module", ["hiril.train", "hiril.up"])
+def test_compile_without_a_cpp_compiler_is_refused_at_start_up_saying_what_to_do(module, tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    run = tmp_path / "run"
+    env = {**os.environ, "CXX": str(tmp_path / "no-such-compiler")}  # inductor's compiler, not there
+    p = subprocess.run([sys.executable, "-m", module, "--compile", "--episodes", "1", "--run-dir", str(run)],
+                       capture_output=True, text=True, timeout=120, env=env)
+    assert p.returncode == 2, p.stdout[-2000:] + p.stderr[-2000:]
+    assert "--compile needs a C++ compiler" in p.stderr and "drop --compile" in p.stderr
+    assert not run.exists()  # refused before anything was written or started
+
+
 @pytest.mark.slow  # each agent compiles two graphs (tens of seconds on a cold cache)
 @pytest.mark.parametrize("name", ["hiril", "iarl"])
 def test_a_compiled_update_gives_the_eager_updates_losses_gradients_and_weights(name):
