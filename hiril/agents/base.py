@@ -16,7 +16,7 @@ import re
 import shutil
 from dataclasses import asdict, dataclass
 from enum import Enum
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 import torch
@@ -30,7 +30,7 @@ from hiril.nets.trunk import save_relu_outputs
 from hiril.replay.buffer import ReplayBatch, ReplayBuffer
 from hiril.replay.priorities import td_priority
 
-__all__ = ["AgentConfig", "UpdateStats", "Agent", "BaseAgent", "CompileError", "CriticStep", "DeviceError",
+__all__ = ["AgentConfig", "BCConfig", "UpdateStats", "Agent", "BaseAgent", "CompileError", "CriticStep", "DeviceError",
            "check_device_name", "require_compiler", "require_device", "soft_update"]
 
 log = logging.getLogger(__name__)
@@ -174,6 +174,35 @@ class AgentConfig:
         if not self.hidden or any((not isinstance(h, int)) or h < 1 for h in self.hidden):
             raise ValueError(f"hidden must be positive ints, e.g. (256, 128, 64), got {self.hidden!r}")
         check_device_name(self.device)
+
+
+@dataclass(frozen=True)
+class BCConfig:
+    """Behaviour cloning on the human rows, Eq. (32)'s second term: the settings HiRIL and IARL share
+    (a mixin of HiRILConfig and IARLConfig, so that both take the same options with the same defaults)."""
+
+    bc_weight: float = 100.0
+    """lambda of Eq. (32). The paper gives none. With the Q term normalised (~1), lambda = 1 let the
+    greedy S0 policy collapse in short runs; 100 against 50 raised S2 / S3 / S5 success
+    (docs/hiril.md, docs/results/s0-lanes-bc100). IARL takes HiRIL's value, so that the two differ in
+    what triggers a takeover, not in how strongly they imitate."""
+    bc: bool = True
+    """Behaviour cloning on the human rows; False is the "no BC" ablation (Fig. 8)."""
+    bc_filter: Literal["none", "q"] = "none"
+    """Which human rows BC clones: "none" every one (Eq. (32) as printed); "q" only those whose action
+    the critic rates above the policy's own, Q(s, a_H) > Q(s, pi(s)) (the Q-filter of Nair et al.
+    2018, AWAC's idea): a row it rates below trains the actor by -Q like a policy row, so a bad
+    operator's mistakes are not copied (issue 21; Fig. 5 shows BC copying them)."""
+    q_normalize: bool = True
+    """Divide Eq. (32)'s Q term by mean |Q| (TD3+BC), so lambda trades Q against BC independently of
+    the return scale; False is Eq. (32) as printed (see hiril.nets.losses.hiril_actor_loss)."""
+
+    def _check_bc(self) -> None:
+        """The BC fields' validation (the configs' __post_init__ call it)."""
+        if not self.bc_weight >= 0:
+            raise ValueError(f"bc_weight (lambda of Eq. 32) must be >= 0, got {self.bc_weight}")
+        if self.bc_filter not in ("none", "q"):
+            raise ValueError(f"bc_filter must be 'none' or 'q', got {self.bc_filter!r}")
 
 
 @dataclass
@@ -320,8 +349,9 @@ class BaseAgent:
 
     @property
     def bc_weight(self) -> float:
-        """lambda of Eq. (32); 0 for agents without behaviour cloning."""
-        return 0.0
+        """lambda of Eq. (32): the config's (BCConfig) while BC is on; 0 for agents without it."""
+        c = self.config
+        return c.bc_weight if isinstance(c, BCConfig) and c.bc else 0.0
 
     @property
     def q_normalize(self) -> bool:

@@ -17,6 +17,7 @@ from typing import ClassVar, Literal
 import numpy as np
 from torch import Tensor, nn
 
+from hiril.agents.base import BCConfig
 from hiril.agents.distributional import DistributionalAgent, DistributionalConfig
 from hiril.agents.objectives import pool_batch, pool_d1_d2
 from hiril.replay.buffer import ReplayBatch
@@ -29,25 +30,12 @@ _POOLING = ("per_set", "batch")
 
 
 @dataclass(frozen=True)
-class HiRILConfig(DistributionalConfig):
-    """HiRIL settings and the paper's ablation switches (Fig. 6, Fig. 8)."""
+class HiRILConfig(BCConfig, DistributionalConfig):
+    """HiRIL settings and the paper's ablation switches (Fig. 6, Fig. 8); BC's are BCConfig's (shared
+    with IARL)."""
 
     du_mode: Literal["dual", "epistemic", "aleatoric"] = "dual"
     """Risk score: "dual" (Eq. 16-20), "epistemic" or "aleatoric" only (Fig. 6 ablation)."""
-    bc_weight: float = 100.0
-    """lambda of Eq. (32). The paper gives none. With the Q term normalised (~1), lambda = 1 let the
-    greedy S0 policy collapse in short runs; 100 against 50 (4 seeds x 400 episodes on S0) raised
-    S2 / S3 / S5 success (docs/results/s0-lanes, s0-lanes-bc100)."""
-    bc: bool = True
-    """Behaviour cloning on D2; False is the "no BC" ablation (actor loss -Q-bar on D1 only)."""
-    bc_filter: Literal["none", "q"] = "none"
-    """Which human rows BC clones: "none" every one (Eq. (32) as printed); "q" only those whose action
-    the critic rates above the policy's own, Q-bar(s, a_H) > Q-bar(s, pi(s)) (the Q-filter of Nair et
-    al. 2018, AWAC's idea): a row it rates below trains the actor by -Q-bar like a policy row, so a
-    bad operator's mistakes are not copied (issue 21; Fig. 5 shows BC copying them)."""
-    q_normalize: bool = True
-    """Divide Eq. (32)'s Q term by mean |Q-bar| (TD3+BC), so lambda trades Q against BC
-    independently of the return scale; False is Eq. (32) as printed (see hiril_actor_loss)."""
     risk_difference: bool = True
     """The exp(DU_RL - DU_H) term of Eq. (28); False is the "no RD" ablation (Eq. 27 for all)."""
     rd_du: Literal["stored", "current"] = "stored"
@@ -67,10 +55,7 @@ class HiRILConfig(DistributionalConfig):
         modes = [m.value for m in DUMode]
         if self.du_mode not in modes:
             raise ValueError(f"du_mode must be one of {modes}, got {self.du_mode!r}")
-        if not self.bc_weight >= 0:
-            raise ValueError(f"bc_weight (lambda of Eq. 32) must be >= 0, got {self.bc_weight}")
-        if self.bc_filter not in ("none", "q"):
-            raise ValueError(f"bc_filter must be 'none' or 'q', got {self.bc_filter!r}")
+        self._check_bc()
         if self.rd_du not in ("stored", "current"):
             raise ValueError(f"rd_du must be 'stored' or 'current', got {self.rd_du!r}")
         if self.rd_scale is not None and not self.rd_scale > 0:
@@ -115,10 +100,6 @@ class HiRILAgent(DistributionalAgent):
     def _pool_critic(self, per_sample: Tensor, delta: Tensor, weights: Tensor) -> Tensor:
         pool = pool_d1_d2 if self.config.critic_pooling == "per_set" else pool_batch
         return pool(per_sample, delta, weights)  # Eq. (29)
-
-    @property
-    def bc_weight(self) -> float:
-        return self.config.bc_weight if self.config.bc else 0.0
 
     def _bc_mask(self, delta: Tensor) -> Tensor:
         # Eq. (32): -Q-bar over D1 only, BC over D2 (also with bc off: D2 rows stay out of -Q-bar).
