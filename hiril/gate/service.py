@@ -592,11 +592,13 @@ class GateService(LocalInference):
         self._flush()
         if self.shipper.held:
             if self.shipper.spool_path is not None:
-                log.warning("exiting with %d transitions held for a learner that never came: they stay in %s "
-                            "for the next gate", len(self.shipper.held), self.shipper.spool_path)
+                log.warning("exiting with %d transitions no learner took (none was alive: it had not come, had "
+                            "left, or the run had ended): they stay in %s for the next gate",
+                            len(self.shipper.held), self.shipper.spool_path)
             else:
-                log.warning("exiting with %d transitions held for a learner that never came: they are lost "
-                            "(--hold-dir keeps them)", len(self.shipper.held))
+                log.warning("exiting with %d transitions no learner took (none was alive: it had not come, had "
+                            "left, or the run had ended): they are lost (--hold-dir keeps them)",
+                            len(self.shipper.held))
         self.shipper.close()
         self.weights.close()
 
