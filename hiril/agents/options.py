@@ -1,7 +1,7 @@
 """The agent options an entry point offers, and the update schedule, over all four algorithms.
 
 Every default here *is* the algorithm's own library default (a reference to the field of
-HiRILConfig, IARLConfig, DistributionalConfig or AgentConfig, never a copy), so
+HiRILConfig, BCConfig, DistributionalConfig or AgentConfig, never a copy), so
 ``hiril.train``, ``hiril.gate``, ``hiril.learner`` and ``hiril.up`` build the same agent
 for the same options. ``AgentOptions.agent_config(algo, seed)`` refuses an option that the
 chosen algorithm does not have (``--bc-weight 5 --algo hula``) instead of ignoring it.
@@ -22,7 +22,7 @@ from typing import Annotated, Any, Literal
 import tyro
 
 from hiril.agents import CONFIGS
-from hiril.agents.base import AgentConfig, check_device_name
+from hiril.agents.base import AgentConfig, BCConfig, check_device_name
 from hiril.agents.distributional import DistributionalConfig
 from hiril.agents.hiril import HiRILConfig
 
@@ -40,14 +40,14 @@ class AgentOptions:
 
     du_mode: Literal["dual", "epistemic", "aleatoric"] = HiRILConfig.du_mode
     """hiril: risk score, dual (Eq. 16-20), epistemic or aleatoric only (Fig. 6 ablation)."""
-    bc: bool = HiRILConfig.bc
+    bc: bool = BCConfig.bc
     """hiril, iarl: behaviour cloning on human samples (Eq. 32); --no-bc is the ablation."""
-    bc_weight: float = HiRILConfig.bc_weight
+    bc_weight: float = BCConfig.bc_weight
     """hiril, iarl: lambda of Eq. (32) (the paper gives none; docs/hiril.md)."""
-    bc_filter: Literal["none", "q"] = HiRILConfig.bc_filter
+    bc_filter: Literal["none", "q"] = BCConfig.bc_filter
     """hiril, iarl: "q" clones a human action only where the critic rates it above the policy's own
     (Q-filtered BC, Nair et al. 2018; not in the paper); "none" = Eq. (32) as printed."""
-    q_normalize: bool = HiRILConfig.q_normalize
+    q_normalize: bool = BCConfig.q_normalize
     """hiril, iarl: divide the actor's Q term by mean |Q| (TD3+BC) so lambda is scale-free;
     --no-q-normalize is Eq. (32) as printed."""
     risk_difference: bool = HiRILConfig.risk_difference
