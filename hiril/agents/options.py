@@ -9,9 +9,9 @@ chosen algorithm does not have (``--bc-weight 5 --algo hula``) instead of ignori
 ``LearnConfig`` is the learning side's: when the agent learns (``--learning-starts``, ``--utd``),
 where (``--device``) and how (``--compile``). Only the processes that update the agent nest it
 (hiril.train, hiril.learner, and hiril.up, which hands it to the learner alone), so the gate and
-the local-inference workers,
-which act on the CPU with the NumPy mirror, never see a device option: they build their agents
-with AgentConfig's ``cpu`` and load the learner's CPU-tensor weights whatever device made them.
+the local-inference workers, which act on the CPU with the NumPy mirror, never see a device
+option: they build their agents with AgentConfig's ``cpu`` and load the learner's CPU-tensor
+weights whatever device made them.
 """
 
 from __future__ import annotations
