@@ -58,8 +58,12 @@ def test_gate_and_worker_killed_together_keep_the_episode_count_and_lose_nothing
         stack.start_sim("sim-0")
         wait_until(lambda: sum(1 for t in transitions(run_dir) if t.t_ns > t_kill * 1e9) >= 30, 90,
                    "sim-0's steps through the new gate", poll_s=0.5)
-        after = sorted({t.episode for t in transitions(run_dir) if t.t_ns > t_kill * 1e9})
-        assert after[0] > before, f"episode numbers reused after the restart: {after[:5]} after {before}"
+        late = [t for t in transitions(run_dir) if t.t_ns > t_kill * 1e9]
+        # The worker's spool may hand over the rest of an episode begun before the kill (those steps
+        # reach the learner after it); every episode begun after the restart must take a new number.
+        after = sorted({t.episode for t in late if t.step == 0})
+        assert after and after[0] > before, (f"episode numbers reused after the restart: {after[:5]} after {before} "
+                                             f"(late steps: {sorted({(t.episode, t.step) for t in late})[:8]})")
         kept = json.loads((tmp_path / "gate" / "episodes-svc.json").read_text())
         assert kept["sim-0"] >= after[0]
         faults.append({"t": time.time(), "service": "sim-0", "kind": "stop"})
