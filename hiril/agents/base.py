@@ -22,7 +22,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from hiril.agents.objectives import exploration_std, smoothed_target_action
+from hiril.agents.objectives import exploration_std, smoothed_target_action, smoothing_noise
 from hiril.agents.protocol import Agent, UpdateStats
 from hiril.nets.actor import Actor
 from hiril.nets.losses import hiril_actor_loss
@@ -452,8 +452,7 @@ class BaseAgent:
         c, n = self.config, b["obs"].shape[0]
         smooth = None
         if c.target_noise > 0:
-            p = self._params["actor_target"][0][0]
-            smooth = torch.randn((n, self.act_dim), generator=self.gen_learn, device=p.device, dtype=p.dtype)
+            smooth = smoothing_noise((n, self.act_dim), self.gen_learn, self._params["actor_target"][0][0])
         return {"smooth": smooth, "critic": self._critic_noise(n)}
 
     def _critic_objective(self, b: dict[str, Tensor], noise: dict[str, Any]) -> CriticStep:

@@ -10,7 +10,8 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-__all__ = ["pool_d1_d2", "pool_batch", "twin_q_target", "exploration_std", "smoothed_target_action"]
+__all__ = ["pool_d1_d2", "pool_batch", "twin_q_target", "exploration_std", "smoothed_target_action",
+           "smoothing_noise"]
 
 
 def pool_d1_d2(per_sample: Tensor, is_human: Tensor, weights: Tensor) -> Tensor:
@@ -38,6 +39,11 @@ def twin_q_target(q1_next: Tensor, q2_next: Tensor, reward: Tensor, terminated: 
     return reward + gamma * (1.0 - terminated.to(reward.dtype)) * torch.minimum(q1_next, q2_next)
 
 
+def smoothing_noise(shape: tuple[int, ...] | torch.Size, generator: torch.Generator | None, like: Tensor) -> Tensor:
+    """The N(0, I) draw of TD3's target policy smoothing, [B, A], on ``like``'s device and dtype."""
+    return torch.randn(shape, generator=generator, device=like.device, dtype=like.dtype)
+
+
 def smoothed_target_action(
     target_action: Tensor, noise_std: float, noise_clip: float, generator: torch.Generator | None,
     noise: Tensor | None = None,
@@ -47,8 +53,7 @@ def smoothed_target_action(
     if noise_std <= 0:
         return target_action
     if noise is None:
-        noise = torch.randn(target_action.shape, generator=generator, device=target_action.device,
-                            dtype=target_action.dtype)
+        noise = smoothing_noise(target_action.shape, generator, target_action)
     noise = (noise * noise_std).clamp(-noise_clip, noise_clip)
     return (target_action + noise).clamp(-1.0, 1.0)
 
