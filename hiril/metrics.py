@@ -125,6 +125,7 @@ class EpisodeRecorder:
         self._last_human = -1  # index of the last human-driven step
         self._prev_human = False
         self._last_info: Mapping[str, Any] = {}
+        self.lookahead_steps: int | None = None  # None: no step came with a look-ahead flag (it is off)
 
     def step(
         self,
@@ -133,6 +134,7 @@ class EpisodeRecorder:
         human: bool,
         info: Mapping[str, Any],
         fallback: bool = False,
+        lookahead: bool | None = None,
     ) -> None:
         """Record one environment step.
 
@@ -142,6 +144,9 @@ class EpisodeRecorder:
             human: Delta_t, whether a human (or simulated human) drove this step.
             info: the env's step info (distance_travelled, success, collision, off_road, timeout).
             fallback: whether the safe fallback controller drove this step.
+            lookahead: whether the look-ahead takeover alone gave this step to the operator
+                (hiril.gate.decision, ``GateDecision.ahead``); None when the look-ahead is off. Counted
+                into ``extra["lookahead_steps"]`` once any step brings a flag.
         """
         if not math.isfinite(reward) or not math.isfinite(shaping):
             raise ValueError(f"non-finite reward {reward!r} / shaping {shaping!r} at step {self.steps}")
@@ -154,15 +159,20 @@ class EpisodeRecorder:
             if not self._prev_human:
                 self.takeovers += 1
         self.fallback_steps += int(fallback)
+        if lookahead is not None:
+            self.lookahead_steps = (self.lookahead_steps or 0) + int(lookahead)
         self._prev_human = bool(human)
         self._last_info = info
 
     def finish(self, **extra: Any) -> EpisodeMetrics:
         """The episode's metrics; ``extra`` goes to its ``extra`` field, with the red lights the ego ran
-        (``red_lights_run``) on a city scenario, whose env counts them (success does not look at them)."""
+        (``red_lights_run``) on a city scenario, whose env counts them (success does not look at them),
+        and the steps the look-ahead alone gave to the operator (``lookahead_steps``) where it is on."""
         info = self._last_info
         if "red_lights_run" in info:
             extra = {"red_lights_run": int(info["red_lights_run"]), **extra}
+        if getattr(self, "lookahead_steps", None) is not None:  # (a learner checkpoint of before may lack it)
+            extra = {**extra, "lookahead_steps": self.lookahead_steps}
         collided = (bool(info.get("collision", False)) and self.takeovers > 0
                     and self.steps - 1 - self._last_human <= COLLISION_GRACE_STEPS)
         return EpisodeMetrics(

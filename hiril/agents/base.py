@@ -193,6 +193,11 @@ class BCConfig:
     the critic rates above the policy's own, Q(s, a_H) > Q(s, pi(s)) (the Q-filter of Nair et al.
     2018, AWAC's idea): a row it rates below trains the actor by -Q like a policy row, so a bad
     operator's mistakes are not copied (issue 21; Fig. 5 shows BC copying them)."""
+    bc_filter_after: int = 0
+    """With ``bc_filter="q"``: updates during which the filter waits and BC clones every human row, so
+    that a young critic, which knows little yet, does not reject good actions (with the expert the
+    filter from the first update cost training collisions: docs/results/s0-qbc); 0 = filter from
+    the first update."""
     q_normalize: bool = True
     """Divide Eq. (32)'s Q term by mean |Q| (TD3+BC), so lambda trades Q against BC independently of
     the return scale; False is Eq. (32) as printed (see hiril.nets.losses.hiril_actor_loss)."""
@@ -203,6 +208,9 @@ class BCConfig:
             raise ValueError(f"bc_weight (lambda of Eq. 32) must be >= 0, got {self.bc_weight}")
         if self.bc_filter not in ("none", "q"):
             raise ValueError(f"bc_filter must be 'none' or 'q', got {self.bc_filter!r}")
+        if not isinstance(self.bc_filter_after, int) or self.bc_filter_after < 0:
+            raise ValueError(f"bc_filter_after (updates before the Q-filter starts) must be an int >= 0, "
+                             f"got {self.bc_filter_after!r}")
 
 
 @dataclass
@@ -518,7 +526,7 @@ class BaseAgent:
         noise = self._actor_noise(b["obs"].shape[0])  # drawn before the Q-filter's, as it always was
         human = self._bc_mask(b["delta"])  # [B] bool
         cloned, kept = human, None
-        if self.bc_weight > 0 and getattr(self.config, "bc_filter", "none") == "q" and bool(human.any()):
+        if self.bc_weight > 0 and self._q_filter_on() and bool(human.any()):
             with torch.no_grad():
                 pi = self.actor(b["obs"])  # what the objective's pi(s) will be (the actor is deterministic)
             cloned = self._q_filter(b["obs"], pi, b["a_h"], human)
@@ -538,6 +546,12 @@ class BaseAgent:
                 bc = float(((pi - b["a_h"]) ** 2).sum(-1)[cloned].mean())
         return {"actor_loss": float(loss.detach()), "q_pi_mean": float(q_pi.mean()), "bc_loss": bc,
                 "bc_kept": kept, "actor_grad_norm": norm}
+
+    def _q_filter_on(self) -> bool:
+        """Whether this update's BC is Q-filtered: ``bc_filter="q"``, past the ``bc_filter_after``
+        updates that wait (n_updates counts this update already: updates 1..N wait)."""
+        after = getattr(self.config, "bc_filter_after", 0)
+        return getattr(self.config, "bc_filter", "none") == "q" and (after == 0 or self.n_updates > after)
 
     @torch.no_grad()
     def _q_filter(self, obs: Tensor, pi: Tensor, a_h: Tensor, human: Tensor) -> Tensor:

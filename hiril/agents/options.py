@@ -48,6 +48,9 @@ class AgentOptions:
     bc_filter: Literal["none", "q"] = BCConfig.bc_filter
     """hiril, iarl: "q" clones a human action only where the critic rates it above the policy's own
     (Q-filtered BC, Nair et al. 2018; not in the paper); "none" = Eq. (32) as printed."""
+    bc_filter_after: int = BCConfig.bc_filter_after
+    """hiril, iarl: with --bc-filter q, updates during which BC still clones every human row (the
+    critic is young); 0 = filter from the first update."""
     q_normalize: bool = BCConfig.q_normalize
     """hiril, iarl: divide the actor's Q term by mean |Q| (TD3+BC) so lambda is scale-free;
     --no-q-normalize is Eq. (32) as printed."""

@@ -64,6 +64,7 @@ class InFlight:
     sent: float = field(default_factory=time.monotonic)
     paced: bool = False  # a person drives at wall-clock pace: fresher inputs go out as updates
     forwarded: list[float] | None = None  # the last input sent for this step (command or update)
+    lookahead: bool | None = None  # the look-ahead alone gave this step to the operator (None: it is off)
 
 
 @dataclass
@@ -145,4 +146,4 @@ def make_transition(sender: str, book: WorkerBook, nxt: StepObs) -> Transition:
         obs_shape=f.obs_shape, action=action, action_rl=f.a_rl, action_h=a_h, reward=float(nxt.reward),
         reward_shaped=rec.reward_shaped, terminated=nxt.terminated, truncated=nxt.truncated, du_rl=f.du_rl,
         du_h=f.du_h, delta=f.delta, source=f.source, station=f.station,  # type: ignore[arg-type]
-        weight_version=f.weight_version, info=dict(nxt.info), t_ns=time.time_ns())
+        weight_version=f.weight_version, info=dict(nxt.info), t_ns=time.time_ns(), lookahead=f.lookahead)

@@ -326,6 +326,7 @@ class GateService(LocalInference):
             msg = self.progress_dec.decode(item.payload, key=item.key)
             if not isinstance(msg, Rejected):
                 self.progress, self._progress_at = msg, time.monotonic()
+                self.shipper.run_done = msg.done
 
     def _holding_back(self) -> str | None:
         """Why the policy's steps wait now: "done" (the run reached its episodes), "utd" (the
@@ -427,7 +428,8 @@ class GateService(LocalInference):
         book.seq += 1
         f = InFlight(seq=book.seq, step=book.step, obs=book.obs_msg.obs, obs_shape=list(book.obs_msg.obs_shape),
                      action=action, a_rl=a_rl, a_h=a_h, du_rl=st.du_rl, du_h=du_h, delta=delta,
-                     source=source, station=c.station if delta else "", weight_version=p.weight_version)
+                     source=source, station=c.station if delta else "", weight_version=p.weight_version,
+                     lookahead=p.ahead if self.gate.lookahead is not None else None)
         book.inflight, book.state = f, "inflight"
         cmd = self._cmd(book, f)
         f.paced, f.forwarded = cmd.paced and c.source is Source.HUMAN, list(action)

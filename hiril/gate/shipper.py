@@ -57,6 +57,10 @@ class TransitionShipper:
         self.recent: deque[tuple[float, str, Any]] = deque()  # (sent at, key, msg) of the last resend_s
         self._next_drain = 0.0
         self._learner_since: float | None = None  # when a learner was first seen alive (None: none is)
+        self.run_done = False
+        """The learner said the run reached its --episodes (LearnerProgress.done): one leaving now ends
+        the run, it has not crashed. What is held then is the rest of the steps in flight, kept for a
+        learner restarted with a higher --episodes; the gate says so at info level, not as a warning."""
         self.spool_path = spool
         self._spool: Any = None  # hiril.transport.translog.TransitionLog while spooling
         self._lock: Any = None
@@ -148,8 +152,12 @@ class TransitionShipper:
                 self._send(key, msg)
             return
         if out and not self.held:
-            log.warning("no learner alive: holding transitions (up to %.0f MB%s)", self.hold_mb,
-                        f", spooled to {self.spool_path}" if self._spool is not None else ", in memory only")
+            where = f", spooled to {self.spool_path}" if self._spool is not None else ", in memory only"
+            if self.run_done:
+                log.info("the learner finished the run (--episodes) and left: holding the steps still in flight "
+                         "for a learner restarted with a higher --episodes (up to %.0f MB%s)", self.hold_mb, where)
+            else:
+                log.warning("no learner alive: holding transitions (up to %.0f MB%s)", self.hold_mb, where)
         if self._spool is not None and out:
             for _, msg in out:
                 self._spool.append(encode(msg))

@@ -129,9 +129,9 @@ class LearnerState:
         self.max_version_seen = max(self.max_version_seen, msg.weight_version)
         rec = self.recorders.setdefault((msg.worker, msg.episode), EpisodeRecorder(msg.episode, msg.worker))
         rec.step(msg.reward, msg.reward_shaped - msg.reward, bool(msg.delta), msg.info,
-                 fallback=msg.source == "fallback")
-        if msg.terminated or msg.truncated:
-            self._finish(msg.worker, msg.episode, du_rl_last=msg.du_rl)
+                 fallback=msg.source == "fallback", lookahead=msg.lookahead)
+        if msg.terminated or msg.truncated:  # the extra hiril.train's episodes carry
+            self._finish(msg.worker, msg.episode, du_rl_last=msg.du_rl, human_at_end=bool(msg.delta))
 
     def abort(self, msg: EpisodeAbort) -> None:
         """The worker vanished: its open episode ends as truncated."""

@@ -204,9 +204,10 @@ class LocalPolicy:
 
 def make_transition(worker: str, episode: int, step: int, obs: np.ndarray, nxt: np.ndarray, st: Any,
                     reward: float, shaped: float, terminated: bool, truncated: bool, info: dict[str, Any],
-                    station: str, version: int) -> Transition:
+                    station: str, version: int, lookahead: bool | None = None) -> Transition:
     """The labelled Eq. (24) tuple of a step the worker settled: the fields the gate's
-    hiril.gate.book.make_transition gives a step it settled."""
+    hiril.gate.book.make_transition gives a step it settled (``lookahead``: whether the look-ahead
+    alone gave it to the operator, None where the look-ahead is off)."""
     o, shape = obs_to_bytes(obs)
     n, _ = obs_to_bytes(nxt)
     human = st.source != "rl"
@@ -220,7 +221,8 @@ def make_transition(worker: str, episode: int, step: int, obs: np.ndarray, nxt: 
         action=action, action_rl=[float(x) for x in st.a_rl], action_h=a_h, reward=float(reward),
         reward_shaped=float(shaped), terminated=bool(terminated), truncated=bool(truncated), du_rl=st.du_rl,
         du_h=st.du_h if human else None, delta=int(st.delta), source=st.source,
-        station=station if st.delta else "", weight_version=version, info=step_info(info), t_ns=time.time_ns())
+        station=station if st.delta else "", weight_version=version, info=step_info(info), t_ns=time.time_ns(),
+        lookahead=lookahead)
 
 
 SPOOL_SLACK = 1024

@@ -270,7 +270,8 @@ class LocalWorker(SimWorker):
         nxt = self.view(obs)
         rec = self.policy.takeovers.record(bool(st.delta), float(reward))  # Eq. (25) onset shaping
         self.window.send(make_transition(self.worker, ep, t, s, nxt, st, float(reward), rec.reward_shaped,
-                                         bool(terminated), bool(truncated), info, station, version),
+                                         bool(terminated), bool(truncated), info, station, version,
+                                         p.ahead if self.policy.gate.lookahead is not None else None),
                          flush=self.done)  # an episode's last step: the gate resets the worker on it
         self.cur, self._prev = nxt, (float(reward), info)
         if self.done:

@@ -144,7 +144,7 @@ class Trainer:
         self.interventions.reset()
         rec = EpisodeRecorder(self.episode)
         done = False
-        ahead_model, ahead_steps = None, 0
+        ahead_model = None
         if self.gate.lookahead is not None:  # the episode's rollout model, from its step-0 scene as a gate reads it
             ahead_model = self.gate.lookahead.model("", self.episode, self.env.scene().to_dict()["road"],
                                                     self.env.layout())
@@ -168,7 +168,6 @@ class Trainer:
             d = self.gate.propose(obs[None], explore=True, wants_control=lambda i: self.monitor.wants_control(scene()),
                                   holding=np.array([self.interventions.holding]), models=[ahead_model])
             a_rl, delta = d.a_rl[0], bool(d.delta[0])
-            ahead_steps += int(d.ahead is not None and d.ahead[0])
             a_h = np.asarray(self.operator.act(scene()), dtype=np.float32) if delta else None
             st = self.gate.settle(obs, a_rl, float(d.du_rl[0]), "human" if delta else "rl", a_h)
             action = st.action
@@ -180,7 +179,8 @@ class Trainer:
             if self.translog is not None:
                 self._log_step(rec.steps, obs, next_obs, st, float(reward), step.reward_shaped, terminated,
                                truncated, info)
-            rec.step(float(reward), step.shaping, delta, info)
+            rec.step(float(reward), step.shaping, delta, info,
+                     lookahead=bool(d.ahead is not None and d.ahead[0]) if self.gate.lookahead is not None else None)
             self.total_steps += 1
             if self.total_steps >= c.learn.learning_starts:
                 self._update_debt += c.learn.updates_per_step
@@ -192,8 +192,7 @@ class Trainer:
             if c.max_steps is not None and self.total_steps >= c.max_steps:
                 break
         self.episode += 1
-        extra = {"lookahead_steps": ahead_steps} if self.gate.lookahead is not None else {}
-        return rec.finish(seed=seed, du_rl_last=float(d.du_rl[0]), human_at_end=delta, **extra)
+        return rec.finish(seed=seed, du_rl_last=float(d.du_rl[0]), human_at_end=delta)
 
     def _log_step(self, t: int, obs: np.ndarray, next_obs: np.ndarray, st: Any, reward: float, reward_shaped: float,
                   terminated: bool, truncated: bool, info: dict[str, Any]) -> None:

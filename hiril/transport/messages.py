@@ -331,6 +331,10 @@ class Transition(Message, tag="transition"):
     """The env's step info for s_{t+1} (distance_travelled, success, collision,
     off_road, timeout): what hiril.metrics.EpisodeRecorder needs."""
     t_ns: int = 0
+    lookahead: bool | None = None
+    """Whether the look-ahead takeover alone gave this step to the operator (a predicted collision
+    with DU under tau: hiril.gate.decision ``GateDecision.ahead``); None where the look-ahead is
+    off. The learner counts them into episodes.jsonl's ``extra.lookahead_steps``, as hiril.train does."""
 
 
 class EpisodeAbort(Message, tag="episode_abort"):

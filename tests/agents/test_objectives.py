@@ -109,6 +109,30 @@ def test_q_filtered_bc_clones_only_the_human_actions_the_critic_rates_above_the_
     assert out["bc_loss"] == pytest.approx(float(((pi[2] - star) ** 2).sum()), rel=1e-5)
 
 
+def test_the_q_filter_waits_bc_filter_after_updates_cloning_every_human_row_meanwhile():
+    """bc_filter_after=N: the first N updates clone every human row (a young critic's ratings are not
+    trusted yet), the filter runs from update N + 1 on. The known critic of the test above rejects row 3."""
+    lam, star = 2.0, torch.tensor([0.5, -0.5])
+    agent = make_agent("hiril", (OBS_DIM,), ACT_DIM, small_config("hiril", bc_weight=lam, q_normalize=False,
+                                                                  bc_filter="q", bc_filter_after=4))
+    agent._q_for_actor = lambda obs, act, noise=None: -((act - star) ** 2).sum(-1)  # noqa: SLF001 - the known critic
+    b = _tiny_batch(agent)
+    b = {k: torch.cat([v, v[2:]]) for k, v in b.items()}
+    b["a_h"][2], b["a_h"][3] = star, torch.tensor([-1.0, 1.0])
+    with torch.no_grad():
+        pi = agent.actor(b["obs"])
+    q_pi = -((pi - star) ** 2).sum(-1)
+    bc = ((pi - b["a_h"]) ** 2).sum(-1)
+    agent.n_updates = 4  # the update's own count: this actor step belongs to update 4, the last one that waits
+    waiting = agent._actor_step(b)
+    assert waiting["bc_kept"] is None
+    assert waiting["actor_loss"] == pytest.approx(-float(q_pi[:2].mean()) + lam * float(bc[2:].mean()), rel=1e-5)
+    agent.n_updates = 5  # the filter runs: a* (row 2) is above any pi(s), the far corner (row 3) below any
+    assert agent._actor_step(b)["bc_kept"] == 0.5
+    with pytest.raises(ValueError, match="bc_filter_after"):
+        small_config("hiril", bc_filter="q", bc_filter_after=-1)
+
+
 def test_a_h_of_rl_rows_never_reaches_the_actor():
     def one_step(a_h_rl_rows):
         agent = make_agent("hiril", (OBS_DIM,), ACT_DIM, small_config("hiril"))

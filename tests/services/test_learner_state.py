@@ -150,3 +150,26 @@ def test_episode_scalars_go_to_the_event_files_at_the_received_count_once_across
     assert [e.step for e in reward] == [3, 4, 5] and len(rows) == 3
     assert [e.value for e in acc.Scalars("human/takeovers")] == [r["takeovers"] for r in rows] == [1, 0, 0]
     assert [e.value for e in acc.Scalars("rollout/distance_m")] == pytest.approx([r["distance_m"] for r in rows])
+
+
+def test_episode_extra_counts_the_lookahead_steps_across_a_restart_as_hiril_train_writes_them(tmp_path: Path) -> None:
+    """A distributed episode's row carries what an embedded one does (hiril.train.loop): the steps the
+    look-ahead alone gave to the operator (``lookahead_steps``, kept in the checkpoint of an open
+    episode), whether a human drove the last step and its DU; without the look-ahead no count."""
+    import msgspec
+
+    run = tmp_path / "run"
+    s = make(run)
+    flags = [False, True, True, False]
+    ahead = [msgspec.structs.replace(tr("a", 0, k, "human" if f else "rl", done=k == 3), lookahead=f)
+             for k, f in enumerate(flags)]
+    feed(s, ahead[:2] + [tr("b", 0, 0), tr("b", 0, 1, "human", done=True)])
+    s.save()  # a's episode is open, one look-ahead step counted
+    feed(s, ahead[2:3])
+    s.log.close()  # crash: the third step is in the log only
+    r = make(run)
+    feed(r, ahead[3:])
+    rows = {x["worker"]: x for x in map(json.loads, (run / "episodes.jsonl").read_text().splitlines())}
+    assert rows["a"]["extra"] == {"du_rl_last": 0.2, "human_at_end": False, "lookahead_steps": 2}
+    assert rows["b"]["extra"] == {"du_rl_last": 0.2, "human_at_end": True}  # the look-ahead off: no count
+    r.close()

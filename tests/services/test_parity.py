@@ -148,6 +148,14 @@ def test_embedded_and_distributed_make_the_same_decisions_step_for_step(tmp_path
     ends = np.cumsum(emb["episode_ends"])
     ended = [i + 1 for i, t in enumerate(dist) if t.terminated or t.truncated]
     assert ended == list(ends[ends < STEPS])  # the embedded run's last episode is cut by max_steps
+    # The steps the look-ahead alone took, per episode: hiril.train's episodes.jsonl count and the flags of the
+    # transitions the learner counts into its own (hiril.learner.state; None where the look-ahead is off).
+    if lookahead:
+        starts = [0, *ended[:-1]]
+        per_episode = [sum(bool(t.lookahead) for t in dist[a:b]) for a, b in zip(starts, ended)]
+        assert per_episode == list(emb["lookahead_steps"][:len(ended)]) and sum(per_episode) > 0
+    else:
+        assert all(t.lookahead is None for t in dist)
 
 
 def test_the_human_driven_fraction_tracks_the_same_budget_in_both(tmp_path: Path) -> None:

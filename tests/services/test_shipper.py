@@ -56,6 +56,27 @@ def test_holds_until_a_learner_has_been_alive_for_the_grace_then_drains_in_order
     assert sent[-1] == 5
 
 
+def test_a_learner_that_finished_the_run_and_left_is_no_warning_but_the_steps_in_flight_are_still_held(
+        caplog: pytest.LogCaptureFixture) -> None:
+    """At the end of a --episodes run the learner leaves while steps are still in flight: the gate
+    holds them as ever (a learner restarted with more episodes gets them) and says why at info level;
+    a learner that left before the run was done is a warning."""
+    sh, sent, clock = make()
+    sh.learner_alive(True)
+    clock.t += 1.0
+    sh.run_done = True
+    sh.learner_alive(False)
+    with caplog.at_level("INFO", logger="hiril.gate"):
+        sh.deliver(batch(0, 2))
+    assert sent == [] and len(sh.held) == 2
+    assert [r.levelname for r in caplog.records] == ["INFO"] and "finished the run" in caplog.records[0].message
+    caplog.clear()
+    sh2, _, _ = make()
+    with caplog.at_level("INFO", logger="hiril.gate"):
+        sh2.deliver(batch(0, 1))
+    assert [r.levelname for r in caplog.records] == ["WARNING"] and "no learner alive" in caplog.records[0].message
+
+
 def test_drain_sends_at_most_the_rate_per_10_ms() -> None:
     sh, sent, clock = make(hold_mb=10.0)
     sh.deliver(batch(0, 2 * HELD_PER_10MS + 7))
