@@ -176,6 +176,16 @@ def test_options_an_algorithm_or_observation_cannot_use_are_refused_naming_them(
             check_for_algo(InterventionConfig(takeover_score="random"), algo)
     with pytest.raises(ValueError, match="kinematic observations only"):
         check_for_algo(InterventionConfig(lookahead_steps=20), "hiril", "bev")
+    with pytest.raises(ValueError, match="'c3' is a city route"):  # its signals and junctions cannot be rolled
+        check_for_algo(InterventionConfig(lookahead_steps=20), "hiril", "kinematic", "c3")
+    check_for_algo(InterventionConfig(lookahead_steps=20), "hiril", "kinematic", "s3")
+    check_for_algo(InterventionConfig(), "hiril", "kinematic", "c3")
+    from hiril.train.loop import TrainConfig
+    from hiril.up.stack import UpConfig
+
+    for make in (TrainConfig, UpConfig):  # both runtimes refuse it at start-up, before anything runs
+        with pytest.raises(ValueError, match="'c3' is a city route"):
+            make(scenario="c3", intervention=InterventionConfig(lookahead_steps=20))
     for algo in ("hiril", "hula"):
         check_for_algo(InterventionConfig(lookahead_steps=20, takeover_score="random"), algo)
     check_for_algo(InterventionConfig(), "td3", "bev")  # the defaults ask nothing of anyone

@@ -371,6 +371,8 @@ class IntentionModel:
             raise ValueError(f"goal_s {goal_s} must lie beyond start_s {start_s}")
         self.road, self.lay, self.goal_s, self.goal_distance = road, lay, float(goal_s), float(goal_s - start_s)
         self.headings = road.heading.tolist()
+        self.unrollable: str | None = None
+        """Why this episode's observations cannot be rolled, once the look-ahead met one (None: they can)."""
 
     @classmethod
     def from_scene(cls, road: Mapping[str, Any], env: Mapping[str, Any]) -> IntentionModel:
@@ -527,8 +529,19 @@ class Lookahead:
         return self._models.get(worker, episode, road, env)
 
     def collides(self, model: IntentionModel, obs: np.ndarray, a_rl: np.ndarray) -> bool:
-        """Whether the rollout from ``obs`` [D] with ``a_rl`` [2] first ends in a predicted collision."""
+        """Whether the rollout from ``obs`` [D] with ``a_rl`` [2] first ends in a predicted collision. An
+        observation of another layout than the model's (a city route's, which the entry points refuse
+        at start-up; a gate serving such a worker learns it here) is not looked ahead: a warning once
+        per episode, and False, so that the step goes on by Eq. (23) alone instead of failing the gate."""
         def policy(o: np.ndarray) -> np.ndarray:
             return self.agent.act(o[None], explore=False)[0]  # greedy pi(s): no draw, no schedule step
 
+        if model.unrollable is not None:
+            return False
+        try:
+            model.check_obs(obs)
+        except ValueError as exc:
+            model.unrollable = str(exc)
+            log.warning("no look-ahead for this episode (its observation cannot be rolled): %s", exc)
+            return False
         return model.roll(policy, obs, a_rl, self.steps, self.every, collisions=True).end == "collision"

@@ -131,11 +131,12 @@ GATED_BY_RISK = ("hiril", "hula")
 """The algorithms whose Eq. (23) compares a risk score with tau (DU; HULA's return variance)."""
 
 
-def check_for_algo(config: InterventionConfig, algo: str, obs: str = "kinematic") -> None:
+def check_for_algo(config: InterventionConfig, algo: str, obs: str = "kinematic", scenario: str | None = None) -> None:
     """Refuse, at start-up and naming the option, what ``config`` asks of an algorithm that has no risk
     score for Eq. (23) to compare (td3, iarl) or of an observation the look-ahead cannot roll: the
-    random takeover score and the look-ahead are for hiril and hula, the look-ahead for kinematic
-    observations only."""
+    random takeover score and the look-ahead are for hiril and hula, the look-ahead for the kinematic
+    observation of S0-S5 and other road specs only (not BEV, not a city ``scenario``'s layout, whose
+    signal and junction features the rollout cannot rebuild)."""
     gated = GATED_BY_RISK
     if config.takeover_score != "du" and algo not in gated:
         raise ValueError(f"--algo {algo} has no option --takeover-score (applies to {', '.join(gated)}): it replaces "
@@ -146,6 +147,14 @@ def check_for_algo(config: InterventionConfig, algo: str, obs: str = "kinematic"
     if config.lookahead_steps > 0 and obs != "kinematic":
         raise ValueError(f"--lookahead-steps rolls kinematic observations only (the env's bicycle model and "
                          f"observation function), not --obs {obs}: drop one of them")
+    if config.lookahead_steps > 0 and scenario is not None:
+        from hiril.env.obs_adapt import obs_version_of
+
+        version = obs_version_of(scenario)
+        if version != "paper":
+            raise ValueError(f"--lookahead-steps rolls the kinematic observation of S0-S5 and other road specs; "
+                             f"scenario {scenario!r} is a city route (observation {version!r}: signals and "
+                             "junctions the rollout cannot rebuild): drop --lookahead-steps")
 
 
 class RiskThreshold:

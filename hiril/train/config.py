@@ -121,7 +121,7 @@ class TrainConfig:
         if self.max_steps is not None and self.max_steps < 1:
             raise ValueError(f"max_steps must be >= 1 or None, got {self.max_steps}")
         check_demos(self.demos, self.algo)
-        check_for_algo(self.intervention, self.algo, self.obs)
+        check_for_algo(self.intervention, self.algo, self.obs, self.scenario)
         self.agent_config()  # validates algo and refuses options the algorithm does not have
 
     def agent_config(self) -> AgentConfig:

@@ -155,7 +155,7 @@ class UpConfig:
             raise ValueError(f"--model must name expert, erroneous or novice (one, or one per station), got {bad}")
         self.agent.agent_config(self.algo, self.seed)  # refuses an option the algorithm does not have
         check_demos(self.demos, self.algo)
-        check_for_algo(self.intervention, self.algo)  # its workers drive kinematic observations
+        check_for_algo(self.intervention, self.algo, scenario=self.scenario)  # its workers: kinematic obs
 
     def station_model(self, j: int) -> str:
         """The operator model of station j."""

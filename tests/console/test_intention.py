@@ -323,6 +323,27 @@ def test_the_gate_gives_a_step_to_the_operator_when_the_lookahead_predicts_a_col
         InterventionConfig(lookahead_gain=0.5)
 
 
+def test_a_worker_whose_observation_cannot_be_rolled_is_not_looked_ahead_and_the_gate_goes_on(caplog) -> None:
+    """A gate serves whatever workers join: one driving a city route (94 entries, signals and junctions the
+    rollout cannot rebuild) against an episode model of the paper's layout must not fail the gate's
+    step. The look-ahead leaves that episode to Eq. (23) alone and says so once."""
+    from hiril.agents import make_agent
+    from hiril.gate.decision import Gate
+    from hiril.gate.intervention import InterventionConfig
+
+    model = straight()
+    city = np.zeros(94, np.float32)
+    city[:66] = obs_at(model, s=60.0, d=model.road.lane_offset(1), v=9.0, traffic=_stopped_leader(model, 1, s=71.0))
+    always = InterventionConfig(threshold="fixed", tau_risk=1e9, lookahead_steps=20, lookahead_gain=np.inf)
+    gate = Gate(make_agent("hiril", city.shape, 2), always, has_operator=True)
+    with caplog.at_level("WARNING", logger="hiril.gate.intention"):
+        for _ in range(3):
+            d = gate.propose(city[None], explore=False, models=[model])
+            assert d.ahead is not None and d.ahead.tolist() == [False] and d.delta.tolist() == [False]
+    assert model.unrollable is not None and "66 values" in model.unrollable
+    assert sum("no look-ahead for this episode" in r.message for r in caplog.records) == 1
+
+
 def test_a_vehicle_alongside_stays_in_its_block_of_the_rolled_observation() -> None:
     """A bumper gap of 0 along the road (bodies side by side) says nothing of the sign of the centres'
     offset, but its "lanes" block does ("left behind" here): the rolled observation must keep it
