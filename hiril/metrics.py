@@ -171,7 +171,7 @@ class EpisodeRecorder:
         info = self._last_info
         if "red_lights_run" in info:
             extra = {"red_lights_run": int(info["red_lights_run"]), **extra}
-        if getattr(self, "lookahead_steps", None) is not None:  # (a learner checkpoint of before may lack it)
+        if self.lookahead_steps is not None:
             extra = {**extra, "lookahead_steps": self.lookahead_steps}
         collided = (bool(info.get("collision", False)) and self.takeovers > 0
                     and self.steps - 1 - self._last_human <= COLLISION_GRACE_STEPS)

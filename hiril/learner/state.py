@@ -197,7 +197,7 @@ class LearnerState:
         self.label_counts = dict(state["label_counts"])
         for k, d in state["recorders"].items():
             w, e = k.rsplit("|", 1)
-            rec = EpisodeRecorder.__new__(EpisodeRecorder)
+            rec = EpisodeRecorder(int(e), w)  # a field newer than the checkpoint keeps its initial value
             rec.__dict__.update(d)
             self.recorders[(w, int(e))] = rec
         self.seen = {w: {int(e): int(n) for e, n in eps.items()} for w, eps in state.get("seen", {}).items()}

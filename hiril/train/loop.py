@@ -148,15 +148,9 @@ class Trainer:
         if self.gate.lookahead is not None:  # the episode's rollout model, from its step-0 scene as a gate reads it
             ahead_model = self.gate.lookahead.model("", self.episode, self.env.scene().to_dict()["road"],
                                                     self.env.layout())
-            if ahead_model is None:
+            if ahead_model is None:  # (a city route's layout is refused at start-up: check_for_algo)
                 why = self.gate.lookahead.refused.get("")
                 raise ValueError(f"--lookahead-steps needs a kinematic observation: {why}")
-            try:
-                ahead_model.check_obs(obs)  # a city scenario's observation has another layout: refused at once
-            except ValueError as exc:
-                raise ValueError(f"--lookahead-steps rolls the kinematic observation of S0-S5 and spec "
-                                 f"scenarios; scenario {c.scenario!r} has another layout ({exc}): drop "
-                                 "--lookahead-steps") from None
         while not done:
             scene_cache: list[Any] = []
 
@@ -180,7 +174,7 @@ class Trainer:
                 self._log_step(rec.steps, obs, next_obs, st, float(reward), step.reward_shaped, terminated,
                                truncated, info)
             rec.step(float(reward), step.shaping, delta, info,
-                     lookahead=bool(d.ahead is not None and d.ahead[0]) if self.gate.lookahead is not None else None)
+                     lookahead=None if d.ahead is None else bool(d.ahead[0]))  # None: the look-ahead is off
             self.total_steps += 1
             if self.total_steps >= c.learn.learning_starts:
                 self._update_debt += c.learn.updates_per_step

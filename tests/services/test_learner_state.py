@@ -173,3 +173,24 @@ def test_episode_extra_counts_the_lookahead_steps_across_a_restart_as_hiril_trai
     assert rows["a"]["extra"] == {"du_rl_last": 0.2, "human_at_end": False, "lookahead_steps": 2}
     assert rows["b"]["extra"] == {"du_rl_last": 0.2, "human_at_end": True}  # the look-ahead off: no count
     r.close()
+
+
+def test_an_open_episode_from_a_checkpoint_older_than_the_lookahead_count_goes_on_counting(tmp_path: Path) -> None:
+    """A checkpoint written before EpisodeRecorder had ``lookahead_steps`` restores its open episodes
+    with the field at its initial value, so a flagged step after the restart is counted, not a crash."""
+    import msgspec
+
+    run = tmp_path / "run"
+    s = make(run)
+    feed(s, [tr("a", 0, 0)])
+    path = s.save()
+    s.log.close()
+    state = torch.load(path, weights_only=False)
+    for d in state["recorders"].values():
+        d.pop("lookahead_steps")  # as an older learner wrote it
+    torch.save(state, path)
+    r = make(run)
+    feed(r, [msgspec.structs.replace(tr("a", 0, 1, "human", done=True), lookahead=True)])
+    row = json.loads((run / "episodes.jsonl").read_text().splitlines()[-1])
+    assert row["steps"] == 2 and row["extra"]["lookahead_steps"] == 1
+    r.close()
