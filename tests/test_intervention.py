@@ -1,5 +1,7 @@
 """Eq. (22)-(23) gate, Eq. (25) onset shaping and per-episode bookkeeping."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -189,3 +191,50 @@ def test_options_an_algorithm_or_observation_cannot_use_are_refused_naming_them(
     for algo in ("hiril", "hula"):
         check_for_algo(InterventionConfig(lookahead_steps=20, takeover_score="random"), algo)
     check_for_algo(InterventionConfig(), "td3", "bev")  # the defaults ask nothing of anyone
+
+
+def test_the_default_lookahead_is_on_for_hiril_on_roads_and_off_elsewhere_saying_why() -> None:
+    """--lookahead-steps auto: on (20 steps) for hiril with the DU score on a road spec's kinematic
+    observation with an operator; off, with the reason in the line the entry points log, for the
+    baselines, the random-takeover control, no operator, bev and the city routes (where an explicit
+    --lookahead-steps N is refused instead). A number given is kept, in both runtimes' configs."""
+    from hiril.gate.config import GateConfig
+    from hiril.gate.intervention import AUTO_LOOKAHEAD_STEPS, check_for_algo, resolve_lookahead
+    from hiril.train.loop import TrainConfig
+    from hiril.up.stack import UpConfig
+
+    auto = InterventionConfig()
+    assert auto.lookahead_steps == "auto"
+    on, why = resolve_lookahead(auto, "hiril", "kinematic", "s3")
+    assert on.lookahead_steps == AUTO_LOOKAHEAD_STEPS == 20 and "--lookahead-steps 0" in why
+    assert dataclasses.replace(on, lookahead_steps="auto") == auto  # nothing else moved
+    off = {("hula", "kinematic", "0", "du", True): "--algo hula",
+           ("iarl", "kinematic", "0", "du", True): "--algo iarl",
+           ("td3", "kinematic", "0", "du", True): "--algo td3",
+           ("hiril", "bev", "0", "du", True): "--obs bev",
+           ("hiril", "kinematic", "c3", "du", True): "'c3' is a city route",
+           ("hiril", "kinematic", "0", "random", True): "--takeover-score random",
+           ("hiril", "kinematic", "0", "du", False): "no operator"}
+    for (algo, obs, scenario, score, op), reason in off.items():
+        cfg = InterventionConfig(takeover_score=score)
+        if score == "du":
+            check_for_algo(cfg, algo, obs, scenario)  # "auto" is never refused: it turns itself off
+        got, why = resolve_lookahead(cfg, algo, obs, scenario, has_operator=op)
+        assert got.lookahead_steps == 0 and reason in why and "off" in why, (algo, obs, scenario, why)
+    for n in (0, 7):
+        given = InterventionConfig(lookahead_steps=n)
+        assert resolve_lookahead(given, "hula", "kinematic", "0")[0].lookahead_steps == n
+    # the entry points hold the number: config.json records it, hiril.up hands it to the gate
+    assert TrainConfig().intervention.lookahead_steps == 20 and "20 steps" in TrainConfig().lookahead_note
+    assert TrainConfig(scenario="c3").intervention.lookahead_steps == 0
+    assert TrainConfig(obs="bev").intervention.lookahead_steps == 0
+    assert TrainConfig(algo="hula").intervention.lookahead_steps == 0
+    assert UpConfig(scenario="c3").intervention.lookahead_steps == 0
+    assert GateConfig(zenoh="tcp/127.0.0.1:7447").intervention.lookahead_steps == 20
+    from hiril.up.stack import child_args
+
+    gate_args = dict(child_args(UpConfig()))["hiril.gate"]
+    assert gate_args[gate_args.index("--lookahead-steps") + 1] == "20"
+    with pytest.raises(ValueError, match="'auto' or an int"):
+        InterventionConfig(lookahead_steps="sometimes")
+

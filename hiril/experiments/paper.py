@@ -67,6 +67,12 @@ DEVIATIONS = (
     "SUMO S0-S5 with IDM traffic and simulated operators instead of CARLA and people (docs/scenarios.md)",
 )
 
+PAPER_RULE = "--lookahead-steps 0"
+"""What every run of these pages gets before --extra: Eq. (23) on the risk score alone, as in the
+paper. hiril's default look-ahead takeovers (``--lookahead-steps auto``, docs/hiril.md) are not the
+paper's, so they are off here, and the pages stay comparable with those written before that default;
+--extra="--lookahead-steps 20" asks for them."""
+
 
 @dataclass(frozen=True)
 class PaperConfig:
@@ -157,7 +163,7 @@ def arms(c: PaperConfig) -> tuple[str, ...]:
 def compare_config(c: PaperConfig) -> CompareConfig:
     return CompareConfig(out=c.out_dir, arms=arms(c), seeds=c.seeds, episodes=c.episodes, operator=c.operator,
                          eval_scenarios=c.eval_scenarios, eval_episodes=c.eval_episodes, parallel=c.parallel,
-                         runtime=c.runtime, runs_root=c.runs_dir, extra=c.extra)
+                         runtime=c.runtime, runs_root=c.runs_dir, extra=f"{PAPER_RULE} {c.extra}".strip())
 
 
 # ----------------------------------------------------------------------------- provenance
@@ -195,7 +201,8 @@ def _run_codes(cc: CompareConfig) -> list[str]:
 
 
 def _deviations() -> list[str]:
-    return ["## Deviations in force", "", *(f"* {d}" for d in DEVIATIONS), ""]
+    return ["## Deviations in force", "", *(f"* {d}" for d in DEVIATIONS),
+            f"* not in force: the look-ahead takeovers of hiril's defaults (`{PAPER_RULE}` is given to every run)", ""]
 
 
 def _pct(ms) -> str:
@@ -560,7 +567,7 @@ def run_cost(c: PaperConfig, argv: list[str]) -> dict:
     order = [a for rnd in range(c.cost_rounds) for a in (algos if rnd % 2 == 0 else algos[::-1])]
     for a in tqdm(order, unit="probe"):  # every other round reversed: drift in the machine's load hits all alike
         proc = subprocess.run([sys.executable, "-m", "hiril.experiments.cost", "--algo", a, "--steps", str(half),
-                               "--seed", str(c.seeds[0]), *shlex.split(c.extra)],
+                               "--seed", str(c.seeds[0]), *shlex.split(PAPER_RULE), *shlex.split(c.extra)],
                               capture_output=True, text=True, timeout=3600)
         if proc.returncode != 0:
             raise RuntimeError(f"cost probe of {a} failed: {proc.stderr[-2000:]}")

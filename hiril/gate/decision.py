@@ -42,7 +42,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from hiril.gate.intention import IntentionModel, Lookahead
-from hiril.gate.intervention import GATED_BY_RISK, InterventionConfig, RiskThreshold, blend, check_for_algo, decide
+from hiril.gate.intervention import (
+    GATED_BY_RISK,
+    InterventionConfig,
+    RiskThreshold,
+    blend,
+    check_for_algo,
+    decide,
+    resolve_lookahead,
+)
 
 __all__ = ["GateDecision", "Settled", "Gate", "GATED_BY_RISK", "GATED_BY_OPERATOR", "SOURCES", "TAKEOVER_REASONS",
            "takeover_reason"]
@@ -91,9 +99,11 @@ class Gate:
 
     def __init__(self, agent, intervention: InterventionConfig, has_operator: bool, seed: int = 0) -> None:
         self.agent = agent
-        self.config = intervention
         self.has_operator = has_operator
         self.algo = agent.name
+        if intervention.lookahead_steps == "auto":  # the entry points resolve it first; a Gate built alone here
+            intervention = resolve_lookahead(intervention, self.algo, has_operator=has_operator)[0]
+        self.config = intervention
         self.threshold = RiskThreshold(intervention)
         if has_operator:
             check_for_algo(intervention, self.algo, obs="kinematic")  # the look-ahead checks each episode's obs

@@ -517,22 +517,32 @@ class Lookahead:
         if steps < 1 or not 1 <= every <= steps:
             raise ValueError(f"the look-ahead needs steps >= 1 and 1 <= every <= steps, got {steps}, {every}")
         self.agent, self.steps, self.every = agent, steps, every
-        self._models = _EpisodeModels(lambda w, e, why: log.warning("no look-ahead for worker %r episode %d: %s",
-                                                                     w, e, why))
+        self._warned: set[str] = set()
+        self._models = _EpisodeModels(lambda w, e, why: self._warn(f"worker {w!r}", f"episode {e}: {why}"))
         self.refused = self._models.refused
         """Worker -> why its current episode has no look-ahead (no kinematic layout, ...)."""
 
     def model(self, worker: str, episode: int, road: Mapping[str, Any],
               env: Mapping[str, Any]) -> IntentionModel | None:
         """The rollout model of ``worker``'s ``episode`` (None, with ``refused[worker]`` saying why and a
-        warning logged once per episode, when its scene cannot be rolled)."""
+        warning logged the first time for that worker, when its scene cannot be rolled)."""
         return self._models.get(worker, episode, road, env)
+
+    def _warn(self, key: str, why: str) -> None:
+        """A warning the first time for ``key`` (a worker, or a reason), debug after: a gate serving city
+        workers under the default ``--lookahead-steps auto`` (which it cannot tell from their scenario)
+        says so once, not every episode."""
+        first = key not in self._warned
+        self._warned.add(key)
+        log.log(logging.WARNING if first else logging.DEBUG, "no look-ahead for %s, %s%s: Eq. (23) on the risk score "
+                "alone there", key, why, " (later ones like it: not logged again)" if first else "")
 
     def collides(self, model: IntentionModel, obs: np.ndarray, a_rl: np.ndarray) -> bool:
         """Whether the rollout from ``obs`` [D] with ``a_rl`` [2] first ends in a predicted collision. An
         observation of another layout than the model's (a city route's, which the entry points refuse
-        at start-up; a gate serving such a worker learns it here) is not looked ahead: a warning once
-        per episode, and False, so that the step goes on by Eq. (23) alone instead of failing the gate."""
+        at start-up; a gate serving such a worker learns it here) is not looked ahead: a warning
+        the first time for that reason (debug after), and False, so that the step goes on by Eq. (23)
+        alone instead of failing the gate."""
         def policy(o: np.ndarray) -> np.ndarray:
             return self.agent.act(o[None], explore=False)[0]  # greedy pi(s): no draw, no schedule step
 
@@ -542,6 +552,6 @@ class Lookahead:
             model.check_obs(obs)
         except ValueError as exc:
             model.unrollable = str(exc)
-            log.warning("no look-ahead for this episode (its observation cannot be rolled): %s", exc)
+            self._warn(str(exc), "its observation cannot be rolled")
             return False
         return model.roll(policy, obs, a_rl, self.steps, self.every, collisions=True).end == "collision"

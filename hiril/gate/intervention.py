@@ -22,13 +22,15 @@ One step, as the trainer and the gate do it::
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any, Literal, NamedTuple
 
 import numpy as np
 
-__all__ = ["InterventionConfig", "RiskThreshold", "GATED_BY_RISK", "check_for_algo", "decide", "takeover", "blend",
+__all__ = ["InterventionConfig", "RiskThreshold", "GATED_BY_RISK", "AUTO_LOOKAHEAD_STEPS", "check_for_algo",
+           "resolve_lookahead", "decide", "takeover", "blend",
            "onset", "shaped_reward", "StepRecord", "EpisodeInterventions"]
 
 
@@ -72,13 +74,17 @@ class InterventionConfig:
     hovering at tau flips control every 100 ms, which no person can follow and which multiplies
     the Eq. (25) onsets. 1 = the paper's per-step Eq. (23)."""
 
-    lookahead_steps: int = 0
+    lookahead_steps: int | Literal["auto"] = "auto"
     """Look-ahead takeovers (issue 21; not in the paper): > 0 rolls the greedy policy this many env
     steps ahead from each step the policy would drive (a_RL first, the operator's intention model:
     hiril.gate.intention.Lookahead); where the rollout predicts a collision, the risk score counts
     ``lookahead_gain`` times in Eq. (23), so the operator gets such steps first. A takeover is then
     kept while the score so raised stays above tau. hiril and hula, kinematic observations. 0 = off:
-    Eq. (23) on the risk score alone."""
+    Eq. (23) on the risk score alone, as in the paper. "auto" (the default): AUTO_LOOKAHEAD_STEPS (20,
+    2 s) for hiril with the DU score on the kinematic observation of S0-S5 or another road spec, with
+    an operator; 0 elsewhere (td3, iarl, hula, --takeover-score random, --obs bev, the city routes),
+    where each entry point says so in one log line (:func:`resolve_lookahead`; why:
+    docs/results/s0-lookahead)."""
     lookahead_every: int = 5
     """The look-ahead's greedy policy re-chooses its action every this many rolled steps (held in
     between), as the console's intention does (5: 0.5 s)."""
@@ -113,11 +119,13 @@ class InterventionConfig:
         if self.takeover_score not in ("du", "random"):
             raise ValueError("takeover_score must be 'du' (Eq. 23) or 'random' (the control), "
                              f"got {self.takeover_score!r}")
-        if not isinstance(self.lookahead_steps, int) or self.lookahead_steps < 0:
-            raise ValueError(f"lookahead_steps must be an int >= 0 (0 = off), got {self.lookahead_steps!r}")
+        if self.lookahead_steps != "auto" and (not isinstance(self.lookahead_steps, int)
+                                               or isinstance(self.lookahead_steps, bool) or self.lookahead_steps < 0):
+            raise ValueError(f"lookahead_steps must be 'auto' or an int >= 0 (0 = off), got {self.lookahead_steps!r}")
+        steps = AUTO_LOOKAHEAD_STEPS if self.lookahead_steps == "auto" else self.lookahead_steps
         if not isinstance(self.lookahead_every, int) or self.lookahead_every < 1 \
-                or (self.lookahead_steps and self.lookahead_every > self.lookahead_steps):
-            raise ValueError(f"lookahead_every must be an int in [1, lookahead_steps={self.lookahead_steps}], "
+                or (steps and self.lookahead_every > steps):
+            raise ValueError(f"lookahead_every must be an int in [1, lookahead_steps={steps}], "
                              f"got {self.lookahead_every!r}")
         if not self.lookahead_gain >= 1:  # also refuses NaN
             raise ValueError(f"lookahead_gain multiplies the risk score of a predicted collision and must be >= 1 "
@@ -126,6 +134,10 @@ class InterventionConfig:
             raise ValueError("min_hold_steps must be an int >= 1 (1 = the paper's per-step rule), "
                              f"got {self.min_hold_steps!r}")
 
+
+AUTO_LOOKAHEAD_STEPS = 20
+"""What ``lookahead_steps="auto"`` rolls where it applies: 20 env steps (2 s), the setting every
+look-ahead run of docs/results/s0-lookahead trained with."""
 
 GATED_BY_RISK = ("hiril", "hula")
 """The algorithms whose Eq. (23) compares a risk score with tau (DU; HULA's return variance)."""
@@ -138,16 +150,17 @@ def check_for_algo(config: InterventionConfig, algo: str, obs: str = "kinematic"
     observation of S0-S5 and other road specs only (not BEV, not a city ``scenario``'s layout, whose
     signal and junction features the rollout cannot rebuild)."""
     gated = GATED_BY_RISK
+    asked = config.lookahead_steps != "auto" and config.lookahead_steps > 0  # "auto" turns itself off there
     if config.takeover_score != "du" and algo not in gated:
         raise ValueError(f"--algo {algo} has no option --takeover-score (applies to {', '.join(gated)}): it replaces "
                          "the risk score of Eq. (23), which only those have")
-    if config.lookahead_steps > 0 and algo not in gated:
+    if asked and algo not in gated:
         raise ValueError(f"--algo {algo} has no option --lookahead-steps (applies to {', '.join(gated)}): it raises "
                          "the risk score of Eq. (23), which only those have")
-    if config.lookahead_steps > 0 and obs != "kinematic":
+    if asked and obs != "kinematic":
         raise ValueError(f"--lookahead-steps rolls kinematic observations only (the env's bicycle model and "
                          f"observation function), not --obs {obs}: drop one of them")
-    if config.lookahead_steps > 0 and scenario is not None:
+    if asked and scenario is not None:
         from hiril.env.obs_adapt import obs_version_of
 
         version = obs_version_of(scenario)
@@ -155,6 +168,43 @@ def check_for_algo(config: InterventionConfig, algo: str, obs: str = "kinematic"
             raise ValueError(f"--lookahead-steps rolls the kinematic observation of S0-S5 and other road specs; "
                              f"scenario {scenario!r} is a city route (observation {version!r}: signals and "
                              "junctions the rollout cannot rebuild): drop --lookahead-steps")
+
+
+def resolve_lookahead(config: InterventionConfig, algo: str, obs: str = "kinematic", scenario: str | None = None,
+                      has_operator: bool = True) -> tuple[InterventionConfig, str]:
+    """``config`` with ``lookahead_steps="auto"`` made a number, and one line saying what is in force
+    and why (each entry point logs it). "auto" is on (AUTO_LOOKAHEAD_STEPS) for hiril with the DU
+    score on a kinematic observation of S0-S5 or another road spec, with an operator, and off (0)
+    elsewhere: HULA, the random-takeover control and the paper's experiments keep Eq. (23) alone unless
+    asked, and where it cannot roll (bev, a city ``scenario``) it stays off without the refusal an
+    explicit ``--lookahead-steps N`` gets there (:func:`check_for_algo`). ``scenario`` None: not known
+    here (a gate; the look-ahead then checks each worker's episode). A number is kept as given."""
+    if config.lookahead_steps != "auto":
+        n = config.lookahead_steps
+        return config, (f"look-ahead takeovers: {n} steps, gain {config.lookahead_gain:g} (--lookahead-steps {n})"
+                        if n else "look-ahead takeovers: off (--lookahead-steps 0: Eq. (23) on the risk score alone)")
+    why = None
+    if algo != "hiril":
+        why = f"--algo {algo}" + (" (the look-ahead is on for hiril only unless asked)" if algo in GATED_BY_RISK
+                                  else " (no risk score for Eq. (23))")
+    elif not has_operator:
+        why = "no operator (nothing to hand a takeover to)"
+    elif config.takeover_score != "du":
+        why = f"--takeover-score {config.takeover_score} (a control: takeovers at moments chosen without the critic)"
+    elif obs != "kinematic":
+        why = f"--obs {obs} (the rollout rebuilds kinematic observations only)"
+    elif scenario is not None:
+        from hiril.env.obs_adapt import obs_version_of
+
+        version = obs_version_of(scenario)
+        if version != "paper":
+            why = f"scenario {scenario!r} is a city route (observation {version!r}, which the rollout cannot rebuild)"
+    if why is not None:
+        return (dataclasses.replace(config, lookahead_steps=0),
+                f"look-ahead takeovers: off (--lookahead-steps auto): {why}; --lookahead-steps N asks for them")
+    return (dataclasses.replace(config, lookahead_steps=AUTO_LOOKAHEAD_STEPS),
+            f"look-ahead takeovers: {AUTO_LOOKAHEAD_STEPS} steps, gain {config.lookahead_gain:g} "
+            "(--lookahead-steps auto; --lookahead-steps 0: Eq. (23) on the risk score alone, as in the paper)")
 
 
 class RiskThreshold:

@@ -608,6 +608,7 @@ class GateService(LocalInference):
 def main(argv: list[str] | None = None) -> int:
     cfg = parse_cli(GateConfig, argv, __doc__)
     setup_logging(cfg.log_level)
+    log.info("%s", cfg.lookahead_note)
     stop = stop_on_signals()
     node = connect(cfg, "gate", cfg.gate_id or default_id("gate"))
     service = None

@@ -22,7 +22,7 @@ from hiril.agents.options import AgentOptions, Algo, LearnConfig
 from hiril.env.drive_env import EnvConfig
 from hiril.env.observation import check_slots
 from hiril.env.training_view import ViewConfig
-from hiril.gate.intervention import InterventionConfig, check_for_algo
+from hiril.gate.intervention import InterventionConfig, check_for_algo, resolve_lookahead
 from hiril.replay.buffer import ReplayConfig
 
 OperatorName = Literal["expert", "erroneous", "novice", "none"]
@@ -122,6 +122,10 @@ class TrainConfig:
             raise ValueError(f"max_steps must be >= 1 or None, got {self.max_steps}")
         check_demos(self.demos, self.algo)
         check_for_algo(self.intervention, self.algo, self.obs, self.scenario)
+        resolved, why = resolve_lookahead(self.intervention, self.algo, self.obs, self.scenario,
+                                          has_operator=self.operator != "none")
+        object.__setattr__(self, "intervention", resolved)  # "auto" made a number: config.json records it
+        object.__setattr__(self, "lookahead_note", why)  # not a field: the line hiril.train logs at start
         self.agent_config()  # validates algo and refuses options the algorithm does not have
 
     def agent_config(self) -> AgentConfig:
@@ -142,12 +146,18 @@ def check_demos(demos: str | None, algo: str) -> None:
 NESTED = {"intervention": InterventionConfig, "agent": AgentOptions, "view": ViewConfig, "learn": LearnConfig,
           "replay": ReplayConfig}
 
+#: Options whose default changed after config.json files were written without them: such a file's run
+#: had the old value, which is what it gets back (resume, evaluate), not today's default.
+LEGACY = {"intervention": {"lookahead_steps": 0}}  # "auto" since 2026-12-24; before the field existed: off
 
-def nest_flat(saved: dict[str, Any], cls: type, nested: dict[str, type] = NESTED) -> dict[str, Any]:
+
+def nest_flat(saved: dict[str, Any], cls: type, nested: dict[str, type] = NESTED,
+              legacy: dict[str, dict[str, Any]] = LEGACY) -> dict[str, Any]:
     """``saved`` (a config.json) with the options of the nested dataclasses in ``nested`` gathered
     under their field name: a config.json of a run made before the nesting has them flat
     (``"tau_risk": 0.1`` for ``"intervention": {"tau_risk": 0.1}``). Fields that ``cls`` no longer
-    has are dropped; those added since take their defaults."""
+    has are dropped; those added since take their defaults, except those in ``legacy``, which take the
+    value they had before they were written (a default that changed)."""
     names = {f.name for f in dataclasses.fields(cls)}
     out: dict[str, Any] = {k: v for k, v in saved.items() if k in names and k not in nested}
     for key, sub in nested.items():
@@ -157,6 +167,7 @@ def nest_flat(saved: dict[str, Any], cls: type, nested: dict[str, type] = NESTED
         part = {k: v for k, v in (saved.get(key) or {}).items() if k in known} if isinstance(saved.get(key), dict) \
             else {}
         part.update({k: v for k, v in saved.items() if k in known and k not in names})  # the flat, older form
+        part = {**legacy.get(key, {}), **part}
         out[key] = sub(**{k: tuple(v) if isinstance(v, list) else v for k, v in part.items()})
     for k in ("run_dir", "runs_root", "resume"):
         if out.get(k) is not None:

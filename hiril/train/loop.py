@@ -381,6 +381,8 @@ def main(argv: list[str] | None = None) -> None:
     from hiril.train.demos import DemosError
     from hiril.train.tensorboard import TensorBoardError
 
+    log.info("%s", config.lookahead_note)
+
     try:
         trainer = Trainer(config)
     except (TensorBoardError, DemosError, DeviceError) as e:  # one line and exit 2, as for a bad option

@@ -305,7 +305,8 @@ def test_the_gate_gives_a_step_to_the_operator_when_the_lookahead_predicts_a_col
     assert d.ahead is not None and d.ahead.tolist() == [True, False, False]
     assert d.delta.tolist() == [True, False, True]
     assert gate.propose(obs, explore=False, models=[None, None, None]).delta.tolist() == [False] * 3  # no model
-    off = Gate(agent, InterventionConfig(**never), has_operator=True).propose(obs, explore=False, models=[model] * 3)
+    off = Gate(agent, InterventionConfig(**never, lookahead_steps=0), has_operator=True).propose(
+        obs, explore=False, models=[model] * 3)
     assert off.ahead is None and not off.delta.any()  # lookahead_steps 0: Eq. (23) on DU alone
     # A finite gain (the default) multiplies the score of a predicted collision: Eq. (23) on gain x DU, so
     # the step goes to the operator only where gain x DU > tau (the budget still sets how many)
@@ -326,7 +327,8 @@ def test_the_gate_gives_a_step_to_the_operator_when_the_lookahead_predicts_a_col
 def test_a_worker_whose_observation_cannot_be_rolled_is_not_looked_ahead_and_the_gate_goes_on(caplog) -> None:
     """A gate serves whatever workers join: one driving a city route (94 entries, signals and junctions the
     rollout cannot rebuild) against an episode model of the paper's layout must not fail the gate's
-    step. The look-ahead leaves that episode to Eq. (23) alone and says so once."""
+    step. The look-ahead leaves that episode to Eq. (23) alone and says so once, not again for the
+    next episode like it (a gate under the default --lookahead-steps auto cannot tell city workers)."""
     from hiril.agents import make_agent
     from hiril.gate.decision import Gate
     from hiril.gate.intervention import InterventionConfig
@@ -336,12 +338,14 @@ def test_a_worker_whose_observation_cannot_be_rolled_is_not_looked_ahead_and_the
     city[:66] = obs_at(model, s=60.0, d=model.road.lane_offset(1), v=9.0, traffic=_stopped_leader(model, 1, s=71.0))
     always = InterventionConfig(threshold="fixed", tau_risk=1e9, lookahead_steps=20, lookahead_gain=np.inf)
     gate = Gate(make_agent("hiril", city.shape, 2), always, has_operator=True)
+    nxt = straight()  # the worker's next episode
     with caplog.at_level("WARNING", logger="hiril.gate.intention"):
-        for _ in range(3):
-            d = gate.propose(city[None], explore=False, models=[model])
+        for m in (model, model, model, nxt, nxt):
+            d = gate.propose(city[None], explore=False, models=[m])
             assert d.ahead is not None and d.ahead.tolist() == [False] and d.delta.tolist() == [False]
-    assert model.unrollable is not None and "66 values" in model.unrollable
-    assert sum("no look-ahead for this episode" in r.message for r in caplog.records) == 1
+    assert model.unrollable is not None and "66 values" in model.unrollable and nxt.unrollable is not None
+    said = [r.getMessage() for r in caplog.records if "no look-ahead" in r.getMessage()]
+    assert len(said) == 1 and "cannot be rolled" in said[0] and "Eq. (23)" in said[0]
 
 
 def test_a_vehicle_alongside_stays_in_its_block_of_the_rolled_observation() -> None:
@@ -381,7 +385,7 @@ def test_a_vehicle_alongside_is_put_mid_overlap_so_a_small_speed_difference_keep
         assert block(r.obs[k], 3)[0] == 1.0 and block(r.obs[k], 2)[0] == 0.0, k  # still "left behind"
 
 
-def test_the_lookahead_says_once_per_episode_why_it_cannot_roll_a_worker(caplog: pytest.LogCaptureFixture) -> None:
+def test_the_lookahead_says_once_per_worker_why_it_cannot_roll_it(caplog: pytest.LogCaptureFixture) -> None:
     from hiril.gate.intention import Lookahead
 
     la = Lookahead(_Drives(0.0, 0.0), steps=10, every=5)
@@ -391,5 +395,5 @@ def test_the_lookahead_says_once_per_episode_why_it_cannot_roll_a_worker(caplog:
         assert la.model("sim-1", 1, road_info(), bev) is None
         assert la.model("sim-2", 0, road_info(), ENV) is not None
     said = [r.getMessage() for r in caplog.records if "no look-ahead" in r.getMessage()]
-    assert len(said) == 2 and all("'sim-1'" in m and "kinematic" in m for m in said)
+    assert len(said) == 1 and "'sim-1'" in said[0] and "episode 0" in said[0] and "kinematic" in said[0]
     assert "kinematic" in la.refused["sim-1"] and "sim-2" not in la.refused

@@ -87,7 +87,7 @@ def test_a_changed_action_is_reported_at_the_step_after_it(run_dir: Path) -> Non
     steps = run.episodes[("", 0)]
     k = 5
     steps[k] = Transition(**{**{f: getattr(steps[k], f) for f in steps[k].__struct_fields__},
-                             "action": [-steps[k].action[0], steps[k].action[1]]})
+                             "action": [1.0 if steps[k].action[0] < 0 else -1.0, steps[k].action[1]]})  # full lock
     rep = replay_episode(run, "", 0)
     assert rep.mismatches[0]["step"] == k and "next_obs" in rep.mismatches[0]["what"]
 
