@@ -79,7 +79,7 @@ def test_every_default_of_an_entry_point_is_the_librarys(entry: str) -> None:
         if dataclasses.is_dataclass(value) and type(value) in LIBRARY:
             checked += 1
             own = type(value)()
-            if isinstance(value, InterventionConfig):  # --lookahead-steps auto, made a number as the library does
+            if isinstance(value, InterventionConfig):  # a --lookahead-steps auto is made a number, as the library does
                 own = resolve_lookahead(own, "hiril", scenario="0")[0]
             assert value == own, f"{entry} {name} is not {type(value).__name__}'s defaults"
     assert entry == "hiril.experiments.compare" or checked > 0
@@ -173,7 +173,6 @@ def test_a_config_json_of_an_earlier_run_with_flat_options_loads() -> None:
            "sensor_range": [0, 30], "learning_starts": 100, "updates_per_step": 1, "replay": {"capacity": 1000},
            "gone_option": 1}
     cfg = config_from_json(old)
-    # lookahead_steps came later, with the rule off; its default is "auto" (on) since: the run gets off back
-    assert cfg.intervention == InterventionConfig(tau_risk=0.3, threshold="fixed", lookahead_steps=0)
+    assert cfg.intervention == InterventionConfig(tau_risk=0.3, threshold="fixed")
     assert cfg.agent == AgentOptions(bc_weight=50.0) and cfg.view == ViewConfig(sensor_range=(0.0, 30.0))
     assert cfg.learn == LearnConfig(learning_starts=100) and cfg.replay.capacity == 1000

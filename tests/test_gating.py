@@ -125,11 +125,13 @@ def test_random_takeover_score_is_refused_where_no_risk_score_decides() -> None:
         InterventionConfig(takeover_score="dus")
 
 
-def test_a_gate_built_with_the_default_looks_ahead_for_hiril_with_an_operator_only() -> None:
+def test_a_gate_given_lookahead_auto_looks_ahead_for_hiril_with_an_operator_only() -> None:
     """A Gate given --lookahead-steps auto itself (the entry points hand it a number) makes it the
     number the entry points would: on for hiril with an operator, off for hula and without one."""
-    gate = Gate(make_agent("hiril", OBS, 2), InterventionConfig(), has_operator=True)
+    auto = InterventionConfig(lookahead_steps="auto")
+    gate = Gate(make_agent("hiril", OBS, 2), auto, has_operator=True)
     assert gate.lookahead is not None and gate.config.lookahead_steps == 20
-    assert Gate(make_agent("hula", OBS, 2), InterventionConfig(), has_operator=True).lookahead is None
-    alone = Gate(make_agent("hiril", OBS, 2), InterventionConfig(), has_operator=False)
+    assert Gate(make_agent("hula", OBS, 2), auto, has_operator=True).lookahead is None
+    alone = Gate(make_agent("hiril", OBS, 2), auto, has_operator=False)
     assert alone.lookahead is None and alone.config.lookahead_steps == 0
+    assert Gate(make_agent("hiril", OBS, 2), InterventionConfig(), has_operator=True).lookahead is None  # default

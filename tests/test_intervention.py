@@ -193,18 +193,19 @@ def test_options_an_algorithm_or_observation_cannot_use_are_refused_naming_them(
     check_for_algo(InterventionConfig(), "td3", "bev")  # the defaults ask nothing of anyone
 
 
-def test_the_default_lookahead_is_on_for_hiril_on_roads_and_off_elsewhere_saying_why() -> None:
+def test_lookahead_auto_is_on_for_hiril_on_roads_and_off_elsewhere_saying_why() -> None:
     """--lookahead-steps auto: on (20 steps) for hiril with the DU score on a road spec's kinematic
     observation with an operator; off, with the reason in the line the entry points log, for the
     baselines, the random-takeover control, no operator, bev and the city routes (where an explicit
-    --lookahead-steps N is refused instead). A number given is kept, in both runtimes' configs."""
+    --lookahead-steps N is refused instead). A number given is kept, in both runtimes' configs; the
+    default is 0 (off)."""
     from hiril.gate.config import GateConfig
     from hiril.gate.intervention import AUTO_LOOKAHEAD_STEPS, check_for_algo, resolve_lookahead
     from hiril.train.loop import TrainConfig
-    from hiril.up.stack import UpConfig
+    from hiril.up.stack import UpConfig, child_args
 
-    auto = InterventionConfig()
-    assert auto.lookahead_steps == "auto"
+    assert InterventionConfig().lookahead_steps == 0
+    auto = InterventionConfig(lookahead_steps="auto")
     on, why = resolve_lookahead(auto, "hiril", "kinematic", "s3")
     assert on.lookahead_steps == AUTO_LOOKAHEAD_STEPS == 20 and "--lookahead-steps 0" in why
     assert dataclasses.replace(on, lookahead_steps="auto") == auto  # nothing else moved
@@ -216,7 +217,7 @@ def test_the_default_lookahead_is_on_for_hiril_on_roads_and_off_elsewhere_saying
            ("hiril", "kinematic", "0", "random", True): "--takeover-score random",
            ("hiril", "kinematic", "0", "du", False): "no operator"}
     for (algo, obs, scenario, score, op), reason in off.items():
-        cfg = InterventionConfig(takeover_score=score)
+        cfg = InterventionConfig(takeover_score=score, lookahead_steps="auto")
         if score == "du":
             check_for_algo(cfg, algo, obs, scenario)  # "auto" is never refused: it turns itself off
         got, why = resolve_lookahead(cfg, algo, obs, scenario, has_operator=op)
@@ -225,16 +226,15 @@ def test_the_default_lookahead_is_on_for_hiril_on_roads_and_off_elsewhere_saying
         given = InterventionConfig(lookahead_steps=n)
         assert resolve_lookahead(given, "hula", "kinematic", "0")[0].lookahead_steps == n
     # the entry points hold the number: config.json records it, hiril.up hands it to the gate
-    assert TrainConfig().intervention.lookahead_steps == 20 and "20 steps" in TrainConfig().lookahead_note
-    assert TrainConfig(scenario="c3").intervention.lookahead_steps == 0
-    assert TrainConfig(obs="bev").intervention.lookahead_steps == 0
-    assert TrainConfig(algo="hula").intervention.lookahead_steps == 0
-    assert UpConfig(scenario="c3").intervention.lookahead_steps == 0
-    assert GateConfig(zenoh="tcp/127.0.0.1:7447").intervention.lookahead_steps == 20
-    from hiril.up.stack import child_args
-
-    gate_args = dict(child_args(UpConfig()))["hiril.gate"]
+    train = TrainConfig(intervention=auto)
+    assert train.intervention.lookahead_steps == 20 and "20 steps" in train.lookahead_note
+    assert "off" in TrainConfig().lookahead_note and TrainConfig().intervention.lookahead_steps == 0
+    for kw in ({"scenario": "c3"}, {"obs": "bev"}, {"algo": "hula"}, {"operator": "none"}):
+        assert TrainConfig(intervention=auto, **kw).intervention.lookahead_steps == 0, kw
+    assert UpConfig(scenario="c3", intervention=auto).intervention.lookahead_steps == 0
+    assert GateConfig(zenoh="tcp/127.0.0.1:7447", intervention=auto).intervention.lookahead_steps == 20
+    gate_args = dict(child_args(UpConfig(intervention=auto)))["hiril.gate"]
     assert gate_args[gate_args.index("--lookahead-steps") + 1] == "20"
+    assert "--lookahead-steps" not in dict(child_args(UpConfig()))["hiril.gate"]  # the default: nothing to say
     with pytest.raises(ValueError, match="'auto' or an int"):
         InterventionConfig(lookahead_steps="sometimes")
-

@@ -69,9 +69,8 @@ DEVIATIONS = (
 
 PAPER_RULE = "--lookahead-steps 0"
 """What every run of these pages gets before --extra: Eq. (23) on the risk score alone, as in the
-paper. hiril's default look-ahead takeovers (``--lookahead-steps auto``, docs/hiril.md) are not the
-paper's, so they are off here, and the pages stay comparable with those written before that default;
---extra="--lookahead-steps 20" asks for them."""
+paper, whatever hiril's default look-ahead (docs/hiril.md) is or becomes, so that the pages stay
+comparable with each other; --extra="--lookahead-steps auto" asks for it."""
 
 
 @dataclass(frozen=True)
@@ -202,7 +201,7 @@ def _run_codes(cc: CompareConfig) -> list[str]:
 
 def _deviations() -> list[str]:
     return ["## Deviations in force", "", *(f"* {d}" for d in DEVIATIONS),
-            f"* not in force: the look-ahead takeovers of hiril's defaults (`{PAPER_RULE}` is given to every run)", ""]
+            f"* not in force: the look-ahead takeovers (`{PAPER_RULE}` is given to every run)", ""]
 
 
 def _pct(ms) -> str:

@@ -74,17 +74,18 @@ class InterventionConfig:
     hovering at tau flips control every 100 ms, which no person can follow and which multiplies
     the Eq. (25) onsets. 1 = the paper's per-step Eq. (23)."""
 
-    lookahead_steps: int | Literal["auto"] = "auto"
+    lookahead_steps: int | Literal["auto"] = 0
     """Look-ahead takeovers (issue 21; not in the paper): > 0 rolls the greedy policy this many env
     steps ahead from each step the policy would drive (a_RL first, the operator's intention model:
     hiril.gate.intention.Lookahead); where the rollout predicts a collision, the risk score counts
     ``lookahead_gain`` times in Eq. (23), so the operator gets such steps first. A takeover is then
-    kept while the score so raised stays above tau. hiril and hula, kinematic observations. 0 = off:
-    Eq. (23) on the risk score alone, as in the paper. "auto" (the default): AUTO_LOOKAHEAD_STEPS (20,
-    2 s) for hiril with the DU score on the kinematic observation of S0-S5 or another road spec, with
-    an operator; 0 elsewhere (td3, iarl, hula, --takeover-score random, --obs bev, the city routes),
-    where each entry point says so in one log line (:func:`resolve_lookahead`; why:
-    docs/results/s0-lookahead)."""
+    kept while the score so raised stays above tau. hiril and hula, kinematic observations. 0 (the
+    default) = off: Eq. (23) on the risk score alone, as in the paper. "auto": AUTO_LOOKAHEAD_STEPS
+    (20, 2 s) for hiril with the DU score on the kinematic observation of S0-S5 or another road spec,
+    with an operator; 0 elsewhere (td3, iarl, hula, --takeover-score random, --obs bev, the city
+    routes), where each entry point says so in one log line (:func:`resolve_lookahead`). Not the
+    default: it trains with 3x fewer collisions in both runtimes, but its distributed runs' greedy
+    policies were weaker on S3 / S5 (docs/results/s0-lookahead)."""
     lookahead_every: int = 5
     """The look-ahead's greedy policy re-chooses its action every this many rolled steps (held in
     between), as the console's intention does (5: 0.5 s)."""
@@ -182,7 +183,8 @@ def resolve_lookahead(config: InterventionConfig, algo: str, obs: str = "kinemat
     if config.lookahead_steps != "auto":
         n = config.lookahead_steps
         return config, (f"look-ahead takeovers: {n} steps, gain {config.lookahead_gain:g} (--lookahead-steps {n})"
-                        if n else "look-ahead takeovers: off (--lookahead-steps 0: Eq. (23) on the risk score alone)")
+                        if n else "look-ahead takeovers: off (--lookahead-steps 0: Eq. (23) on the risk score alone; "
+                                  "--lookahead-steps auto turns them on where they apply)")
     why = None
     if algo != "hiril":
         why = f"--algo {algo}" + (" (the look-ahead is on for hiril only unless asked)" if algo in GATED_BY_RISK

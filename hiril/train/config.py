@@ -146,18 +146,12 @@ def check_demos(demos: str | None, algo: str) -> None:
 NESTED = {"intervention": InterventionConfig, "agent": AgentOptions, "view": ViewConfig, "learn": LearnConfig,
           "replay": ReplayConfig}
 
-#: Options whose default changed after config.json files were written without them: such a file's run
-#: had the old value, which is what it gets back (resume, evaluate), not today's default.
-LEGACY = {"intervention": {"lookahead_steps": 0}}  # "auto" since 2026-12-24; before the field existed: off
 
-
-def nest_flat(saved: dict[str, Any], cls: type, nested: dict[str, type] = NESTED,
-              legacy: dict[str, dict[str, Any]] = LEGACY) -> dict[str, Any]:
+def nest_flat(saved: dict[str, Any], cls: type, nested: dict[str, type] = NESTED) -> dict[str, Any]:
     """``saved`` (a config.json) with the options of the nested dataclasses in ``nested`` gathered
     under their field name: a config.json of a run made before the nesting has them flat
     (``"tau_risk": 0.1`` for ``"intervention": {"tau_risk": 0.1}``). Fields that ``cls`` no longer
-    has are dropped; those added since take their defaults, except those in ``legacy``, which take the
-    value they had before they were written (a default that changed)."""
+    has are dropped; those added since take their defaults."""
     names = {f.name for f in dataclasses.fields(cls)}
     out: dict[str, Any] = {k: v for k, v in saved.items() if k in names and k not in nested}
     for key, sub in nested.items():
@@ -167,7 +161,6 @@ def nest_flat(saved: dict[str, Any], cls: type, nested: dict[str, type] = NESTED
         part = {k: v for k, v in (saved.get(key) or {}).items() if k in known} if isinstance(saved.get(key), dict) \
             else {}
         part.update({k: v for k, v in saved.items() if k in known and k not in names})  # the flat, older form
-        part = {**legacy.get(key, {}), **part}
         out[key] = sub(**{k: tuple(v) if isinstance(v, list) else v for k, v in part.items()})
     for k in ("run_dir", "runs_root", "resume"):
         if out.get(k) is not None:
