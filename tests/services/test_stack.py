@@ -273,7 +273,7 @@ def test_killed_gate_restarts_and_the_workers_go_on(stack: Stack) -> None:
     cut = [k for k in latest if not (last[k].terminated or last[k].truncated)]
     assert cut, "the kill cut off no episode"  # both workers between two episodes: a reset is one step
     for k in cut:
-        # with the look-ahead on (hiril's default) the row also counts the steps it gave to a station
+        # with the look-ahead on (--lookahead-steps N or auto) the row also counts the steps it gave a station
         extra = {x: v for x, v in rows[k]["extra"].items() if x != "lookahead_steps"}
         assert extra == {"truncated": True, "end": "gate_lost"}, rows[k]
         assert rows[k]["steps"] == sum(1 for t in old if (t.worker, t.episode) == k)
