@@ -530,7 +530,7 @@ class Lookahead:
 
     def _warn(self, key: str, why: str) -> None:
         """A warning the first time for ``key`` (a worker, or a reason), debug after: a gate serving city
-        workers under the default ``--lookahead-steps auto`` (which it cannot tell from their scenario)
+        workers under ``--lookahead-steps auto`` (which it cannot tell from their scenario)
         says so once, not every episode."""
         first = key not in self._warned
         self._warned.add(key)
