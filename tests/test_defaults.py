@@ -23,7 +23,7 @@ from hiril.agents.options import AgentOptions, LearnConfig, applies_to
 from hiril.env.drive_env import EnvConfig
 from hiril.env.training_view import ViewConfig
 from hiril.experiments.compare import CompareConfig
-from hiril.gate.intervention import InterventionConfig, resolve_lookahead
+from hiril.gate.intervention import InterventionConfig
 from hiril.gate.service import GateConfig
 from hiril.learner.service import LearnerConfig
 from hiril.replay.buffer import ReplayConfig
@@ -78,10 +78,7 @@ def test_every_default_of_an_entry_point_is_the_librarys(entry: str) -> None:
     for name, value, _ in _walk(cfg):
         if dataclasses.is_dataclass(value) and type(value) in LIBRARY:
             checked += 1
-            own = type(value)()
-            if isinstance(value, InterventionConfig):  # a --lookahead-steps auto is made a number, as the library does
-                own = resolve_lookahead(own, "hiril", scenario="0")[0]
-            assert value == own, f"{entry} {name} is not {type(value).__name__}'s defaults"
+            assert value == type(value)(), f"{entry} {name} is not {type(value).__name__}'s defaults"
     assert entry == "hiril.experiments.compare" or checked > 0
 
 

@@ -11,7 +11,7 @@ import tyro
 from hiril.agents import AgentConfig
 from hiril.agents.options import AgentOptions, Algo
 from hiril.gate.arbitration import ArbitrationConfig
-from hiril.gate.intervention import InterventionConfig, check_for_algo, resolve_lookahead
+from hiril.gate.intervention import InterventionConfig, settle_lookahead
 from hiril.transport.keys import SHARD_ALL, check_id, check_shard
 from hiril.transport.service import ServiceConfig, check_spin_us
 
@@ -102,10 +102,7 @@ class GateConfig(ServiceConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        check_for_algo(self.intervention, self.algo)  # the workers' observations: checked per episode
-        resolved, why = resolve_lookahead(self.intervention, self.algo)  # a city worker's episodes: not rolled
-        object.__setattr__(self, "intervention", resolved)  # "auto" made a number, which local workers are given
-        object.__setattr__(self, "lookahead_note", why)  # not a field: the line hiril.gate logs at start
+        settle_lookahead(self, self.algo)  # the workers' observations: checked per episode
         check_id(self.gate_id, "--gate-id")
         check_shard(self.workers, "--workers")
         check_shard(self.stations, "--stations")

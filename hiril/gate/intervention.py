@@ -30,7 +30,7 @@ from typing import Any, Literal, NamedTuple
 import numpy as np
 
 __all__ = ["InterventionConfig", "RiskThreshold", "GATED_BY_RISK", "AUTO_LOOKAHEAD_STEPS", "check_for_algo",
-           "resolve_lookahead", "decide", "takeover", "blend",
+           "resolve_lookahead", "settle_lookahead", "decide", "takeover", "blend",
            "onset", "shaped_reward", "StepRecord", "EpisodeInterventions"]
 
 
@@ -161,14 +161,34 @@ def check_for_algo(config: InterventionConfig, algo: str, obs: str = "kinematic"
     if asked and obs != "kinematic":
         raise ValueError(f"--lookahead-steps rolls kinematic observations only (the env's bicycle model and "
                          f"observation function), not --obs {obs}: drop one of them")
-    if asked and scenario is not None:
-        from hiril.env.obs_adapt import obs_version_of
+    version = _city_layout(scenario) if asked else None
+    if version is not None:
+        raise ValueError(f"--lookahead-steps rolls the kinematic observation of S0-S5 and other road specs; "
+                         f"scenario {scenario!r} is a city route (observation {version!r}: signals and "
+                         "junctions the rollout cannot rebuild): drop --lookahead-steps")
 
-        version = obs_version_of(scenario)
-        if version != "paper":
-            raise ValueError(f"--lookahead-steps rolls the kinematic observation of S0-S5 and other road specs; "
-                             f"scenario {scenario!r} is a city route (observation {version!r}: signals and "
-                             "junctions the rollout cannot rebuild): drop --lookahead-steps")
+
+def _city_layout(scenario: str | None) -> str | None:
+    """The observation version of ``scenario`` where it is not the paper's layout the look-ahead rolls
+    (a city route's), else None (None too where the scenario is not known: a gate)."""
+    if scenario is None:
+        return None
+    from hiril.env.obs_adapt import obs_version_of
+
+    version = obs_version_of(scenario)
+    return None if version == "paper" else version
+
+
+def settle_lookahead(owner: Any, algo: str, obs: str = "kinematic", scenario: str | None = None,
+                     has_operator: bool = True) -> None:
+    """For an entry point's frozen config ``owner`` (hiril.train, hiril.up, hiril.gate): refuse what
+    ``owner.intervention`` asks that cannot apply (:func:`check_for_algo`), make its "auto" a number in
+    place (config.json records it, hiril.up hands it on) and keep the line to log at start in
+    ``owner.lookahead_note`` (not a field)."""
+    check_for_algo(owner.intervention, algo, obs, scenario)
+    resolved, why = resolve_lookahead(owner.intervention, algo, obs, scenario, has_operator)
+    object.__setattr__(owner, "intervention", resolved)
+    object.__setattr__(owner, "lookahead_note", why)
 
 
 def resolve_lookahead(config: InterventionConfig, algo: str, obs: str = "kinematic", scenario: str | None = None,
@@ -195,12 +215,8 @@ def resolve_lookahead(config: InterventionConfig, algo: str, obs: str = "kinemat
         why = f"--takeover-score {config.takeover_score} (a control: takeovers at moments chosen without the critic)"
     elif obs != "kinematic":
         why = f"--obs {obs} (the rollout rebuilds kinematic observations only)"
-    elif scenario is not None:
-        from hiril.env.obs_adapt import obs_version_of
-
-        version = obs_version_of(scenario)
-        if version != "paper":
-            why = f"scenario {scenario!r} is a city route (observation {version!r}, which the rollout cannot rebuild)"
+    elif (version := _city_layout(scenario)) is not None:
+        why = f"scenario {scenario!r} is a city route (observation {version!r}, which the rollout cannot rebuild)"
     if why is not None:
         return (dataclasses.replace(config, lookahead_steps=0),
                 f"look-ahead takeovers: off (--lookahead-steps auto): {why}; --lookahead-steps N asks for them")

@@ -137,8 +137,7 @@ class LocalPolicy:
         from hiril.gate.decision import Gate
 
         self.spec = dict(spec)
-        inter = InterventionConfig(**{"lookahead_steps": 0,  # a gate older than the look-ahead: it had none
-                                      **_fields(InterventionConfig, spec.get("intervention", {}))})
+        inter = InterventionConfig(**_fields(InterventionConfig, spec.get("intervention", {})))
         opts = AgentOptions(**_fields(AgentOptions, spec.get("agent", {})))
         gate_seed = int(spec.get("seed", 0))
         self.agent = make_agent(self.algo, self.obs_shape, 2, opts.agent_config(self.algo, gate_seed))

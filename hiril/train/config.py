@@ -22,7 +22,7 @@ from hiril.agents.options import AgentOptions, Algo, LearnConfig
 from hiril.env.drive_env import EnvConfig
 from hiril.env.observation import check_slots
 from hiril.env.training_view import ViewConfig
-from hiril.gate.intervention import InterventionConfig, check_for_algo, resolve_lookahead
+from hiril.gate.intervention import InterventionConfig, settle_lookahead
 from hiril.replay.buffer import ReplayConfig
 
 OperatorName = Literal["expert", "erroneous", "novice", "none"]
@@ -121,11 +121,7 @@ class TrainConfig:
         if self.max_steps is not None and self.max_steps < 1:
             raise ValueError(f"max_steps must be >= 1 or None, got {self.max_steps}")
         check_demos(self.demos, self.algo)
-        check_for_algo(self.intervention, self.algo, self.obs, self.scenario)
-        resolved, why = resolve_lookahead(self.intervention, self.algo, self.obs, self.scenario,
-                                          has_operator=self.operator != "none")
-        object.__setattr__(self, "intervention", resolved)  # "auto" made a number: config.json records it
-        object.__setattr__(self, "lookahead_note", why)  # not a field: the line hiril.train logs at start
+        settle_lookahead(self, self.algo, self.obs, self.scenario, has_operator=self.operator != "none")
         self.agent_config()  # validates algo and refuses options the algorithm does not have
 
     def agent_config(self) -> AgentConfig:

@@ -33,7 +33,7 @@ import zenoh
 from hiril.agents.base import DeviceError, require_compiler, require_device
 from hiril.agents.options import AgentOptions, Algo, LearnConfig
 from hiril.env.training_view import ViewConfig
-from hiril.gate.intervention import InterventionConfig, check_for_algo, resolve_lookahead
+from hiril.gate.intervention import InterventionConfig, settle_lookahead
 from hiril.learner.service import LearnerConfig
 from hiril.metrics import EpisodeMetrics, summarize
 from hiril.router import RouterArgs, check_link
@@ -155,10 +155,7 @@ class UpConfig:
             raise ValueError(f"--model must name expert, erroneous or novice (one, or one per station), got {bad}")
         self.agent.agent_config(self.algo, self.seed)  # refuses an option the algorithm does not have
         check_demos(self.demos, self.algo)
-        check_for_algo(self.intervention, self.algo, scenario=self.scenario)  # its workers: kinematic obs
-        resolved, why = resolve_lookahead(self.intervention, self.algo, scenario=self.scenario)
-        object.__setattr__(self, "intervention", resolved)  # "auto" made a number, which the gate is given
-        object.__setattr__(self, "lookahead_note", why)  # not a field: the line hiril.up logs at start
+        settle_lookahead(self, self.algo, scenario=self.scenario)  # its workers: kinematic obs
 
     def station_model(self, j: int) -> str:
         """The operator model of station j."""
