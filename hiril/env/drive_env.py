@@ -214,16 +214,32 @@ class DriveEnv(gym.Env):
         spec = self.spec_
         if spec.route not in routes:
             raise ScenarioError(f"{spec.path}: field 'route' {spec.route!r} is not defined in {spec.additional}")
-        needed = {EGO_ID} | {v.type for v in spec.traffic}
+        needed = {EGO_ID} | {t for v in spec.traffic for t in v.type_names}
         if spec.random_traffic:
             needed |= {t for t, _ in spec.random_traffic.types}
         missing = sorted(needed - set(self.vtypes))
         if missing:
             raise ScenarioError(f"{spec.path}: field 'additional' ({spec.additional}) lacks vType(s) {missing}")
+        self._check_fixed_overlap()
         ego_t = self.vtypes[EGO_ID]
         if abs(ego_t.length - self.cfg.vehicle.length) > 1e-6 or abs(ego_t.width - self.cfg.vehicle.width) > 1e-6:
             raise ScenarioError(f"{spec.additional}: vType 'ego' must have length/width "
                                 f"{self.cfg.vehicle.length}/{self.cfg.vehicle.width} (EnvConfig.vehicle)")
+
+    def _check_fixed_overlap(self) -> None:
+        """Fixed vehicles (and the ego) whose bodies could overlap at the start, each at its longest vType
+        and its closest start: a spec error now instead of SUMO teleporting one of them in some episode."""
+        spec = self.spec_
+        bodies = [("ego", spec.ego.lane, spec.ego.s, self.vtypes[EGO_ID].length)]
+        bodies += [(f"traffic[{i}]", v.lane, v.s, max(self.vtypes[t].length for t in v.type_names))
+                   for i, v in enumerate(spec.traffic)]
+        for j, (name, lane, (lo, hi), length) in enumerate(bodies):
+            for other, lane2, (lo2, hi2), length2 in bodies[:j]:
+                closest = max(lo - hi2, lo2 - hi, 0.0)  # of the two centres' ranges
+                if lane == lane2 and closest < 0.5 * (length + length2):
+                    raise ScenarioError(f"{spec.path}: field '{name}' can overlap '{other}' in lane {lane} (centres "
+                                        f"{closest:.1f} m apart, bodies {length:.1f} m and {length2:.1f} m long): "
+                                        "move one, or leave the longer vTypes out of its type mixture")
 
     def _check_lanes(self) -> None:
         spec, n = self.spec_, self.road.num_lanes

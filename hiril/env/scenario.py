@@ -19,7 +19,9 @@ the traffic.  Example (``hiril/sumo_scenarios/s0.json``)::
 
 ``s`` is the vehicle centre's distance along the route (m), ``lane`` is SUMO's lane
 index (0 = rightmost).  ``s`` and ``speed`` take a number (fixed) or ``[lo, hi]``
-(drawn uniformly per episode from the env's seeded generator).  ``random_traffic``
+(drawn uniformly per episode from the env's seeded generator); a traffic vehicle's
+``type`` takes a vType or a mixture ``{"sedan": 3, "bus": 1}``, drawn per episode
+(``s0_types``: S0's positions, other vehicle types).  ``random_traffic``
 is optional.  So is ``max_speed_factor`` (``[lo, hi]``, > 0): each traffic vehicle's IDM
 desired speed becomes its vType's maxSpeed times a factor drawn per vehicle and episode,
 so that drivers differ as in SUMO's speedFactor (which scales the lane's limit, not the
@@ -55,7 +57,7 @@ from typing import Any
 
 SCENARIO_DIR_ENV = "HIRIL_SCENARIO_DIR"
 BUNDLED_SCENARIO_DIR = Path(__file__).resolve().parents[1] / "sumo_scenarios"
-"""The specs S0-S5 (and s0_mixed, the held-out roads r1-r3), their networks and the vTypes, shipped as
+"""The specs S0-S5 (and s0_mixed, s0_types, the held-out roads r1-r3), their networks and the vTypes, shipped as
 package data of ``hiril``."""
 VEHICLE_TYPES = ("sedan", "truck", "bus", "motorcycle")
 """Vehicle types that hiril/sumo_scenarios/vtypes.add.xml defines for traffic."""
@@ -84,13 +86,21 @@ class EgoSpec:
 @dataclass(frozen=True)
 class VehicleSpec:
     type: str
-    """vType id, one of VEHICLE_TYPES."""
+    """vType id, one of VEHICLE_TYPES (with ``types``: the first of the mixture)."""
     lane: int
     """Lane index (0 = rightmost)."""
     s: Range
     """Centre distance along the route (m)."""
     speed: Range
     """Initial speed (m/s)."""
+    types: tuple[tuple[str, float], ...] = ()
+    """A mixture instead of one vType (``"type": {"sedan": 3, "bus": 1}`` in the spec): the vType is
+    drawn per episode with these weights (normalised), before the vehicle's speed; empty: ``type``."""
+
+    @property
+    def type_names(self) -> tuple[str, ...]:
+        """Every vType this vehicle can be."""
+        return tuple(t for t, _ in self.types) if self.types else (self.type,)
 
 
 @dataclass(frozen=True)
@@ -392,14 +402,29 @@ class _Parser:
             raise self.fail(field, f"must be one of {list(VEHICLE_TYPES)}, got {value!r}")
         return value
 
+    def type_weights(self, types: Any, field: str) -> tuple[tuple[str, float], ...]:
+        """A {vType: weight} object as (vType, weight) pairs, every weight > 0."""
+        if not isinstance(types, dict) or not types:
+            raise self.fail(field, "must be a non-empty object {vType: weight}")
+        pairs = []
+        for name, weight in types.items():
+            self.vtype(name, field)
+            if isinstance(weight, bool) or not isinstance(weight, (int, float)) or weight <= 0:
+                raise self.fail(f"{field}.{name}", f"weight must be a positive number, got {weight!r}")
+            pairs.append((name, float(weight)))
+        return tuple(pairs)
+
     def vehicle(self, raw: Any, field: str) -> VehicleSpec:
         if not isinstance(raw, dict):
             raise self.fail(field, "must be an object with type, lane, s, speed")
+        kind = self.get(raw, "type", f"{field}.type")
+        types = self.type_weights(kind, f"{field}.type") if isinstance(kind, dict) else ()
         return VehicleSpec(
-            type=self.vtype(self.get(raw, "type", f"{field}.type"), f"{field}.type"),
+            type=types[0][0] if types else self.vtype(kind, f"{field}.type"),
             lane=self.integer(raw, "lane", f"{field}.lane", lo=0),
             s=self.span(raw, "s", f"{field}.s"),
             speed=self.span(raw, "speed", f"{field}.speed"),
+            types=types,
         )
 
     def random_traffic(self, raw: Any) -> RandomTrafficSpec:
@@ -410,15 +435,7 @@ class _Parser:
         if (not isinstance(count, list) or len(count) != 2 or not all(isinstance(c, int) for c in count)
                 or not 0 <= count[0] <= count[1]):
             raise self.fail(f"{f}.count", f"must be [lo, hi] integers with 0 <= lo <= hi, got {count!r}")
-        types = self.get(raw, "types", f"{f}.types")
-        if not isinstance(types, dict) or not types:
-            raise self.fail(f"{f}.types", "must be a non-empty object {vType: weight}")
-        pairs = []
-        for name, weight in types.items():
-            self.vtype(name, f"{f}.types")
-            if isinstance(weight, bool) or not isinstance(weight, (int, float)) or weight <= 0:
-                raise self.fail(f"{f}.types.{name}", f"weight must be a positive number, got {weight!r}")
-            pairs.append((name, float(weight)))
+        pairs = self.type_weights(self.get(raw, "types", f"{f}.types"), f"{f}.types")
         lanes = self.get(raw, "lanes", f"{f}.lanes")
         if not isinstance(lanes, list) or not lanes or not all(isinstance(x, int) and x >= 0 for x in lanes):
             raise self.fail(f"{f}.lanes", f"must be a non-empty list of lane indices, got {lanes!r}")

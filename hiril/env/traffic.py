@@ -44,14 +44,19 @@ def sample_placements(spec: ScenarioSpec, vtypes: dict[str, VehicleType], num_la
     """Ego and traffic placements for one episode.
 
     Initial speeds are capped at the vType's maxSpeed (and at the drawn desired speed).  Fixed vehicles keep
-    their spec position (drawn if given as a range); random traffic is rejection-sampled so that vehicles in
-    one lane keep ``min_gap_m`` bumper to bumper.
+    their spec position (drawn if given as a range) and draw their vType first when the spec gives a
+    mixture; random traffic is rejection-sampled so that vehicles in one lane keep ``min_gap_m`` bumper
+    to bumper.
     """
     ego = Placement("ego", "ego", spec.ego.lane, _draw(rng, spec.ego.s), _draw(rng, spec.ego.speed))
     placed: list[Placement] = [ego]
     for i, v in enumerate(spec.traffic):
-        speed = min(_draw(rng, v.speed), vtypes[v.type].max_speed)
-        placed.append(Placement(f"{v.type}_{i}", v.type, v.lane, _draw(rng, v.s), speed))
+        vtype = v.type
+        if v.types:  # a mixture: drawn first (a spec without one draws exactly as before)
+            weights = np.array([w for _, w in v.types])
+            vtype = v.types[int(rng.choice(len(v.types), p=weights / weights.sum()))][0]
+        speed = min(_draw(rng, v.speed), vtypes[vtype].max_speed)
+        placed.append(Placement(f"{vtype}_{i}", vtype, v.lane, _draw(rng, v.s), speed))
     rnd = spec.random_traffic
     if rnd is not None:
         names = [t for t, _ in rnd.types]

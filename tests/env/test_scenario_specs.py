@@ -87,6 +87,10 @@ def test_invalid_json_names_file(write_spec):
         (lambda s: s.update(traffic=[{"type": "tank", "lane": 0, "s": 5, "speed": 3}]), "traffic[0].type"),
         (lambda s: s.update(traffic=[{"type": "sedan", "lane": 0, "s": [9, 2], "speed": 3}]), "traffic[0].s"),
         (lambda s: s.update(network="missing.net.xml"), "network"),
+        (lambda s: s.update(traffic=[{"type": {"sedan": 1, "tank": 1}, "lane": 0, "s": 5, "speed": 3}]),
+         "traffic[0].type"),
+        (lambda s: s.update(traffic=[{"type": {"sedan": 0}, "lane": 0, "s": 5, "speed": 3}]), "traffic[0].type.sedan"),
+        (lambda s: s.update(traffic=[{"type": {}, "lane": 0, "s": 5, "speed": 3}]), "traffic[0].type"),
         (lambda s: s.update(random_traffic={"count": [3, 1], "types": {"sedan": 1}, "s": [0, 9],
                                             "lanes": [0], "speed": 3, "min_gap_m": 1}), "random_traffic.count"),
     ],
@@ -116,6 +120,42 @@ def test_unplaceable_random_traffic_names_field(write_spec, make_env, base_spec)
     env = make_env(str(write_spec(base_spec(random_traffic=rnd))))
     with pytest.raises(ScenarioError, match="'random_traffic'"):
         env.reset(seed=0)
+
+
+def test_a_type_mixture_that_could_overlap_fails_at_env_construction(write_spec, make_env, base_spec):
+    """A bus (12 m) 7 m behind a sedan's centre overlaps it: named before any episode, not in the one that draws it."""
+    traffic = [{"type": "sedan", "lane": 0, "s": 40.0, "speed": 3.0},
+               {"type": {"sedan": 1, "bus": 1}, "lane": 0, "s": 33.0, "speed": 3.0}]
+    with pytest.raises(ScenarioError, match=r"'traffic\[1\]' can overlap 'traffic\[0\]' in lane 0"):
+        make_env(str(write_spec(base_spec(traffic=traffic))))
+    traffic[1]["type"] = {"sedan": 1, "motorcycle": 1}  # 3.35 m of half-bodies within 7 m: fine
+    make_env(str(write_spec(base_spec(traffic=traffic))))
+
+
+def test_s0_types_keeps_s0s_positions_and_draws_every_type_per_episode():
+    """s0_types (issue 21): each of S0's seven vehicles where S0 has it, its vType drawn per episode
+    from the mixture; S0 itself, with no mixture, draws exactly as before (its own placements)."""
+    from collections import Counter
+
+    from hiril.env.road import load_additional
+    from hiril.env.traffic import sample_placements
+
+    plain, mixed = load_scenario("s0"), load_scenario("s0_types")
+    assert [(v.lane, v.s, v.speed) for v in plain.traffic] == [(v.lane, v.s, v.speed) for v in mixed.traffic]
+    assert all(v.types and v.type_names == ("sedan", "truck", "bus", "motorcycle") for v in mixed.traffic)
+    assert all(v.types == () and v.type_names == ("sedan",) for v in plain.traffic)
+    vtypes = load_additional(plain.additional)[0]
+    kinds, leader = Counter(), Counter()
+    for seed in range(60):
+        e0, p0 = sample_placements(plain, vtypes, 3, np.random.default_rng(seed))
+        e1, p1 = sample_placements(mixed, vtypes, 3, np.random.default_rng(seed))
+        assert [(p.lane, p.s) for p in p0] == [(p.lane, p.s) for p in p1]
+        assert all(p.type == "sedan" for p in p0) and all(p.id.startswith(p.type) for p in p1)
+        assert all(3.0 <= p.speed <= min(5.0, vtypes[p.type].max_speed) for p in p1)
+        kinds.update(p.type for p in p1)
+        leader[p1[0].type] += 1  # lane 1, 17 m ahead of the ego
+    assert set(kinds) == {"sedan", "truck", "bus", "motorcycle"} and kinds["sedan"] > kinds["bus"]
+    assert leader["truck"] + leader["bus"] >= 10  # a slow long vehicle ahead in ~40% of episodes
 
 
 def test_a_bundled_spec_resolves_by_its_stem():
