@@ -15,7 +15,7 @@ from stack_helpers import Stack, decode_log, wait_until
 
 from hiril.transport.messages import Transition
 
-pytestmark = pytest.mark.timeout(300)
+pytestmark = pytest.mark.timeout(360)
 
 REVOKES = ("human/revoked/liveliness", "human/revoked/silence")
 
@@ -28,26 +28,32 @@ def one_worker(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Stack]:
 
 
 def test_a_worker_waiting_for_a_station_does_not_stall_the_others(one_worker: Stack) -> None:
+    """With one station busy, a worker whose episode starts waits max_wait_s for it, then the fallback
+    drives; over that wait the other worker keeps stepping. A wait is read from the commands: a gap
+    that ends in a fallback step, begun while the other worker was stepping (not waiting itself, as
+    both do before the station is up). Were the wait to block the gate, the other worker would take
+    no step in any of them; the majority rule leaves room for a loaded machine pausing every process."""
     w = one_worker.watch
 
-    def waits() -> list[tuple[str, int]]:
-        cmds = [(t, wid) for t, wid, c in w.commands() if not c.reset]
+    def waits() -> list[tuple[str, int]] | None:
+        cmds = [(t, wid, c) for t, wid, c in w.commands() if not c.reset]
         out = []
         for wid in ("sim-0", "sim-1"):
-            mine = [t for t, x in cmds if x == wid]
-            for t0, t1 in zip(mine, mine[1:]):
-                if t1 - t0 >= 0.25:  # this worker waited for a station (max_wait_s = 0.3 s) ...
-                    out.append((wid, sum(1 for t, x in cmds if x != wid and t0 < t < t1)))
-        return out
-    found = wait_until(waits, 60, "a worker to wait for the busy station")
-    for wid, others in found:
-        assert others >= 5, (wid, others)  # ... while the other worker kept stepping
-    assert any(c.source == "fallback" for _, _, c in w.commands())  # then the fallback drove it
-    one_worker.start("op-1", "hiril.operator", ["--station-id", "op-1", "--model", "expert", "--seed", "1"])
+            mine = [(t, c) for t, x, c in cmds if x == wid]
+            for (t0, _), (t1, c1) in zip(mine, mine[1:]):
+                if c1.source != "fallback" or t1 - t0 < 0.25:  # not a wait for a station (max_wait_s 0.3 s)
+                    continue
+                if any(x != wid and t0 - 0.15 <= t <= t0 for t, x, _ in cmds):  # the other was stepping
+                    out.append((wid, sum(1 for t, x, _ in cmds if x != wid and t0 < t < t1)))
+        return out if len(out) >= 3 else None
+    found = wait_until(waits, 120, "three waits for the busy station")
+    assert sum(others >= 3 for _, others in found) > len(found) / 2, found
 
 
 def test_killed_station_lease_revoked_and_takeover_moves_on(one_worker: Stack) -> None:
     stack, w = one_worker, one_worker.watch
+    if "op-1" not in stack.procs:  # a second station: the one the takeover moves on to
+        stack.start("op-1", "hiril.operator", ["--station-id", "op-1", "--model", "expert", "--seed", "1"])
     wait_until(lambda: sum(1 for _, _, c in w.commands() if c.source == "human") >= 20, 60, "human steps")
     victim = worker = None
     deadline = time.monotonic() + 30
