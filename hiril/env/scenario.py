@@ -57,8 +57,8 @@ from typing import Any
 
 SCENARIO_DIR_ENV = "HIRIL_SCENARIO_DIR"
 BUNDLED_SCENARIO_DIR = Path(__file__).resolve().parents[1] / "sumo_scenarios"
-"""The specs S0-S5 (and s0_mixed, s0_types, the held-out roads r1-r3), their networks and the vTypes, shipped as
-package data of ``hiril``."""
+"""The specs S0-S5 (and the training variants s0_mixed, s0_types, s0_random, the held-out roads r1-r3),
+their networks and the vTypes, shipped as package data of ``hiril``."""
 VEHICLE_TYPES = ("sedan", "truck", "bus", "motorcycle")
 """Vehicle types that hiril/sumo_scenarios/vtypes.add.xml defines for traffic."""
 

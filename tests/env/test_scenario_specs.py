@@ -158,6 +158,26 @@ def test_s0_types_keeps_s0s_positions_and_draws_every_type_per_episode():
     assert leader["truck"] + leader["bus"] >= 10  # a slow long vehicle ahead in ~40% of episodes
 
 
+def test_s0_random_draws_s0s_density_at_random_positions():
+    """s0_random (issue 21): seven vehicles of s0_types' mixture, placed anew each episode, never on the ego."""
+    from hiril.env.road import load_additional
+    from hiril.env.traffic import sample_placements
+
+    spec = load_scenario("s0_random")
+    assert spec.traffic == () and spec.random_traffic.count == (7, 7)
+    assert dict(spec.random_traffic.types) == {t: w for t, w in load_scenario("s0_types").traffic[0].types}
+    vtypes = load_additional(spec.additional)[0]
+    layouts = set()
+    for seed in range(10):
+        ego, placed = sample_placements(spec, vtypes, 3, np.random.default_rng(seed))
+        assert len(placed) == 7 and (ego.s, ego.lane) == (25.0, 1)
+        for p in placed:
+            if p.lane == ego.lane:
+                assert abs(p.s - ego.s) >= 0.5 * (vtypes[p.type].length + vtypes["ego"].length) + 6.0
+        layouts.add(tuple((p.lane, round(p.s, 1)) for p in placed))
+    assert len(layouts) == 10
+
+
 def test_a_bundled_spec_resolves_by_its_stem():
     assert resolve_scenario("s0_mixed") == scenario_dir() / "s0_mixed.json"
     with pytest.raises(FileNotFoundError, match="stem of a spec"):
