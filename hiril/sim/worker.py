@@ -346,6 +346,11 @@ def main(argv: list[str] | None = None) -> int:
     node = connect(cfg, "sim", ident)
     try:
         if cfg.inference == "local":
+            # The agent is built from the gate's spec when it arrives; torch and the agents load now,
+            # before READY, so that a stack that says it is up has workers that can step at once
+            # (loading them on the spec cost a loaded 2-core machine most of an 8 s hiril.up --seconds run).
+            import hiril.agents  # noqa: F401
+            import hiril.gate.decision  # noqa: F401
             from hiril.sim.local_worker import LocalWorker
 
             try:

@@ -8,7 +8,9 @@ import sys
 from pathlib import Path
 
 import pytest
-from stack_helpers import free_port
+from stack_helpers import decode_log, free_port
+
+from hiril.transport.messages import Transition
 
 pytestmark = pytest.mark.timeout(300)
 
@@ -28,9 +30,13 @@ def test_up_runs_the_stack_for_the_given_time_and_reports_episodes(tmp_path: Pat
     assert logs == ["gate.log", "learner.log", "op-0.log", "sim-0.log", "sim-1.log"]
     for name in logs:
         assert " READY " in (run_dir / "logs" / name).read_text(), name
-    workers = {json.loads(x)["worker"] for x in (run_dir / "episodes.jsonl").read_text().splitlines()}
-    assert workers == {"sim-0", "sim-1"}
-    assert (run_dir / "checkpoints" / "last.pt").exists() and (run_dir / "transitions.log").stat().st_size > 8
+    rows = [json.loads(x) for x in (run_dir / "episodes.jsonl").read_text().splitlines()]
+    assert len(rows) == summary["episodes"]  # the summary counts the episodes the learner wrote
+    # Both workers drove: their steps reached the learner. (Not "both finished an episode": on a loaded
+    # machine a worker that waits for the one station at each takeover may not finish one in 8 s.)
+    stepped = {m.worker for m in decode_log(run_dir / "transitions.log") if isinstance(m, Transition)}
+    assert stepped == {"sim-0", "sim-1"} and {r["worker"] for r in rows} <= stepped
+    assert (run_dir / "checkpoints" / "last.pt").exists()
 
 
 def test_up_stops_after_the_episodes_with_hiril_trains_run_directory(tmp_path: Path) -> None:
