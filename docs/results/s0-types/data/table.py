@@ -24,7 +24,7 @@ ARMS = {
     "S0, look-ahead gain 10 (s0-lookahead)": [REF / f"gain10-mid__{s}" for s in range(4)],
     "S0, defaults (s0-lookahead)": [REF / f"hiril__{s}" for s in range(4)],
 }
-COLS = ("training collisions", "human steps", "S1", "S2", "S3", "S4", "S5", "S1-S5", "S1-S5, 5% noise",
+COLS = ("training collisions", "human steps", "S0", "S1", "S2", "S3", "S4", "S5", "S1-S5", "S1-S5, 5% noise",
         "R1", "R2", "R3")
 
 
@@ -35,7 +35,8 @@ def row(run: Path) -> list[float]:
     roads = json.loads((run / "eval_roads.json").read_text())["scenarios"]
     s = [100 * ev[k]["success_rate"] for k in "12345"]
     return [100 * float(np.mean([bool(e.get("collision")) for e in eps])),
-            100 * sum(e["human_steps"] for e in eps) / sum(e["steps"] for e in eps), *s, float(np.mean(s)),
+            100 * sum(e["human_steps"] for e in eps) / sum(e["steps"] for e in eps), 100 * ev["0"]["success_rate"], *s,
+            float(np.mean(s)),
             100 * float(np.mean([v["success_rate"] for v in noise.values()])),
             *(100 * roads[k]["success_rate"] for k in ("r1", "r2", "r3"))]
 
