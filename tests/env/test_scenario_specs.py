@@ -133,8 +133,8 @@ def test_a_type_mixture_that_could_overlap_fails_at_env_construction(write_spec,
 
 
 def test_s0_types_keeps_s0s_positions_and_draws_every_type_per_episode():
-    """s0_types (issue 21): each of S0's seven vehicles where S0 has it, its vType drawn per episode
-    from the mixture; S0 itself, with no mixture, draws exactly as before (its own placements)."""
+    """s0_types (issue 21): each of S0's seven vehicles where S0 has it (the same seed places them
+    alike), its vType drawn per episode from the mixture; S0 has no mixture and stays all sedans."""
     from collections import Counter
 
     from hiril.env.road import load_additional
