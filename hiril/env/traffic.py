@@ -31,6 +31,12 @@ def _draw(rng: np.random.Generator, r: Range) -> float:
     return float(r[0]) if r[0] == r[1] else float(rng.uniform(r[0], r[1]))
 
 
+def _pick(rng: np.random.Generator, types: tuple[tuple[str, float], ...]) -> str:
+    """One vType drawn from (vType, weight) pairs, the weights normalised."""
+    weights = np.array([w for _, w in types])
+    return types[int(rng.choice(len(types), p=weights / weights.sum()))][0]
+
+
 def _clear(p_lane: int, p_s: float, p_len: float, placed: list[Placement], vtypes: dict[str, VehicleType],
            gap: float) -> bool:
     for q in placed:
@@ -51,20 +57,14 @@ def sample_placements(spec: ScenarioSpec, vtypes: dict[str, VehicleType], num_la
     ego = Placement("ego", "ego", spec.ego.lane, _draw(rng, spec.ego.s), _draw(rng, spec.ego.speed))
     placed: list[Placement] = [ego]
     for i, v in enumerate(spec.traffic):
-        vtype = v.type
-        if v.types:  # a mixture: drawn first (a spec without one draws exactly as before)
-            weights = np.array([w for _, w in v.types])
-            vtype = v.types[int(rng.choice(len(v.types), p=weights / weights.sum()))][0]
+        vtype = _pick(rng, v.types) if v.types else v.type  # a mixture: drawn first (none: no draw, as before)
         speed = min(_draw(rng, v.speed), vtypes[vtype].max_speed)
         placed.append(Placement(f"{vtype}_{i}", vtype, v.lane, _draw(rng, v.s), speed))
     rnd = spec.random_traffic
     if rnd is not None:
-        names = [t for t, _ in rnd.types]
-        weights = np.array([w for _, w in rnd.types])
-        weights = weights / weights.sum()
         count = int(rng.integers(rnd.count[0], rnd.count[1] + 1))
         for j in range(count):
-            vtype = names[int(rng.choice(len(names), p=weights))]
+            vtype = _pick(rng, rnd.types)
             length = vtypes[vtype].length
             for _ in range(MAX_DRAWS):
                 lane = rnd.lanes[int(rng.integers(len(rnd.lanes)))]
