@@ -309,10 +309,12 @@ class BaseAgent:
         self.critic = self._build_critic(init_gen).to(self.device)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
-        # Fused Adam: same update rule, one kernel for all tensors.
-        fused = self.device.type in ("cpu", "cuda")
-        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=config.actor_lr, fused=fused)
-        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=config.critic_lr, fused=fused)
+        # The optimizers are built on first use (:attr:`actor_opt`): an acting-side agent (the gate, a
+        # local worker, an evaluation) never needs them, and building one imports torch._dynamo
+        # (1.5-3 s on the 2-core development VM).
+        self._actor_opt: torch.optim.Adam | None = None
+        self._critic_opt: torch.optim.Adam | None = None
+        self._opt_states: dict[str, dict[str, Any]] = {}  # loaded (load_state_dict), applied when built
         # Parameter lists, taken once (the optimizers hold these same tensors): the update walks
         # them several times per step, and a module-tree walk costs more than the list.
         self._params = {name: (list(net.parameters()), list(net.buffers())) for name, net in (
@@ -328,6 +330,31 @@ class BaseAgent:
             save_relu_outputs(self.critic)  # the actor's graph would store bool ReLU masks (trunk.OutputSavingReLU)
             self._critic_fn = torch.compile(self._critic_objective, fullgraph=True, dynamic=False)
             self._actor_fn = torch.compile(self._actor_objective, fullgraph=True, dynamic=False)
+
+    def _adam(self, net: nn.Module, lr: float) -> torch.optim.Adam:
+        # Fused Adam: same update rule, one kernel for all tensors.
+        return torch.optim.Adam(net.parameters(), lr=lr, fused=self.device.type in ("cpu", "cuda"))
+
+    def _built(self, which: str, net: nn.Module, lr: float) -> torch.optim.Adam:
+        opt = getattr(self, "_" + which)
+        if opt is None:
+            opt = self._adam(net, lr)
+            if which in self._opt_states:  # a checkpoint's state, loaded before the optimizer existed
+                opt.load_state_dict(self._opt_states.pop(which))
+            setattr(self, "_" + which, opt)
+        return opt
+
+    @property
+    def actor_opt(self) -> torch.optim.Adam:
+        """The actor's Adam, built on first use, with the state :meth:`load_state_dict` gave it (an empty
+        state either way, so an agent whose optimizers were built late updates exactly as one built with
+        them)."""
+        return self._built("actor_opt", self.actor, self.config.actor_lr)
+
+    @property
+    def critic_opt(self) -> torch.optim.Adam:
+        """The critic's Adam, built on first use (as :attr:`actor_opt`)."""
+        return self._built("critic_opt", self.critic, self.config.critic_lr)
 
     # ------------------------------------------------------------ subclass hooks
     def _build_critic(self, generator: torch.Generator) -> nn.Module:
@@ -602,8 +629,12 @@ class BaseAgent:
         self.critic.load_state_dict(state["critic"])
         self.actor_target.load_state_dict(state["actor_target"])
         self.critic_target.load_state_dict(state["critic_target"])
-        self.actor_opt.load_state_dict(state["actor_opt"])
-        self.critic_opt.load_state_dict(state["critic_opt"])
+        for which in ("actor_opt", "critic_opt"):  # into a built optimizer now, else when it is built
+            opt = getattr(self, "_" + which)
+            if opt is not None:
+                opt.load_state_dict(state[which])
+            else:
+                self._opt_states[which] = state[which]
         self.env_steps = int(state["counters"]["env_steps"])
         self.n_updates = int(state["counters"]["n_updates"])
         self.rng_act.bit_generator.state = state["rng"]["act"]

@@ -2,6 +2,10 @@
 
 import copy
 import io
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -96,11 +100,17 @@ def test_update_is_deterministic_under_a_seed(name):
         stats = [agent.update(buf) for _ in range(6)]
         return _params(agent), buf.sampler.tree.leaves(), [s.critic_loss for s in stats]
 
+    def eager(seed):  # the optimizers built with the agent, as before they were built on first use
+        agent, buf = _agent(name, seed=seed), filled_replay()
+        assert agent.actor_opt is not None and agent.critic_opt is not None
+        return [agent.update(buf).critic_loss for _ in range(6)]
+
     (p1, l1, c1), (p2, l2, c2), (p3, _, _) = run(0), run(0), run(1)
     assert all(torch.equal(a, b) for a, b in zip(p1, p2))
     np.testing.assert_array_equal(l1, l2)
     assert c1 == c2
     assert not all(torch.equal(a, b) for a, b in zip(p1, p3))  # the seed matters
+    assert eager(0) == c1  # when Adam is built changes nothing (its state starts empty)
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -143,6 +153,8 @@ def test_policy_state_lets_an_actor_side_copy_act_and_score_the_same(name):
     actor_side.load_policy_state(ps)
     obs = np.random.default_rng(5).standard_normal((4, OBS_DIM)).astype(np.float32)
     np.testing.assert_array_equal(actor_side.act(obs, False), learner.act(obs, False))
+    actor_side.act(obs, True)
+    assert actor_side._actor_opt is None and actor_side._critic_opt is None  # acting builds no optimizer
     if name in ("hiril", "hula"):
         a = learner.act(obs, False)
         actor_side.gen_act.set_state(learner.gen_act.get_state())  # the torch path's draws
@@ -150,6 +162,32 @@ def test_policy_state_lets_an_actor_side_copy_act_and_score_the_same(name):
         np.testing.assert_array_equal(actor_side.risk(obs, a), learner.risk(obs, a))
         with pytest.raises(ValueError, match="lacks the critic"):
             actor_side.load_policy_state({k: v for k, v in ps.items() if k != "critic"})
+
+
+def test_an_acting_side_agent_does_not_import_the_compiler(tmp_path):
+    """Building an agent, loading a learner's policy state or a checkpoint, acting and scoring risk
+    (what the gate, a local worker and hiril.evaluate do) leave torch._dynamo unimported: an
+    optimizer would import it, which took 1.5-3 s of a worker's start-up on the development VM. A
+    checkpoint's optimizer state waits for the optimizer and is in it once it is built."""
+    learner, buf = _agent("hiril"), filled_replay()
+    learner.update(buf)
+    torch.save({"agent": learner.state_dict(), "policy": learner.policy_state()}, tmp_path / "ckpt.pt")
+    code = (
+        "import sys, numpy as np, torch\n"
+        "from agent_helpers import small_config\n"
+        "from hiril.agents import agent_from_state, make_agent\n"
+        f"ck = torch.load({str(tmp_path / 'ckpt.pt')!r}, weights_only=True)\n"
+        f"a = make_agent('hiril', ({OBS_DIM},), {ACT_DIM}, small_config('hiril', 1))\n"
+        "a.load_policy_state(ck['policy'])\n"
+        f"b = agent_from_state(ck['agent'], ({OBS_DIM},), {ACT_DIM})\n"
+        f"o = np.zeros((3, {OBS_DIM}), np.float32)\n"
+        "a.risk(o, a.act(o, explore=True)); b.risk(o, b.act(o, explore=True))\n"
+        "print('torch._dynamo' in sys.modules)\n"
+        "print(len(b.critic_opt.state) > 0, 'torch._dynamo' in sys.modules)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True,
+                         env={**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(__file__).parent),
+                                                                          os.environ.get("PYTHONPATH", "")])})
+    assert out.stdout.split() == ["False", "True", "True"]  # then the checkpoint's Adam state, and the import
 
 
 def test_hiril_priorities_are_tdrd_eq28_and_ablation_is_eq27():
