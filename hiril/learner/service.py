@@ -292,9 +292,12 @@ class LearnerService:
         if due_end:
             self.finished = True
             log.info("%d episodes finished: the run is complete", st.episodes_done)
-        self._progress(force=True)  # done, or the limit while the updates catch up and the evaluation runs
+        # Done, or the hold while the updates catch up and the evaluation runs: said again after every
+        # pass, as the gate lets the policy's steps go on after 10 s without a word (GateService._holding_back).
+        self._progress(force=True, holding=bool(due_eval))
         while cfg.train and self.owed() >= 1:
             self._update()
+            self._progress(holding=bool(due_eval))
         if due_eval:
             self._next_eval = cfg.eval_every * (st.episodes_done // cfg.eval_every + 1)
             self.periodic_eval()
@@ -355,7 +358,7 @@ class LearnerService:
             self._eval_env = DriveEnv(self.cfg.scenario, obs=self.cfg.obs,
                                       config=EnvConfig(obs_gaps=self.cfg.obs_gaps, obs_slots=self.cfg.obs_slots))
         st = self.state
-        self._progress(force=True)
+        self._progress(force=True, holding=True)
         def stop() -> bool:  # before each evaluation episode: keep the gate's hold fresh, heed SIGTERM
             self._progress(force=True, holding=True)
             return self.stop.is_set()
