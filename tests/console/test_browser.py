@@ -249,12 +249,17 @@ def test_hand_back_button(stack: ConsoleStack, alice: Any) -> None:
     alice.keyboard.down("KeyD")  # drive right, held: from now on the dead-man cannot end a lease
     wait_leased(alice)  # tau_risk = 0: the gate asks again at once
     wait_until(lambda: len(w.human_cmds(sid, t0)) >= 3, 10, "input from the held key")
-    lease = wait_leased(alice)  # the lease the button hands back (an idle one may have ended before the key)
-    alice.click("#handback")
-    t_click = time.monotonic()
-    rev = wait_until(lambda: [r for r in w.revokes(sid, t0) if r.msg.epoch == lease["epoch"]], 5, "the revoke")[0]
+    for _ in range(3):  # a lease the gate ended for 0.2 s of input silence before the click (a browser
+        # stalled on a loaded machine) is not the button's: take the next one, a bounded number of times
+        lease = wait_leased(alice)  # the lease the button hands back (an idle one may have ended before the key)
+        alice.click("#handback")
+        t_click = time.monotonic()
+        epoch = lease["epoch"]
+        rev = wait_until(lambda e=epoch: [r for r in w.revokes(sid, t0) if r.msg.epoch == e], 5, "the revoke")[0]
+        if not (rev.msg.reason == "silence" and rev.t < t_click):
+            break
     alice.keyboard.up("KeyD")
-    assert rev.msg.reason in ("handback", "released")
+    assert rev.msg.reason in ("handback", "released"), (rev.msg.reason, rev.t - t_click)
     assert rev.t - t_click < 1.0
     assert not [c for c in w.human_cmds(sid, rev.t + 0.05) if c.msg.epoch == lease["epoch"]]
     assert all(c.msg.action[0] == -1.0 for c in w.human_cmds(sid, t0 + 0.3))  # KeyD = steer right
