@@ -6,9 +6,10 @@ arms' sizes when there are few enough, else 20,000 random splits, seeded). Run f
     python docs/results/s0-lookahead/data/pooled.py
 
 Runs (each a directory under data/ with episodes.jsonl, eval.json, eval_noise0.05.json, eval_roads.json):
-the look-ahead's gain10-mid__0-3 (embedded), dist-gain10-mid__0-3 (distributed, local inference),
-dist-gate-gain10-mid__1-3 (distributed, --inference gate); the rule off: hiril__0-3 (embedded
-defaults), dist-off__0-1 (distributed, local inference). Prints one table and ends with one JSON line.
+the look-ahead's gain10-mid__0-3 (embedded), dist-gain10-mid__0-5 (distributed, local inference),
+dist-gate-gain10-mid__1-5 (distributed, --inference gate); the rule off: hiril__0-3 (embedded
+defaults), dist-off__0-3 (distributed, local inference). Prints two tables (the look-ahead against
+the rule off; the look-ahead's local placement against the gate's) and ends with one JSON line.
 """
 
 from __future__ import annotations
@@ -20,12 +21,13 @@ from pathlib import Path
 import numpy as np
 
 DATA = Path(__file__).resolve().parent
+LOCAL = [f"dist-gain10-mid__{s}" for s in range(6)]  # the look-ahead, --inference local (the default)
+GATE = [f"dist-gate-gain10-mid__{s}" for s in range(1, 6)]  # the look-ahead, --inference gate
 ARMS = {
-    "look-ahead": ["gain10-mid__0", "gain10-mid__1", "gain10-mid__2", "gain10-mid__3", "dist-gain10-mid__0",
-                   "dist-gain10-mid__1", "dist-gain10-mid__2", "dist-gain10-mid__3", "dist-gate-gain10-mid__1",
-                   "dist-gate-gain10-mid__2", "dist-gate-gain10-mid__3"],
+    "look-ahead": [f"gain10-mid__{s}" for s in range(4)] + LOCAL + GATE,
     "off": ["hiril__0", "hiril__1", "hiril__2", "hiril__3", "dist-off__0", "dist-off__1", "dist-off__2", "dist-off__3"],
 }
+PLACEMENTS = {"--inference local": LOCAL, "--inference gate": GATE}
 
 
 def metrics(run: Path) -> dict[str, float]:
@@ -58,18 +60,27 @@ def perm_p(a: np.ndarray, b: np.ndarray, rng: np.random.Generator, draws: int = 
     return hits / len(splits)
 
 
-def main() -> None:
-    per = {arm: [metrics(DATA / r) for r in runs if (DATA / r).exists()] for arm, runs in ARMS.items()}
-    rng = np.random.default_rng(0)
-    out = {"seeds": {arm: len(v) for arm, v in per.items()}}
-    print(f"| metric | look-ahead ({len(per['look-ahead'])} runs) | off ({len(per['off'])} runs) | p (permutation) |")
+def compare(arms: dict[str, list[str]], rng: np.random.Generator) -> dict[str, object]:
+    """One markdown table of two arms' means ± sd and the permutation p; its figures as a dict."""
+    (na, ra), (nb, rb) = arms.items()
+    per = {arm: [metrics(DATA / r) for r in runs if (DATA / r).exists()] for arm, runs in arms.items()}
+    out: dict[str, object] = {"seeds": {arm: len(v) for arm, v in per.items()}}
+    print(f"| metric | {na} ({len(per[na])} runs) | {nb} ({len(per[nb])} runs) | p (permutation) |")
     print("|---|---|---|---|")
-    for key in per["off"][0]:
-        a = np.array([m[key] for m in per["look-ahead"]])
-        b = np.array([m[key] for m in per["off"]])
+    for key in per[nb][0]:
+        a = np.array([m[key] for m in per[na]])
+        b = np.array([m[key] for m in per[nb]])
         p = perm_p(a, b, rng)
-        out[key] = {"look-ahead": round(a.mean(), 2), "off": round(b.mean(), 2), "p": round(p, 4)}
+        out[key] = {na: round(a.mean(), 2), nb: round(b.mean(), 2), "p": round(p, 4)}
         print(f"| {key} | {a.mean():.1f} ± {a.std(ddof=1):.1f} | {b.mean():.1f} ± {b.std(ddof=1):.1f} | {p:.3f} |")
+    return out
+
+
+def main() -> None:
+    rng = np.random.default_rng(0)
+    out = {"look-ahead vs off": compare(ARMS, rng)}
+    print("\nThe look-ahead's two placements in the distributed runtime:\n")
+    out["placement"] = compare(PLACEMENTS, rng)
     print(json.dumps(out))
 
 
