@@ -3,10 +3,10 @@
 When a periodic evaluation is due, hiril.learner first makes every update the steps so far owe (as
 hiril.train does before it evaluates), then evaluates. The gate lets the policy's steps go on once
 the learner has said nothing for 10 s (a learner that died must not stop the workers for good), so
-a catch-up that outlasts that without a word sets the workers free while the learner is still
-behind: on the 2-core VM under load, 1,284 steps of a distributed run (docs/results/s0-lookahead)
-were taken with weights 15-38 versions old that way. Real router and sessions on loopback, the
-real LearnerService, its real updates (made slower here, so that the catch-up takes seconds).
+a catch-up that outlasts that without a word (or says ``limit`` false) sets the workers free while
+the learner is still behind, and they step with old weights (docs/results/s0-lookahead, "The
+placement, seeds 4-5"). Real router and sessions on loopback, the real LearnerService, its real
+updates (made slower here, so that the catch-up takes seconds).
 """
 
 from __future__ import annotations
