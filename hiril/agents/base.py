@@ -312,8 +312,7 @@ class BaseAgent:
         # The optimizers are built on first use (:attr:`actor_opt`): an acting-side agent (the gate, a
         # local worker, an evaluation) never needs them, and building one imports torch._dynamo
         # (1.5-3 s on the 2-core development VM).
-        self._actor_opt: torch.optim.Adam | None = None
-        self._critic_opt: torch.optim.Adam | None = None
+        self._opts: dict[str, torch.optim.Adam] = {}  # "actor_opt" / "critic_opt" -> built
         self._opt_states: dict[str, dict[str, Any]] = {}  # loaded (load_state_dict), applied when built
         # Parameter lists, taken once (the optimizers hold these same tensors): the update walks
         # them several times per step, and a module-tree walk costs more than the list.
@@ -331,17 +330,14 @@ class BaseAgent:
             self._critic_fn = torch.compile(self._critic_objective, fullgraph=True, dynamic=False)
             self._actor_fn = torch.compile(self._actor_objective, fullgraph=True, dynamic=False)
 
-    def _adam(self, net: nn.Module, lr: float) -> torch.optim.Adam:
-        # Fused Adam: same update rule, one kernel for all tensors.
-        return torch.optim.Adam(net.parameters(), lr=lr, fused=self.device.type in ("cpu", "cuda"))
-
     def _built(self, which: str, net: nn.Module, lr: float) -> torch.optim.Adam:
-        opt = getattr(self, "_" + which)
+        opt = self._opts.get(which)
         if opt is None:
-            opt = self._adam(net, lr)
+            # Fused Adam: same update rule, one kernel for all tensors.
+            opt = self._opts[which] = torch.optim.Adam(net.parameters(), lr=lr,
+                                                       fused=self.device.type in ("cpu", "cuda"))
             if which in self._opt_states:  # a checkpoint's state, loaded before the optimizer existed
                 opt.load_state_dict(self._opt_states.pop(which))
-            setattr(self, "_" + which, opt)
         return opt
 
     @property
@@ -630,9 +626,8 @@ class BaseAgent:
         self.actor_target.load_state_dict(state["actor_target"])
         self.critic_target.load_state_dict(state["critic_target"])
         for which in ("actor_opt", "critic_opt"):  # into a built optimizer now, else when it is built
-            opt = getattr(self, "_" + which)
-            if opt is not None:
-                opt.load_state_dict(state[which])
+            if which in self._opts:
+                self._opts[which].load_state_dict(state[which])
             else:
                 self._opt_states[which] = state[which]
         self.env_steps = int(state["counters"]["env_steps"])

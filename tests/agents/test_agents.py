@@ -154,7 +154,7 @@ def test_policy_state_lets_an_actor_side_copy_act_and_score_the_same(name):
     obs = np.random.default_rng(5).standard_normal((4, OBS_DIM)).astype(np.float32)
     np.testing.assert_array_equal(actor_side.act(obs, False), learner.act(obs, False))
     actor_side.act(obs, True)
-    assert actor_side._actor_opt is None and actor_side._critic_opt is None  # acting builds no optimizer
+    assert not actor_side._opts  # acting builds no optimizer
     if name in ("hiril", "hula"):
         a = learner.act(obs, False)
         actor_side.gen_act.set_state(learner.gen_act.get_state())  # the torch path's draws
