@@ -358,7 +358,6 @@ class LearnerService:
             self._eval_env = DriveEnv(self.cfg.scenario, obs=self.cfg.obs,
                                       config=EnvConfig(obs_gaps=self.cfg.obs_gaps, obs_slots=self.cfg.obs_slots))
         st = self.state
-        self._progress(force=True, holding=True)
         def stop() -> bool:  # before each evaluation episode: keep the gate's hold fresh, heed SIGTERM
             self._progress(force=True, holding=True)
             return self.stop.is_set()

@@ -261,7 +261,7 @@ def test_hand_back_button(stack: ConsoleStack, alice: Any) -> None:
     alice.keyboard.up("KeyD")
     assert rev.msg.reason in ("handback", "released"), (rev.msg.reason, rev.t - t_click)
     assert rev.t - t_click < 1.0
-    assert not [c for c in w.human_cmds(sid, rev.t + 0.05) if c.msg.epoch == lease["epoch"]]
+    assert not [c for c in w.human_cmds(sid, rev.t + 0.05) if c.msg.epoch == epoch]
     assert all(c.msg.action[0] == -1.0 for c in w.human_cmds(sid, t0 + 0.3))  # KeyD = steer right
 
 
