@@ -1,6 +1,6 @@
 """Greedy success of a run's final policy (checkpoints/last.pt) with its online actor and with its
 Polyak-averaged target actor (TD3's actor_target, tau = 0.005), on hiril.evaluate's test seeds
-(10,000 + k). Whether the smoother target actor is the better policy to ship. Run from the
+(EvalConfig.seed + k). Whether the smoother target actor is the better policy to ship. Run from the
 repository root:
 
     python docs/results/s0-lookahead/data/target_actor.py RUN_DIR SCENARIOS [EPISODES]
@@ -14,7 +14,7 @@ import json
 import sys
 from pathlib import Path
 
-from hiril.train.evaluate import RunDir, env_for_run, greedy_episode, load_policy
+from hiril.train.evaluate import EvalConfig, RunDir, env_for_run, greedy_episodes, load_policy
 
 
 def main() -> None:
@@ -30,7 +30,8 @@ def main() -> None:
             for which in ("online", "target"):
                 if which == "target":
                     agent.actor.load_state_dict(agent.actor_target.state_dict())
-                res[which] = sum(bool(greedy_episode(env, agent, 10_000 + k, k).success) for k in range(n)) / n
+                eps = greedy_episodes(env, agent, range(EvalConfig.seed, EvalConfig.seed + n))
+                res[which] = sum(bool(e.success) for e in eps) / n
             out[s] = res
         finally:
             env.close()

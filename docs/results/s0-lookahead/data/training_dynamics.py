@@ -19,10 +19,12 @@ from pathlib import Path
 import msgspec
 import numpy as np
 
+from hiril.agents.options import LearnConfig
+from hiril.learner.service import LearnerConfig
 from hiril.transport.messages import Transition, TransitionMessage
 from hiril.transport.translog import read_records
 
-PUBLISH_EVERY, LEARNING_STARTS = 50, 256  # hiril.learner's defaults (weight_lag.py)
+PUBLISH_EVERY, LEARNING_STARTS = LearnerConfig.publish_every, LearnConfig.learning_starts  # the runs' defaults
 FIELDS = ("steps", "lookahead %", "human %", "takeovers", "DU rl x1e3", "collisions", "lag p50")
 
 

@@ -14,10 +14,12 @@ import sys
 import msgspec
 import numpy as np
 
+from hiril.agents.options import LearnConfig
+from hiril.learner.service import LearnerConfig
 from hiril.transport.messages import Transition, TransitionMessage
 from hiril.transport.translog import read_records
 
-PUBLISH_EVERY, LEARNING_STARTS = 50, 256
+PUBLISH_EVERY, LEARNING_STARTS = LearnerConfig.publish_every, LearnConfig.learning_starts
 
 dec = msgspec.msgpack.Decoder(TransitionMessage)
 for path in sys.argv[1:]:
