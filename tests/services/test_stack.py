@@ -71,7 +71,10 @@ def test_a_watched_worker_gets_the_policys_intention_while_the_policy_drives(sta
             mine = {k: v for k, v in stack.watch.latest("sim-0").items() if k.startswith("sim/")}
             raise AssertionError(f"{exc}: {len(got)} intentions of sim-0 in all, its metrics {mine}") from None
         if stack.inference == "local":  # it sent views of steps the policy drove without asking the gate
-            assert stack.watch.latest("sim-0").get("sim/views", 0) > 0
+            # The worker's metrics go out once a second (ServiceConfig.metrics_every_s), so the count
+            # that covers the views just drawn may still be on its way: wait for it, bounded.
+            wait_until(lambda: stack.watch.latest("sim-0").get("sim/views", 0) > 0, 15,
+                       "sim-0's metrics to count the views it sent", poll_s=0.2)
     finally:
         viewer.close()
         node.close()
