@@ -29,7 +29,7 @@ import logging
 import math
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import msgspec
@@ -406,15 +406,22 @@ class PageStation:
                 continue  # the held worker's StepObs carry its scene every step
             elif time.monotonic() - self._obs_scene_at < 2 * period:
                 continue  # the gate asks for this worker's scenes itself (to go with its Intention)
-            for blob in self.node.get(self.node.keys.scene(worker), timeout_s=0.5):
-                try:
-                    d = msgspec.msgpack.decode(blob)
-                    episode = int(d["episode"])
-                except (msgspec.DecodeError, KeyError, TypeError, ValueError) as exc:
-                    log.warning("bad scene reply from %s: %s", worker, exc)
-                    continue
+            for episode, d in self._get_scenes(worker):
                 if worker == self._need_road or (self.client.lease is None and worker == self._watch):
                     self._show_scene(worker, episode, d)
+
+    def _get_scenes(self, worker: str) -> Iterator[tuple[int, dict]]:
+        """Ask ``worker`` for its scene (a Zenoh get, 0.5 s at most): (episode, scene dict) of each
+        reply that decodes; a bad reply is logged and skipped."""
+        assert self.node is not None
+        for blob in self.node.get(self.node.keys.scene(worker), timeout_s=0.5):
+            try:
+                d = msgspec.msgpack.decode(blob)
+                episode = int(d["episode"])
+            except (msgspec.DecodeError, KeyError, TypeError, ValueError) as exc:
+                log.warning("bad scene reply from %s: %s", worker, exc)
+                continue
+            yield episode, d
 
     # -- grid thread: a thumbnail of every live worker ------------------------------------
     def _grid_loop(self) -> None:
@@ -426,11 +433,5 @@ class PageStation:
             for worker in list(self._workers):
                 if self._stop.is_set():
                     return
-                for blob in self.node.get(self.node.keys.scene(worker), timeout_s=0.5):
-                    try:
-                        d = msgspec.msgpack.decode(blob)
-                        episode = int(d["episode"])
-                    except (msgspec.DecodeError, KeyError, TypeError, ValueError) as exc:
-                        log.warning("bad scene reply from %s: %s", worker, exc)
-                        continue
+                for episode, d in self._get_scenes(worker):
                     self._show_thumb(worker, episode, d)

@@ -259,14 +259,7 @@ class LocalWorker(SimWorker):
             self.counts["local_steps"] += 1
             self._view(a_rl, du, version)
         st = self.policy.settle(ep, t, s, a_rl, du, source, a_h)  # Eq. (22), DU(s, a_H), labels, the budget
-        obs, reward, terminated, truncated, info = self.env.step(np.asarray(st.action, dtype=np.float32), changes)
-        self.last_step_t = time.monotonic()
-        self.step += 1
-        self.steps_total += 1
-        self.ep_reward += float(reward)
-        self.done = bool(terminated or truncated)
-        if self.ledger is not None:  # before the transition goes out: the ledger has every step the gate may see
-            self.ledger.step(ep, t, bool(terminated), bool(truncated))
+        obs, reward, terminated, truncated, info = self._env_step(st.action, changes)
         nxt = self.view(obs)
         rec = self.policy.takeovers.record(bool(st.delta), float(reward))  # Eq. (25) onset shaping
         self.window.send(make_transition(self.worker, ep, t, s, nxt, st, float(reward), rec.reward_shaped,

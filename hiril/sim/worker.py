@@ -244,6 +244,21 @@ class SimWorker:
                 self.inputs_late += 1
         return changes
 
+    def _env_step(self, action: Any, changes: list[tuple[float, list[float]]]) -> tuple:
+        """Step the env with ``action`` (and the in-step input ``changes``) and count it; the ledger
+        gets the step before anything about it goes out, so it has every step the gate may see.
+        Returns the env's (obs, reward, terminated, truncated, info)."""
+        ep, t = self.episode, self.step
+        obs, reward, terminated, truncated, info = self.env.step(np.asarray(action, dtype=np.float32), changes)
+        self.last_step_t = time.monotonic()
+        self.step += 1
+        self.steps_total += 1
+        self.ep_reward += float(reward)
+        self.done = bool(terminated or truncated)
+        if self.ledger is not None:
+            self.ledger.step(ep, t, bool(terminated), bool(truncated))
+        return obs, reward, terminated, truncated, info
+
     def apply(self, cmd: ActionCmd) -> None:
         changes: list[tuple[float, list[float]]] = []
         if cmd.paced:  # a person drives: one step per step_length of wall-clock time
@@ -251,14 +266,7 @@ class SimWorker:
             # (updates) take effect within the step from the moment they arrive (late binding),
             # so a key press acts on the ego within the transport latency, not at the next step.
             changes = self._hold(cmd)
-        obs, reward, terminated, truncated, info = self.env.step(np.asarray(cmd.action, dtype=np.float32), changes)
-        self.last_step_t = time.monotonic()
-        self.step += 1
-        self.steps_total += 1
-        self.ep_reward += float(reward)
-        self.done = bool(terminated or truncated)
-        if self.ledger is not None:  # before the observation goes out: the ledger has every step the gate may see
-            self.ledger.step(self.episode, self.step - 1, bool(terminated), bool(truncated))
+        obs, reward, terminated, truncated, info = self._env_step(cmd.action, changes)
         self._publish(self.view(obs), reward, terminated, truncated, info, cmd.seq, cmd.scene,
                       info.get("applied_action"))
         if self.done:

@@ -16,7 +16,7 @@ const S = window.hiril = {  // page state, read by the browser tests
 };
 const SPARK_MS = 10000;  // the DU sparkline shows the last 10 s
 const held = new Set();
-let ws = null, audio = null;
+let ws = null;
 
 function say(text) {
   S.messages.push(text);
@@ -33,16 +33,8 @@ function why(reason, du, tau) {
   return `DU ${d} > tau ${t}`;
 }
 
-function beep() {  // WebAudio: three short tones, generated here (no audio files)
-  try {
-    audio = audio || new (window.AudioContext || window.webkitAudioContext)();
-    for (let i = 0; i < 3; i++) {
-      const o = audio.createOscillator(), g = audio.createGain(), t = audio.currentTime + i * 0.22;
-      o.type = "square"; o.frequency.value = 880; g.gain.value = 0.15;
-      o.connect(g); g.connect(audio.destination); o.start(t); o.stop(t + 0.15);
-    }
-    S.beeps += 1;
-  } catch (e) { say("sound failed: " + e); }
+function beep() {  // the alert's three tones (input.js)
+  try { I.playTones(); S.beeps += 1; } catch (e) { say("sound failed: " + e); }
 }
 
 function setState(state, text) {
@@ -55,10 +47,9 @@ function setState(state, text) {
 function send(msg) { if (ws && ws.readyState === WebSocket.OPEN) { ws.send(JSON.stringify(msg)); return true; } return false; }
 
 function currentInput() {
-  const pads = navigator.getGamepads ? [...navigator.getGamepads()].filter(Boolean) : [];
-  const pad = pads.length ? I.gamepadToAction(pads[0]) : null;
-  $("pad").textContent = pads.length ? "gamepad: " + pads[0].id.slice(0, 24) : "no gamepad";
-  return I.combine(I.keysToAction(held), pad);
+  const now = I.pollInput(held);
+  $("pad").textContent = now.pad;
+  return now.action;
 }
 
 function sendInput(tMs, tPage) {
@@ -315,7 +306,7 @@ function renderQueue() {
 }
 
 function openSocket(hello) {
-  try { audio = audio || new (window.AudioContext || window.webkitAudioContext)(); } catch (e) { /* no sound */ }
+  I.unlockTones();
   ws = new WebSocket((location.protocol === "https:" ? "wss://" : "ws://") + location.host + "/ws");
   ws.onopen = () => ws.send(JSON.stringify(hello));
   ws.onmessage = (ev) => onMessage(JSON.parse(ev.data));

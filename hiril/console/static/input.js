@@ -1,4 +1,6 @@
-// Operator input mapping: pure functions (no DOM), unit-tested in the browser test via page.evaluate.
+// Operator input for the console and the practice page. The mapping is pure functions (no DOM),
+// unit-tested in the browser test via page.evaluate; pollInput and the alert's tones touch the
+// browser (the gamepad API, WebAudio) and are shared by both pages.
 // Action = [steer, accel] in [-1, 1]: steer +1 = full left, accel +1 = full throttle, -1 = full brake.
 // Dead-man rule: `active` is true only while a driving key / gamepad button is held.
 "use strict";
@@ -49,6 +51,29 @@ function combine(keys, pad) {
   return keys;
 }
 
+// The keys held and the first connected gamepad, now: the action, and a label for the page.
+function pollInput(held) {
+  const pads = navigator.getGamepads ? [...navigator.getGamepads()].filter(Boolean) : [];
+  const pad = pads.length ? gamepadToAction(pads[0]) : null;
+  return { action: combine(keysToAction(held), pad), pad: pads.length ? "gamepad: " + pads[0].id.slice(0, 24) : "no gamepad" };
+}
+
+// The takeover alert's sound: three short square-wave tones made with WebAudio (no audio files).
+// Browsers start audio only after a user gesture: unlockTones() there (it never throws);
+// playTones() throws where WebAudio fails, so that the page can say so.
+let audioCtx = null;
+function unlockTones() {
+  try { audioCtx = audioCtx || new (window.AudioContext || window.webkitAudioContext)(); } catch (e) { /* no sound */ }
+}
+function playTones() {
+  audioCtx = audioCtx || new (window.AudioContext || window.webkitAudioContext)();
+  for (let i = 0; i < 3; i++) {
+    const o = audioCtx.createOscillator(), g = audioCtx.createGain(), t = audioCtx.currentTime + i * 0.22;
+    o.type = "square"; o.frequency.value = 880; g.gain.value = 0.15;
+    o.connect(g); g.connect(audioCtx.destination); o.start(t); o.stop(t + 0.15);
+  }
+}
+
 if (typeof window !== "undefined") {
-  window.hirilInput = { KEYMAP, keysToAction, gamepadToAction, combine, shape };
+  window.hirilInput = { KEYMAP, keysToAction, gamepadToAction, combine, shape, pollInput, unlockTones, playTones };
 }

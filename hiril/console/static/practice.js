@@ -10,7 +10,7 @@ const P = window.hirilPractice = {  // page state, read by the browser test
   messages: [], auth: "", closeCode: 0, frames: 0,
 };
 const held = new Set();
-let ws = null, audio = null;
+let ws = null;
 
 function say(text) {
   P.messages.push(text);
@@ -19,16 +19,8 @@ function say(text) {
   while (m.childNodes.length > 30) m.removeChild(m.lastChild);
 }
 
-function beep() {  // three short tones, as the console's alert
-  try {
-    audio = audio || new (window.AudioContext || window.webkitAudioContext)();
-    for (let i = 0; i < 3; i++) {
-      const o = audio.createOscillator(), g = audio.createGain(), t = audio.currentTime + i * 0.22;
-      o.type = "square"; o.frequency.value = 880; g.gain.value = 0.15;
-      o.connect(g); g.connect(audio.destination); o.start(t); o.stop(t + 0.15);
-    }
-    P.beeps += 1;
-  } catch (e) { say("sound failed: " + e); }
+function beep() {  // the console's alert: three tones (input.js)
+  try { I.playTones(); P.beeps += 1; } catch (e) { say("sound failed: " + e); }
 }
 
 function setDriver(driver, text) {
@@ -41,10 +33,8 @@ function setDriver(driver, text) {
 function send(msg) { if (ws && ws.readyState === WebSocket.OPEN) { ws.send(JSON.stringify(msg)); return true; } return false; }
 
 function sendInput() {
-  const pads = navigator.getGamepads ? [...navigator.getGamepads()].filter(Boolean) : [];
-  const pad = pads.length ? I.gamepadToAction(pads[0]) : null;
-  $("pad").textContent = pads.length ? "gamepad: " + pads[0].id.slice(0, 24) : "no gamepad";
-  const a = I.combine(I.keysToAction(held), pad);
+  const now = I.pollInput(held), a = now.action;
+  $("pad").textContent = now.pad;
   P.last = a;
   $("in-steer").textContent = a.steer.toFixed(2); $("in-accel").textContent = a.accel.toFixed(2);
   $("in-active").textContent = a.active ? "HELD" : "released";
@@ -113,7 +103,7 @@ function frame(now) {
 }
 
 function openSocket(hello) {
-  try { audio = audio || new (window.AudioContext || window.webkitAudioContext)(); } catch (e) { /* no sound */ }
+  I.unlockTones();
   ws = new WebSocket((location.protocol === "https:" ? "wss://" : "ws://") + location.host + "/practice/ws");
   ws.onopen = () => ws.send(JSON.stringify(hello));
   ws.onmessage = (ev) => onMessage(JSON.parse(ev.data));
