@@ -111,7 +111,8 @@ class Gate:
         self.rng = np.random.default_rng([seed, 0x7A4E])
         self.lookahead: Lookahead | None = None
         if intervention.lookahead_steps > 0 and has_operator:
-            self.lookahead = Lookahead(agent, intervention.lookahead_steps, intervention.lookahead_every)
+            self.lookahead = Lookahead(agent, intervention.lookahead_steps, intervention.lookahead_every,
+                                       intervention.lookahead_traffic)
 
     @property
     def tau_risk(self) -> float:

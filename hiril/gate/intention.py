@@ -17,8 +17,11 @@ The intention holds under these assumptions (the page and docs/console.md say so
   ``every`` env steps and held in between (zero-order hold, as the env holds an action for a
   step); the ego moves by the env's bicycle model at the env's step length;
 * the other vehicles are those the policy sees now (its view: hidden vehicles stay hidden, none
-  appear), each keeping its speed along its lane: constant velocity in the road's frame, lateral
-  offset and heading relative to the road held (on a straight road: constant velocity);
+  appear), each keeping its lateral offset and heading relative to the road (the traffic keeps its
+  lane) and, by default, its speed along the road: constant velocity in the road's frame (on a
+  straight road: constant velocity). The look-ahead can instead roll them by IDM
+  (:class:`IdmTraffic`, ``traffic="idm"``): each follows the nearest rolled vehicle ahead in its
+  lane, or the rolled ego, with its vType's parameters, as SUMO drives them;
 * the rollout ends early where the env would end the episode by position: off the road or past
   the goal line. Collisions are predicted only where asked (``collisions=True``: the look-ahead
   takeover of :class:`Lookahead`, issue 21): the ego's box against each rolled vehicle's, the env's
@@ -58,7 +61,7 @@ log = logging.getLogger(__name__)
 
 __all__ = ["EnvLayout", "Rollout", "road_from_info", "ego_from_obs", "traffic_from_obs", "predict_traffic",
            "roll_policy", "du_indices", "IntentionModel", "IntentionPlanner", "Intended", "fast_du_scorer", "ENDS",
-           "Lookahead"]
+           "Lookahead", "IdmTraffic", "TRAFFIC_MODELS"]
 
 ENDS = ("horizon", "off_road", "goal", "collision")
 """Why a rollout stopped: its full horizon, the ego left the road (or the route), it crossed the goal line,
@@ -239,10 +242,17 @@ def predict_traffic(vehicles: list[Vehicle], road: Road, t: float, headings: lis
     """The vehicles ``t`` s from now, each keeping its speed along the road, its lateral offset d and
     its heading relative to the road (constant velocity in the road's frame), as the env's Traffic."""
     heads = headings if headings is not None else road.heading.tolist()
+    return _placed(vehicles, [v.s + v.speed * math.cos(v.err) * t for v in vehicles], [v.speed for v in vehicles],
+                   road, heads)
+
+
+def _placed(vehicles: list[Vehicle], ss: list[float], speeds: list[float], road: Road, heads: list[float]) -> Traffic:
+    """``vehicles`` moved to route coordinates ``ss`` at ``speeds``, each at its own lateral offset d
+    and heading relative to the road, as the env's Traffic."""
     xs, ys, hs = [], [], []
     points, spacing, last = road.points, float(road.s[1]), len(road.s) - 1
-    for v in vehicles:  # _point, inlined (this runs at every rolled step of a look-ahead)
-        s, d = v.s + v.speed * math.cos(v.err) * t, v.d
+    for v, s in zip(vehicles, ss):  # _point, inlined (this runs at every rolled step of a look-ahead)
+        d = v.d
         i = min(max(int(round(s / spacing)), 0), last)
         cx, cy, tx, ty = points[i]
         ds = s - i * spacing
@@ -250,9 +260,84 @@ def predict_traffic(vehicles: list[Vehicle], road: Road, t: float, headings: lis
         ys.append(cy + ds * ty + d * tx)
         hs.append(heads[i] + v.err)
     n = len(vehicles)
-    return Traffic.adopt([str(k) for k in range(n)], xs, ys, hs, [v.speed for v in vehicles],
+    return Traffic.adopt([str(k) for k in range(n)], xs, ys, hs, list(speeds),
                          [v.length for v in vehicles], [v.width for v in vehicles], [v.lane for v in vehicles],
                          ["passenger"] * n)
+
+
+TRAFFIC_MODELS = ("constant", "idm")
+"""How a rollout moves the other vehicles: "constant" (velocity in the road's frame, :func:`predict_traffic`)
+or "idm" (:class:`IdmTraffic`)."""
+
+
+class IdmTraffic:
+    """The observed vehicles rolled by IDM car following (Treiber et al., 2000), as SUMO drives the
+    traffic (hiril/sumo_scenarios/vtypes.add.xml: IDM, no driver imperfection, the traffic keeps its
+    lane): each vehicle follows the nearest rolled vehicle ahead in its lane, or the rolled ego when
+    the ego's centre is in that lane and ahead of it, with the parameters of the vType its size names
+    (:func:`hiril.env.vtypes.nearest_type`).
+
+    IDM: a = a_max (1 - (v / v0)^delta - (s* / gap)^2), s* = s0 + max(0, v T + v dv / (2 sqrt(a_max b)))
+    with gap the bumper-to-bumper distance along the road and dv the closing speed; on a free road
+    the last term is 0. a is floored at -emergencyDecel and the step is Euler's, as SUMO's default
+    (v' = max(0, v + a dt), then s' = s + v' dt). The desired speed v0 is the vType's maxSpeed, or the
+    vehicle's speed now where that is higher (a spec's max_speed_factor gives drivers their own v0,
+    which the observation does not show).
+
+    Differences from SUMO that remain: only the vehicles the policy sees are rolled (a hidden leader
+    brakes no one), SUMO's IDM integrates its own sub-steps, and the ego counts as a leader from the
+    lane of its centre (SUMO's lane of the ego).
+
+    Called as ``traffic(t, ego_s, ego_lane, ego_v)`` at increasing t (multiples of the step length,
+    each at most once after the last: a repeat returns the same Traffic), with the rolled ego then."""
+
+    def __init__(self, vehicles: list[Vehicle], road: Road, dt: float, ego_length: float,
+                 headings: list[float] | None = None) -> None:
+        from hiril.env.vtypes import nearest_type
+
+        self.vehicles, self.road, self.dt, self.ego_half = vehicles, road, float(dt), 0.5 * float(ego_length)
+        self.heads = headings if headings is not None else road.heading.tolist()
+        self.params = [nearest_type(v.length, v.width) for v in vehicles]
+        self.s = [v.s for v in vehicles]
+        self.v = [v.speed * math.cos(v.err) for v in vehicles]  # speed along the road
+        self.v0 = [max(p.max_speed, v) for p, v in zip(self.params, self.v)]
+        self.t, self._last = 0.0, _placed(vehicles, self.s, self.v, road, self.heads)
+
+    def __call__(self, t: float, ego_s: float, ego_lane: int, ego_v: float) -> Traffic:
+        steps = int(round((t - self.t) / self.dt))
+        if steps < 0:
+            raise ValueError(f"IdmTraffic rolls forward only: asked for t = {t} after t = {self.t}")
+        for _ in range(steps):
+            self._step(ego_s, ego_lane, ego_v)
+        if steps:
+            self.t = t
+            self._last = _placed(self.vehicles, self.s, self.v, self.road, self.heads)
+        return self._last
+
+    def _step(self, ego_s: float, ego_lane: int, ego_v: float) -> None:
+        vs, ss, dt, n = self.v, self.s, self.dt, len(self.s)
+        acc = []
+        for i, (veh, p) in enumerate(zip(self.vehicles, self.params)):
+            gap, v_lead = math.inf, 0.0
+            half = 0.5 * veh.length
+            for j in range(n):  # the nearest rolled vehicle ahead in its lane
+                if j != i and self.vehicles[j].lane == veh.lane and ss[j] > ss[i]:
+                    g = ss[j] - ss[i] - half - 0.5 * self.vehicles[j].length
+                    if g < gap:
+                        gap, v_lead = g, vs[j]
+            if ego_lane == veh.lane and ego_s > ss[i]:  # or the ego
+                g = ego_s - ss[i] - half - self.ego_half
+                if g < gap:
+                    gap, v_lead = g, ego_v
+            v = vs[i]
+            a = 1.0 - (v / self.v0[i]) ** p.delta
+            if gap < math.inf:
+                s_star = p.min_gap + max(0.0, v * p.tau + v * (v - v_lead) / (2.0 * math.sqrt(p.accel * p.decel)))
+                a -= (s_star / max(gap, 0.01)) ** 2
+            acc.append(max(p.accel * a, -p.emergency_decel))
+        for i in range(n):  # all at once, from the same state, as SUMO's step
+            vs[i] = max(0.0, vs[i] + acc[i] * dt)
+            ss[i] += vs[i] * dt
 
 
 @dataclass(frozen=True)
@@ -274,8 +359,9 @@ class Rollout:
 
 Policy = Callable[[np.ndarray], np.ndarray]
 """obs [D] -> action [2] (the greedy pi)."""
-TrafficAt = Callable[[float], Traffic]
-"""t (s from now) -> the other vehicles then."""
+TrafficAt = Callable[[float, float, int, float], Traffic]
+"""(t s from now, the rolled ego's s, lane and speed then) -> the other vehicles then (the ego's state
+moves only :class:`IdmTraffic`, whose followers brake for it)."""
 
 
 def roll_policy(policy: Policy, obs0: np.ndarray, a0: np.ndarray, ego: EgoPose, traffic: TrafficAt,
@@ -314,14 +400,19 @@ def roll_policy(policy: Policy, obs0: np.ndarray, a0: np.ndarray, ego: EgoPose, 
         if s >= goal_s:
             end = "goal"
             break
-        if collisions and first_overlap(x, y, psi, m.length, m.width, traffic((k + 1) * dt)) is not None:
+        decide = not ((k + 1) % every or k + 1 == steps)  # a decision at the next point
+        if not (collisions or decide):
+            continue
+        lane = road.lane_of(d)
+        now = traffic((k + 1) * dt, s, lane, v)
+        if collisions and first_overlap(x, y, psi, m.length, m.width, now) is not None:
             end = "collision"
             break
-        if (k + 1) % every or k + 1 == steps:  # no decision at the next point
+        if not decide:
             continue
         err = _wrap(psi - float(road.heading[idx]))
-        frame = EgoFrame(x, y, psi, v, delta, accel, s, d, d - road.lane_offset(road.lane_of(d)), err, goal_s)
-        seen[k + 1] = kinematic_obs(frame, traffic((k + 1) * dt), road, lay.k_nearest, m.max_speed, m.max_steer,
+        frame = EgoFrame(x, y, psi, v, delta, accel, s, d, d - road.lane_offset(lane), err, goal_s)
+        seen[k + 1] = kinematic_obs(frame, now, road, lay.k_nearest, m.max_speed, m.max_steer,
                                     goal_distance, lay.gaps, m.length, m.width, lay.slots)
     return Rollout(xy=np.asarray(xy), heading=np.asarray(hd), speed=np.asarray(sp), obs=seen,
                    actions=np.asarray(acts, dtype=np.float64).reshape(-1, 2), end=end)
@@ -389,21 +480,29 @@ class IntentionModel:
             raise ValueError(f"the layout's observation has {want} values, got shape {obs.shape}")
 
     def roll(self, policy: Policy, obs0: np.ndarray, a0: np.ndarray, steps: int, every: int,
-             collisions: bool = False) -> Rollout:
-        """The intention from observation ``obs0`` with first action ``a0`` (see :func:`roll_policy`)."""
+             collisions: bool = False, traffic_model: str = "constant") -> Rollout:
+        """The intention from observation ``obs0`` with first action ``a0`` (see :func:`roll_policy`);
+        ``traffic_model`` (:data:`TRAFFIC_MODELS`) moves the other vehicles."""
+        if traffic_model not in TRAFFIC_MODELS:
+            raise ValueError(f"traffic_model must be one of {TRAFFIC_MODELS}, got {traffic_model!r}")
         self.check_obs(obs0)
         ego = ego_from_obs(obs0, self.road, self.lay, self.goal_s, self.goal_distance, self.headings)
         now = traffic_from_obs(obs0, ego, self.road, self.lay, self.headings)
         if not now:  # nobody in view: nothing to meet (and no traffic to roll)
             empty = Traffic.adopt([], [], [], [], [], [], [], [], [])
-            return roll_policy(policy, obs0, a0, ego, lambda t: empty, self.road, self.lay, self.goal_s,
+            return roll_policy(policy, obs0, a0, ego, lambda t, s, lane, v: empty, self.road, self.lay, self.goal_s,
                                self.goal_distance, steps, every, False)
-        at: dict[float, Traffic] = {}  # t -> the rolled traffic: a decision point's observation and its
-        def traffic(t: float) -> Traffic:  # collision test read the same one
-            got = at.get(t)
-            if got is None:
-                got = at[t] = predict_traffic(now, self.road, t, self.headings)
-            return got
+        if traffic_model == "idm":
+            traffic: TrafficAt = IdmTraffic(now, self.road, self.lay.step_length, self.lay.vehicle.length,
+                                            self.headings)
+        else:
+            at: dict[float, Traffic] = {}  # t -> the rolled traffic: a decision point's observation and its
+
+            def traffic(t: float, s: float, lane: int, v: float) -> Traffic:  # collision test read the same one
+                got = at.get(t)
+                if got is None:
+                    got = at[t] = predict_traffic(now, self.road, t, self.headings)
+                return got
 
         return roll_policy(policy, obs0, a0, ego, traffic, self.road, self.lay, self.goal_s, self.goal_distance,
                            steps, every, collisions)
@@ -502,7 +601,8 @@ class IntentionPlanner:
 class Lookahead:
     """The look-ahead takeover (issue 21; ``InterventionConfig.lookahead_steps``): whether the greedy
     policy, rolled from a state with this step's proposal a_RL first (:func:`roll_policy`, the
-    intention's model: constant-velocity traffic in the road's frame), drives the ego's box into a
+    intention's model, with ``traffic`` moving the other vehicles: constant velocity in the road's frame,
+    or IDM, :class:`IdmTraffic`), drives the ego's box into a
     rolled vehicle's within ``steps`` env steps. :meth:`hiril.gate.decision.Gate.propose` then gives
     the step to the operator although DU is under tau, and keeps it there while a collision is
     predicted (so a takeover is not handed back into the crash the minimum hold ran out before).
@@ -513,10 +613,12 @@ class Lookahead:
     every runtime: the embedded trainer, the gate and a local worker each roll their own episode's
     model (road and layout of its step-0 scene). Kinematic observations only."""
 
-    def __init__(self, agent: Any, steps: int, every: int) -> None:
+    def __init__(self, agent: Any, steps: int, every: int, traffic: str = "constant") -> None:
         if steps < 1 or not 1 <= every <= steps:
             raise ValueError(f"the look-ahead needs steps >= 1 and 1 <= every <= steps, got {steps}, {every}")
-        self.agent, self.steps, self.every = agent, steps, every
+        if traffic not in TRAFFIC_MODELS:
+            raise ValueError(f"the look-ahead's traffic model must be one of {TRAFFIC_MODELS}, got {traffic!r}")
+        self.agent, self.steps, self.every, self.traffic = agent, steps, every, traffic
         self._warned: set[str] = set()
         self._models = _EpisodeModels(lambda w, e, why: self._warn(f"worker {w!r}", f"episode {e}: {why}"))
         self.refused = self._models.refused
@@ -554,4 +656,5 @@ class Lookahead:
             model.unrollable = str(exc)
             self._warn(str(exc), "its observation cannot be rolled")
             return False
-        return model.roll(policy, obs, a_rl, self.steps, self.every, collisions=True).end == "collision"
+        return model.roll(policy, obs, a_rl, self.steps, self.every, collisions=True,
+                          traffic_model=self.traffic).end == "collision"

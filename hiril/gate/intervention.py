@@ -89,6 +89,12 @@ class InterventionConfig:
     lookahead_every: int = 5
     """The look-ahead's greedy policy re-chooses its action every this many rolled steps (held in
     between), as the console's intention does (5: 0.5 s)."""
+    lookahead_traffic: Literal["constant", "idm"] = "constant"
+    """How the look-ahead moves the other vehicles it sees: "constant" (the default) keeps each one's
+    speed along its lane; "idm" rolls them by IDM with their vType's parameters, as SUMO drives them,
+    so that a follower brakes for the rolled ego and a vehicle behind a slower one closes up
+    (hiril.gate.intention.IdmTraffic; docs/results/s0-lookahead compares the two as a detector).
+    The console's intention keeps constant velocity."""
     lookahead_gain: float = 10.0
     """A predicted collision multiplies the step's risk score by this before Eq. (23) compares it with
     tau, so that the budget still sets how many steps the operator drives and a predicted collision
@@ -128,6 +134,8 @@ class InterventionConfig:
                 or (steps and self.lookahead_every > steps):
             raise ValueError(f"lookahead_every must be an int in [1, lookahead_steps={steps}], "
                              f"got {self.lookahead_every!r}")
+        if self.lookahead_traffic not in ("constant", "idm"):
+            raise ValueError(f"lookahead_traffic must be 'constant' or 'idm', got {self.lookahead_traffic!r}")
         if not self.lookahead_gain >= 1:  # also refuses NaN
             raise ValueError(f"lookahead_gain multiplies the risk score of a predicted collision and must be >= 1 "
                              f"(inf: always take over), got {self.lookahead_gain}")

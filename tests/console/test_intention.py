@@ -397,3 +397,112 @@ def test_the_lookahead_says_once_per_worker_why_it_cannot_roll_it(caplog: pytest
     said = [r.getMessage() for r in caplog.records if "no look-ahead" in r.getMessage()]
     assert len(said) == 1 and "'sim-1'" in said[0] and "episode 0" in said[0] and "kinematic" in said[0]
     assert "kinematic" in la.refused["sim-1"] and "sim-2" not in la.refused
+
+
+# -- the look-ahead's IDM traffic (--lookahead-traffic idm) --------------------------------------
+
+def test_under_idm_a_faster_follower_brakes_for_the_rolled_ego_where_constant_velocity_rear_ends_it() -> None:
+    """Constant velocity drives a faster car behind the ego through it (a collision the ego cannot
+    cause or avoid by braking: a false look-ahead alarm); SUMO's IDM follower brakes for it."""
+    from hiril.gate.intention import Lookahead
+
+    model = straight()
+    lane, road = model.road.lane_offset(1), model.road
+    x, y, h = road.point_at(50.0, lane)  # centre 10 m behind the ego's: bumper gap 5.5 m
+    behind = Traffic(["f"], [x], [y], [h], [6.0], [4.5], [1.8], [1], ["passenger"])
+    obs = obs_at(model, s=60.0, d=lane, v=3.0, traffic=behind)  # the ego drives 3 m/s, the follower 6
+    keeps = np.array([0.0, 0.0])
+    assert Lookahead(_Drives(0.0, 0.0), steps=20, every=5).collides(model, obs, keeps)  # 3 m/s closing: 2 s
+    assert not Lookahead(_Drives(0.0, 0.0), steps=20, every=5, traffic="idm").collides(model, obs, keeps)
+    r = model.roll(lambda o: keeps, obs, keeps, steps=20, every=5, collisions=True, traffic_model="idm")
+    assert r.end == "horizon"
+    block = lambda o, j: o[12 + 9 * j:21 + 9 * j]  # noqa: E731 - "same lane, behind" is block 1
+    gap_0, gap_end = block(obs, 1)[1] * 30.0, block(r.obs[15], 1)[1] * 30.0
+    assert gap_0 == pytest.approx(-5.5, abs=0.01) and -5.5 < gap_end < -0.5  # it closed in, then braked
+
+
+def test_under_idm_a_car_behind_a_slow_leader_closes_up_and_slows() -> None:
+    """A car 20 m behind a slow bus in the next lane: constant velocity drives it into the bus, IDM
+    slows it behind the bus (its vType's parameters, told apart by size: a 12 m vehicle is a bus)."""
+    from hiril.gate.intention import IdmTraffic, Vehicle
+
+    road = straight().road
+    d = road.lane_offset(2)
+    car = Vehicle(s=80.0, d=d, err=0.0, speed=6.0, length=4.5, width=1.8, lane=2)
+    bus = Vehicle(s=108.25, d=d, err=0.0, speed=2.0, length=12.0, width=2.5, lane=2)  # bumper gap 20 m
+    idm = IdmTraffic([car, bus], road, 0.1, MODEL.length)
+    assert [p.vtype for p in idm.params] == ["sedan", "bus"]
+    for k in range(1, 61):  # 6 s; the ego, far behind in lane 0, leads no one
+        tr = idm(0.1 * k, 10.0, 0, 5.0)
+    cv = predict_traffic([car, bus], road, 6.0)
+    assert cv.x[1] - cv.x[0] - 0.5 * (4.5 + 12.0) < -3.0  # constant velocity: the car 4 m into the bus
+    gap = tr.x[1] - tr.x[0] - 0.5 * (4.5 + 12.0)
+    assert 2.0 < gap < 20.0 and tr.speed[0] < 5.5  # IDM: behind it (bus minGap 2.5 m), slowed from 6 m/s
+    assert 3.5 < tr.speed[1] <= 4.5  # the bus accelerates (0.8 m/s^2) toward its vType's 4.5 m/s
+    assert idm(6.0, 10.0, 0, 5.0) is tr  # the same t again: the same Traffic
+    with pytest.raises(ValueError, match="forward only"):
+        idm(1.0, 10.0, 0, 5.0)
+
+
+def test_idm_traffic_predicts_sumos_traffic_2_s_ahead_better_than_constant_velocity() -> None:
+    """Real SUMO (S0, libsumo): from the scene at step 5, roll every vehicle 20 steps by IDM (with the
+    ego's true path) and by constant velocity, and compare with where SUMO has them then. S0's sedans
+    start at 3-5 m/s and accelerate toward their vType's 6 m/s, which constant velocity misses."""
+    from hiril.env import DriveEnv
+    from hiril.gate.intention import IdmTraffic, Vehicle
+
+    env = DriveEnv("s0")
+    try:
+        env.reset(seed=3)
+        road_info0 = env.scene().to_dict()["road"]
+        model = IntentionModel.from_scene(road_info0, ENV)
+        road = model.road
+        hold = np.array([0.0, 0.0], np.float32)
+        for _ in range(5):
+            env.step(hold)
+        sc = env.scene()
+        start = {v.id: v for v in sc.others}
+        vehicles = [Vehicle(s=v.s, d=v.d, err=0.0, speed=v.speed, length=v.length, width=v.width, lane=v.lane_index)
+                    for v in start.values()]
+        idm = IdmTraffic(vehicles, road, env.cfg.step_length, sc.ego.length)
+        for k in range(1, 21):
+            env.step(hold)
+            e = env.scene().ego
+            pred = idm(k * env.cfg.step_length, e.distance_along_route, e.lane_index, e.speed)
+        end = {v.id: v for v in env.scene().others}
+    finally:
+        env.close()
+    cv = predict_traffic(vehicles, road, 20 * 0.1)
+    ids = [i for i in start if i in end]
+    assert len(ids) >= 5
+    err_idm = [math.hypot(pred.x[n] - end[i].x, pred.y[n] - end[i].y) for n, i in enumerate(start) if i in end]
+    err_cv = [math.hypot(cv.x[n] - end[i].x, cv.y[n] - end[i].y) for n, i in enumerate(start) if i in end]
+    assert max(err_idm) < 0.5, err_idm  # m, after 2 s
+    assert np.mean(err_idm) < 0.5 * np.mean(err_cv), (err_idm, err_cv)
+
+
+def test_the_traffic_vtypes_are_read_from_the_file_sumo_is_given_and_a_bad_one_is_refused(tmp_path) -> None:
+    from hiril.env.vtypes import VTYPES_FILE, nearest_type, traffic_vtypes
+
+    t = traffic_vtypes()
+    assert set(t) == {"sedan", "truck", "bus", "motorcycle"}
+    assert (t["sedan"].accel, t["sedan"].decel, t["sedan"].tau, t["sedan"].max_speed) == (1.5, 3.0, 1.0, 6.0)
+    assert nearest_type(12.0, 2.5).vtype == "bus" and nearest_type(2.2, 0.9).vtype == "motorcycle"
+    assert nearest_type(7.0, 2.4).vtype == "truck" and nearest_type(4.4, 1.8).vtype == "sedan"
+    bad = tmp_path / "vtypes.add.xml"
+    bad.write_text(VTYPES_FILE.read_text().replace('tau="1.5"', 'tau="x"', 1))
+    with pytest.raises(ValueError, match=r"vType 'truck' needs tau > 0.*'x'"):
+        traffic_vtypes(bad)
+
+
+def test_lookahead_traffic_is_checked_where_it_is_set() -> None:
+    from hiril.gate.intention import Lookahead
+    from hiril.gate.intervention import InterventionConfig
+
+    with pytest.raises(ValueError, match="lookahead_traffic must be 'constant' or 'idm'"):
+        InterventionConfig(lookahead_steps=20, lookahead_traffic="sumo")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="traffic model"):
+        Lookahead(_Drives(0.0, 0.0), steps=20, every=5, traffic="sumo")
+    with pytest.raises(ValueError, match="traffic_model"):
+        straight().roll(lambda o: np.zeros(2), obs_at(straight(), 60.0, 0.0, 5.0), np.zeros(2), 5, 5,
+                        traffic_model="sumo")
