@@ -70,12 +70,11 @@ for ep in range(args.episodes):
             collisions.append(steps - 1)
 came_true = sum(any(0 <= c - s < 20 for c in collisions) for s in alarms)
 caught = sum(any(0 <= c - s < 20 for s in alarms) for c in collisions)
-extra = {}
-if (args.traffic, args.scenario) != ("constant", "0"):  # the rows before these options had neither key
-    # lead: steps from the first alarm of the 20 before a collision to it, per caught collision
-    extra = {"traffic": args.traffic, "scenario": args.scenario,
-             "lead": [c - min(s for s in alarms if 0 <= c - s < 20) for c in collisions
-                      if any(0 <= c - s < 20 for s in alarms)]}
+# lead: steps from the first alarm of the 20 before a collision to it, per caught collision (the rows
+# from before 2026-12-25 have neither it nor traffic and scenario: constant velocity on S0)
+extra = {"traffic": args.traffic, "scenario": args.scenario,
+         "lead": [c - min(s for s in alarms if 0 <= c - s < 20) for c in collisions
+                  if any(0 <= c - s < 20 for s in alarms)]}
 print(json.dumps({"run": args.run.name, "checkpoint": args.checkpoint, "explore": args.explore, "share": args.share,
                   **extra,
                   "steps": steps, "alarms": len(alarms), "alarm_pct": round(100 * len(alarms) / steps, 1),
