@@ -299,7 +299,8 @@ class IdmTraffic:
         self.heads = headings if headings is not None else road.heading.tolist()
         self.params = [nearest_type(v.length, v.width) for v in vehicles]
         self.s = [v.s for v in vehicles]
-        self.v = [v.speed * math.cos(v.err) for v in vehicles]  # speed along the road
+        self.v = [v.speed for v in vehicles]  # each moves along the road at v cos(err), as in predict_traffic
+        self.along = [math.cos(v.err) for v in vehicles]
         self.v0 = [max(p.max_speed, v) for p, v in zip(self.params, self.v)]
         self.t, self._last = 0.0, _placed(vehicles, self.s, self.v, road, self.heads)
 
@@ -337,7 +338,7 @@ class IdmTraffic:
             acc.append(max(p.accel * a, -p.emergency_decel))
         for i in range(n):  # all at once, from the same state, as SUMO's step
             vs[i] = max(0.0, vs[i] + acc[i] * dt)
-            ss[i] += vs[i] * dt
+            ss[i] += vs[i] * self.along[i] * dt
 
 
 @dataclass(frozen=True)
