@@ -285,8 +285,9 @@ class IdmTraffic:
     which the observation does not show).
 
     Differences from SUMO that remain: only the vehicles the policy sees are rolled (a hidden leader
-    brakes no one), SUMO's IDM integrates its own sub-steps, and the ego counts as a leader from the
-    lane of its centre (SUMO's lane of the ego).
+    brakes no one), SUMO's IDM integrates its own sub-steps, the ego counts as a leader from the
+    lane of its centre (SUMO's lane of the ego), and the parameters are the bundled vTypes' (a spec
+    directory of one's own, ``$HIRIL_SCENARIO_DIR``, with other vTypes is not read).
 
     Called as ``traffic(t, ego_s, ego_lane, ego_v)`` at increasing t (multiples of the step length,
     each at most once after the last: a repeat returns the same Traffic), with the rolled ego then."""
