@@ -63,7 +63,9 @@ class GateConfig(ServiceConfig):
     learner is alive loses none of it: the next gate of the run (same --hold-dir) sends it first.
     The gate also keeps each worker's next episode number there (<hold-dir>/episodes-<run>.json),
     so that a worker restarted together with the gate goes on counting instead of reusing numbers
-    the learner has logged (which it would drop as re-sent copies).
+    the learner has logged (which it would drop as re-sent copies), and its takeover threshold's
+    state (<hold-dir>/threshold-<run>.json: the budget rule's tau and the steps it counted), so that
+    a restarted gate goes on with the same tau and schedule (hiril.evaluate --operator reads it too).
     None = memory only. hiril.up and compose.yaml set it to the run's directory."""
     resend_s: float = 5.0
     """When a learner comes back after none was alive, send again what went out in the last this

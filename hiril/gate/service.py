@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import os
 import sys
 import time
@@ -90,10 +91,35 @@ def load_next_episodes(path: Path | None) -> dict[str, int]:
 
 def save_next_episodes(path: Path, numbers: dict[str, int]) -> None:
     """Write ``numbers`` to ``path`` atomically (a temporary file renamed over it)."""
+    _write_json(path, numbers)
+
+
+def _write_json(path: Path, data: dict) -> None:
     tmp = path.with_name(path.name + ".tmp")
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp.write_text(json.dumps(numbers, sort_keys=True))
+    tmp.write_text(json.dumps(data, sort_keys=True))
     os.replace(tmp, path)
+
+
+THRESHOLD_SAVE_S = 2.0
+"""How often the gate writes its threshold's state to --hold-dir (and at exit)."""
+
+
+def load_threshold(path: Path | None) -> dict[str, float] | None:
+    """The takeover threshold's state (RiskThreshold.state_dict: ``log_tau``, ``steps``) a gate of the
+    run kept in --hold-dir, and ``tau`` in force then (None when absent)."""
+    if path is None or not path.exists():
+        return None
+    try:
+        data = json.loads(path.read_text())
+        if not (isinstance(data, dict) and isinstance(data.get("log_tau"), float | int)
+                and math.isfinite(data["log_tau"]) and isinstance(data.get("steps"), int) and data["steps"] >= 0):
+            raise ValueError("not an object with a finite log_tau and an int steps >= 0")
+    except ValueError as exc:
+        raise ValueError(f"{path}: cannot read the takeover threshold's state ({exc}); it is written by the gate "
+                         "(atomically), so fix or delete it (deleting it starts the threshold again from "
+                         "--tau-risk and the budget's schedule from its start)") from None
+    return data
 
 
 class GateService(LocalInference):
@@ -139,6 +165,12 @@ class GateService(LocalInference):
         # at every reset, so a next gate never hands a restarted worker a number the learner may have logged
         # (a number whose episode delivered nothing is skipped then, which is harmless).
         self._reserved: dict[str, int] = load_next_episodes(self._episodes_file)
+        # The takeover threshold's state (the budget rule's log tau and the steps it counted), kept in
+        # --hold-dir every THRESHOLD_SAVE_S and at exit, so that a restarted gate goes on where the last
+        # one was instead of from --tau-risk and the budget's start; hiril.evaluate --operator reads it.
+        self._threshold_file = cfg.hold_dir / f"threshold-{cfg.run}.json" if cfg.hold_dir is not None else None
+        self._threshold_state = load_threshold(self._threshold_file)
+        self._next_threshold_save = 0.0
         self.next_episode: dict[str, int] = dict(self._reserved)
         # The numbers the gate before this one kept, until this gate first meets each worker: the last
         # episode it handed out (one below) may still be running (hiril.gate.local keeps it going), or
@@ -180,6 +212,10 @@ class GateService(LocalInference):
         self.agent = make_agent(self.cfg.algo, obs_shape, 2, self.cfg.agent_config())
         self.gate = Gate(self.agent, self.cfg.intervention, has_operator=self.cfg.algo != "td3", seed=self.cfg.seed)
         log.info("agent %s built for observations %s (weights version 0)", self.cfg.algo, obs_shape)
+        if self._threshold_state is not None:
+            self.gate.threshold.load_state_dict(self._threshold_state)
+            log.info("takeover threshold goes on from %s: tau %.4g after %d steps", self._threshold_file,
+                     self.gate.threshold.tau, self.gate.threshold.steps)
         if self.cfg.intention_steps > 0:
             from hiril.gate.intention import IntentionPlanner
 
@@ -563,6 +599,9 @@ class GateService(LocalInference):
         self._publish_tau()
         self.shipper.drain()
         now = time.monotonic()
+        if now >= self._next_threshold_save:
+            self._next_threshold_save = now + THRESHOLD_SAVE_S
+            self._save_threshold()
         if now >= self._next_roster:
             self._next_roster = now + self.cfg.roster_every_s
             self.desk.publish_roster(sorted(self.books))
@@ -590,8 +629,13 @@ class GateService(LocalInference):
                 v[f"gate/{name}_n"] = len(xs)  # samples in the window (at most 2000)
         return v
 
+    def _save_threshold(self) -> None:
+        if self._threshold_file is not None and self.gate is not None:
+            _write_json(self._threshold_file, {**self.gate.threshold.state_dict(), "tau": self.gate.threshold.tau})
+
     def close(self) -> None:
         self._flush()
+        self._save_threshold()
         if self.shipper.held:
             if self.shipper.spool_path is not None:
                 log.warning("exiting with %d transitions no learner took (none was alive: it had not come, had "

@@ -1,4 +1,4 @@
-"""Evaluate a trained policy alone (no human) on test scenarios (paper §6.3).
+"""Evaluate a trained policy on test scenarios: alone, with no human (paper §6.3), or with an operator on call.
 
     python -m hiril.evaluate --run runs/s0__hiril__0__... --scenarios 1-5 --episodes 30 [--control-noise 0.05]
     python -m hiril.evaluate --run runs/<run> --scenarios 0-5 --episodes 1 --video videos/   # and watch them
@@ -9,6 +9,13 @@ table and writes ``eval[_noise{std}].json`` (+ .md) into the run directory (or -
 GIF where no ffmpeg is found; hiril.env.video) with who drives (always the policy here: no human)
 and its risk score (HiRIL's DU, HULA's Var Z; TD3 and IARL have none) on a gauge centred on the
 tau_risk the run had reached at the checkpoint; filming does not change the episodes.
+
+``--operator NAME`` puts a simulated operator on call (not in the paper; the paper tests the policy
+alone): the run's own takeover rule hands it the steps it would have handed it in training, Eq. (23)
+at the tau the run had reached at the checkpoint (held fixed; ``--tau-risk`` sets another), with its
+minimum hold and its look-ahead (``--lookahead-steps`` sets another). That is the policy as deployed
+with a person or a safety driver on call; the JSON then gives the operator's share of the steps and
+its takeovers beside the success rates, in ``eval_operator-NAME[_noise{std}].json``.
 
 A kinematic policy is tested on scenarios of the other observation layout too: one trained on S0-S5
 ("paper") on the city scenarios C1-C4 ("city-v1") and back, each observation read as the other
@@ -36,6 +43,10 @@ from hiril.metrics import EpisodeMetrics, EpisodeRecorder, summarize
 from hiril.train.rundir import RunDir, save_checkpoint
 
 log = logging.getLogger(__name__)
+
+
+class EvalError(ValueError):
+    """An evaluation that cannot run as asked (the message says what to change)."""
 
 
 def parse_scenarios(text: str) -> list[str]:
@@ -83,8 +94,30 @@ class EvalConfig:
     """With --video: how many episodes of each scenario are filmed (the first ones; rendering slows
     the evaluation)."""
     progress: bool = True
+    operator: str = "none"
+    """A simulated operator on call (hiril.operators.models.OPERATORS), given the steps the run's
+    takeover rule gives it; "none": the policy alone (the paper's protocol)."""
+    tau_risk: float | None = None
+    """With --operator: Eq. (23)'s threshold at test time (None: the tau the run had reached at the
+    checkpoint)."""
+    lookahead_steps: int | None = None
+    """With --operator: the look-ahead's horizon at test time, whatever the run trained with (0: none;
+    None: the run's own)."""
 
     def __post_init__(self) -> None:
+        from hiril.operators.models import OPERATORS
+
+        if self.operator != "none" and self.operator not in OPERATORS:
+            raise ValueError(f"--operator must be 'none' or one of {', '.join(OPERATORS)}, got {self.operator!r}")
+        if self.operator == "none" and (self.tau_risk is not None or self.lookahead_steps is not None):
+            raise ValueError("--tau-risk and --lookahead-steps set the operator's takeover rule: they apply only "
+                             "with --operator NAME; add it or drop them")
+        if self.tau_risk is not None and not (math.isfinite(self.tau_risk) and self.tau_risk >= 0):
+            raise ValueError(f"--tau-risk must be a finite value >= 0, got {self.tau_risk}")
+        if self.lookahead_steps is not None and self.lookahead_steps < 0:
+            raise ValueError(f"--lookahead-steps must be >= 0 (0: no look-ahead), got {self.lookahead_steps}")
+        if self.operator != "none" and self.video is not None:
+            raise ValueError("--video films the policy alone: drop --video or --operator")
         if self.episodes < 1:
             raise ValueError(f"episodes must be >= 1, got {self.episodes}")
         if not 0.0 <= self.control_noise <= 1.0:
@@ -124,6 +157,25 @@ def checkpoint_tau(state: dict) -> float | None:
     if "threshold" in state:
         return math.exp(float(state["threshold"]["log_tau"]))
     return None
+
+
+def run_tau(run: Path, run_cfg: dict, ck_info: dict) -> float | None:
+    """tau_risk the run had at the evaluated checkpoint: the checkpoint's (:func:`checkpoint_tau`, an
+    embedded run's), the fixed value of its config.json, or where a distributed run's gate kept its
+    threshold (``gate/threshold-<run>.json``, hiril.gate --hold-dir; one run name only), the gate's
+    last; None when none is known."""
+    if ck_info.get("tau_risk") is not None:
+        return float(ck_info["tau_risk"])
+    iv = run_cfg.get("intervention") or {}
+    if iv.get("threshold") == "fixed" and "tau_risk" in iv:
+        return float(iv["tau_risk"])
+    from hiril.gate.service import load_threshold
+
+    kept = sorted((Path(run) / "gate").glob("threshold-*.json"))
+    if len(kept) != 1:
+        return None
+    state = load_threshold(kept[0])
+    return math.exp(float(state["log_tau"])) if state is not None else None
 
 
 RISK_NAMES = {"hiril": "DU", "hula": "Var Z"}
@@ -169,6 +221,57 @@ def greedy_episode(env, agent, seed: int, k: int = 0, video: EpisodeVideo | None
     return rec.finish(seed=int(seed))
 
 
+class OnCall:
+    """The run's takeover rule with a simulated operator on call, for evaluation (``--operator``): the
+    same :class:`hiril.gate.decision.Gate` as training, at a fixed tau, its minimum hold
+    (:class:`hiril.gate.intervention.EpisodeInterventions`) and its look-ahead; nothing is learnt."""
+
+    def __init__(self, agent, run_cfg: dict, operator: str, tau: float, lookahead_steps: int | None,
+                 seed: int) -> None:
+        import dataclasses
+
+        from hiril.gate.decision import Gate
+        from hiril.gate.intervention import EpisodeInterventions, InterventionConfig
+        from hiril.operators.models import DangerMonitor, make_operator
+
+        if agent.name == "td3":
+            raise EvalError("--operator: td3 has no takeover rule (no risk score, no operator of its own)")
+        known = {f.name for f in dataclasses.fields(InterventionConfig)}
+        iv = {k: v for k, v in (run_cfg.get("intervention") or {}).items() if k in known}
+        iv.update(threshold="fixed", tau_risk=float(tau))
+        if lookahead_steps is not None:
+            iv["lookahead_steps"] = lookahead_steps
+            iv["lookahead_every"] = min(int(iv.get("lookahead_every", 5)), max(lookahead_steps, 1))
+        self.config = InterventionConfig(**iv)
+        self.gate = Gate(agent, self.config, has_operator=True, seed=seed)
+        self.operator = make_operator(operator, seed=seed + 7919)
+        self.monitor = DangerMonitor()
+        self.interventions = EpisodeInterventions(self.config)
+
+    def episode(self, env, seed: int, k: int = 0) -> EpisodeMetrics:
+        """One episode from ``env.reset(seed)``: the greedy a_RL where the rule lets the policy drive,
+        the operator's action where it hands the step over."""
+        obs, _ = env.reset(seed=int(seed))
+        base = env.unwrapped
+        self.operator.reset(seed=int(seed))
+        self.monitor.reset()
+        self.interventions.reset()
+        la = self.gate.lookahead
+        model = la.model("", k, base.scene().to_dict()["road"], base.layout()) if la is not None else None
+        rec = EpisodeRecorder(k)
+        done, info = False, {}
+        while not done:
+            d = self.gate.propose(obs[None], explore=False, wants_control=lambda i: self.monitor.wants_control(
+                base.scene()), holding=np.array([self.interventions.holding]), models=[model])
+            delta = bool(d.delta[0])
+            a = np.asarray(self.operator.act(base.scene()), dtype=np.float32) if delta else d.a_rl[0]
+            obs, r, term, trunc, info = env.step(a)
+            self.interventions.record(delta, float(r))
+            rec.step(float(r), 0.0, delta, info, lookahead=None if d.ahead is None else bool(d.ahead[0]))
+            done = term or trunc
+        return rec.finish(seed=int(seed))
+
+
 def greedy_episodes(env, agent, seeds: Iterable[int], stop: Callable[[], bool] | None = None) -> list[EpisodeMetrics]:
     """:func:`greedy_episode` once per seed; ``stop()`` true before an episode ends the evaluation
     there (a service asked to shut down)."""
@@ -205,13 +308,17 @@ def periodic_eval(rundir: RunDir, env, agent, episode: int, env_steps: int, firs
     return row, best
 
 
-def summary_row(eps: list[EpisodeMetrics]) -> dict[str, float]:
-    """The per-scenario figures of an evaluation (success, collision, off-road, distance, reward)."""
+def summary_row(eps: list[EpisodeMetrics], on_call: bool = False) -> dict[str, float]:
+    """The per-scenario figures of an evaluation (success, collision, off-road, distance, reward; with
+    ``on_call``, an operator on call, its share of the steps and its takeovers per episode)."""
     s = summarize(eps)
     row = {"episodes": s.episodes, "success_rate": s.success_rate, "collision_rate": s.collision_rate,
            "mean_distance_m": s.mean_distance_m, "mean_reward": s.mean_reward,
            "off_road_rate": float(np.mean([e.off_road for e in eps])),
            "timeout_rate": float(np.mean([e.timeout for e in eps]))}
+    if on_call:  # --operator: how much it drove
+        row["human_step_share"] = sum(e.human_steps for e in eps) / max(sum(e.steps for e in eps), 1)
+        row["takeovers_per_episode"] = float(np.mean([e.takeovers for e in eps]))
     if all("red_lights_run" in e.extra for e in eps):  # a city scenario: signals the ego drove through on red
         row["red_light_episode_rate"] = float(np.mean([e.extra["red_lights_run"] > 0 for e in eps]))
     return row
@@ -233,6 +340,7 @@ def evaluate(config: EvalConfig) -> dict:
     ck_info: dict = {}
     scenarios = parse_scenarios(config.scenarios)
     adapted: dict[str, str] = {}
+    on_call: OnCall | None = None
     bar = tqdm(total=len(scenarios) * config.episodes, disable=not config.progress, unit="ep")
     for scen in scenarios:
         env = env_for_run(run_cfg, scen, render_mode="rgb_array" if video_dir is not None else None)
@@ -244,10 +352,19 @@ def evaluate(config: EvalConfig) -> dict:
             if agent is None:
                 agent = load_policy(config.run, config.checkpoint, env.observation_space.shape,
                                     int(env.action_space.shape[0]), ck_info)
+                if config.operator != "none":
+                    tau = config.tau_risk if config.tau_risk is not None else run_tau(config.run, run_cfg, ck_info)
+                    if tau is None:
+                        raise EvalError(f"--operator: no tau for {config.checkpoint} of {config.run} (a best.pt of "
+                                        "a budget run, or a distributed run whose gate kept no threshold-*.json "
+                                        "in its gate/ folder): give --tau-risk, or evaluate last.pt")
+                    on_call = OnCall(agent, run_cfg, config.operator, tau, config.lookahead_steps, config.seed)
             eps = []
             for k in range(config.episodes):
                 seed = config.seed + k
-                if video_dir is None or k >= config.video_episodes:
+                if on_call is not None:
+                    eps.append(on_call.episode(env, seed, k))
+                elif video_dir is None or k >= config.video_episodes:
                     eps.append(greedy_episode(env, agent, seed, k))
                 else:
                     name = env.unwrapped.spec_.name
@@ -260,34 +377,43 @@ def evaluate(config: EvalConfig) -> dict:
                                    "frames": video.frames, "steps": eps[-1].steps, "risk": risk_name,
                                    "risk_max": video.risk_max, "steps_over_tau": video.over_tau})
                 bar.update(1)
-            results[scen] = summary_row(eps)
+            results[scen] = summary_row(eps, on_call=on_call is not None)
         finally:
             env.close()
     bar.close()
     out = {"run": str(config.run), "checkpoint": config.checkpoint, "checkpoint_episode": ck_info.get("episode", -1),
            "control_noise": config.control_noise,
+           **({"operator": config.operator, "tau_risk": on_call.config.tau_risk,
+               "lookahead_steps": on_call.config.lookahead_steps} if on_call is not None else {}),
            "episodes_per_scenario": config.episodes, "first_seed": config.seed, "scenarios": results}
     if adapted:
         out["adapted"] = adapted
     if videos:
         out["videos"] = videos
-    path = config.out or Path(config.run) / (f"eval_noise{config.control_noise:g}.json" if config.control_noise
-                                             else "eval.json")
+    stem = "eval" if on_call is None else f"eval_operator-{config.operator}"
+    path = config.out or Path(config.run) / (f"{stem}_noise{config.control_noise:g}.json" if config.control_noise
+                                             else f"{stem}.json")
     path.write_text(json.dumps(out, indent=2))
     path.with_suffix(".md").write_text(format_table(out))
     return out
 
 
 def format_table(result: dict) -> str:
+    who = (f", operator {result['operator']} on call at tau {result['tau_risk']:.4g}, look-ahead "
+           f"{result['lookahead_steps']} steps" if "operator" in result else "")
     lines = [f"Evaluation of {result['run']} ({result['checkpoint']}, control noise {result['control_noise']:g}, "
-             f"{result['episodes_per_scenario']} episodes per scenario)", "",
-             "| scenario | success | collision | off road | timeout | ran a red light | distance (m) | reward |",
-             "|---|---|---|---|---|---|---|---|"]
+             f"{result['episodes_per_scenario']} episodes per scenario{who})", "",
+             "| scenario | success | collision | off road | timeout | ran a red light | distance (m) | reward "
+             "| operator's steps | takeovers / episode |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for scen, r in result["scenarios"].items():
         timeout = f"{r['timeout_rate']:.1%}" if "timeout_rate" in r else "-"  # not in results written before it
         red = f"{r['red_light_episode_rate']:.1%}" if "red_light_episode_rate" in r else "-"  # road scenarios: none
+        human = f"{r['human_step_share']:.1%}" if "human_step_share" in r else "-"  # the policy alone: none
+        takeovers = f"{r['takeovers_per_episode']:.2f}" if "takeovers_per_episode" in r else "-"
         lines.append(f"| {scen} | {r['success_rate']:.1%} | {r['collision_rate']:.1%} | {r['off_road_rate']:.1%} | "
-                     f"{timeout} | {red} | {r['mean_distance_m']:.1f} | {r['mean_reward']:.1f} |")
+                     f"{timeout} | {red} | {r['mean_distance_m']:.1f} | {r['mean_reward']:.1f} | {human} "
+                     f"| {takeovers} |")
     if result.get("adapted"):
         lines += ["", "Observations read across layouts (hiril.env.obs_adapt): "
                   + ", ".join(f"{k} {v}" for k, v in result["adapted"].items())]
@@ -302,7 +428,7 @@ def main(argv: list[str] | None = None) -> None:
     torch.set_num_threads(2)
     try:
         result = evaluate(cfg)
-    except VideoError as e:  # one line and exit 2, as for a bad option
+    except (VideoError, EvalError) as e:  # one line and exit 2, as for a bad option
         print(f"hiril.evaluate: {e}", file=sys.stderr)
         raise SystemExit(2) from None
     print(format_table(result))
