@@ -247,6 +247,7 @@ class OnCall:
         self.operator = make_operator(operator, seed=seed + 7919)
         self.monitor = DangerMonitor()
         self.interventions = EpisodeInterventions(self.config)
+        self._episodes = 0  # the look-ahead's model is built once per episode number: one per episode run here
 
     def episode(self, env, seed: int, k: int = 0) -> EpisodeMetrics:
         """One episode from ``env.reset(seed)``: the greedy a_RL where the rule lets the policy drive,
@@ -257,7 +258,8 @@ class OnCall:
         self.monitor.reset()
         self.interventions.reset()
         la = self.gate.lookahead
-        model = la.model("", k, base.scene().to_dict()["road"], base.layout()) if la is not None else None
+        self._episodes += 1
+        model = la.model("", self._episodes, base.scene().to_dict()["road"], base.layout()) if la is not None else None
         rec = EpisodeRecorder(k)
         done, info = False, {}
         while not done:

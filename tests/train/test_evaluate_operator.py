@@ -61,3 +61,25 @@ def test_operator_options_are_checked_and_a_bad_request_says_what_to_change(run:
     out = _run(["-m", "hiril.evaluate", "--run", str(run), "--checkpoint", "none.pt", "--operator", "expert",
                 "--scenarios", "1", "--episodes", "1", "--no-progress"])
     assert out.returncode != 0 and "none.pt" in out.stderr
+
+
+def test_each_episode_on_call_looks_ahead_on_its_own_scenarios_road(run: Path) -> None:
+    """One episode per scenario: the look-ahead's rollout model is the episode's own road (S1's
+    100 m goal, then R3's 140 m bend), not the one an earlier scenario's episode of the same number had."""
+    from hiril.train.evaluate import OnCall, env_for_run, load_policy
+
+    cfg = json.loads((run / "config.json").read_text())
+    goals = []
+    on_call = None
+    for scen in ("1", "r3"):
+        env = env_for_run(cfg, scen)
+        try:
+            if on_call is None:
+                agent = load_policy(run, "last.pt", env.observation_space.shape, 2)
+                on_call = OnCall(agent, cfg, "expert", 1e9, 20, seed=0)
+            on_call.episode(env, 10_000, 0)
+            (_, model), = on_call.gate.lookahead._models._models.values()
+            goals.append(model.goal_distance)
+        finally:
+            env.close()
+    assert goals[0] == pytest.approx(100.0, abs=1.0) and goals[1] == pytest.approx(140.0, abs=1.0)
