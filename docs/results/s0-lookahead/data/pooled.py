@@ -8,8 +8,10 @@ arms' sizes when there are few enough, else 20,000 random splits, seeded). Run f
 Runs (each a directory under data/ with episodes.jsonl, eval.json, eval_noise0.05.json, eval_roads.json):
 the look-ahead's gain10-mid__0-3 (embedded), dist-gain10-mid__0-5 (distributed, local inference),
 dist-gate-gain10-mid__1-5 (distributed, --inference gate); the rule off: hiril__0-3 (embedded
-defaults), dist-off__0-3 (distributed, local inference). Prints two tables (the look-ahead against
-the rule off; the look-ahead's local placement against the gate's) and ends with one JSON line.
+defaults), dist-off__0-3 (distributed, local inference). Prints three tables (the look-ahead against
+the rule off; the look-ahead's local placement against the gate's; the two placements again with the
+learner's rate-limiter fix of 9e7a5e3, dist-fix-gain10-mid__1-3 and dist-fix-gate-gain10-mid__1-2,
+kept out of the first two) and ends with one JSON line.
 """
 
 from __future__ import annotations
@@ -28,6 +30,8 @@ ARMS = {
     "off": ["hiril__0", "hiril__1", "hiril__2", "hiril__3", "dist-off__0", "dist-off__1", "dist-off__2", "dist-off__3"],
 }
 PLACEMENTS = {"--inference local": LOCAL, "--inference gate": GATE}
+FIXED = {"--inference local, fixed": [f"dist-fix-gain10-mid__{s}" for s in range(1, 4)],
+         "--inference gate, fixed": [f"dist-fix-gate-gain10-mid__{s}" for s in range(1, 3)]}
 
 
 def metrics(run: Path) -> dict[str, float]:
@@ -81,6 +85,8 @@ def main() -> None:
     out = {"look-ahead vs off": compare(ARMS, rng)}
     print("\nThe look-ahead's two placements in the distributed runtime:\n")
     out["placement"] = compare(PLACEMENTS, rng)
+    print("\nThe two placements after the rate-limiter fix (9e7a5e3 and later):\n")
+    out["placement, fixed"] = compare(FIXED, rng)
     print(json.dumps(out))
 
 
