@@ -10,7 +10,7 @@ the look-ahead's gain10-mid__0-3 (embedded), dist-gain10-mid__0-5 (distributed, 
 dist-gate-gain10-mid__1-5 (distributed, --inference gate); the rule off: hiril__0-3 (embedded
 defaults), dist-off__0-3 (distributed, local inference). Prints three tables (the look-ahead against
 the rule off; the look-ahead's local placement against the gate's; the two placements again with the
-learner's rate-limiter fix of 9e7a5e3, dist-fix-gain10-mid__1-3 and dist-fix-gate-gain10-mid__1-2,
+learner's rate-limiter fix of 9e7a5e3, dist-fix-gain10-mid__1-4 and dist-fix-gate-gain10-mid__1-3,
 kept out of the first two) and ends with one JSON line.
 """
 
@@ -30,8 +30,8 @@ ARMS = {
     "off": ["hiril__0", "hiril__1", "hiril__2", "hiril__3", "dist-off__0", "dist-off__1", "dist-off__2", "dist-off__3"],
 }
 PLACEMENTS = {"--inference local": LOCAL, "--inference gate": GATE}
-FIXED = {"--inference local, fixed": [f"dist-fix-gain10-mid__{s}" for s in range(1, 4)],
-         "--inference gate, fixed": [f"dist-fix-gate-gain10-mid__{s}" for s in range(1, 3)]}
+FIXED = {"--inference local, fixed": [f"dist-fix-gain10-mid__{s}" for s in range(1, 5)],
+         "--inference gate, fixed": [f"dist-fix-gate-gain10-mid__{s}" for s in range(1, 4)]}
 
 
 def metrics(run: Path) -> dict[str, float]:
