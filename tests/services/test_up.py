@@ -78,3 +78,15 @@ def test_up_stops_after_the_episodes_with_hiril_trains_run_directory(tmp_path: P
                          "--episodes", "1", "--no-progress"], capture_output=True, text=True, timeout=120)
     assert ev.returncode == 0, ev.stderr[-2000:]
     assert json.loads((run_dir / "eval.json").read_text())["scenarios"]["1"]["episodes"] == 1
+    # The gate kept its takeover threshold in the run's gate/ (its --hold-dir), where a restarted gate
+    # and hiril.evaluate --operator find the tau the run reached.
+    from hiril.gate.service import load_threshold
+
+    kept = load_threshold(run_dir / "gate" / "threshold-upeps.json")
+    assert kept is not None and kept["steps"] >= sum(e["steps"] for e in episodes)
+    ev = subprocess.run([sys.executable, "-m", "hiril.evaluate", "--run", str(run_dir), "--scenarios", "1",
+                         "--episodes", "1", "--operator", "expert", "--no-progress"],
+                        capture_output=True, text=True, timeout=120)
+    assert ev.returncode == 0, ev.stderr[-2000:]
+    oncall = json.loads((run_dir / "eval_operator-expert.json").read_text())
+    assert oncall["tau_risk"] == pytest.approx(kept["tau"]) and "human_step_share" in oncall["scenarios"]["1"]
