@@ -35,6 +35,7 @@ from aiohttp import web
 from hiril.console import policy_child
 from hiril.console.bridge import scene_for_page
 from hiril.console.replay import RunLog, env_options, replay_episode
+from hiril.gate.intervention import run_tau
 from hiril.transport.translog import LOG_NAME
 
 log = logging.getLogger(__name__)
@@ -149,11 +150,10 @@ class ReviewPages:
             return body
 
     def _tau(self, run: RunLog) -> float | None:
-        """tau_risk: the config's fixed one, else the run's last checkpoint's (the budget rule's), else None."""
-        iv = run.config.get("intervention") or {}
-        if iv.get("threshold") == "fixed" and "tau_risk" in iv:
-            return float(iv["tau_risk"])
-        return self.child.call(policy_child.tau_of, str(run.path / LAST)) if _has_policy(run) else None
+        """tau_risk the run had reached (hiril.gate.intervention.run_tau; the last checkpoint read in the
+        policy child), None where none is known."""
+        return run_tau(run.path, run.config, lambda: self.child.call(policy_child.tau_of, str(run.path / LAST))
+                       if _has_policy(run) else None)
 
     def _intentions(self, name: str, run: RunLog, road: dict[str, Any], steps: list[Any]) -> list[Any] | None:
         if not _has_policy(run):

@@ -23,8 +23,11 @@ One step, as the trainer and the gate do it::
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Literal, NamedTuple
 
 import numpy as np
@@ -284,6 +287,39 @@ class RiskThreshold:
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.log_tau, self.steps = float(state["log_tau"]), int(state["steps"])
+
+
+def load_threshold(path: Path | None) -> dict[str, float] | None:
+    """The takeover threshold's state (RiskThreshold.state_dict: ``log_tau``, ``steps``) a gate of the
+    run kept in --hold-dir (hiril.gate.service writes it), and ``tau`` in force then (None when absent)."""
+    if path is None or not path.exists():
+        return None
+    try:
+        data = json.loads(path.read_text())
+        if not (isinstance(data, dict) and isinstance(data.get("log_tau"), float | int)
+                and math.isfinite(data["log_tau"]) and isinstance(data.get("steps"), int) and data["steps"] >= 0):
+            raise ValueError("not an object with a finite log_tau and an int steps >= 0")
+    except ValueError as exc:
+        raise ValueError(f"{path}: cannot read the takeover threshold's state ({exc}); it is written by the gate "
+                         "(atomically), so fix or delete it (deleting it starts the threshold again from "
+                         "--tau-risk and the budget's schedule from its start)") from None
+    return data
+
+
+def run_tau(run: Path, run_cfg: Mapping[str, Any], checkpoint_tau: Callable[[], float | None]) -> float | None:
+    """tau_risk a run had reached: the fixed value of its config.json; else its checkpoint's
+    (``checkpoint_tau()``, called only then: an embedded run's budget rule); else the last one its
+    distributed gate kept in ``gate/threshold-<run>.json`` (--hold-dir, one run name only); None when
+    none is known (hiril.evaluate --operator, the console's review page)."""
+    iv = run_cfg.get("intervention") or {}
+    if iv.get("threshold") == "fixed" and "tau_risk" in iv:
+        return float(iv["tau_risk"])
+    tau = checkpoint_tau()
+    if tau is not None:
+        return float(tau)
+    kept = sorted((Path(run) / "gate").glob("threshold-*.json"))
+    state = load_threshold(kept[0]) if len(kept) == 1 else None
+    return math.exp(float(state["log_tau"])) if state is not None else None
 
 
 def takeover(risk: np.ndarray, tau_risk: float) -> np.ndarray:

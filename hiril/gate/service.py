@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import json
 import logging
-import math
 import os
 import sys
 import time
@@ -42,6 +41,7 @@ from hiril.gate.book import InFlight, Proposal, WorkerBook, make_transition
 from hiril.gate.config import GateConfig
 from hiril.gate.decision import takeover_reason
 from hiril.gate.desk import StationDesk
+from hiril.gate.intervention import load_threshold
 from hiril.gate.local import LocalInference
 from hiril.gate.shipper import TransitionShipper
 from hiril.transport.codec import Decoder, Reject, Rejected, RejectionCounter
@@ -103,23 +103,6 @@ def _write_json(path: Path, data: dict) -> None:
 
 THRESHOLD_SAVE_S = 2.0
 """How often the gate writes its threshold's state to --hold-dir (and at exit)."""
-
-
-def load_threshold(path: Path | None) -> dict[str, float] | None:
-    """The takeover threshold's state (RiskThreshold.state_dict: ``log_tau``, ``steps``) a gate of the
-    run kept in --hold-dir, and ``tau`` in force then (None when absent)."""
-    if path is None or not path.exists():
-        return None
-    try:
-        data = json.loads(path.read_text())
-        if not (isinstance(data, dict) and isinstance(data.get("log_tau"), float | int)
-                and math.isfinite(data["log_tau"]) and isinstance(data.get("steps"), int) and data["steps"] >= 0):
-            raise ValueError("not an object with a finite log_tau and an int steps >= 0")
-    except ValueError as exc:
-        raise ValueError(f"{path}: cannot read the takeover threshold's state ({exc}); it is written by the gate "
-                         "(atomically), so fix or delete it (deleting it starts the threshold again from "
-                         "--tau-risk and the budget's schedule from its start)") from None
-    return data
 
 
 class GateService(LocalInference):

@@ -39,6 +39,7 @@ import torch
 from hiril.agents import agent_from_state
 from hiril.env.obs_adapt import ObservationAdapter, obs_version_of
 from hiril.env.video import EpisodeVideo, VideoError, outcome, prepare_video_dir, video_format, video_name
+from hiril.gate.intervention import run_tau
 from hiril.metrics import EpisodeMetrics, EpisodeRecorder, summarize
 from hiril.train.rundir import RunDir, save_checkpoint
 
@@ -157,25 +158,6 @@ def checkpoint_tau(state: dict) -> float | None:
     if "threshold" in state:
         return math.exp(float(state["threshold"]["log_tau"]))
     return None
-
-
-def run_tau(run: Path, run_cfg: dict, ck_info: dict) -> float | None:
-    """tau_risk the run had at the evaluated checkpoint: the checkpoint's (:func:`checkpoint_tau`, an
-    embedded run's), the fixed value of its config.json, or where a distributed run's gate kept its
-    threshold (``gate/threshold-<run>.json``, hiril.gate --hold-dir; one run name only), the gate's
-    last; None when none is known."""
-    if ck_info.get("tau_risk") is not None:
-        return float(ck_info["tau_risk"])
-    iv = run_cfg.get("intervention") or {}
-    if iv.get("threshold") == "fixed" and "tau_risk" in iv:
-        return float(iv["tau_risk"])
-    from hiril.gate.service import load_threshold
-
-    kept = sorted((Path(run) / "gate").glob("threshold-*.json"))
-    if len(kept) != 1:
-        return None
-    state = load_threshold(kept[0])
-    return math.exp(float(state["log_tau"])) if state is not None else None
 
 
 RISK_NAMES = {"hiril": "DU", "hula": "Var Z"}
@@ -355,7 +337,8 @@ def evaluate(config: EvalConfig) -> dict:
                 agent = load_policy(config.run, config.checkpoint, env.observation_space.shape,
                                     int(env.action_space.shape[0]), ck_info)
                 if config.operator != "none":
-                    tau = config.tau_risk if config.tau_risk is not None else run_tau(config.run, run_cfg, ck_info)
+                    tau = config.tau_risk if config.tau_risk is not None else run_tau(
+                        config.run, run_cfg, lambda: ck_info["tau_risk"])
                     if tau is None:
                         raise EvalError(f"--operator: no tau for {config.checkpoint} of {config.run} (a best.pt of "
                                         "a budget run, or a distributed run whose gate kept no threshold-*.json "

@@ -1,4 +1,4 @@
-"""The gate keeps its takeover threshold's state in --hold-dir (hiril.gate.service.load_threshold):
+"""The gate keeps its takeover threshold's state in --hold-dir (hiril.gate.intervention.load_threshold):
 a restarted gate goes on with the tau and the budget's schedule where the last one was, as an
 embedded run resumed from its checkpoint does; without the file it starts from --tau-risk."""
 
@@ -22,7 +22,8 @@ def _gate(tmp_path: Path, router_endpoint: str):
 
 def test_a_restarted_gate_goes_on_with_the_threshold_the_last_one_kept_and_a_bad_file_is_refused(
         tmp_path: Path) -> None:
-    from hiril.gate.service import GateService, load_threshold
+    from hiril.gate.intervention import load_threshold
+    from hiril.gate.service import GateService
     from hiril.router import start_router
     from hiril.transport.messages import StepObs, obs_to_bytes
     from hiril.transport.service import connect

@@ -80,7 +80,7 @@ def test_up_stops_after_the_episodes_with_hiril_trains_run_directory(tmp_path: P
     assert json.loads((run_dir / "eval.json").read_text())["scenarios"]["1"]["episodes"] == 1
     # The gate kept its takeover threshold in the run's gate/ (its --hold-dir), where a restarted gate
     # and hiril.evaluate --operator find the tau the run reached.
-    from hiril.gate.service import load_threshold
+    from hiril.gate.intervention import load_threshold
 
     kept = load_threshold(run_dir / "gate" / "threshold-upeps.json")
     assert kept is not None and kept["steps"] >= sum(e["steps"] for e in episodes)
