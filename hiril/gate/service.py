@@ -152,7 +152,7 @@ class GateService(LocalInference):
         # --hold-dir every THRESHOLD_SAVE_S and at exit, so that a restarted gate goes on where the last
         # one was instead of from --tau-risk and the budget's start; hiril.evaluate --operator reads it.
         self._threshold_file = cfg.hold_dir / f"threshold-{cfg.run}.json" if cfg.hold_dir is not None else None
-        self._threshold_state = load_threshold(self._threshold_file)
+        self._threshold_state = load_threshold(self._threshold_file)  # and after each write, what it holds
         self._next_threshold_save = 0.0
         self.next_episode: dict[str, int] = dict(self._reserved)
         # The numbers the gate before this one kept, until this gate first meets each worker: the last
@@ -197,6 +197,7 @@ class GateService(LocalInference):
         log.info("agent %s built for observations %s (weights version 0)", self.cfg.algo, obs_shape)
         if self._threshold_state is not None:
             self.gate.threshold.load_state_dict(self._threshold_state)
+            self._threshold_state = self.gate.threshold.state_dict()  # as _save_threshold compares it
             log.info("takeover threshold goes on from %s: tau %.4g after %d steps", self._threshold_file,
                      self.gate.threshold.tau, self.gate.threshold.steps)
         if self.cfg.intention_steps > 0:
@@ -613,8 +614,14 @@ class GateService(LocalInference):
         return v
 
     def _save_threshold(self) -> None:
-        if self._threshold_file is not None and self.gate is not None:
-            _write_json(self._threshold_file, {**self.gate.threshold.state_dict(), "tau": self.gate.threshold.tau})
+        """Write the threshold's state to --hold-dir where it changed since the last write (an idle gate
+        writes nothing)."""
+        if self._threshold_file is None or self.gate is None:
+            return
+        state = self.gate.threshold.state_dict()
+        if state != self._threshold_state:
+            _write_json(self._threshold_file, {**state, "tau": self.gate.threshold.tau})
+            self._threshold_state = state
 
     def close(self) -> None:
         self._flush()
