@@ -289,7 +289,7 @@ class IdmTraffic:
     lane of its centre (SUMO's lane of the ego), and the parameters are the bundled vTypes' (a spec
     directory of one's own, ``$HIRIL_SCENARIO_DIR``, with other vTypes is not read).
 
-    Called as ``traffic(t, ego_s, ego_lane, ego_v)`` at increasing t (multiples of the step length,
+    Called as ``traffic(t, ego_s, ego_d, ego_v)`` at increasing t (multiples of the step length,
     each at most once after the last: a repeat returns the same Traffic), with the rolled ego then."""
 
     def __init__(self, vehicles: list[Vehicle], road: Road, dt: float, ego_length: float,
@@ -305,10 +305,11 @@ class IdmTraffic:
         self.v0 = [max(p.max_speed, v) for p, v in zip(self.params, self.v)]
         self.t, self._last = 0.0, _placed(vehicles, self.s, self.v, road, self.heads)
 
-    def __call__(self, t: float, ego_s: float, ego_lane: int, ego_v: float) -> Traffic:
+    def __call__(self, t: float, ego_s: float, ego_d: float, ego_v: float) -> Traffic:
         steps = int(round((t - self.t) / self.dt))
         if steps < 0:
             raise ValueError(f"IdmTraffic rolls forward only: asked for t = {t} after t = {self.t}")
+        ego_lane = self.road.lane_of(ego_d) if steps else -1
         for _ in range(steps):
             self._step(ego_s, ego_lane, ego_v)
         if steps:
@@ -361,8 +362,8 @@ class Rollout:
 
 Policy = Callable[[np.ndarray], np.ndarray]
 """obs [D] -> action [2] (the greedy pi)."""
-TrafficAt = Callable[[float, float, int, float], Traffic]
-"""(t s from now, the rolled ego's s, lane and speed then) -> the other vehicles then (the ego's state
+TrafficAt = Callable[[float, float, float, float], Traffic]
+"""(t s from now, the rolled ego's s, d and speed then) -> the other vehicles then (the ego's state
 moves only :class:`IdmTraffic`, whose followers brake for it)."""
 
 
@@ -405,15 +406,14 @@ def roll_policy(policy: Policy, obs0: np.ndarray, a0: np.ndarray, ego: EgoPose, 
         decide = not ((k + 1) % every or k + 1 == steps)  # a decision at the next point
         if not (collisions or decide):
             continue
-        lane = road.lane_of(d)
-        now = traffic((k + 1) * dt, s, lane, v)
+        now = traffic((k + 1) * dt, s, d, v)
         if collisions and first_overlap(x, y, psi, m.length, m.width, now) is not None:
             end = "collision"
             break
         if not decide:
             continue
         err = _wrap(psi - float(road.heading[idx]))
-        frame = EgoFrame(x, y, psi, v, delta, accel, s, d, d - road.lane_offset(lane), err, goal_s)
+        frame = EgoFrame(x, y, psi, v, delta, accel, s, d, d - road.lane_offset(road.lane_of(d)), err, goal_s)
         seen[k + 1] = kinematic_obs(frame, now, road, lay.k_nearest, m.max_speed, m.max_steer,
                                     goal_distance, lay.gaps, m.length, m.width, lay.slots)
     return Rollout(xy=np.asarray(xy), heading=np.asarray(hd), speed=np.asarray(sp), obs=seen,
@@ -492,7 +492,7 @@ class IntentionModel:
         now = traffic_from_obs(obs0, ego, self.road, self.lay, self.headings)
         if not now:  # nobody in view: nothing to meet (and no traffic to roll)
             empty = Traffic.adopt([], [], [], [], [], [], [], [], [])
-            return roll_policy(policy, obs0, a0, ego, lambda t, s, lane, v: empty, self.road, self.lay, self.goal_s,
+            return roll_policy(policy, obs0, a0, ego, lambda t, s, d, v: empty, self.road, self.lay, self.goal_s,
                                self.goal_distance, steps, every, False)
         if traffic_model == "idm":
             traffic: TrafficAt = IdmTraffic(now, self.road, self.lay.step_length, self.lay.vehicle.length,
@@ -500,7 +500,7 @@ class IntentionModel:
         else:
             at: dict[float, Traffic] = {}  # t -> the rolled traffic: a decision point's observation and its
 
-            def traffic(t: float, s: float, lane: int, v: float) -> Traffic:  # collision test read the same one
+            def traffic(t: float, s: float, d: float, v: float) -> Traffic:  # collision test read the same one
                 got = at.get(t)
                 if got is None:
                     got = at[t] = predict_traffic(now, self.road, t, self.headings)

@@ -432,16 +432,17 @@ def test_under_idm_a_car_behind_a_slow_leader_closes_up_and_slows() -> None:
     bus = Vehicle(s=108.25, d=d, err=0.0, speed=2.0, length=12.0, width=2.5, lane=2)  # bumper gap 20 m
     idm = IdmTraffic([car, bus], road, 0.1, MODEL.length)
     assert [p.vtype for p in idm.params] == ["sedan", "bus"]
+    lane_0 = road.lane_offset(0)
     for k in range(1, 61):  # 6 s; the ego, far behind in lane 0, leads no one
-        tr = idm(0.1 * k, 10.0, 0, 5.0)
+        tr = idm(0.1 * k, 10.0, lane_0, 5.0)
     cv = predict_traffic([car, bus], road, 6.0)
     assert cv.x[1] - cv.x[0] - 0.5 * (4.5 + 12.0) < -3.0  # constant velocity: the car 4 m into the bus
     gap = tr.x[1] - tr.x[0] - 0.5 * (4.5 + 12.0)
     assert 2.0 < gap < 20.0 and tr.speed[0] < 5.5  # IDM: behind it (bus minGap 2.5 m), slowed from 6 m/s
     assert 3.5 < tr.speed[1] <= 4.5  # the bus accelerates (0.8 m/s^2) toward its vType's 4.5 m/s
-    assert idm(6.0, 10.0, 0, 5.0) is tr  # the same t again: the same Traffic
+    assert idm(6.0, 10.0, lane_0, 5.0) is tr  # the same t again: the same Traffic
     with pytest.raises(ValueError, match="forward only"):
-        idm(1.0, 10.0, 0, 5.0)
+        idm(1.0, 10.0, lane_0, 5.0)
 
 
 def test_idm_traffic_predicts_sumos_traffic_2_s_ahead_better_than_constant_velocity() -> None:
@@ -468,7 +469,7 @@ def test_idm_traffic_predicts_sumos_traffic_2_s_ahead_better_than_constant_veloc
         for k in range(1, 21):
             env.step(hold)
             e = env.scene().ego
-            pred = idm(k * env.cfg.step_length, e.distance_along_route, e.lane_index, e.speed)
+            pred = idm(k * env.cfg.step_length, e.distance_along_route, e.d, e.speed)
         end = {v.id: v for v in env.scene().others}
     finally:
         env.close()
