@@ -38,7 +38,10 @@ side by side with its per-step decision (the batched a_RL + DU call) in the same
 ``intention_ms_p50/p99`` against ``decide_ms_p50/p99`` (the budget: intention p99 < 0.5 ms), on the
 wall clock and on the gate thread's CPU clock (``*_cpu_ms_*``: without the time a loaded machine
 gives other processes in between). Also, in this process and before the stack starts, the same
-two on one real S1 state in a loop (``hot_*``: no stack, no sleeps; the floor of what they cost).
+two on one real S1 state in a loop (``hot_*``: no stack, no sleeps; the floor of what they cost),
+with the intention as the gate computes it (compiled, hiril.gate.compiled, where numba is installed:
+``intention_compiled``) beside the Python rollout (``hot_intention_python_*``) and their ratio
+(``hot_intention_python_vs_compiled``, p50s).
 
 Prints them side by side (p50 / p99 / max) and ends with ONE JSON line
 (``key_to_action_p99_ms``, ...), also written to --out.
@@ -59,6 +62,7 @@ from typing import Any
 import numpy as np
 import tyro
 
+from hiril.gate.config import GateConfig
 from hiril.router import start_router
 from hiril.sim.worker import SimConfig
 from hiril.transport.codec import Decoder, Rejected
@@ -83,6 +87,9 @@ class BenchConfig:
     inference: str = SimConfig.inference
     """The worker's --inference (gate: the gate decides every step, decide_ms_* are its figures;
     local: the worker does, and only the held steps go through the gate)."""
+    intention_compiled: bool = GateConfig.intention_compiled
+    """The gate's --intention-compiled (hiril.gate.compiled): run the bench with and without it to
+    compare the two in the stack (the hot loop always times both)."""
 
 
 def free_port() -> int:
@@ -157,7 +164,6 @@ def _hot_loop(rounds: int = 300) -> dict[str, float]:
     (Gate.propose, one row) on one real state, in a loop, side by side: hot_{intention,decide}_cpu_ms_*."""
     from hiril.agents import make_agent
     from hiril.env import DriveEnv
-    from hiril.gate.config import GateConfig
     from hiril.gate.decision import Gate
     from hiril.gate.intention import IntentionPlanner
     from hiril.gate.intervention import InterventionConfig
@@ -176,9 +182,11 @@ def _hot_loop(rounds: int = 300) -> dict[str, float]:
     agent = make_agent("hiril", obs.shape, 2, g.agent_config())
     gate = Gate(agent, InterventionConfig(), has_operator=True)
     planner = IntentionPlanner(agent, g.intention_steps, g.intention_every, g.intention_du_points)
-    out: dict[str, float] = {}
+    python = IntentionPlanner(agent, g.intention_steps, g.intention_every, g.intention_du_points, compiled=False)
+    out: dict[str, float] = {"intention_compiled": float(planner.compiled)}
     for name, fn in (("decide", lambda: gate.propose(obs[None], explore=True)),
-                     ("intention", lambda: planner.plan("w", 0, step0["road"], layout, obs, np.zeros(2), 0.1))):
+                     ("intention", lambda: planner.plan("w", 0, step0["road"], layout, obs, np.zeros(2), 0.1)),
+                     ("intention_python", lambda: python.plan("w", 0, step0["road"], layout, obs, np.zeros(2), 0.1))):
         ts = []
         for _ in range(rounds):
             t = time.thread_time()
@@ -186,6 +194,7 @@ def _hot_loop(rounds: int = 300) -> dict[str, float]:
             ts.append((time.thread_time() - t) * 1e3)
         ts = ts[rounds // 10:]  # the first tenth warms up
         out[f"hot_{name}_cpu_ms_p50"], out[f"hot_{name}_cpu_ms_p99"] = pct(ts, 0.5), pct(ts, 0.99)
+    out["hot_intention_python_vs_compiled"] = out["hot_intention_python_cpu_ms_p50"] / out["hot_intention_cpu_ms_p50"]
     return out
 
 
@@ -208,7 +217,8 @@ def main(cfg: BenchConfig) -> dict[str, Any]:
     missed = 0
     try:
         for module, args in [("hiril.learner", ["--run-dir", str(logs / "run"), "--no-train"]),
-                             ("hiril.gate", ["--threshold", "fixed", "--tau-risk", "0", "--max-wait-s", "0.3"]),
+                             ("hiril.gate", ["--threshold", "fixed", "--tau-risk", "0", "--max-wait-s", "0.3"]
+                              + ([] if cfg.intention_compiled else ["--no-intention-compiled"])),
                              ("hiril.sim", ["--worker-id", "sim-0", "--scenario", "1", "--time-limit-s", "600",
                                             "--inference", cfg.inference]),
                              ("hiril.console", ["--port", "0", "--console-id", "bench"])]:
@@ -283,8 +293,10 @@ def main(cfg: BenchConfig) -> dict[str, Any]:
             print(f"  {name:14s}" + "".join(f" {gate.get(name + suffix, float('nan')):9.3f}" for suffix in (
                 "_ms_p50", "_ms_p99", "_cpu_ms_p50", "_cpu_ms_p99")))
         print(f"  {'in a hot loop':14s} intention {hot['hot_intention_cpu_ms_p50']:.3f} / "
-              f"{hot['hot_intention_cpu_ms_p99']:.3f}, decide {hot['hot_decide_cpu_ms_p50']:.3f} / "
-              f"{hot['hot_decide_cpu_ms_p99']:.3f} cpu ms p50 / p99")
+              f"{hot['hot_intention_cpu_ms_p99']:.3f} ({'compiled' if hot['intention_compiled'] else 'Python'}; "
+              f"in Python {hot['hot_intention_python_cpu_ms_p50']:.3f} / "
+              f"{hot['hot_intention_python_cpu_ms_p99']:.3f}), "
+              f"decide {hot['hot_decide_cpu_ms_p50']:.3f} / {hot['hot_decide_cpu_ms_p99']:.3f} cpu ms p50 / p99")
     if not late_inputs:
         raise SystemExit("the worker applied no late input: late binding is not working")
     if not gate.get("intention_n"):

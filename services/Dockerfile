@@ -53,6 +53,10 @@ COPY services/zenoh/ /app/services/zenoh/
 # the package data too: the scenarios (hiril/sumo_scenarios) and the console's page.
 COPY hiril/ /app/hiril/
 USER hiril
+# The console's intention view runs compiled (hiril.gate.compiled, numba): compile it here, into the
+# user's numba cache (the source tree is root's), so that a gate does not spend seconds on it at
+# every start; it then loads it in ~0.1 s.
+RUN python -c 'from hiril.gate.compiled import warm_up; print("numba cache warmed in %.1f s" % warm_up())'
 VOLUME ["/app/runs"]
 EXPOSE 7447
 ENTRYPOINT ["/app/services/entrypoint.sh"]

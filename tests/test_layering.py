@@ -25,11 +25,13 @@ PURE_MODULES = [
     "hiril.gate.intervention",
     "hiril.gate.arbitration",
     "hiril.gate.intention",
+    "hiril.gate.compiled",
 ]
 """The method and its world: none may import zenoh, msgspec, aiohttp, nor (outside hiril.env) libsumo."""
 
 LAYERS = [
-    ("hiril.checks", "hiril.nets", "hiril.risk", "hiril.replay", "hiril.metrics", "hiril.env", "hiril.operators"),
+    ("hiril.checks", "hiril.nets", "hiril.risk", "hiril.replay", "hiril.metrics", "hiril.env", "hiril.operators",
+     "hiril.gate.compiled"),
     ("hiril.agents", "hiril.gate.intervention", "hiril.gate.decision", "hiril.gate.arbitration", "hiril.gate.intention",
      "hiril.gate"),
     ("hiril.transport",),

@@ -85,7 +85,7 @@ def plan(ckpt: str, road: dict[str, Any], layout: dict[str, Any], rows: list[tup
     agent = _load(ckpt, tuple(rows[0][3]))[2]
     if agent is None:
         return None
-    planner = IntentionPlanner(agent, opts["steps"], opts["every"], opts["du_points"])
+    planner = IntentionPlanner(agent, opts["steps"], opts["every"], opts["du_points"], compiled=opts["compiled"])
     out: list[Any] = []
     for episode, step, obs, shape, a_rl, du_rl in rows:
         it = planner.plan("review", episode, road, layout, obs_from_bytes(obs, shape),

@@ -27,6 +27,7 @@ import asyncio
 import logging
 import threading
 from collections import OrderedDict
+from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
@@ -35,6 +36,7 @@ from aiohttp import web
 from hiril.console import policy_child
 from hiril.console.bridge import scene_for_page
 from hiril.console.replay import RunLog, env_options, replay_episode
+from hiril.gate.config import GateConfig
 from hiril.gate.intervention import run_tau
 from hiril.transport.translog import LOG_NAME
 
@@ -44,8 +46,10 @@ REVIEW_HTML = Path(__file__).parent / "static" / "review.html"
 KEEP = 8
 """Replayed episodes kept in memory."""
 LAST = Path("checkpoints") / "last.pt"
-INTENTION = {"steps": 20, "every": 5, "du_points": 3}
-"""The path drawn: 2 s at 0.1 s, the policy re-chosen every 0.5 s, DU at 3 rolled points (the gate's defaults)."""
+INTENTION = {k: next(f.default for f in fields(GateConfig) if f.name == f"intention_{k}")
+             for k in ("steps", "every", "du_points", "compiled")}
+"""The path drawn, as the gate draws it live (its defaults: 2 s at 0.1 s, the policy re-chosen every 0.5 s,
+DU at 3 rolled points, compiled)."""
 
 
 def find_runs(root: Path) -> dict[str, Path]:

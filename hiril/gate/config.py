@@ -98,6 +98,10 @@ class GateConfig(ServiceConfig):
     intention_du_points: int = 3
     """Rolled points scored for DU besides the current step (one batched critic call; 0 = colour
     the whole path by the current DU)."""
+    intention_compiled: bool = True
+    """Roll the intention and score its DU with the compiled loop (hiril.gate.compiled, numba: a
+    fraction of the gate's CPU, bench/console.py; the same path up to float32 rounding in the network
+    sums). --no-intention-compiled, or numba not installed: the NumPy and Python functions it mirrors."""
     intention_hz: float = 10.0
     """At most this many intentions per second for a watched worker that the policy drives at
     simulation speed (a worker a person paces or that waits for a station gets one every step)."""

@@ -432,24 +432,37 @@ def du_indices(decided: list[int], points: int) -> list[int]:
                    for j in range(points)})
 
 
-DUScorer = Callable[[np.ndarray, np.ndarray], np.ndarray]
-"""(obs [B, D], actions [B, 2]) -> DU [B] >= 0."""
+DUScorer = Callable[..., np.ndarray]
+"""(obs [B, D], actions [B, 2][, the agent's FastPolicy]) -> DU [B] >= 0."""
 
 
-def fast_du_scorer(agent: Any, rng: np.random.Generator) -> DUScorer | None:
+def fast_du_scorer(agent: Any, rng: np.random.Generator, compiled: bool = False) -> DUScorer | None:
     """DU(s, a) on the agent's NumPy mirror (hiril.nets.fast, Eq. 16-20) with ``rng``'s draws, so
     that the gate's own draws, and with them its decisions, stay as they are; None when the agent
-    has no such mirror (hula, td3, iarl, a BEV or torch-only critic)."""
+    has no such mirror (hula, td3, iarl, a BEV or torch-only critic). With ``compiled`` (numba
+    installed) the same draws go through :func:`hiril.gate.compiled.du` where the critic has the
+    layout it computes: the same DU up to float32 rounding in the sums."""
     if getattr(agent, "name", "") != "hiril":
         return None
     fast = agent.fast_policy(1)
     if fast is None or not fast.has_critic:
         return None
     cfg, mode = agent.config.biqn, DUMode(agent.config.du_mode)
+    if compiled:
+        from hiril.gate.compiled import DU_MODES
+        from hiril.gate.compiled import du as compiled_du
 
-    def score(obs: np.ndarray, act: np.ndarray) -> np.ndarray:
-        f = agent.fast_policy(len(obs))  # re-fetched: a weights load may have rebuilt the mirror
+        mode_code = DU_MODES.index(mode.value)
+
+    def score(obs: np.ndarray, act: np.ndarray, f: Any = None) -> np.ndarray:
+        """DU [B] of obs [B, D], act [B, 2]; ``f``: the agent's current mirror, when the caller holds it."""
+        if f is None:
+            f = agent.fast_policy(len(obs))  # re-fetched: a weights load may have rebuilt the mirror
         taus = rng.random(cfg.k_tau, dtype=np.float32)
+        layers = f.du_layers() if compiled else None
+        if layers is not None:  # the same draws as bayes_samples', the weights made from them in the kernel
+            return compiled_du(np.ascontiguousarray(obs, np.float32), np.ascontiguousarray(act, np.float32), taus,
+                               *layers, f.bayes_eps(cfg.k_theta, rng)[-1], mode_code, float(cfg.sigma_z))
         z = f.critic_z(obs.astype(np.float32), act.astype(np.float32), taus, f.bayes_samples(cfg.k_theta, rng))
         return np.maximum(du_numpy(z.astype(np.float64), mode, float(cfg.sigma_z)), 0.0)
 
@@ -464,6 +477,7 @@ class IntentionModel:
             raise ValueError(f"goal_s {goal_s} must lie beyond start_s {start_s}")
         self.road, self.lay, self.goal_s, self.goal_distance = road, lay, float(goal_s), float(goal_s - start_s)
         self.headings = road.heading.tolist()
+        self._arrays: tuple[np.ndarray, ...] | None = None  # the road for the compiled rollout, built at first use
         self.unrollable: str | None = None
         """Why this episode's observations cannot be rolled, once the look-ahead met one (None: they can)."""
 
@@ -508,6 +522,38 @@ class IntentionModel:
 
         return roll_policy(policy, obs0, a0, ego, traffic, self.road, self.lay, self.goal_s, self.goal_distance,
                            steps, every, collisions)
+
+
+    def roll_compiled(self, fast: Any, obs0: np.ndarray, a0: np.ndarray, steps: int, every: int) -> Rollout:
+        """:meth:`roll` of the actor of ``fast`` (a hiril.nets.fast.FastPolicy), with constant-velocity
+        traffic and no collision test, as the console's intention rolls, by the compiled loop
+        (:func:`hiril.gate.compiled.roll`, which needs numba): the same Rollout up to float32 rounding
+        in the actor's sums (tests/console/test_intention_compiled.py)."""
+        from hiril.gate import compiled
+
+        if steps < 1 or every < 1:
+            raise ValueError(f"steps and every must be >= 1, got {steps}, {every}")
+        self.check_obs(obs0)
+        xy, hd, sp, acts, seen, seen_at, code = compiled.roll(*self.kernel_args(obs0, a0, steps, every),
+                                                              *fast.actor_layers())
+        return Rollout(xy=xy, heading=hd, speed=sp, obs=dict(zip(seen_at.tolist(), seen)), actions=acts,
+                       end=ENDS[code - 1])
+
+
+    def kernel_args(self, obs0: np.ndarray, a0: np.ndarray, steps: int, every: int) -> tuple:
+        """The arguments of :func:`hiril.gate.compiled.roll` up to the actor's weights, as plain float /
+        int / bool (the types hiril.gate.compiled.warm_up compiled for); the road's part is built once."""
+        if self._arrays is None:
+            road, lay, m = self.road, self.lay, self.lay.vehicle
+            self._arrays = (
+                float(lay.step_length), np.array(road.points, dtype=np.float64).reshape(-1, 4),
+                np.array(road.heading, np.float64), np.array(road.s, np.float64), float(road.s[1]),
+                float(road.length), float(road.half_width), float(road.lane_width), int(road.num_lanes), self.goal_s,
+                self.goal_distance, int(lay.k_nearest), bool(lay.gaps), lay.slots == "lanes", float(ALONGSIDE_SHARE),
+                float(m.length), float(m.width), float(m.rear_to_cg), float(m.wheelbase), float(m.max_steer),
+                float(m.max_accel), float(m.max_brake), float(m.max_speed))
+        a = np.asarray(a0, dtype=np.float64).tolist()
+        return (np.ascontiguousarray(obs0, np.float32), float(a[0]), float(a[1]), int(steps), int(every), *self._arrays)
 
 
 class _EpisodeModels:
@@ -556,13 +602,27 @@ class IntentionPlanner:
     Its DU draws come from its own generator (seeded apart from the agent's), and it calls only
     the agent's side-effect-free NumPy mirror, so computing intentions changes no decision."""
 
-    def __init__(self, agent: Any, steps: int, every: int, du_points: int, seed: int = 0) -> None:
+    def __init__(self, agent: Any, steps: int, every: int, du_points: int, seed: int = 0,
+                 compiled: bool = True) -> None:
         if steps < 1 or not 1 <= every <= steps or du_points < 0:
             raise ValueError(f"need steps >= 1, 1 <= every <= steps, du_points >= 0; got {steps}, {every}, "
                              f"{du_points}")
+        from hiril.gate.compiled import AVAILABLE, warm_up
+
         self.agent, self.steps, self.every, self.du_points = agent, steps, every, du_points
+        fast = agent.fast_policy(1)
+        self.compiled = compiled and AVAILABLE and fast is not None
+        """Whether the rollout and DU run compiled (hiril.gate.compiled: asked for, numba installed, and
+        the agent has a NumPy mirror to take the weights from) or in NumPy and Python."""
+        if self.compiled:  # compile (or load numba's cache) now, not at the first watched step
+            trunk = fast.du_layers()
+            warm_up(len(fast.actor_layers()[0]), len(trunk[3]) if trunk is not None else 3)
         self.rng = np.random.default_rng([seed, 0x1D7E])
-        self.score = fast_du_scorer(agent, self.rng)
+        self.score = fast_du_scorer(agent, self.rng, self.compiled)
+        if self.score is not None:
+            from hiril.gate.compiled import DU_MODES
+
+            self._du_mode = DU_MODES.index(DUMode(agent.config.du_mode).value)
         self._models = _EpisodeModels()
         self.refused = self._models.refused
         """Worker -> why its current episode has no intention (the first reason, for the log)."""
@@ -587,17 +647,42 @@ class IntentionPlanner:
         model = self._model(worker, episode, road, env)
         if model is None:
             return None
+        layers = fast.du_layers() if self.compiled and self.du_rolled else None
         try:
-            r = model.roll(lambda o: fast.actor(o[None])[0], obs, a_rl, self.steps, self.every)
+            if layers is not None:  # the whole intention in one compiled call
+                return self._plan_compiled(model, fast, layers, obs, a_rl, du_rl)
+            if self.compiled:
+                r = model.roll_compiled(fast, obs, a_rl, self.steps, self.every)
+            else:
+                r = model.roll(lambda o: fast.actor(o[None])[0], obs, a_rl, self.steps, self.every)
         except ValueError as exc:
             self.refused[worker] = str(exc)
             return None
         at = [0] + (du_indices(r.decided, self.du_points) if self.score is not None else [])
         du = [max(float(du_rl), 0.0)]
         if len(at) > 1:
-            du += self.score(np.stack([r.obs[k] for k in at[1:]]), r.actions[at[1:]]).tolist()
+            du += self.score(np.stack([r.obs[k] for k in at[1:]]), r.actions[at[1:]], fast).tolist()
         return Intended(path=np.round(r.xy, 3).tolist(), du=du, du_at=at, end=r.end, every=self.every,
                         dt=model.lay.step_length)
+
+
+    def _plan_compiled(self, model: IntentionModel, fast: Any, layers: tuple, obs: np.ndarray, a_rl: np.ndarray,
+                       du_rl: float) -> Intended:
+        """:meth:`plan` by :func:`hiril.gate.compiled.plan`: the rollout, the points to score and their DU
+        in one call, the DU draws (taus, then the head's eps, as the NumPy scorer makes them) from this
+        planner's generator. Fewer Python calls matter most where the gate wakes for a step with cold
+        caches (docs/console.md)."""
+        from hiril.gate import compiled
+
+        model.check_obs(obs)
+        cfg = self.agent.config.biqn
+        taus = self.rng.random(cfg.k_tau, dtype=np.float32)
+        eps = fast.bayes_eps(cfg.k_theta, self.rng)[-1]
+        xy, code, at, du = compiled.plan(*model.kernel_args(obs, a_rl, self.steps, self.every), *fast.actor_layers(),
+                                         int(self.du_points), taus, *layers, eps, self._du_mode,
+                                         float(cfg.sigma_z))
+        return Intended(path=xy.tolist(), du=[max(float(du_rl), 0.0), *du.tolist()],
+                        du_at=[0, *at.tolist()], end=ENDS[code - 1], every=self.every, dt=model.lay.step_length)
 
 
 class Lookahead:

@@ -116,6 +116,10 @@ class GateService(LocalInference):
         from hiril.operators.models import DangerMonitor
 
         torch.set_num_threads(cfg.threads)
+        if cfg.intention_steps > 0 and cfg.intention_compiled:  # before READY, not on a served worker's step:
+            from hiril.gate import compiled  # the compile (seconds, once per install) or numba's cache (~0.1 s)
+
+            log.debug("the compiled intention loop ready in %.2f s", compiled.warm_up())
         self.cfg, self.node, self.keys = cfg, node, node.keys
         self.counter = RejectionCounter()
         self.shard = ShardKeys(self.keys, cfg.workers, cfg.stations)
@@ -204,7 +208,8 @@ class GateService(LocalInference):
             from hiril.gate.intention import IntentionPlanner
 
             self.planner = IntentionPlanner(self.agent, self.cfg.intention_steps, self.cfg.intention_every,
-                                            self.cfg.intention_du_points, seed=self.cfg.seed)
+                                            self.cfg.intention_du_points, seed=self.cfg.seed,
+                                            compiled=self.cfg.intention_compiled)
 
     @property
     def weight_version(self) -> int:

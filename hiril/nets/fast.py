@@ -56,6 +56,8 @@ class FastPolicy:
         if not supports(actor, critic):
             raise ValueError("FastPolicy needs a flat-observation actor (and BIQN critic) on the CPU in float32")
         self._held: list[tuple[dict, str, torch.Tensor, int]] = []  # (module._parameters, name, tensor, data_ptr)
+        self._actor_layers: tuple | None = None  # actor_layers() / du_layers(), built at first use
+        self._du_layers: tuple | bool | None = None
         lin = [m for m in actor.net if isinstance(m, nn.Linear)]
         self._actor = [(self._view(m, "weight").T, self._view(m, "bias")) for m in lin]  # x @ W^T + b
         self.has_critic = critic is not None
@@ -95,18 +97,44 @@ class FastPolicy:
                 np.maximum(h, 0.0, out=h)
         return np.tanh(h)
 
+    def actor_layers(self) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
+        """The actor's weights [out, in] and biases, views of the torch parameters (hiril.gate.compiled.actor)."""
+        if self._actor_layers is None:
+            self._actor_layers = tuple(w.T for w, _ in self._actor), tuple(b for _, b in self._actor)
+        return self._actor_layers
+
+    def du_layers(self) -> tuple | None:
+        """The critic for hiril.gate.compiled.du, views of its parameters: (pi_i, embedding weight [d, n_cos]
+        and bias, trunk weights [out, in], trunk biases, the Bayesian head's weight_mu, weight_rho [1, d],
+        bias_mu, bias_rho [1]); None when its layout is not the one that kernel computes (a deterministic
+        trunk, then the merge, then one Bayesian layer with one output)."""
+        if self._du_layers is None:
+            self._du_layers = False
+            if self.has_critic:
+                *trunk, head = self._fc
+                if (self.merge_index == len(trunk) and head[0] == "bayes" and head[1].shape[0] == 1
+                        and all(spec[0] == "fc" for spec in trunk)):
+                    self._du_layers = (self._pi_i, self._emb[0].T, self._emb[1], tuple(spec[1].T for spec in trunk),
+                                       tuple(spec[2] for spec in trunk), *head[1:])
+        return self._du_layers or None
+
     def bayes_samples(self, n_theta: int, rng: np.random.Generator) -> list[tuple[np.ndarray, np.ndarray] | None]:
         """One (weight [M, out, in], bias [M, out]) draw theta_m = mu + sigma * eps per Bayesian layer
         (Eq. 11, as BayesLinear.sample), None for the deterministic ones."""
         out: list[tuple[np.ndarray, np.ndarray] | None] = []
-        for spec in self._fc:
-            if spec[0] != "bayes":
+        for spec, eps in zip(self._fc, self.bayes_eps(n_theta, rng)):
+            if eps is None:
                 out.append(None)
                 continue
             _, w_mu, w_rho, b_mu, b_rho = spec
-            eps = rng.standard_normal((n_theta, w_mu.shape[0], w_mu.shape[1] + 1), dtype=np.float32)
             out.append((w_mu + _softplus(w_rho) * eps[..., :-1], b_mu + _softplus(b_rho) * eps[..., -1]))
         return out
+
+    def bayes_eps(self, n_theta: int, rng: np.random.Generator) -> list[np.ndarray | None]:
+        """The standard normal draws eps [M, out, in + 1] (weights, then the bias in the last column) of
+        :meth:`bayes_samples`, per layer in order (None for the deterministic ones)."""
+        return [rng.standard_normal((n_theta, spec[1].shape[0], spec[1].shape[1] + 1), dtype=np.float32)
+                if spec[0] == "bayes" else None for spec in self._fc]
 
     def critic_z(self, obs: np.ndarray, act: np.ndarray, taus: np.ndarray,
                  samples: list[tuple[np.ndarray, np.ndarray] | None]) -> np.ndarray:
