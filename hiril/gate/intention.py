@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import logging
 import math
+import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -602,6 +603,11 @@ class IntentionPlanner:
     Its DU draws come from its own generator (seeded apart from the agent's), and it calls only
     the agent's side-effect-free NumPy mirror, so computing intentions changes no decision."""
 
+    FAST_CHECK_S = 1.0
+    """How long a fetched NumPy mirror is used before the agent is asked again (which checks that no
+    parameter was replaced; weights loaded in place are seen at once, through the mirror's views).
+    The check costs ~0.1 ms where the gate wakes with cold caches."""
+
     def __init__(self, agent: Any, steps: int, every: int, du_points: int, seed: int = 0,
                  compiled: bool = True) -> None:
         if steps < 1 or not 1 <= every <= steps or du_points < 0:
@@ -619,6 +625,8 @@ class IntentionPlanner:
             warm_up(len(fast.actor_layers()[0]), len(trunk[3]) if trunk is not None else 3)
         self.rng = np.random.default_rng([seed, 0x1D7E])
         self.score = fast_du_scorer(agent, self.rng, self.compiled)
+        self._fast: Any = None  # the agent's mirror, re-fetched (and so re-checked) at most every FAST_CHECK_S
+        self._fast_at = -math.inf
         if self.score is not None:
             from hiril.gate.compiled import DU_MODES
 
@@ -640,7 +648,10 @@ class IntentionPlanner:
              a_rl: np.ndarray, du_rl: float) -> Intended | None:
         """The intention of ``worker`` from its observation ``obs`` [D] and this step's proposal
         ``a_rl`` [2] with its DU ``du_rl``; None when it cannot be rolled (``refused`` says why)."""
-        fast = self.agent.fast_policy(1)
+        now = time.monotonic()
+        if self._fast is None or now - self._fast_at >= self.FAST_CHECK_S:
+            self._fast, self._fast_at = self.agent.fast_policy(1), now
+        fast = self._fast
         if fast is None:
             self.refused[worker] = "the agent has no NumPy actor mirror (hiril.nets.fast: flat obs on the CPU)"
             return None
@@ -669,18 +680,16 @@ class IntentionPlanner:
     def _plan_compiled(self, model: IntentionModel, fast: Any, layers: tuple, obs: np.ndarray, a_rl: np.ndarray,
                        du_rl: float) -> Intended:
         """:meth:`plan` by :func:`hiril.gate.compiled.plan`: the rollout, the points to score and their DU
-        in one call, the DU draws (taus, then the head's eps, as the NumPy scorer makes them) from this
-        planner's generator. Fewer Python calls matter most where the gate wakes for a step with cold
-        caches (docs/console.md)."""
+        in one call, with the DU draws the NumPy scorer would take from this planner's generator. Fewer
+        Python calls matter most where the gate wakes for a step with cold caches (docs/console.md)."""
         from hiril.gate import compiled
 
         model.check_obs(obs)
         cfg = self.agent.config.biqn
-        taus = self.rng.random(cfg.k_tau, dtype=np.float32)
+        taus = self.rng.random(cfg.k_tau, dtype=np.float32)  # the draws the NumPy scorer takes, in its order
         eps = fast.bayes_eps(cfg.k_theta, self.rng)[-1]
         xy, code, at, du = compiled.plan(*model.kernel_args(obs, a_rl, self.steps, self.every), *fast.actor_layers(),
-                                         int(self.du_points), taus, *layers, eps, self._du_mode,
-                                         float(cfg.sigma_z))
+                                         int(self.du_points), taus, *layers, eps, self._du_mode, float(cfg.sigma_z))
         return Intended(path=xy.tolist(), du=[max(float(du_rl), 0.0), *du.tolist()],
                         du_at=[0, *at.tolist()], end=ENDS[code - 1], every=self.every, dt=model.lay.step_length)
 
