@@ -524,7 +524,6 @@ class IntentionModel:
         return roll_policy(policy, obs0, a0, ego, traffic, self.road, self.lay, self.goal_s, self.goal_distance,
                            steps, every, collisions)
 
-
     def roll_compiled(self, fast: Any, obs0: np.ndarray, a0: np.ndarray, steps: int, every: int) -> Rollout:
         """:meth:`roll` of the actor of ``fast`` (a hiril.nets.fast.FastPolicy), with constant-velocity
         traffic and no collision test, as the console's intention rolls, by the compiled loop
@@ -539,7 +538,6 @@ class IntentionModel:
                                                               *fast.actor_layers())
         return Rollout(xy=xy, heading=hd, speed=sp, obs=dict(zip(seen_at.tolist(), seen)), actions=acts,
                        end=ENDS[code - 1])
-
 
     def kernel_args(self, obs0: np.ndarray, a0: np.ndarray, steps: int, every: int) -> tuple:
         """The arguments of :func:`hiril.gate.compiled.roll` up to the actor's weights, as plain float /
@@ -675,7 +673,6 @@ class IntentionPlanner:
             du += self.score(np.stack([r.obs[k] for k in at[1:]]), r.actions[at[1:]], fast).tolist()
         return Intended(path=np.round(r.xy, 3).tolist(), du=du, du_at=at, end=r.end, every=self.every,
                         dt=model.lay.step_length)
-
 
     def _plan_compiled(self, model: IntentionModel, fast: Any, layers: tuple, obs: np.ndarray, a_rl: np.ndarray,
                        du_rl: float) -> Intended:
