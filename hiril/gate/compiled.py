@@ -1,11 +1,13 @@
-"""The intention's rollout loop compiled by numba (issue 20: under 0.5 ms of the gate a step).
+"""The console's intention compiled by numba: the rollout and its DU in one call (docs/console.md).
 
 :func:`hiril.gate.intention.roll_policy` in Python, with the NumPy mirror's actor and critic, spends
 its time in some 600 small calls per intention (20 bicycle-model steps, 20 road projections, three
 observations with their traffic, three actor evaluations, a DU call), not in arithmetic. Here
 :func:`roll` runs the whole rollout of the console's intention (constant-velocity traffic, no
-collision test) in one compiled call, and :func:`du` scores DU at its points in another, with the
-planner's own random draws made in NumPy as before. They follow the functions they mirror,
+collision test) in one compiled call, :func:`du` scores DU, and :func:`plan` does both, with the
+planner's own random draws made in NumPy as before. The gate wakes for a person's step with cold
+caches, where every distinct Python call costs tens of microseconds: one call is what makes it
+cheap (docs/console.md has the measurements). They follow the functions they mirror,
 operation for operation:
 
 * :func:`hiril.env.kinematics.bicycle_step` (the env's ego model),
@@ -19,7 +21,9 @@ tests/console/test_intention_compiled.py checks them against those functions on 
 up to the policy's first decision the path is bit for bit the Python one, and so is the observation
 function; the other vehicles read back from an observation can differ in the last bit (libm's
 hypot against CPython's), and the network sums are reassociated (vectorised) in float32, so the
-actions, and the path after a decision, agree to about 1e-6, and DU to 1e-5 (relative).
+actions, and the path after a decision, agree to about 1e-6, and DU to 1e-5 (relative). The
+look-ahead takeover (hiril.gate.intention.Lookahead, a decision, with a collision test and optional
+IDM traffic) keeps the Python rollout.
 
 numba is a dependency (pyproject.toml); where it cannot be imported, :data:`AVAILABLE` is False and
 the intention keeps the Python loop (``--no-intention-compiled`` chooses it too). The first use
