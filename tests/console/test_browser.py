@@ -228,12 +228,20 @@ def test_a_key_press_moves_the_ego_before_the_next_state_arrives(stack: ConsoleS
         assert found["steer"] == pytest.approx(model.max_steer)  # the wheels drawn at full left
         assert found["pose"]["heading_gain"] > 1e-5  # turned left of where it would be without the key
         # States keep coming while the ego is held and each is reconciled (on a loaded machine the worker
-        # may step slowly: wait for them rather than take what came during the presses).
-        wait_until(lambda: alice.evaluate("window.hiril.pred.stats.reconciled >= 5"
-                                          " && window.hiril.pred.log.length >= 10"), 60,
-                   "states reconciled with the prediction while the ego is held")
-        stats = alice.evaluate("window.hiril.pred.stats")
-        log = alice.evaluate("window.hiril.pred.log")
+        # may step slowly: wait for them rather than take what came during the presses). The figures and
+        # the frame log are read together, when they are there: a lease that ends (the episode's end)
+        # resets both, and two reads could fall on either side of it.
+        seen: dict = {}
+
+        def reconciled() -> bool:
+            got = alice.evaluate("(() => { const p = window.hiril.pred;"
+                                 " return p.stats.reconciled >= 5 && p.log.length >= 10"
+                                 " ? {stats: p.stats, log: p.log} : null; })()")
+            seen.update(got or {})
+            return got is not None
+
+        wait_until(reconciled, 60, "states reconciled with the prediction while the ego is held")
+        stats, log = seen["stats"], seen["log"]
     finally:
         alice.keyboard.up("ArrowUp")
     snap_m, snap_rad = alice.evaluate("[hirilPredict.SNAP_M, hirilPredict.SNAP_RAD]")
