@@ -56,6 +56,7 @@ def test_a_watched_worker_gets_the_policys_intention_while_the_policy_drives(sta
     q = node.subscribe(node.keys.intention("sim-0"), capacity=4096)
     viewer = StationClient(node, operator="viewer")
     viewer.set_ready(False)  # it watches only: no takeover is given to it
+    local0 = stack.watch.latest("sim-0").get("sim/local_steps", 0.0)
     viewer.set_watch("sim-0")
     viewer.start()
     dec, got = Decoder(Intention), []
@@ -70,11 +71,16 @@ def test_a_watched_worker_gets_the_policys_intention_while_the_policy_drives(sta
         except AssertionError as exc:
             mine = {k: v for k, v in stack.watch.latest("sim-0").items() if k.startswith("sim/")}
             raise AssertionError(f"{exc}: {len(got)} intentions of sim-0 in all, its metrics {mine}") from None
-        if stack.inference == "local":  # it sent views of steps the policy drove without asking the gate
-            # The worker's metrics go out once a second (ServiceConfig.metrics_every_s), so the count
-            # that covers the views just drawn may still be on its way: wait for it, bounded.
-            wait_until(lambda: stack.watch.latest("sim-0").get("sim/views", 0) > 0, 15,
-                       "sim-0's metrics to count the views it sent", poll_s=0.2)
+        if stack.inference == "local":
+            # A local worker's steps reach the gate as takeover requests (DU over tau: the gate answers
+            # "rl", no station being ready) or, the steps it drives without asking, as views, now and
+            # then. Which ones the intentions above came from depends on the weights' DU; but once it
+            # drove steps itself while watched, it must have sent views of them. Its metrics go out once
+            # a second (ServiceConfig.metrics_every_s): read a snapshot made after the intentions came.
+            time.sleep(2.5)
+            m = stack.watch.latest("sim-0")
+            if m.get("sim/local_steps", 0.0) - local0 > 300:  # well past the watch taking effect
+                assert m.get("sim/views", 0.0) > 0, {k: v for k, v in m.items() if k.startswith("sim/")}
     finally:
         viewer.close()
         node.close()
