@@ -437,6 +437,18 @@ DUScorer = Callable[..., np.ndarray]
 """(obs [B, D], actions [B, 2][, the agent's FastPolicy]) -> DU [B] >= 0."""
 
 
+def compiled_du_args(agent: Any, f: Any, rng: np.random.Generator, layers: tuple) -> tuple:
+    """The trailing arguments of :func:`hiril.gate.compiled.du` and ``plan`` (taus, the critic's
+    ``layers`` = ``f.du_layers()``, the head's eps, the DU mode, sigma_z), with the draws the NumPy
+    scorer takes from ``rng``, in its order."""
+    from hiril.gate.compiled import DU_MODES
+
+    cfg = agent.config.biqn
+    taus = rng.random(cfg.k_tau, dtype=np.float32)
+    return (taus, *layers, f.bayes_eps(cfg.k_theta, rng)[-1], DU_MODES.index(DUMode(agent.config.du_mode).value),
+            float(cfg.sigma_z))
+
+
 def fast_du_scorer(agent: Any, rng: np.random.Generator, compiled: bool = False) -> DUScorer | None:
     """DU(s, a) on the agent's NumPy mirror (hiril.nets.fast, Eq. 16-20) with ``rng``'s draws, so
     that the gate's own draws, and with them its decisions, stay as they are; None when the agent
@@ -449,21 +461,18 @@ def fast_du_scorer(agent: Any, rng: np.random.Generator, compiled: bool = False)
     if fast is None or not fast.has_critic:
         return None
     cfg, mode = agent.config.biqn, DUMode(agent.config.du_mode)
-    if compiled:
-        from hiril.gate.compiled import DU_MODES
-        from hiril.gate.compiled import du as compiled_du
-
-        mode_code = DU_MODES.index(mode.value)
 
     def score(obs: np.ndarray, act: np.ndarray, f: Any = None) -> np.ndarray:
         """DU [B] of obs [B, D], act [B, 2]; ``f``: the agent's current mirror, when the caller holds it."""
         if f is None:
             f = agent.fast_policy(len(obs))  # re-fetched: a weights load may have rebuilt the mirror
-        taus = rng.random(cfg.k_tau, dtype=np.float32)
         layers = f.du_layers() if compiled else None
-        if layers is not None:  # the same draws as bayes_samples', the weights made from them in the kernel
-            return compiled_du(np.ascontiguousarray(obs, np.float32), np.ascontiguousarray(act, np.float32), taus,
-                               *layers, f.bayes_eps(cfg.k_theta, rng)[-1], mode_code, float(cfg.sigma_z))
+        if layers is not None:  # the weights made from the same draws in the kernel
+            from hiril.gate.compiled import du
+
+            return du(np.ascontiguousarray(obs, np.float32), np.ascontiguousarray(act, np.float32),
+                      *compiled_du_args(agent, f, rng, layers))
+        taus = rng.random(cfg.k_tau, dtype=np.float32)
         z = f.critic_z(obs.astype(np.float32), act.astype(np.float32), taus, f.bayes_samples(cfg.k_theta, rng))
         return np.maximum(du_numpy(z.astype(np.float64), mode, float(cfg.sigma_z)), 0.0)
 
@@ -611,24 +620,22 @@ class IntentionPlanner:
         if steps < 1 or not 1 <= every <= steps or du_points < 0:
             raise ValueError(f"need steps >= 1, 1 <= every <= steps, du_points >= 0; got {steps}, {every}, "
                              f"{du_points}")
-        from hiril.gate.compiled import AVAILABLE, warm_up
-
         self.agent, self.steps, self.every, self.du_points = agent, steps, every, du_points
         fast = agent.fast_policy(1)
-        self.compiled = compiled and AVAILABLE and fast is not None
+        self.compiled = False
         """Whether the rollout and DU run compiled (hiril.gate.compiled: asked for, numba installed, and
         the agent has a NumPy mirror to take the weights from) or in NumPy and Python."""
-        if self.compiled:  # compile (or load numba's cache) now, not at the first watched step
-            trunk = fast.du_layers()
-            warm_up(len(fast.actor_layers()[0]), len(trunk[3]) if trunk is not None else 3)
+        if compiled and fast is not None:  # (numba is imported only then)
+            from hiril.gate import compiled as jit
+
+            self.compiled = jit.AVAILABLE
+            if self.compiled:  # compile (or load numba's cache) now, not at the first watched step
+                trunk = fast.du_layers()
+                jit.warm_up(len(fast.actor_layers()[0]), len(trunk[3]) if trunk is not None else 3)
         self.rng = np.random.default_rng([seed, 0x1D7E])
         self.score = fast_du_scorer(agent, self.rng, self.compiled)
         self._fast: Any = None  # the agent's mirror, re-fetched (and so re-checked) at most every FAST_CHECK_S
         self._fast_at = -math.inf
-        if self.score is not None:
-            from hiril.gate.compiled import DU_MODES
-
-            self._du_mode = DU_MODES.index(DUMode(agent.config.du_mode).value)
         self._models = _EpisodeModels()
         self.refused = self._models.refused
         """Worker -> why its current episode has no intention (the first reason, for the log)."""
@@ -682,11 +689,8 @@ class IntentionPlanner:
         from hiril.gate import compiled
 
         model.check_obs(obs)
-        cfg = self.agent.config.biqn
-        taus = self.rng.random(cfg.k_tau, dtype=np.float32)  # the draws the NumPy scorer takes, in its order
-        eps = fast.bayes_eps(cfg.k_theta, self.rng)[-1]
         xy, code, at, du = compiled.plan(*model.kernel_args(obs, a_rl, self.steps, self.every), *fast.actor_layers(),
-                                         int(self.du_points), taus, *layers, eps, self._du_mode, float(cfg.sigma_z))
+                                         int(self.du_points), *compiled_du_args(self.agent, fast, self.rng, layers))
         return Intended(path=xy.tolist(), du=[max(float(du_rl), 0.0), *du.tolist()],
                         du_at=[0, *at.tolist()], end=ENDS[code - 1], every=self.every, dt=model.lay.step_length)
 
