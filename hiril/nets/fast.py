@@ -56,10 +56,10 @@ class FastPolicy:
         if not supports(actor, critic):
             raise ValueError("FastPolicy needs a flat-observation actor (and BIQN critic) on the CPU in float32")
         self._held: list[tuple[dict, str, torch.Tensor, int]] = []  # (module._parameters, name, tensor, data_ptr)
-        self._actor_layers: tuple | None = None  # actor_layers() / du_layers(), built at first use
-        self._du_layers: tuple | bool | None = None
         lin = [m for m in actor.net if isinstance(m, nn.Linear)]
         self._actor = [(self._view(m, "weight").T, self._view(m, "bias")) for m in lin]  # x @ W^T + b
+        self._actor_layers = tuple(w.T for w, _ in self._actor), tuple(b for _, b in self._actor)
+        self._du_layers: tuple | None = None
         self.has_critic = critic is not None
         if critic is None:
             return
@@ -74,6 +74,11 @@ class FastPolicy:
         emb = critic.embedding
         self._emb = (self._view(emb.linear, "weight").T, self._view(emb.linear, "bias"))
         self._pi_i = (math.pi * np.arange(1, emb.n_cos + 1)).astype(np.float32)  # pi * i, i = 1..n_cos
+        *trunk, head = self._fc  # the layout hiril.gate.compiled.du computes, or none
+        if (self.merge_index == len(trunk) and head[0] == "bayes" and head[1].shape[0] == 1
+                and all(spec[0] == "fc" for spec in trunk)):
+            self._du_layers = (self._pi_i, self._emb[0].T, self._emb[1], tuple(spec[1].T for spec in trunk),
+                               tuple(spec[2] for spec in trunk), *head[1:])
 
     def _view(self, module: nn.Module, name: str) -> np.ndarray:
         t = module._parameters[name]  # the dict nn.Module keeps them in: a cheap identity check in valid()
@@ -99,8 +104,6 @@ class FastPolicy:
 
     def actor_layers(self) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
         """The actor's weights [out, in] and biases, views of the torch parameters (hiril.gate.compiled.actor)."""
-        if self._actor_layers is None:
-            self._actor_layers = tuple(w.T for w, _ in self._actor), tuple(b for _, b in self._actor)
         return self._actor_layers
 
     def du_layers(self) -> tuple | None:
@@ -108,15 +111,7 @@ class FastPolicy:
         and bias, trunk weights [out, in], trunk biases, the Bayesian head's weight_mu, weight_rho [1, d],
         bias_mu, bias_rho [1]); None when its layout is not the one that kernel computes (a deterministic
         trunk, then the merge, then one Bayesian layer with one output)."""
-        if self._du_layers is None:
-            self._du_layers = False
-            if self.has_critic:
-                *trunk, head = self._fc
-                if (self.merge_index == len(trunk) and head[0] == "bayes" and head[1].shape[0] == 1
-                        and all(spec[0] == "fc" for spec in trunk)):
-                    self._du_layers = (self._pi_i, self._emb[0].T, self._emb[1], tuple(spec[1].T for spec in trunk),
-                                       tuple(spec[2] for spec in trunk), *head[1:])
-        return self._du_layers or None
+        return self._du_layers
 
     def bayes_samples(self, n_theta: int, rng: np.random.Generator) -> list[tuple[np.ndarray, np.ndarray] | None]:
         """One (weight [M, out, in], bias [M, out]) draw theta_m = mu + sigma * eps per Bayesian layer
