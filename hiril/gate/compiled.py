@@ -86,6 +86,12 @@ def _lane_of(d, half_width, lane_width, num_lanes):
 
 
 @_jit
+def _lane_offset(lane, num_lanes, lane_width):
+    """Road.lane_offset: the lateral offset d of lane ``lane``'s centre."""
+    return (lane - 0.5 * (num_lanes - 1)) * lane_width
+
+
+@_jit
 def _round_index(x):
     """Python's int(round(x)) (round half to even)."""
     return int(np.rint(x))
@@ -101,12 +107,12 @@ def _observe(out, x, y, psi, v, steer, accel_cmd, s, d, idx, t, veh, pts, headin
     n = heading.shape[0]
     last = n - 1
     ego_lane = _lane_of(d, half_width, lane_width, num_lanes)
-    lane_off = d - (ego_lane - 0.5 * (num_lanes - 1)) * lane_width
+    lane_off = d - _lane_offset(ego_lane, num_lanes, lane_width)
     err = _wrap(psi - heading[idx])
     vals = np.zeros(EGO_FEATURES + VEHICLE_FEATURES * k_nearest)
     for j, ahead_m in enumerate((5.0, 15.0, 30.0)):
         i = min(_round_index((s + ahead_m) / spacing), n - 1) if s + ahead_m > 0 else 0
-        vals[6 + j] = ((heading[i] - psi + _PI) % _TWO_PI - _PI) / 0.5
+        vals[6 + j] = _wrap(heading[i] - psi) / 0.5
     vals[0] = v / max_speed
     vals[1] = steer / max_steer
     vals[2] = lane_off / (0.5 * lane_width)
@@ -243,7 +249,7 @@ def _read_obs(obs, pts, heading, road_s, spacing, half_width, lane_width, num_la
         else:
             lane = _lane_of(vd, half_width, lane_width, num_lanes)
         if gaps and lanes_slots and left == 0.0:  # side by side: on its lane's centre line
-            vd = (lane - 0.5 * (num_lanes - 1)) * lane_width
+            vd = _lane_offset(lane, num_lanes, lane_width)
         veh[m, 0], veh[m, 1] = vs, vd
         veh[m, 2] = _wrap(psi + math.atan2(float(obs[o + 6]), float(obs[o + 5])) - heading[k])
         veh[m, 3], veh[m, 4], veh[m, 5], veh[m, 6] = math.hypot(vx, vy), length, width, float(lane)
@@ -312,8 +318,7 @@ def roll(obs0, steer_cmd, accel_cmd, steps, every, dt, pts, heading, road_s, spa
         v = min(max(v + acc * dt, 0.0), max_speed)
         x = x + v * math.cos(psi + beta) * dt
         y = y + v * math.sin(psi + beta) * dt
-        psi = psi + v / rear_to_cg * math.sin(beta) * dt
-        psi = (psi + _PI) % _TWO_PI - _PI
+        psi = _wrap(psi + v / rear_to_cg * math.sin(beta) * dt)
         s, d, idx = _project(x, y, idx, pts, road_s)  # the last step's sample as the hint
         xy[k + 1, 0], xy[k + 1, 1], hd[k + 1], sp[k + 1] = x, y, psi, v
         if abs(d) > half_width or not 0.0 <= s <= road_length:
